@@ -59,13 +59,13 @@ def _child_pose(model: mujoco.MjModel, b: int, parent_pos: np.ndarray, parent_ro
     r = _rotate_const(parent_rot, _quat_to_matrix(model.body_quat[b]))
     for j in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b]):
         angle = qpos[:, model.jnt_qposadr[j]]
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE:
+        if int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE):
             rotated = _rotate_about_axis(r, model.jnt_axis[j], angle)
             anchor = model.jnt_pos[j]
             if anchor.any():  # rotation about an axis through the anchor, not the body origin
                 p = p + _apply(r, anchor) - _apply(rotated, anchor)
             r = rotated
-        elif model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
+        elif int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_SLIDE):
             p = p + _apply(r, model.jnt_axis[j]) * angle
         else:
             raise ValueError(f"kinematics: joint {model.joint(j).name!r} is neither hinge nor slide")
@@ -121,7 +121,7 @@ class _HingeChain:
         b = model.site_bodyid[model.site(site).id]
         while b != 0:
             j = model.body_jntadr[b]
-            if model.body_jntnum[b] != 1 or model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or model.jnt_pos[j].any():
+            if model.body_jntnum[b] != 1 or int(model.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_HINGE) or model.jnt_pos[j].any():
                 return False
             b = model.body_parentid[b]
         return True

@@ -404,7 +404,7 @@ def _name_and_group_geoms(spec: mujoco.MjSpec) -> None:
 def _add_actuators(spec: mujoco.MjSpec, joints: Mapping[str, UrdfJoint], options: ConvertOptions,
                    report: ConversionReport) -> None:
     for joint in spec.joints:
-        if joint.type not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+        if int(joint.type) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
             continue
         if options.damping:
             joint.damping = [options.damping, 0.0, 0.0]
@@ -494,7 +494,7 @@ def _lowest_static_point(model: mujoco.MjModel) -> float:
     mujoco.mj_kinematics(model, data)
     lows = []
     for g in range(model.ngeom):
-        if model.geom_bodyid[g] != 0 or model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+        if model.geom_bodyid[g] != 0 or int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_PLANE):
             continue
         center = data.geom_xpos[g] + data.geom_xmat[g].reshape(3, 3) @ model.geom_aabb[g, :3]
         half = np.abs(data.geom_xmat[g].reshape(3, 3)) @ model.geom_aabb[g, 3:]
@@ -761,7 +761,7 @@ def _full_precision_mjcf(xml: str, model: mujoco.MjModel) -> str:
                 inertial.set("diaginertia", _numbers(model.body_inertia[i]))
         elif element.tag == "geom":
             pos, quat = model.geom_pos[i], model.geom_quat[i]
-            if model.geom_type[i] == mujoco.mjtGeom.mjGEOM_MESH:  # compiled pose includes the mesh's own offset
+            if int(model.geom_type[i]) == int(mujoco.mjtGeom.mjGEOM_MESH):  # compiled pose includes the mesh's own offset
                 mesh = model.geom_dataid[i]
                 inverse, rotated = np.zeros(4), np.zeros(3)
                 mujoco.mju_negQuat(inverse, model.mesh_quat[mesh])

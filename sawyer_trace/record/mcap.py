@@ -208,7 +208,7 @@ class McapRecorder:
                                                 context=ctx)
         self._ch_tf = _protobuf_channel("/tf", FrameTransforms, ctx)
         self._ch_tf_static = FrameTransformsChannel("/tf_static", context=ctx)
-        self._ch_robot = SceneUpdateChannel("/robot", context=ctx)
+        self._ch_robot = _protobuf_channel("/robot", SceneUpdate, ctx)
         self._ch_scene = SceneUpdateChannel("/scene", context=ctx)
         self._ch_joints = _protobuf_channel("/joint_states", JointStates, ctx)
         self._ch_ee = _protobuf_channel("/ee/pose", PoseInFrame, ctx)
@@ -265,7 +265,7 @@ class McapRecorder:
     def _log_every_second(self, ns: int) -> None:
         self._ch_tf_static.log(FrameTransforms(transforms=[_transform(ns, p, c, t.tolist(), q.tolist())
                                                            for p, c, t, q in self._static]), log_time=ns)
-        self._ch_robot.log(SceneUpdate(entities=self._robot.entities(ns)), log_time=ns)
+        self._ch_robot.log(self._robot.encode(ns), log_time=ns)
         if self.camera:
             self._ch_calibration.log(self._calibration(ns), log_time=ns)
 

@@ -23,6 +23,8 @@ vertex. Quaternions handed to Foxglove are x, y, z, w (MuJoCo's are w, x, y, z).
 
 from __future__ import annotations
 
+import sys
+
 import mujoco
 import numpy as np
 from foxglove.messages import (
@@ -31,10 +33,9 @@ from foxglove.messages import (
 )
 
 from sawyer_trace.model import GEOM_GROUP_VISUAL
+from sawyer_trace.record import wire
 from sawyer_trace.record.frames import WORLD_FRAME, quat_rotate
 from sawyer_trace.record.sampling import NS_PER_S
-
-_GEOM = mujoco.mjtGeom
 
 #: Vertices along the longer side of the grid that draws a surface.
 SURFACE_GRID = 120
@@ -62,63 +63,134 @@ def points(array: np.ndarray) -> list[Point3]:
     return [Point3(x=x, y=y, z=z) for x, y, z in np.asarray(array, dtype=float).tolist()]
 
 
-def _geom_rgba(model: mujoco.MjModel, g: int) -> np.ndarray:
-    mat = model.geom_matid[g]
-    return model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
+# Geom types as plain ints. Never branch on ``model.geom_type[g]`` against the enum members: with
+# mujoco 4 ``numpy.int32 in (mjtGeom...,)`` compares from the enum side and is always false.
+GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+GEOM_HFIELD = int(mujoco.mjtGeom.mjGEOM_HFIELD)
+GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+GEOM_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+GEOM_ELLIPSOID = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
+GEOM_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+GEOM_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
+GEOM_MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
+
+#: The geom types a robot drawing can hold (everything else is :class:`UnsupportedGeom`).
+DRAWN_GEOM_TYPES = (GEOM_SPHERE, GEOM_CAPSULE, GEOM_ELLIPSOID, GEOM_CYLINDER, GEOM_BOX, GEOM_MESH)
 
 
-def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list]) -> None:
-    """Append the primitive(s) that draw geom ``g`` (pose in its body frame) to ``parts``."""
-    kind = model.geom_type[g]
-    size = model.geom_size[g]
+def geom_type(model: mujoco.MjModel, g: int) -> int:
+    """The type of geom ``g`` as a plain int (compare with the ``GEOM_*`` constants)."""
+    return int(model.geom_type[g])
+
+
+class UnsupportedGeom(ValueError):
+    """A visual geom of a type the robot drawing cannot show (plane, height field, SDF, ...)."""
+
+
+def geom_rgba(model: mujoco.MjModel, g: int) -> np.ndarray:
+    """The colour geom ``g`` is drawn in: its material's when it has one, else its own rgba."""
+    mat = int(model.geom_matid[g])
+    return np.asarray(model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g], dtype=float)
+
+
+def visual_geoms(model: mujoco.MjModel, bodies) -> list[int]:
+    """The geoms a drawing of ``bodies`` shows: visual group (``GEOM_GROUP_VISUAL``), not fully transparent."""
+    bodies = set(bodies)
+    return [g for g in range(model.ngeom) if int(model.geom_group[g]) == GEOM_GROUP_VISUAL
+            and int(model.geom_bodyid[g]) in bodies and geom_rgba(model, g)[3] > 0]
+
+
+def _triangle_list(model: mujoco.MjModel, g: int, rgba: np.ndarray) -> bytes:
+    """A ``foxglove.TriangleListPrimitive`` (encoded) of the compiled mesh of geom ``g``, in the body frame."""
+    mesh = int(model.geom_dataid[g])
+    v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+    f0, nf = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
+    return wire.triangle_list(pose(model.geom_pos[g], model.geom_quat[g]).encode(),
+                              model.mesh_vert[v0:v0 + nv], model.mesh_face[f0:f0 + nf], color(rgba).encode())
+
+
+def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list], rgba=None) -> None:
+    """Append the primitive(s) that draw geom ``g`` (pose in its body frame) to ``parts``, in the geom's
+    colour or ``rgba``. Meshes go in as encoded bytes (``parts["meshes"]``). Raises
+    :class:`UnsupportedGeom` for a type outside :data:`DRAWN_GEOM_TYPES`."""
+    kind = geom_type(model, g)
+    size = np.asarray(model.geom_size[g], dtype=float)
     pos, quat = model.geom_pos[g], model.geom_quat[g]
-    rgba = color(_geom_rgba(model, g))
-    if kind == _GEOM.mjGEOM_BOX:
-        parts["cubes"].append(CubePrimitive(pose=pose(pos, quat), size=Vector3(x=2 * size[0], y=2 * size[1], z=2 * size[2]),
-                                            color=rgba))
-    elif kind == _GEOM.mjGEOM_SPHERE:
-        d = 2 * float(size[0])
-        parts["spheres"].append(SpherePrimitive(pose=pose(pos, quat), size=Vector3(x=d, y=d, z=d), color=rgba))
-    elif kind == _GEOM.mjGEOM_ELLIPSOID:
-        parts["spheres"].append(SpherePrimitive(pose=pose(pos, quat), size=Vector3(x=2 * size[0], y=2 * size[1],
-                                                                                   z=2 * size[2]), color=rgba))
-    elif kind in (_GEOM.mjGEOM_CYLINDER, _GEOM.mjGEOM_CAPSULE):
-        r, h = float(size[0]), float(size[1])
-        parts["cylinders"].append(CylinderPrimitive(pose=pose(pos, quat), size=Vector3(x=2 * r, y=2 * r, z=2 * h),
-                                                    bottom_scale=1.0, top_scale=1.0, color=rgba))
-        if kind == _GEOM.mjGEOM_CAPSULE:
+    rgba = np.asarray(geom_rgba(model, g) if rgba is None else rgba, dtype=float)
+    fill = color(rgba)
+    if kind == GEOM_BOX:
+        parts["cubes"].append(CubePrimitive(pose=pose(pos, quat), size=_size(2 * size), color=fill))
+    elif kind == GEOM_SPHERE:
+        parts["spheres"].append(SpherePrimitive(pose=pose(pos, quat), size=_size(np.full(3, 2 * size[0])), color=fill))
+    elif kind == GEOM_ELLIPSOID:
+        parts["spheres"].append(SpherePrimitive(pose=pose(pos, quat), size=_size(2 * size), color=fill))
+    elif kind in (GEOM_CYLINDER, GEOM_CAPSULE):
+        r, h = size[0], size[1]
+        parts["cylinders"].append(CylinderPrimitive(pose=pose(pos, quat), size=_size([2 * r, 2 * r, 2 * h]),
+                                                    bottom_scale=1.0, top_scale=1.0, color=fill))
+        if kind == GEOM_CAPSULE:  # a cylinder and a sphere on each end cap
             for sign in (-1.0, 1.0):
                 end = pos + quat_rotate(quat, np.array([0.0, 0.0, sign * h]))
-                parts["spheres"].append(SpherePrimitive(pose=pose(end, quat), size=Vector3(x=2 * r, y=2 * r, z=2 * r),
-                                                        color=rgba))
-    elif kind == _GEOM.mjGEOM_MESH:
-        mesh = model.geom_dataid[g]
-        vert = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
-        face = model.mesh_face[model.mesh_faceadr[mesh]:model.mesh_faceadr[mesh] + model.mesh_facenum[mesh]]
-        parts["triangles"].append(TriangleListPrimitive(pose=pose(pos, quat), points=points(vert), color=rgba,
-                                                        indices=face.reshape(-1).astype(int).tolist()))
+                parts["spheres"].append(SpherePrimitive(pose=pose(end, quat), size=_size(np.full(3, 2 * r)),
+                                                        color=fill))
+    elif kind == GEOM_MESH:
+        parts["meshes"].append(_triangle_list(model, g, rgba))
+    else:
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}"
+        raise UnsupportedGeom(f"geom {name!r} has type {mujoco.mjtGeom(kind).name}, which the robot drawing "
+                              f"does not show")
+
+
+def _size(values) -> Vector3:
+    x, y, z = (float(v) for v in values)
+    return Vector3(x=x, y=y, z=z)
+
+
+#: Colour of the reference ghost (``/reference/robot``): translucent light blue.
+GHOST_RGBA = (0.30, 0.60, 1.00, 0.35)
 
 
 class RobotDrawing:
-    """The robot as frame-locked entities, one per link with visual geoms (geom group 1).
+    """The robot as frame-locked entities, one per link with visual geoms (see :func:`visual_geoms`).
 
-    The primitives are built once; :meth:`entities` stamps them with a time.
+    ``prefix`` goes in front of every frame id and entity id (``reference/`` for the ghost); ``rgba``
+    paints every geom in one colour instead of its own. The entities are encoded once; :meth:`encode`
+    stamps them with a time (one small timestamp per link). A geom type the drawing cannot show is
+    left out with one warning line on stderr, or raises :class:`UnsupportedGeom` when ``strict``.
     """
 
-    def __init__(self, model: mujoco.MjModel, link_of_body: dict[int, str]):
+    def __init__(self, model: mujoco.MjModel, link_of_body: dict[int, str], *, prefix: str = "", rgba=None,
+                 strict: bool = False, entity_prefix: str = "robot/"):
         by_body: dict[int, dict[str, list]] = {}
-        for g in range(model.ngeom):
-            body = int(model.geom_bodyid[g])
-            if model.geom_group[g] != GEOM_GROUP_VISUAL or body not in link_of_body:
-                continue
-            _add_geom(model, g, by_body.setdefault(body, {"cubes": [], "spheres": [], "cylinders": [], "triangles": []}))
-        self._links = [(link_of_body[body], parts) for body, parts in sorted(by_body.items())]
+        self.skipped: list[int] = []
+        for g in visual_geoms(model, link_of_body):
+            parts = by_body.setdefault(int(model.geom_bodyid[g]),
+                                       {"cubes": [], "spheres": [], "cylinders": [], "meshes": []})
+            try:
+                _add_geom(model, g, parts, rgba)
+            except UnsupportedGeom as error:
+                if strict:
+                    raise
+                self.skipped.append(g)
+                print(f"sawyer-trace: warning: {error}; it is missing from the recording's robot", file=sys.stderr)
+        self.frames: list[str] = []
+        self._bodies: list[bytes] = []
+        for body, parts in sorted(by_body.items()):
+            frame = prefix + link_of_body[body]
+            meshes = parts.pop("meshes")
+            entity = SceneEntity(frame_id=frame, id=f"{entity_prefix}{prefix}{link_of_body[body]}", frame_locked=True,
+                                 **parts).encode()
+            entity += b"".join(wire.key(12, wire.WIRE_LEN) + wire.varint(len(m)) + m for m in meshes)  # triangles
+            self.frames.append(frame)
+            self._bodies.append(entity)
 
-    def entities(self, ns: int) -> list[SceneEntity]:
-        """The entities at time ``ns`` (ids ``robot/LINK``, ``frame_id`` the link)."""
-        stamp = timestamp(ns)
-        return [SceneEntity(timestamp=stamp, frame_id=link, id=f"robot/{link}", frame_locked=True, **parts)
-                for link, parts in self._links]
+    def encode(self, ns: int) -> bytes:
+        """The ``foxglove.SceneUpdate`` at time ``ns``, encoded."""
+        stamp = SceneEntity(timestamp=timestamp(ns)).encode()  # field 1, before every other field of an entity
+        out = bytearray()
+        for body in self._bodies:
+            out += wire.key(2, wire.WIRE_LEN) + wire.varint(len(stamp) + len(body)) + stamp + body
+        return bytes(out)
 
 
 def _grid_triangles(rows: int, cols: int) -> list[int]:
@@ -162,7 +234,7 @@ def _height_field(model: mujoco.MjModel, g: int) -> TriangleListPrimitive:
     data = model.hfield_data[model.hfield_adr[hf]:model.hfield_adr[hf] + nrow * ncol].reshape(nrow, ncol)
     xx, yy = np.meshgrid(np.linspace(-sx, sx, ncol), np.linspace(-sy, sy, nrow))
     local = np.column_stack([xx.ravel(), yy.ravel(), (data * sz).ravel()])
-    base = np.asarray(_geom_rgba(model, g), dtype=float)
+    base = geom_rgba(model, g)
     shade = 0.55 + 0.45 * data.ravel()
     colours = [Color(r=base[0] * s, g=base[1] * s, b=base[2] * s, a=float(base[3])) for s in shade.tolist()]
     return TriangleListPrimitive(pose=pose(model.geom_pos[g], model.geom_quat[g]), points=points(local),
@@ -178,7 +250,7 @@ def surface_entity(model: mujoco.MjModel, ns: int) -> SceneEntity | None:
         if plane is not None:
             triangles.append(plane)
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "surface")
-    if g >= 0 and model.geom_type[g] == _GEOM.mjGEOM_HFIELD:
+    if g >= 0 and geom_type(model, g) == GEOM_HFIELD:
         triangles.append(_height_field(model, g))
     if not triangles:
         return None

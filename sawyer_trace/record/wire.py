@@ -219,6 +219,23 @@ def line_points(points: np.ndarray) -> bytes:
     return _POINT3.encode(points.view(np.uint8)).tobytes() if len(points) else b""
 
 
+_TRIANGLE_POINT = Layout(nested(2, double(1, 0) + double(2, 1) + double(3, 2)), 3, 0)  # TriangleListPrimitive.points
+
+
+def triangle_list(pose: bytes, vertices: np.ndarray, faces: np.ndarray, colour: bytes) -> bytes:
+    """A ``foxglove.TriangleListPrimitive``: ``pose`` and ``colour`` encoded ``Pose`` and ``Color`` messages,
+    ``vertices`` ``(V, 3)`` (m) and ``faces`` ``(F, 3)`` vertex indices (the field order of foxglove-sdk's encoder)."""
+    points = np.ascontiguousarray(vertices, dtype="<f8").reshape(-1, 3)
+    indices = np.ascontiguousarray(faces, dtype="<u4").reshape(-1).tobytes()  # packed fixed32
+    out = key(1, WIRE_LEN) + varint(len(pose)) + pose
+    if len(points):
+        out += _TRIANGLE_POINT.encode(points.view(np.uint8)).tobytes()
+    out += key(3, WIRE_LEN) + varint(len(colour)) + colour
+    if indices:
+        out += key(5, WIRE_LEN) + varint(len(indices)) + indices
+    return out
+
+
 def _double_bytes(field_number: int, value: float) -> bytes:
     return key(field_number, WIRE_I64) + np.array([value], dtype="<f8").tobytes()
 
