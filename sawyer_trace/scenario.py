@@ -256,7 +256,8 @@ class OutputConfig:
     """What a run records beside summary.json: run.mcap (Foxglove), video.mp4 and plots/."""
 
     mcap: bool = option(True, "Write run.mcap: the whole run in Foxglove schemas, for Foxglove or Lichtblick.")
-    tf_rate: float = option(100.0, "Rate of /tf (link transforms) in run.mcap (Hz, simulation time).",
+    tf_rate: float = option(50.0, "Rate of /tf and /reference/tf (link transforms of the arm and of its reference "
+                                  "ghost) in run.mcap (Hz, simulation time; the viewer warns above 60 Hz).",
                             min=0, exclusive_min=True, max=1000)
     state_rate: float = option(50.0, "Rate of /joint_states, /ee/pose, /target/pose and /tracking in run.mcap (Hz).",
                                min=0, exclusive_min=True, max=1000)
@@ -273,6 +274,8 @@ class OutputConfig:
     shadows: bool = option(False, "Render shadows (slow on a software renderer).")
     multisamples: int = option(0, "Multisample anti-aliasing samples per pixel (0 = off, fast on a software renderer).",
                                min=0, max=16)
+    ghost: bool = option(False, "Draw the arm at its reference configuration (the plan's q_d), translucent, in the "
+                                "video too; run.mcap always carries it as /reference/robot.")
     plots: bool = option(True, "Write PNG plots into plots/: X-Y or surface plot of the path, tracking error, joint torques.")
 
     def __post_init__(self) -> None:

@@ -83,7 +83,7 @@ def test_mcap_reads_with_every_channel_counts_matching_statistics_and_sim_time(r
     summary, messages = _messages(run_dir / "run.mcap")
     schemas = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
     expected = {"/robot_description", "/tf", "/tf_static", "/robot", "/scene", "/joint_states", "/ee/pose",
-                "/target/pose", "/tracking", "/events", "/trace"}
+                "/target/pose", "/tracking", "/events", "/trace", "/reference/robot", "/reference/tf"}
     if video_args is VIDEO:
         expected |= {"/camera/front", "/camera/front/calibration"}
         assert schemas["/camera/front"] == "foxglove.CompressedVideo"
@@ -96,7 +96,7 @@ def test_mcap_reads_with_every_channel_counts_matching_statistics_and_sim_time(r
     sim = json.loads((run_dir / "summary.json").read_text())["sim"]
     steps = sim["steps"]
     tf = [m.log_time for _s, c, m, _d in messages if c.topic == "/tf"]
-    assert tf == [k * 10_000_000 for k in range(math.ceil(steps / 10))]  # 100 Hz of simulated time, from t = 0
+    assert tf == [k * 20_000_000 for k in range(math.ceil(steps / 20))]  # 50 Hz of simulated time, from t = 0
     assert summary.statistics.message_end_time <= round(sim["time_s"] * 1e9)
     for _s, channel, message, decoded in messages:  # every header stamp is the log time
         if channel.topic in ("/joint_states", "/ee/pose", "/target/pose"):

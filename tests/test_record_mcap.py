@@ -39,7 +39,8 @@ EXPECTED = {  # topic -> schema name, for a run without video of a parametric sh
     "/tf_static": "foxglove.FrameTransforms", "/robot": "foxglove.SceneUpdate", "/scene": "foxglove.SceneUpdate",
     "/joint_states": "foxglove.JointStates", "/ee/pose": "foxglove.PoseInFrame",
     "/target/pose": "foxglove.PoseInFrame", "/tracking": "sawyer_trace/Tracking", "/events": "sawyer_trace/Event",
-    "/trace": "foxglove.SceneUpdate",
+    "/trace": "foxglove.SceneUpdate", "/reference/robot": "foxglove.SceneUpdate",
+    "/reference/tf": "foxglove.FrameTransforms",
 }
 
 
@@ -145,9 +146,10 @@ def test_channels_schemas_and_counts_match_statistics(recording):
     assert summary.statistics.message_count == len(messages)
     by_topic = {summary.channels[cid].topic: n for cid, n in counted.items()}
     steps = int(round(DURATION * 1000))
-    assert by_topic["/tf"] == steps // 10  # 100 Hz on a 1 kHz run
+    assert by_topic["/tf"] == steps // 20  # 50 Hz on a 1 kHz run
     assert by_topic["/joint_states"] == steps // 20  # 50 Hz
     assert by_topic["/robot"] == by_topic["/tf_static"] == int(np.ceil(DURATION))  # t = 0 and every second
+    assert by_topic["/reference/robot"] == by_topic["/robot"] and by_topic["/reference/tf"] == by_topic["/tf"]
 
 
 def test_log_times_are_simulation_times(recording, planned):
@@ -170,7 +172,7 @@ def test_log_times_are_simulation_times(recording, planned):
             sec, nsec = (stamp["sec"], stamp["nsec"]) if isinstance(stamp, dict) else (stamp.seconds, stamp.nanos)
             assert sec * 1_000_000_000 + nsec == message.log_time, channel.topic
     tf_times = np.array([t for t, _ in by_topic["/tf"]])
-    np.testing.assert_array_equal(tf_times, np.round(times[::10] * 1e9).astype(np.int64))
+    np.testing.assert_array_equal(tf_times, np.round(times[::20] * 1e9).astype(np.int64))
     event_times = [t for t, _ in by_topic["/events"]]
     assert event_times == [int(round(e.time * 1e9)) for e in sorted(run.events, key=lambda e: e.time)]
 
@@ -246,9 +248,9 @@ def test_tf_reproduces_the_poses_fed_in(recording, planned):
     """/tf composed from the root gives the end-effector site pose that mj_kinematics gave the chunk."""
     _scenario, run = planned
     rec = load_recording(recording)
-    ee_pos = np.concatenate([c.ee_pos for c in run.chunks])[::10]
-    ee_quat = np.concatenate([c.ee_quat for c in run.chunks])[::10]
-    for i in range(0, len(rec.tf.time), 37):
+    ee_pos = np.concatenate([c.ee_pos for c in run.chunks])[::20]
+    ee_quat = np.concatenate([c.ee_quat for c in run.chunks])[::20]
+    for i in range(0, len(rec.tf.time), 19):
         pos, quat = rec.link_pose("right_hand", i)
         np.testing.assert_allclose(pos, ee_pos[i], atol=1e-9)
         assert abs(abs(np.dot(quat, ee_quat[i])) - 1.0) < 1e-9
@@ -320,18 +322,53 @@ def test_image_scenario_records_the_source_image_and_the_surface(tmp_path):
     assert len(scenes[0].entities[2].lines) == 2  # one loop per disc
 
 
+#: The built-in panel types of Lichtblick 1.x (its panel catalog, packages/suite-base/src/panels/index.ts);
+#: Foxglove uses the same type names for these panels.
+VIEWER_PANEL_TYPES = {
+    "3D", "DiagnosticStatusPanel", "DiagnosticSummary", "Image", "Indicator", "Gauge", "Teleop", "map", "Plot",
+    "PieChart", "Publish", "CallService", "RawMessages", "RosOut", "StateTransitions", "Table", "TopicGraph",
+    "SourceInfo", "GlobalVariableSliderPanel", "NodePlayground", "Tab", "PlaybackPerformance",
+}
+
+
+def _layout_panels(node) -> list[str]:
+    """The panel ids the layout tree places (leaves of the split tree)."""
+    if isinstance(node, str):
+        return [node]
+    return _layout_panels(node["first"]) + _layout_panels(node["second"])
+
+
 def test_layout_shows_topics_the_recorder_writes(recording):
-    layout = json.loads(layout_path().read_text())
+    layout = json.loads(layout_path().read_text())  # valid JSON
+    panels = layout["configById"]
+    assert sorted(_layout_panels(layout["layout"])) == sorted(panels)  # every panel placed once, none missing
+    assert {key.split("!")[0] for key in panels} <= VIEWER_PANEL_TYPES
     written = set(EXPECTED) | {"/camera/front", "/source/image"}  # video on; image scenarios
-    referenced = set(layout["configById"]["3D!sawyer"]["topics"])
-    for panel in layout["configById"].values():
+    referenced = set()
+    for key, panel in panels.items():
+        referenced |= set(panel.get("topics", {}))
         topic = panel.get("imageMode", {}).get("imageTopic")
         if topic:
             referenced.add(topic)
         for series in panel.get("paths", []):
             referenced.add(series["value"].split(".")[0])
+        if key.split("!")[0] in ("3D", "Image"):  # panels that draw frames preload the transforms
+            assert panel["scene"]["transforms"]["enablePreloading"] is True, key
     assert referenced <= written
-    assert layout["configById"]["3D!sawyer"]["scene"]["transforms"]["enablePreloading"] is True
+    scene = panels["3D!sawyer"]
+    assert scene["topics"]["/robot"]["visible"] and scene["topics"]["/reference/robot"]["visible"]
+    for topic in ("/target/pose", "/ee/pose"):  # pose arrows a few cm long (axisScale is in metres)
+        assert 0.01 <= scene["topics"][topic]["axisScale"] <= 0.08
+    assert scene["scene"]["transforms"]["axisScale"] <= 0.08
+    # the camera looks at the tracing area of the embedded scenarios (x 0.43..0.75 m, |y| < 0.22 m)
+    target = scene["cameraState"]["targetOffset"]
+    assert 0.43 <= target[0] <= 0.75 and abs(target[1]) < 0.22 and scene["cameraState"]["distance"] < 2.5
     names = load_sawyer().joint_names
-    joints = [s["label"] for s in layout["configById"]["Plot!joints"]["paths"]]
+    joints = [s["label"] for s in panels["Plot!joints"]["paths"]]
     assert set(joints) <= set(names)
+
+
+def test_default_tf_rate_stays_below_the_viewer_warning():
+    from sawyer_trace.scenario import OutputConfig
+
+    assert OutputConfig().tf_rate <= 60  # Foxglove and Lichtblick flag topics above 60 Hz

@@ -171,9 +171,9 @@ def _link_of_body(robot) -> dict[int, str]:
     return out
 
 
-def _check_body_frames(robot, path):
+def _check_body_frames(robot, path, period=1):
     robot_msgs = _messages(path, "/robot")
-    assert [t for t, _ in robot_msgs] == [int(s * 1e9) for s in range(int(np.ceil(DURATION)))]  # t = 0, each second
+    assert [t for t, _ in robot_msgs] == [int(s * 1e9) for s in range(0, int(np.ceil(DURATION)), period)]
     expected = expected_primitives(robot.model, _link_of_body(robot))
     for _t, update in robot_msgs:
         assert all(e.frame_locked and e.id == f"robot/{e.frame_id}" for e in update.entities)
@@ -181,7 +181,7 @@ def _check_body_frames(robot, path):
     return expected
 
 
-def _check_world_poses(robot, path, run, samples=(0, 37, 100)):
+def _check_world_poses(robot, path, run, samples=(0, 23, 59)):
     """/robot's primitives posed with the recorded /tf at recorded times against geom_xpos/geom_xmat."""
     rec = load_recording(path)
     model = robot.model
@@ -232,9 +232,9 @@ def test_robot_posed_by_tf_matches_mujoco_world_poses(embedded):
 
 def test_official_urdf_meshes_in_robot(official):
     robot, path, run = official
-    expected = _check_body_frames(robot, path)
+    expected = _check_body_frames(robot, path, period=10)  # megabytes a message: re-logged every 10 s
     assert sum(e["kind"] == "mesh" for e in expected) >= 8  # the arm's links are meshes
-    _check_world_poses(robot, path, run, samples=(60,))
+    _check_world_poses(robot, path, run, samples=(41,))
 
 
 def test_robot_encoding_equals_foxglove_sdk_messages():
@@ -334,3 +334,42 @@ def test_scene_holds_the_surface_and_the_path(tmp_path):
     assert len(lines) == len(reference.boundaries)
     for drawn, boundary in zip(lines, reference.boundaries):
         np.testing.assert_array_equal(np.array([[p.x, p.y, p.z] for p in drawn.points]), boundary)
+
+
+def test_ghost_is_the_plan_at_the_recorded_times(tmp_path):
+    """/reference/tf poses the reference/ frames at the plan's q_d(t), while /tf follows the measured state
+    (here lagging by a known offset); /reference/robot is /robot under reference/ frames, translucent."""
+    from sawyer_trace.record.frames import LinkFrames
+
+    loaded, plan = circle_plan()
+    output = dataclasses.replace(loaded.scenario.output, video=False, plots=False)
+    scenario = dataclasses.replace(loaded.scenario, output=output)
+    robot = load_sawyer()
+    run = planned_run(scenario, plan, robot, 0.6)
+    lag = np.linspace(0.02, 0.09, robot.model.nq)  # rad: measured = reference + lag
+    run.chunks = [dataclasses.replace(c, qpos=c.q_ref + lag) for c in run.chunks]
+    path = tmp_path / "run.mcap"
+    feed([McapRecorder(path, output, scenario)], run)
+    rec = load_recording(path)
+    np.testing.assert_array_equal(rec.reference_tf.time, rec.tf.time)
+    assert rec.reference_tf.edges == tuple((f"reference/{p}", f"reference/{c}") for p, c in rec.tf.edges)
+    model = robot.model
+    data = mujoco.MjData(model)
+    links = [name for name in LinkFrames(model, robot.urdf_text).link_names
+             if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) > 0]
+    assert len(links) >= 8
+    for i in range(0, len(rec.tf.time), 7):
+        q_d = plan.trajectory.evaluate(np.array([rec.tf.time[i]])).q[0]
+        for q, prefix in ((q_d, "reference/"), (q_d + lag, "")):
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            for link in links:
+                body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, link)
+                pos, quat = rec.link_pose(prefix + link, i)
+                np.testing.assert_allclose(pos, data.xpos[body], rtol=0, atol=1e-9)
+                assert _same_rotation(quat, data.xquat[body], 1e-9)
+    (_t, ghost), = _messages(path, "/reference/robot")
+    assert all(e.frame_locked and e.id == e.frame_id and e.frame_id.startswith("reference/") for e in ghost.entities)
+    expected = expected_primitives(model, _link_of_body(robot), prefix="reference/", rgba_override=drawing.GHOST_RGBA)
+    match_one_to_one(expected, decoded_primitives(ghost), atol=1e-9)
+    assert 0 < drawing.GHOST_RGBA[3] < 1

@@ -70,6 +70,13 @@ from sawyer_trace.record.sampling import ArcSelector, RateSelector, to_ns
 from sawyer_trace.scenario import OutputConfig, dumps_toml, scenario_to_dict
 from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
 
+#: Frame (and entity id) prefix of the reference ghost: ``/reference/robot`` is drawn in ``reference/LINK``.
+GHOST_PREFIX = "reference/"
+#: /robot and /reference/robot are re-logged every second, or every ROBOT_PERIOD_LARGE s when one message
+#: is over ROBOT_LARGE_BYTES (a robot drawn from meshes: megabytes a message).
+ROBOT_LARGE_BYTES = 1 << 20
+ROBOT_PERIOD_LARGE = 10.0
+
 #: Colour of the traced path (RGBA).
 TRACE_COLOUR = (0.95, 0.10, 0.85, 1.0)  # magenta: the robot itself is red
 
@@ -209,6 +216,8 @@ class McapRecorder:
         self._ch_tf = _protobuf_channel("/tf", FrameTransforms, ctx)
         self._ch_tf_static = FrameTransformsChannel("/tf_static", context=ctx)
         self._ch_robot = _protobuf_channel("/robot", SceneUpdate, ctx)
+        self._ch_ghost = _protobuf_channel("/reference/robot", SceneUpdate, ctx)
+        self._ch_ghost_tf = _protobuf_channel("/reference/tf", FrameTransforms, ctx)
         self._ch_scene = SceneUpdateChannel("/scene", context=ctx)
         self._ch_joints = _protobuf_channel("/joint_states", JointStates, ctx)
         self._ch_ee = _protobuf_channel("/ee/pose", PoseInFrame, ctx)
@@ -231,7 +240,14 @@ class McapRecorder:
         self._trace_encoder = wire.LineStripUpdate("trace", WORLD_FRAME, 0.003, TRACE_COLOUR)
         self._static = self._static_transforms()
         self._robot = scene.RobotDrawing(model, self._link_of_body)
-        self._tf_encoder = wire.frame_transforms(tuple((e.parent, e.child) for e in self._frames.moving))
+        self._ghost = scene.RobotDrawing(model, self._link_of_body, prefix=GHOST_PREFIX, rgba=scene.GHOST_RGBA,
+                                         entity_prefix="")
+        # meshes make /robot megabytes: re-log it every ROBOT_PERIOD_LARGE s instead of every second
+        large = len(self._robot.encode(0)) > ROBOT_LARGE_BYTES
+        self._robot_rows = RateSelector(1.0 / ROBOT_PERIOD_LARGE) if large else RateSelector(1.0)
+        edges = tuple((e.parent, e.child) for e in self._frames.moving)
+        self._tf_encoder = wire.frame_transforms(edges)
+        self._ghost_tf_encoder = wire.frame_transforms(tuple((GHOST_PREFIX + p, GHOST_PREFIX + c) for p, c in edges))
         self._joints_encoder = wire.joint_states(tuple(self._joint_names))
         self._pose_encoder = wire.pose_in_frame(WORLD_FRAME)
 
@@ -251,6 +267,8 @@ class McapRecorder:
         """(parent, child, translation, quat w,x,y,z) of every constant transform."""
         frames, model = self._frames, self._model
         out = [(e.parent, e.child, t, q) for e, t, q in zip(frames.fixed, frames.fixed_translation, frames.fixed_quat)]
+        # the ghost's tree: world -> reference/ROOT is the identity, its fixed joints those of the arm
+        out += [(p if p == WORLD_FRAME else GHOST_PREFIX + p, GHOST_PREFIX + c, t, q) for p, c, t, q in out]
         if self.camera:
             cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, self.camera)
             body = int(model.cam_bodyid[cam])
@@ -265,7 +283,6 @@ class McapRecorder:
     def _log_every_second(self, ns: int) -> None:
         self._ch_tf_static.log(FrameTransforms(transforms=[_transform(ns, p, c, t.tolist(), q.tolist())
                                                            for p, c, t, q in self._static]), log_time=ns)
-        self._ch_robot.log(self._robot.encode(ns), log_time=ns)
         if self.camera:
             self._ch_calibration.log(self._calibration(ns), log_time=ns)
 
@@ -284,20 +301,28 @@ class McapRecorder:
         if self._writer is None or not len(chunk):
             return
         time = chunk.time
+        # every channel fed from the state stream is fed here, each from the rows its selector picks
         for k in self._second_rows.select(time):
             self._log_every_second(to_ns(time[k]))
-        self._log_tf(chunk, self._tf_rows.select(time))
+        for k in self._robot_rows.select(time):
+            ns = to_ns(time[k])
+            self._ch_robot.log(self._robot.encode(ns), log_time=ns)
+            self._ch_ghost.log(self._ghost.encode(ns), log_time=ns)
+        tf_rows = self._tf_rows.select(time)
+        self._log_tf(self._ch_tf, self._tf_encoder, chunk.qpos, chunk.time, tf_rows)
+        self._log_tf(self._ch_ghost_tf, self._ghost_tf_encoder, chunk.q_ref, chunk.time, tf_rows)
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
 
-    def _log_tf(self, chunk: StateChunk, rows: np.ndarray) -> None:
+    def _log_tf(self, channel, encoder, qpos: np.ndarray, time: np.ndarray, rows: np.ndarray) -> None:
+        """The moving link transforms at configurations ``qpos[rows]`` on ``channel``."""
         if not len(rows):
             return
-        translation, quat = self._frames.moving_transforms(chunk.qpos[rows])
+        translation, quat = self._frames.moving_transforms(qpos[rows])
         values = np.concatenate([translation, quat[..., [1, 2, 3, 0]]], axis=2).reshape(len(rows), -1)
-        ns = _ns(chunk.time[rows])
-        log = self._ch_tf.base.log
-        for t, data in zip(ns.tolist(), self._tf_encoder.encode(ns, values)):
+        ns = _ns(time[rows])
+        log = channel.base.log
+        for t, data in zip(ns.tolist(), encoder.encode(ns, values)):
             log(data, t, None)
 
     def _log_state(self, chunk: StateChunk, rows: np.ndarray) -> None:

@@ -99,6 +99,7 @@ class Recording:
     tracking: dict[str, np.ndarray] = field(default_factory=dict)
     tf: TransformSeries = field(default_factory=_empty_transforms)
     tf_static: TransformSeries = field(default_factory=_empty_transforms)
+    reference_tf: TransformSeries = field(default_factory=_empty_transforms)
     events: list[dict] = field(default_factory=list)
     trace: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     video_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -124,12 +125,15 @@ class Recording:
 
     def link_pose(self, link: str, index: int) -> tuple[np.ndarray, np.ndarray]:
         """World pose (position m, quaternion w, x, y, z) of ``link`` at ``/tf`` sample ``index``,
-        composing the transforms from ``world`` (the last ``/tf_static`` message supplies the fixed ones)."""
+        composing the transforms from ``world`` (the last ``/tf_static`` message supplies the fixed ones).
+        A ``reference/LINK`` is the reference ghost's link, from ``/reference/tf`` sample ``index``."""
         parent_of: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}
         for e, (parent, child) in enumerate(self.tf_static.edges):
             parent_of[child] = (parent, self.tf_static.translation[-1, e], self.tf_static.quat[-1, e])
-        for e, (parent, child) in enumerate(self.tf.edges):
-            parent_of[child] = (parent, self.tf.translation[index, e], self.tf.quat[index, e])
+        for series in (self.tf, self.reference_tf):
+            if len(series.time):
+                for e, (parent, child) in enumerate(series.edges):
+                    parent_of[child] = (parent, series.translation[index, e], series.quat[index, e])
         chain = []
         frame = link
         while frame in parent_of:
@@ -198,8 +202,8 @@ def load_recording(path: str | Path, *, video: bool = False) -> Recording:
     metadata: dict[str, dict[str, str]] = {}
     attachments: dict[str, bytes] = {}
     rows: dict[str, list] = defaultdict(list)
-    wanted = {"/joint_states", "/ee/pose", "/target/pose", "/tracking", "/tf", "/tf_static", "/events", "/trace",
-              "/robot_description"}
+    wanted = {"/joint_states", "/ee/pose", "/target/pose", "/tracking", "/tf", "/tf_static", "/reference/tf",
+              "/events", "/trace", "/robot_description"}
     camera = next((t for t in channels if t.startswith("/camera/") and not t.endswith("/calibration")), None)
     if video and camera:
         wanted.add(camera)
@@ -232,7 +236,7 @@ def load_recording(path: str | Path, *, video: bool = False) -> Recording:
                         "error": np.array([[m["error"]["x"], m["error"]["y"], m["error"]["z"]] for m in msgs])}
         for key in ("error_norm", "joint_error_max", "target_distance", "waypoint", "saturated"):
             rec.tracking[key] = np.array([m[key] for m in msgs])
-    for topic, attr in (("/tf", "tf"), ("/tf_static", "tf_static")):
+    for topic, attr in (("/tf", "tf"), ("/tf_static", "tf_static"), ("/reference/tf", "reference_tf")):
         if rows[topic]:
             msgs = rows[topic]
             edges = tuple((t.parent_frame_id, t.child_frame_id) for t in msgs[0][1].transforms)
