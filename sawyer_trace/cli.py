@@ -161,7 +161,33 @@ def _add_run(sub) -> argparse.ArgumentParser:
     _add_scenario_args(p)
     p.add_argument("--out", metavar="DIR", help="output folder (default: runs/<scenario name>)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--live", action="store_true",
+                   help="serve the recording's channels over the Foxglove WebSocket protocol while the run goes "
+                        "(in Foxglove or Lichtblick: Open connection > Foxglove WebSocket); run.mcap is the same")
+    p.add_argument("--host", default="127.0.0.1", help="with --live: the address to listen on (default: 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8765, help="with --live: the port to listen on (default: 8765)")
+    p.add_argument("--live-speed", type=float, default=1.0, metavar="FACTOR",
+                   help="with --live: simulated seconds per wall-clock second (default 1.0, real time; "
+                        "0 = as fast as possible)")
     return p
+
+
+def _start_live(args: argparse.Namespace, loaded):
+    """The live server of ``run --live`` (None without it); bad options and a busy port are UserErrors."""
+    if not args.live:
+        return None
+    from sawyer_trace.record.live import LiveOptions, LiveServer
+
+    if not args.live_speed >= 0:
+        raise UserError(f"--live-speed: must be 0 (as fast as possible) or a positive factor, got {args.live_speed}")
+    if not 0 <= args.port <= 65535:
+        raise UserError(f"--port: must be 0..65535, got {args.port}")
+    if not loaded.scenario.output.mcap:
+        raise UserError("--live serves the recording's channels: it needs output.mcap = true", field="output.mcap")
+    live = LiveServer(LiveOptions(host=args.host, port=args.port, speed=args.live_speed))
+    print(f"sawyer-trace: live view on {live.url} (Foxglove or Lichtblick: Open connection > Foxglove WebSocket)",
+          file=sys.stderr, flush=True)
+    return live
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -173,7 +199,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / loaded.scenario.name
     if out.exists() and not out.is_dir():  # before the planning and simulating, not after
         raise UserError("--out: exists and is not a folder", file=out)
-    result = run_scenario(loaded, out, progress=not args.quiet)
+    live = _start_live(args, loaded)
+    try:
+        result = run_scenario(loaded, out, progress=not args.quiet, live=live)
+    finally:
+        if live is not None:
+            live.stop()
     print(format_summary(result.summary))
     for path in result.files:
         print(f"wrote {path}")

@@ -101,14 +101,15 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
 
 
 def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool = True, record: bool = True,
-                 extra_subscribers: Sequence[SimSubscriber] = ()) -> RunResult:
-    """Plan and simulate ``loaded.scenario``; write the summary, resolved scenario and recordings to ``out_dir``."""
+                 extra_subscribers: Sequence[SimSubscriber] = (), live=None) -> RunResult:
+    """Plan and simulate ``loaded.scenario``; write the summary, resolved scenario and recordings to ``out_dir``.
+    ``live``: a :class:`~sawyer_trace.record.live.LiveServer` that serves the recording's channels meanwhile."""
     scenario = loaded.scenario
     out_dir = Path(out_dir)
     setup = prepare_run(loaded, progress=progress)
     robot, plan, plant, context = setup.robot, setup.plan, setup.plant, setup.context
     metrics = RunMetrics(ee_site=robot.ee_site, joint_names=robot.joint_names, effort_limits=robot.effort_limits)
-    recorders = list(make_recorders(scenario, out_dir, progress=progress)) if record else []
+    recorders = list(make_recorders(scenario, out_dir, progress=progress, live=live)) if record else []
     bar = _SimProgress(plan.trajectory.duration + scenario.sim.settle_time, progress)
     subscribers = [metrics, *recorders, *extra_subscribers, bar]
     files: list[Path] = []

@@ -23,14 +23,16 @@ VIDEO_NAME = "video.mp4"
 PLOTS_DIR = "plots"
 
 
-def make_recorders(scenario, out_dir: str | Path, *, progress: bool = True) -> list:
+def make_recorders(scenario, out_dir: str | Path, *, progress: bool = True, live=None) -> list:
     """The recorders ``scenario.output`` enables, writing into ``out_dir``.
 
     Everything the recorders need about the robot arrives with the run's
     :class:`~sawyer_trace.simtypes.SimContext`. ``progress`` shows the video's
     progress bar on stderr. When video is on but no offscreen OpenGL context
     can be created here, the run goes on without ``video.mp4`` and one line on
-    stderr says why and how to get it.
+    stderr says why and how to get it. ``live``: a
+    :class:`~sawyer_trace.record.live.LiveServer` the MCAP recorder mirrors every message to
+    (it needs ``output.mcap``).
     """
     out_dir = Path(out_dir)
     output = scenario.output
@@ -52,10 +54,15 @@ def make_recorders(scenario, out_dir: str | Path, *, progress: bool = True) -> l
         from sawyer_trace.record.mcap import McapRecorder, annotated_source_image
 
         recorded = output if video is not None else dataclasses.replace(output, video=False)  # no camera channels
-        mcap = McapRecorder(out_dir / MCAP_NAME, recorded, scenario, source_image=annotated_source_image(scenario))
+        mcap = McapRecorder(out_dir / MCAP_NAME, recorded, scenario, source_image=annotated_source_image(scenario),
+                            live=live)
         if video is not None:
             video.add_listener(mcap.log_video_frame)
         recorders.append(mcap)
+    elif live is not None:
+        from sawyer_trace.errors import UserError
+
+        raise UserError("--live serves the recording's channels: it needs output.mcap = true", field="output.mcap")
     if output.plots:
         from sawyer_trace.record.plots import PlotRecorder
 

@@ -53,9 +53,6 @@ from typing import Any
 import foxglove
 import mujoco
 import numpy as np
-from foxglove.channels import (
-    CameraCalibrationChannel, CompressedImageChannel, CompressedVideoChannel, FrameTransformsChannel, SceneUpdateChannel,
-)
 from foxglove.mcap import MCAPWriteOptions
 from foxglove.messages import (
     CameraCalibration, CompressedImage, CompressedVideo, FrameTransform, FrameTransforms, JointStates, PoseInFrame,
@@ -146,11 +143,6 @@ def _ns(time: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(time, dtype=float) * 1e9).astype(np.int64)
 
 
-def _protobuf_channel(topic: str, message_class, ctx) -> foxglove.Channel:
-    """A channel for pre-encoded bytes in a Foxglove protobuf schema (see :mod:`sawyer_trace.record.wire`)."""
-    return foxglove.Channel(topic, schema=message_class.get_schema(), message_encoding="protobuf", context=ctx)
-
-
 def _stamp(ns: int) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
@@ -166,21 +158,70 @@ def optical_frame(camera: str) -> str:
     return f"{camera}_optical"
 
 
+def _json_schema(schema: dict) -> foxglove.Schema:
+    """A JSON Schema as foxglove-sdk writes one for a channel given a dict (encoding ``jsonschema``)."""
+    return foxglove.Schema(name=schema.get("title", ""), encoding="jsonschema", data=json.dumps(schema).encode())
+
+
+class Topic:
+    """One channel of the recording, logged with pre-encoded bytes: in the file and, with a live view,
+    mirrored to it. This is the one place that hands messages to foxglove-sdk.
+
+    ``schema`` is a foxglove-sdk message class (protobuf), a :class:`foxglove.Schema`, or a JSON Schema
+    dict; ``latch`` resends the last message to a live client that subscribes later (messages logged once
+    or every second)."""
+
+    def __init__(self, topic: str, schema, ctx: foxglove.Context, live=None, *, latch: bool = False):
+        if isinstance(schema, dict):
+            schema, encoding = _json_schema(schema), "json"
+        elif isinstance(schema, foxglove.Schema):
+            encoding = "json" if schema.encoding == "jsonschema" else "protobuf"
+        else:
+            schema, encoding = schema.get_schema(), "protobuf"
+        self.topic = topic
+        self.channel = foxglove.Channel(topic, schema=schema, message_encoding=encoding, context=ctx)
+        self._mirror = live.channel(topic, schema=schema, message_encoding=encoding) if live is not None else None
+        self._live = live
+        self._latch = latch
+
+    def log(self, data: bytes, ns: int) -> None:
+        """Log one encoded message at simulation time ``ns`` (int nanoseconds)."""
+        self.channel.log(data, log_time=ns)
+        if self._mirror is not None:
+            self._live.queue(self._mirror, data, ns, latch=self._latch)
+
+    def log_many(self, data: list[bytes], ns: list[int]) -> None:
+        """Log encoded messages at their times (lists of equal length)."""
+        log = self.channel.log
+        for d, t in zip(data, ns):
+            log(d, log_time=t)
+        if self._mirror is not None:
+            for d, t in zip(data, ns):
+                self._live.queue(self._mirror, d, t, latch=self._latch)
+
+
 class McapRecorder:
     """A simulation subscriber that writes ``run.mcap`` (see the module docstring).
 
     ``path`` is the file to write; ``output`` the scenario's ``[output]`` section;
     ``scenario`` the validated :class:`~sawyer_trace.scenario.Scenario` (written as
     metadata); ``source_image`` an optional ``(png_bytes)`` of the input image with
-    its boundaries, for ``/source/image``. Video frames arrive through
-    :meth:`log_video_frame` from a :class:`~sawyer_trace.record.video.VideoRecorder`.
+    its boundaries, for ``/source/image``; ``live`` a
+    :class:`~sawyer_trace.record.live.LiveServer` every message is mirrored to.
+    Video frames arrive through :meth:`log_video_frame` from a
+    :class:`~sawyer_trace.record.video.VideoRecorder`.
+
+    To add a channel: declare it in :meth:`_declare_channels` (a :class:`Topic`) and feed it from
+    :meth:`on_start` (once), :meth:`on_chunk` (from the state rows) or :meth:`on_event`.
     """
 
-    def __init__(self, path: str | Path, output: OutputConfig, scenario: Any, *, source_image: bytes | None = None):
+    def __init__(self, path: str | Path, output: OutputConfig, scenario: Any, *, source_image: bytes | None = None,
+                 live=None):
         self.path = Path(path)
         self.output = output
         self.scenario = scenario
         self.source_image = source_image
+        self.live = live
         self._stack: contextlib.ExitStack | None = None
         self._writer = None
         self._outcome: SimOutcome | None = None
@@ -188,6 +229,32 @@ class McapRecorder:
         self.camera = output.camera if output.video else None
 
     # ------------------------------------------------------------------ start
+
+    def _declare_channels(self, ctx: foxglove.Context) -> None:
+        """Every channel of the file, in the order their records are written."""
+        live = self.live
+
+        def topic(name, schema, latch=False) -> Topic:
+            return Topic(name, schema, ctx, live, latch=latch)
+
+        self._ch_description = topic("/robot_description", _STRING_SCHEMA, latch=True)
+        self._ch_tf = topic("/tf", FrameTransforms)
+        self._ch_tf_static = topic("/tf_static", FrameTransforms, latch=True)
+        self._ch_robot = topic("/robot", SceneUpdate, latch=True)
+        self._ch_ghost = topic("/reference/robot", SceneUpdate, latch=True)
+        self._ch_ghost_tf = topic("/reference/tf", FrameTransforms)
+        self._ch_scene = topic("/scene", SceneUpdate, latch=True)
+        self._ch_joints = topic("/joint_states", JointStates)
+        self._ch_ee = topic("/ee/pose", PoseInFrame)
+        self._ch_target = topic("/target/pose", PoseInFrame)
+        self._ch_tracking = topic("/tracking", _TRACKING_SCHEMA)
+        self._ch_events = topic("/events", _EVENT_SCHEMA)
+        self._ch_trace = topic("/trace", SceneUpdate)
+        if self.camera:
+            self._ch_video = topic(f"/camera/{self.camera}", CompressedVideo)
+            self._ch_calibration = topic(f"/camera/{self.camera}/calibration", CameraCalibration, latch=True)
+        if self.source_image is not None:
+            self._ch_image = topic("/source/image", CompressedImage, latch=True)
 
     def on_start(self, context: SimContext) -> None:
         robot, model = context.robot, context.model
@@ -210,26 +277,7 @@ class McapRecorder:
             stack.__exit__(*sys.exc_info())
             raise
         self._stack = stack
-        ctx = self._ctx
-        self._ch_description = foxglove.Channel("/robot_description", schema=_STRING_SCHEMA, message_encoding="json",
-                                                context=ctx)
-        self._ch_tf = _protobuf_channel("/tf", FrameTransforms, ctx)
-        self._ch_tf_static = FrameTransformsChannel("/tf_static", context=ctx)
-        self._ch_robot = _protobuf_channel("/robot", SceneUpdate, ctx)
-        self._ch_ghost = _protobuf_channel("/reference/robot", SceneUpdate, ctx)
-        self._ch_ghost_tf = _protobuf_channel("/reference/tf", FrameTransforms, ctx)
-        self._ch_scene = SceneUpdateChannel("/scene", context=ctx)
-        self._ch_joints = _protobuf_channel("/joint_states", JointStates, ctx)
-        self._ch_ee = _protobuf_channel("/ee/pose", PoseInFrame, ctx)
-        self._ch_target = _protobuf_channel("/target/pose", PoseInFrame, ctx)
-        self._ch_tracking = foxglove.Channel("/tracking", schema=_TRACKING_SCHEMA, context=ctx)
-        self._ch_events = foxglove.Channel("/events", schema=_EVENT_SCHEMA, context=ctx)
-        self._ch_trace = _protobuf_channel("/trace", SceneUpdate, ctx)
-        if self.camera:
-            self._ch_video = CompressedVideoChannel(f"/camera/{self.camera}", context=ctx)
-            self._ch_calibration = CameraCalibrationChannel(f"/camera/{self.camera}/calibration", context=ctx)
-        if self.source_image is not None:
-            self._ch_image = CompressedImageChannel("/source/image", context=ctx)
+        self._declare_channels(self._ctx)
 
         self._tf_rows = RateSelector(self.output.tf_rate)
         self._state_rows = RateSelector(self.output.state_rate)
@@ -251,17 +299,18 @@ class McapRecorder:
         self._joints_encoder = wire.joint_states(tuple(self._joint_names))
         self._pose_encoder = wire.pose_in_frame(WORLD_FRAME)
 
-        self._ch_description.log({"data": robot.urdf_text}, log_time=0)
+        self._ch_description.log(json.dumps({"data": robot.urdf_text}).encode(), 0)
         self._writer.attach(log_time=0, create_time=0, name="robot_description.urdf", media_type="application/xml",
                             data=robot.urdf_text.encode("utf-8"))
         entities = scene.path_entities(context.plan.task_path, 0)
         surface = scene.surface_entity(model, 0)
         if surface is not None:
             entities.insert(0, surface)
-        self._ch_scene.log(SceneUpdate(entities=entities), log_time=0)
+        self._ch_scene.log(SceneUpdate(entities=entities).encode(), 0)
         if self.source_image is not None:
             self._ch_image.log(CompressedImage(timestamp=scene.timestamp(0), frame_id="source_image",
-                                               data=self.source_image, format="png"), log_time=0)
+                                               data=self.source_image, format="png").encode(), 0)
+        self._flush_live(0)
 
     def _static_transforms(self) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
         """(parent, child, translation, quat w,x,y,z) of every constant transform."""
@@ -282,9 +331,9 @@ class McapRecorder:
 
     def _log_every_second(self, ns: int) -> None:
         self._ch_tf_static.log(FrameTransforms(transforms=[_transform(ns, p, c, t.tolist(), q.tolist())
-                                                           for p, c, t, q in self._static]), log_time=ns)
+                                                           for p, c, t, q in self._static]).encode(), ns)
         if self.camera:
-            self._ch_calibration.log(self._calibration(ns), log_time=ns)
+            self._ch_calibration.log(self._calibration(ns).encode(), ns)
 
     def _calibration(self, ns: int) -> CameraCalibration:
         """Pinhole model of the video camera: f = (height / 2) / tan(fovy / 2) pixels, square pixels."""
@@ -306,24 +355,27 @@ class McapRecorder:
             self._log_every_second(to_ns(time[k]))
         for k in self._robot_rows.select(time):
             ns = to_ns(time[k])
-            self._ch_robot.log(self._robot.encode(ns), log_time=ns)
-            self._ch_ghost.log(self._ghost.encode(ns), log_time=ns)
+            self._ch_robot.log(self._robot.encode(ns), ns)
+            self._ch_ghost.log(self._ghost.encode(ns), ns)
         tf_rows = self._tf_rows.select(time)
         self._log_tf(self._ch_tf, self._tf_encoder, chunk.qpos, chunk.time, tf_rows)
         self._log_tf(self._ch_ghost_tf, self._ghost_tf_encoder, chunk.q_ref, chunk.time, tf_rows)
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
+        self._flush_live(to_ns(time[-1]))
 
-    def _log_tf(self, channel, encoder, qpos: np.ndarray, time: np.ndarray, rows: np.ndarray) -> None:
+    def _flush_live(self, until: int | None) -> None:
+        if self.live is not None:
+            self.live.flush(until)
+
+    def _log_tf(self, channel: Topic, encoder, qpos: np.ndarray, time: np.ndarray, rows: np.ndarray) -> None:
         """The moving link transforms at configurations ``qpos[rows]`` on ``channel``."""
         if not len(rows):
             return
         translation, quat = self._frames.moving_transforms(qpos[rows])
         values = np.concatenate([translation, quat[..., [1, 2, 3, 0]]], axis=2).reshape(len(rows), -1)
         ns = _ns(time[rows])
-        log = channel.base.log
-        for t, data in zip(ns.tolist(), encoder.encode(ns, values)):
-            log(data, t, None)
+        channel.log_many(encoder.encode(ns, values), ns.tolist())
 
     def _log_state(self, chunk: StateChunk, rows: np.ndarray) -> None:
         if not len(rows):
@@ -338,17 +390,17 @@ class McapRecorder:
                        np.abs(chunk.qpos[rows] - chunk.q_ref[rows]).max(axis=1).tolist(),
                        np.linalg.norm(chunk.ee_pos[rows] - chunk.target_pos[rows], axis=1).tolist(),
                        chunk.waypoint[rows].tolist(), chunk.saturated[rows].tolist())
-        log_joints, log_ee = self._ch_joints.base.log, self._ch_ee.base.log
-        log_target, log_tracking = self._ch_target.base.log, self._ch_tracking.base.log
+        log_joints, log_ee = self._ch_joints.log, self._ch_ee.log
+        log_target, log_tracking = self._ch_target.log, self._ch_tracking.log
         for t, j, e, g, (err, norm, jerr, dist, wp, sat) in zip(
                 ns.tolist(), self._joints_encoder.encode(ns, joints), self._pose_encoder.encode(ns, ee),
                 self._pose_encoder.encode(ns, target), tracking):
-            log_joints(j, t, None)
-            log_ee(e, t, None)
-            log_target(g, t, None)
+            log_joints(j, t)
+            log_ee(e, t)
+            log_target(g, t)
             text = _TRACKING_JSON % (t // 1_000_000_000, t % 1_000_000_000, err[0], err[1], err[2], norm, jerr, dist,
                                      wp, "true" if sat else "false")
-            log_tracking(text.encode(), t, None)
+            log_tracking(text.encode(), t)
 
     def _log_trace(self, chunk: StateChunk) -> None:
         kept = self._trace_keep.select(chunk.ee_pos)
@@ -358,8 +410,8 @@ class McapRecorder:
             self._trace_points += wire.line_points(chunk.ee_pos[kept[cursor:upto]])
             cursor = upto
             ns = to_ns(chunk.time[k])
-            data = self._trace_encoder.encode(ns, bytes(self._trace_points) + wire.line_points(chunk.ee_pos[k]))
-            self._ch_trace.base.log(data, ns, None)
+            self._ch_trace.log(self._trace_encoder.encode(ns, bytes(self._trace_points)
+                                                          + wire.line_points(chunk.ee_pos[k])), ns)
         self._trace_points += wire.line_points(chunk.ee_pos[kept[cursor:]])
 
     # ------------------------------------------------------------------ events, video, end
@@ -368,7 +420,8 @@ class McapRecorder:
         if self._writer is None:
             return
         ns = to_ns(event.time)
-        self._ch_events.log({"timestamp": _stamp(ns), "kind": event.kind, "detail": event.detail}, log_time=ns)
+        self._ch_events.log(json.dumps({"timestamp": _stamp(ns), "kind": event.kind,
+                                        "detail": event.detail}).encode(), ns)
 
     def log_video_frame(self, time: float, data: bytes) -> None:
         """Log one H.264 access unit (Annex B) shown at simulation time ``time`` (s) on ``/camera/NAME``."""
@@ -376,7 +429,7 @@ class McapRecorder:
             return
         ns = to_ns(time)
         self._ch_video.log(CompressedVideo(timestamp=scene.timestamp(ns), frame_id=optical_frame(self.camera),
-                                           data=data, format="h264"), log_time=ns)
+                                           data=data, format="h264").encode(), ns)
 
     def on_finish(self, outcome: SimOutcome) -> None:
         self._outcome = outcome
@@ -391,6 +444,8 @@ class McapRecorder:
         stack, self._stack = self._stack, None
         writer, self._writer = self._writer, None
         try:
+            if self.live is not None and summary is not None:
+                self.live.flush(None)  # what is left (a run that ends normally; not on Ctrl-C or failure)
             writer.write_metadata("scenario", {"name": str(self.scenario.name),
                                                "toml": dumps_toml(scenario_to_dict(self.scenario))})
             writer.write_metadata("versions", versions())
