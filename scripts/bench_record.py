@@ -58,6 +58,7 @@ def main() -> int:
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--no-video", action="store_true", help="measure the MCAP part only")
     args = parser.parse_args()
     loaded = load_scenario(args.scenario, args.overrides)
     scenario = loaded.scenario
@@ -93,6 +94,8 @@ def main() -> int:
     print(f"closed loop, MCAP off: {statistics.median(off):10.0f} steps/s (median)")
     print(f"closed loop, MCAP on:  {statistics.median(on):10.0f} steps/s (median)")
     print(f"MCAP on / off: {ratio:.3f}  (target >= 0.90)")
+    if args.no_video:
+        return 0
 
     keep = _Keep()
     simulate(plant, plan, scenario.control, scenario.sim, context, [keep])

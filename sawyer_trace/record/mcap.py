@@ -46,7 +46,10 @@ import contextlib
 import importlib.metadata
 import json
 import math
+import queue
 import sys
+import threading
+from itertools import chain, repeat
 from pathlib import Path
 from typing import Any
 
@@ -63,7 +66,7 @@ from sawyer_trace import __version__
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.record import scene, wire
 from sawyer_trace.record.frames import WORLD_FRAME, LinkFrames, mat_to_quat, quat_multiply
-from sawyer_trace.record.sampling import ArcSelector, RateSelector, to_ns
+from sawyer_trace.record.sampling import NS_PER_S, ArcSelector, RateSelector, to_ns
 from sawyer_trace.scenario import OutputConfig, dumps_toml, scenario_to_dict
 from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
 
@@ -133,6 +136,8 @@ def flatten_summary(summary: dict, prefix: str = "") -> dict[str, str]:
     return out
 
 
+#: Between the /tracking messages of a chunk while they are formatted in one go (never in the JSON).
+_ROW_SEPARATOR = "\x00"
 #: One /tracking message (JSON); floats as repr(), the shortest text that reads back the same double.
 _TRACKING_JSON = ('{"timestamp": {"sec": %d, "nsec": %d}, "error": {"x": %r, "y": %r, "z": %r}, "error_norm": %r, '
                   '"joint_error_max": %r, "target_distance": %r, "waypoint": %d, "saturated": %s}')
@@ -163,15 +168,72 @@ def _json_schema(schema: dict) -> foxglove.Schema:
     return foxglove.Schema(name=schema.get("title", ""), encoding="jsonschema", data=json.dumps(schema).encode())
 
 
+class _FileWriter:
+    """Hands the file's messages to foxglove-sdk on a thread of its own, in the order they were logged.
+
+    foxglove-sdk compresses each finished chunk (zstd) inside ``log`` without holding the GIL: about
+    4 µs a message, most of the SDK's cost. On this thread it overlaps with the simulation loop. The
+    recorder appends ``(channel, data, log_time)`` to :attr:`pending` and :meth:`submit` s them once per
+    chunk; one FIFO queue and one thread keep the order, so the file's bytes are those of logging
+    in place. :meth:`drain` waits for everything submitted (before any other write to the file) and
+    re-raises an error the thread met.
+    """
+
+    def __init__(self):
+        self.pending: list[tuple[foxglove.Channel, bytes, int]] = []
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="sawyer-trace-mcap", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            batch = self._queue.get()
+            if batch is None:
+                return
+            if isinstance(batch, threading.Event):
+                batch.set()
+                continue
+            if self._error is not None:
+                continue
+            try:
+                for channel, data, log_time in batch:
+                    channel.log(data, log_time=log_time)
+            except BaseException as error:  # re-raised on the recorder's thread by drain()
+                self._error = error
+
+    def submit(self) -> None:
+        if self.pending:
+            self._queue.put(self.pending)
+            self.pending = []
+
+    def drain(self) -> None:
+        self.submit()
+        done = threading.Event()
+        self._queue.put(done)
+        while not done.wait(0.1):
+            if not self._thread.is_alive():
+                break
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def stop(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+
+
 class Topic:
-    """One channel of the recording, logged with pre-encoded bytes: in the file and, with a live view,
-    mirrored to it. This is the one place that hands messages to foxglove-sdk.
+    """One channel of the recording, logged with pre-encoded bytes: in the file (through a
+    :class:`_FileWriter`) and, with a live view, mirrored to it. The file's channel and the writer
+    thread are the one place that hands messages to foxglove-sdk.
 
     ``schema`` is a foxglove-sdk message class (protobuf), a :class:`foxglove.Schema`, or a JSON Schema
     dict; ``latch`` resends the last message to a live client that subscribes later (messages logged once
     or every second)."""
 
-    def __init__(self, topic: str, schema, ctx: foxglove.Context, live=None, *, latch: bool = False):
+    def __init__(self, topic: str, schema, ctx: foxglove.Context, writer: _FileWriter, live=None, *,
+                 latch: bool = False):
         if isinstance(schema, dict):
             schema, encoding = _json_schema(schema), "json"
         elif isinstance(schema, foxglove.Schema):
@@ -183,18 +245,21 @@ class Topic:
         self._mirror = live.channel(topic, schema=schema, message_encoding=encoding) if live is not None else None
         self._live = live
         self._latch = latch
+        self._writer = writer
 
     def log(self, data: bytes, ns: int) -> None:
         """Log one encoded message at simulation time ``ns`` (int nanoseconds)."""
-        self.channel.log(data, log_time=ns)
+        self._writer.pending.append((self.channel, data, ns))
         if self._mirror is not None:
             self._live.queue(self._mirror, data, ns, latch=self._latch)
 
     def log_many(self, data: list[bytes], ns: list[int]) -> None:
         """Log encoded messages at their times (lists of equal length)."""
-        log = self.channel.log
-        for d, t in zip(data, ns):
-            log(d, log_time=t)
+        self._writer.pending.extend(zip(repeat(self.channel), data, ns))
+        self.mirror(data, ns)
+
+    def mirror(self, data: list[bytes], ns: list[int]) -> None:
+        """Hand messages the file has (logged by the caller) to the live view, if there is one."""
         if self._mirror is not None:
             for d, t in zip(data, ns):
                 self._live.queue(self._mirror, d, t, latch=self._latch)
@@ -235,7 +300,7 @@ class McapRecorder:
         live = self.live
 
         def topic(name, schema, latch=False) -> Topic:
-            return Topic(name, schema, ctx, live, latch=latch)
+            return Topic(name, schema, ctx, self._file, live, latch=latch)
 
         self._ch_description = topic("/robot_description", _STRING_SCHEMA, latch=True)
         self._ch_tf = topic("/tf", FrameTransforms)
@@ -277,6 +342,8 @@ class McapRecorder:
             stack.__exit__(*sys.exc_info())
             raise
         self._stack = stack
+        self._file = _FileWriter()
+        stack.callback(self._file.stop)
         self._declare_channels(self._ctx)
 
         self._tf_rows = RateSelector(self.output.tf_rate)
@@ -300,6 +367,7 @@ class McapRecorder:
         self._pose_encoder = wire.pose_in_frame(WORLD_FRAME)
 
         self._ch_description.log(json.dumps({"data": robot.urdf_text}).encode(), 0)
+        self._file.drain()  # the attachment follows the first message in the file
         self._writer.attach(log_time=0, create_time=0, name="robot_description.urdf", media_type="application/xml",
                             data=robot.urdf_text.encode("utf-8"))
         entities = scene.path_entities(context.plan.task_path, 0)
@@ -310,6 +378,7 @@ class McapRecorder:
         if self.source_image is not None:
             self._ch_image.log(CompressedImage(timestamp=scene.timestamp(0), frame_id="source_image",
                                                data=self.source_image, format="png").encode(), 0)
+        self._file.submit()
         self._flush_live(0)
 
     def _static_transforms(self) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
@@ -362,6 +431,7 @@ class McapRecorder:
         self._log_tf(self._ch_ghost_tf, self._ghost_tf_encoder, chunk.q_ref, chunk.time, tf_rows)
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
+        self._file.submit()
         self._flush_live(to_ns(time[-1]))
 
     def _flush_live(self, until: int | None) -> None:
@@ -386,21 +456,24 @@ class McapRecorder:
         ee = np.hstack([chunk.ee_pos[rows], chunk.ee_quat[rows][:, [1, 2, 3, 0]]])
         target = np.hstack([chunk.target_pos[rows], chunk.target_quat[rows][:, [1, 2, 3, 0]]])
         error = chunk.ee_pos[rows] - chunk.ref_ee_pos[rows]
-        tracking = zip(error.tolist(), np.linalg.norm(error, axis=1).tolist(),
-                       np.abs(chunk.qpos[rows] - chunk.q_ref[rows]).max(axis=1).tolist(),
-                       np.linalg.norm(chunk.ee_pos[rows] - chunk.target_pos[rows], axis=1).tolist(),
-                       chunk.waypoint[rows].tolist(), chunk.saturated[rows].tolist())
-        log_joints, log_ee = self._ch_joints.log, self._ch_ee.log
-        log_target, log_tracking = self._ch_target.log, self._ch_tracking.log
-        for t, j, e, g, (err, norm, jerr, dist, wp, sat) in zip(
-                ns.tolist(), self._joints_encoder.encode(ns, joints), self._pose_encoder.encode(ns, ee),
-                self._pose_encoder.encode(ns, target), tracking):
-            log_joints(j, t)
-            log_ee(e, t)
-            log_target(g, t)
-            text = _TRACKING_JSON % (t // 1_000_000_000, t % 1_000_000_000, err[0], err[1], err[2], norm, jerr, dist,
-                                     wp, "true" if sat else "false")
-            log_tracking(text.encode(), t)
+        tracking_columns = (np.linalg.norm(error, axis=1), np.abs(chunk.qpos[rows] - chunk.q_ref[rows]).max(axis=1),
+                            np.linalg.norm(chunk.ee_pos[rows] - chunk.target_pos[rows], axis=1), chunk.waypoint[rows])
+        sec, nsec = np.divmod(ns, NS_PER_S)
+        columns = [sec.tolist(), nsec.tolist(), *error.T.tolist(), *[c.tolist() for c in tracking_columns],
+                   ["true" if v else "false" for v in chunk.saturated[rows].tolist()]]
+        texts = (_ROW_SEPARATOR.join([_TRACKING_JSON] * n) % tuple(chain.from_iterable(zip(*columns))))
+        tracking = [t.encode() for t in texts.split(_ROW_SEPARATOR)]
+        times = ns.tolist()
+        self._log_rows((self._ch_joints, self._ch_ee, self._ch_target, self._ch_tracking),
+                       (self._joints_encoder.encode(ns, joints), self._pose_encoder.encode(ns, ee),
+                        self._pose_encoder.encode(ns, target), tracking), times)
+
+    def _log_rows(self, topics: tuple[Topic, ...], payloads: tuple[list[bytes], ...], times: list[int]) -> None:
+        """Row by row, one message on each of ``topics`` (payloads[i][row] on topics[i]) at ``times[row]``."""
+        self._file.pending.extend(chain.from_iterable(zip(*[zip(repeat(topic.channel), data, times)
+                                                            for topic, data in zip(topics, payloads)])))
+        for topic, data in zip(topics, payloads):
+            topic.mirror(data, times)
 
     def _log_trace(self, chunk: StateChunk) -> None:
         kept = self._trace_keep.select(chunk.ee_pos)
@@ -422,6 +495,7 @@ class McapRecorder:
         ns = to_ns(event.time)
         self._ch_events.log(json.dumps({"timestamp": _stamp(ns), "kind": event.kind,
                                         "detail": event.detail}).encode(), ns)
+        self._file.submit()
 
     def log_video_frame(self, time: float, data: bytes) -> None:
         """Log one H.264 access unit (Annex B) shown at simulation time ``time`` (s) on ``/camera/NAME``."""
@@ -430,6 +504,7 @@ class McapRecorder:
         ns = to_ns(time)
         self._ch_video.log(CompressedVideo(timestamp=scene.timestamp(ns), frame_id=optical_frame(self.camera),
                                            data=data, format="h264").encode(), ns)
+        self._file.submit()
 
     def on_finish(self, outcome: SimOutcome) -> None:
         self._outcome = outcome
@@ -444,6 +519,7 @@ class McapRecorder:
         stack, self._stack = self._stack, None
         writer, self._writer = self._writer, None
         try:
+            self._file.drain()
             if self.live is not None and summary is not None:
                 self.live.flush(None)  # what is left (a run that ends normally; not on Ctrl-C or failure)
             writer.write_metadata("scenario", {"name": str(self.scenario.name),

@@ -156,16 +156,24 @@ class MessageEncoder:
         sec, nsec = ns // NS_PER_S, ns % NS_PER_S
         sec_width, nsec_width = varint_width(sec), varint_width(nsec)
         value_bytes = values.view(np.uint8)
+        groups = sorted(set(zip(sec_width.tolist(), nsec_width.tolist())))
+        if len(groups) == 1:  # the usual case: every row of a chunk has the same timestamp widths
+            (a, b), = groups
+            return self._encode_rows(a, b, value_bytes, sec, nsec)
         out: list[bytes] = [b""] * len(ns)
-        for a, b in sorted(set(zip(sec_width.tolist(), nsec_width.tolist()))):
+        for a, b in groups:
             rows = np.flatnonzero((sec_width == a) & (nsec_width == b))
-            source = np.hstack([value_bytes[rows], varint_columns(sec[rows], a), varint_columns(nsec[rows], b)])
-            layout = self._layout(a, b)
-            data = layout.encode(source).tobytes()
-            size = layout.size
-            for i, r in enumerate(rows.tolist()):
-                out[r] = data[i * size:(i + 1) * size]
+            for r, data in zip(rows.tolist(), self._encode_rows(a, b, value_bytes[rows], sec[rows], nsec[rows])):
+                out[r] = data
         return out
+
+    def _encode_rows(self, a: int, b: int, value_bytes: np.ndarray, sec: np.ndarray, nsec: np.ndarray) -> list[bytes]:
+        """The messages of rows whose sec / nsec varints are ``a`` / ``b`` bytes wide."""
+        layout = self._layout(a, b)
+        source = np.hstack([value_bytes, varint_columns(sec, a), varint_columns(nsec, b)])
+        data = layout.encode(source).tobytes()
+        size = layout.size
+        return [data[i:i + size] for i in range(0, len(data), size)]
 
 
 # ----------------------------------------------------------------------------- Foxglove message shapes
