@@ -27,7 +27,7 @@ from pathlib import Path
 import mujoco
 
 from sawyer_trace.metrics import RunMetrics
-from sawyer_trace.record.mcap import McapRecorder, annotated_source_image
+from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.sampling import RateSelector
 from sawyer_trace.record.video import OffscreenRenderer, VideoRecorder
 from sawyer_trace.runner import prepare_run
@@ -65,7 +65,6 @@ def main() -> int:
     setup = prepare_run(loaded)
     robot, plan, plant, context = setup.robot, setup.plan, setup.plant, setup.context
     output = dataclasses.replace(scenario.output, video=False, width=args.width, height=args.height)
-    source_image = annotated_source_image(scenario)
     tmp = Path(tempfile.mkdtemp(prefix="bench_record_"))
 
     def closed_loop(with_mcap: bool) -> tuple[float, int]:
@@ -73,7 +72,7 @@ def main() -> int:
         subscribers = [metrics]
         recorder = None
         if with_mcap:
-            recorder = McapRecorder(tmp / "run.mcap", output, scenario, source_image=source_image)
+            recorder = McapRecorder(tmp / "run.mcap", output, scenario)
             subscribers.append(recorder)
         start = time.perf_counter()
         outcome = simulate(plant, plan, scenario.control, scenario.sim, context, subscribers)

@@ -276,7 +276,7 @@ def test_inspect_rejects_a_file_that_is_not_mcap_in_one_line(tmp_path):
     assert result.stderr.count("\n") == 1 and "not a readable MCAP file" in result.stderr
 
 
-def test_image_scenario_records_the_source_image_and_the_surface(tmp_path):
+def test_image_scenario_records_the_source_image_and_the_surface(tmp_path, monkeypatch):
     """A 200x160 picture of two discs: /source/image is that picture with both boundaries drawn,
     /scene carries the image plane and the reference loops."""
     from sawyer_trace.control import build_plant
@@ -301,7 +301,15 @@ def test_image_scenario_records_the_source_image_and_the_surface(tmp_path):
     recorders = make_recorders(loaded.scenario, tmp_path / "run")
     run = planned_run(loaded.scenario, plan, robot, 0.3)
     run.context = dataclasses.replace(run.context, model=plant.model)
-    feed(recorders, run)
+    import sawyer_trace.paths.image as image_module
+
+    def no_second_read(*_args, **_kwargs):
+        raise AssertionError("the recorder read or segmented the image again")
+
+    with monkeypatch.context() as patch:  # the picture and its boundaries come from the run's model and path
+        for owner, name in ((image_module, "find_boundaries"), (cv2, "imread"), (np, "fromfile")):
+            patch.setattr(owner, name, no_second_read)
+        feed(recorders, run)
     with open(tmp_path / "run" / "run.mcap", "rb") as handle:
         reader = make_reader(handle, decoder_factories=[DecoderFactory()])
         images = [d for _, c, _, d in reader.iter_decoded_messages(topics=["/source/image"])]

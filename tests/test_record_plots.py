@@ -142,3 +142,16 @@ def test_nothing_recorded_writes_nothing(tmp_path, rows):
     recorder.on_chunk(empty)
     assert recorder.close(None) == []
     assert not (tmp_path / "plots").exists()
+
+
+def test_importing_the_plots_leaves_the_backend_alone():
+    """A notebook keeps its backend: the module sets none and registers no figure with pyplot."""
+    import subprocess
+    import sys
+
+    code = ("import matplotlib, numpy as np; matplotlib.use('svg'); import sawyer_trace.record.plots as p; "
+            "import matplotlib.pyplot as plt; f = p.plot_tracking_error(np.arange(3.0), np.zeros(3), np.ones(3, bool)); "
+            "print(matplotlib.get_backend(), plt.get_fignums(), type(f.canvas).__name__)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["svg", "[]", "FigureCanvasAgg"]

@@ -51,11 +51,10 @@ def make_recorders(scenario, out_dir: str | Path, *, progress: bool = True, live
             video = VideoRecorder(out_dir / VIDEO_NAME, output, progress=progress)
             recorders.append(video)
     if output.mcap:
-        from sawyer_trace.record.mcap import McapRecorder, annotated_source_image
+        from sawyer_trace.record.mcap import McapRecorder
 
         recorded = output if video is not None else dataclasses.replace(output, video=False)  # no camera channels
-        mcap = McapRecorder(out_dir / MCAP_NAME, recorded, scenario, source_image=annotated_source_image(scenario),
-                            live=live)
+        mcap = McapRecorder(out_dir / MCAP_NAME, recorded, scenario, live=live)
         if video is not None:
             video.add_listener(mcap.log_video_frame)
         recorders.append(mcap)

@@ -270,8 +270,8 @@ class McapRecorder:
 
     ``path`` is the file to write; ``output`` the scenario's ``[output]`` section;
     ``scenario`` the validated :class:`~sawyer_trace.scenario.Scenario` (written as
-    metadata); ``source_image`` an optional ``(png_bytes)`` of the input image with
-    its boundaries, for ``/source/image``; ``live`` a
+    metadata); ``source_image`` the PNG for ``/source/image`` (default: for an image
+    scenario, :func:`annotated_source_image` of the run's model and path); ``live`` a
     :class:`~sawyer_trace.record.live.LiveServer` every message is mirrored to.
     Video frames arrive through :meth:`log_video_frame` from a
     :class:`~sawyer_trace.record.video.VideoRecorder`.
@@ -344,6 +344,8 @@ class McapRecorder:
         self._stack = stack
         self._file = _FileWriter()
         stack.callback(self._file.stop)
+        if self.source_image is None and getattr(self.scenario.source, "kind", None) == "image":
+            self.source_image = annotated_source_image(model, context.plan.task_path, self.scenario.mapping)
         self._declare_channels(self._ctx)
 
         self._tf_rows = RateSelector(self.output.tf_rate)
@@ -539,23 +541,39 @@ class McapRecorder:
         return [self.path]
 
 
-def annotated_source_image(scenario) -> bytes | None:
-    """The input image of an image scenario with the boundaries it yields drawn on it (PNG bytes);
-    None for other sources. Outer boundaries in green, holes in orange, 1 px anti-aliased."""
-    if scenario.source.kind != "image":
-        return None
+def annotated_source_image(model: mujoco.MjModel, task_path, mapping) -> bytes | None:
+    """The input picture of an image scenario with the boundaries traced drawn on it (PNG bytes), or None.
+
+    Nothing is read or segmented again: the picture is the texture of the model's ``image_plane``
+    (the run's scene), the boundaries are the task path's reference loops mapped back to pixels
+    (``mapping`` inverted). Outer boundaries in green, holes (loops inside an odd number of others)
+    in orange, 1 px anti-aliased."""
     import cv2
 
-    from sawyer_trace.paths.image import find_boundaries
-
-    found = find_boundaries(scenario.source.image, scenario.source.segmentation)
-    raw = np.fromfile(scenario.source.image, dtype=np.uint8)
-    image = cv2.imdecode(raw, cv2.IMREAD_COLOR)
-    if image is None:
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "image_plane")
+    reference = getattr(task_path, "reference", None)
+    boundaries = getattr(reference, "boundaries", None)
+    if g < 0 or not boundaries:
         return None
+    mat = int(model.geom_matid[g])
+    tex = int(model.mat_texid[mat, mujoco.mjtTextureRole.mjTEXROLE_RGB]) if mat >= 0 else -1
+    if tex < 0 or int(model.tex_nchannel[tex]) != 3:
+        return None
+    h, w = int(model.tex_height[tex]), int(model.tex_width[tex])
+    rgb = np.flipud(model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * 3].reshape(h, w, 3))
+    image = np.ascontiguousarray(rgb[:, :, ::-1])  # BGR for OpenCV
+    axes = np.array([mapping.u_axis, mapping.v_axis], dtype=float)  # world = origin + scale * [col, row] @ axes
+    to_pixels = np.linalg.pinv(axes)
+    loops = [((np.asarray(b, dtype=float) - np.asarray(mapping.origin, dtype=float)) / mapping.scale) @ to_pixels
+             for b in boundaries]
+    contours = [loop.astype(np.float32).reshape(-1, 1, 2) for loop in loops]
     shift = 4  # sub-pixel vertices: fixed point with 4 fractional bits
-    for outline, hole in zip(found.outlines, found.holes):
-        pts = np.round(np.asarray(outline, dtype=float) * (1 << shift)).astype(np.int32).reshape(-1, 1, 2)
-        cv2.polylines(image, [pts], True, (0, 140, 255) if hole else (40, 220, 40), 1, cv2.LINE_AA, shift)
+    for k, loop in enumerate(loops):
+        inside = sum(cv2.pointPolygonTest(c, (float(loop[0, 0]), float(loop[0, 1])), False) > 0
+                     for j, c in enumerate(contours) if j != k)
+        pts = np.round(loop * (1 << shift)).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(image, [pts], True, (0, 140, 255) if inside % 2 else (40, 220, 40), 1, cv2.LINE_AA, shift)
     ok, png = cv2.imencode(".png", image)
-    return png.tobytes() if ok else None
+    if not ok:
+        raise RuntimeError("OpenCV could not encode the source image as PNG")
+    return png.tobytes()

@@ -1,4 +1,4 @@
-"""``plots/``: PNG figures of a run (matplotlib, Agg backend, no display needed).
+"""``plots/``: PNG figures of a run (matplotlib, no display needed).
 
 * ``path_xy.png`` (image, parametric and CSV shapes): the reference boundaries
   against the traced end-effector path, in the plane of the shape (world x, y
@@ -11,7 +11,10 @@
 The figure builders (:func:`plot_xy`, :func:`plot_surface`, :func:`plot_tracking_error`,
 :func:`plot_joint_torques`) take plain arrays and return the matplotlib
 ``Figure``, so they can be used from a notebook; :class:`PlotRecorder`
-collects the arrays during a run and writes the files.
+collects the arrays during a run and writes the files. The figures are made
+with :class:`matplotlib.figure.Figure` directly, not through pyplot: importing
+this module leaves the notebook's or the user's backend alone, and no figure
+is registered with pyplot (none to close).
 """
 
 from __future__ import annotations
@@ -19,16 +22,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from sawyer_trace.atomic import atomic_path  # noqa: E402
-from sawyer_trace.plan import trace_steps  # noqa: E402
-from sawyer_trace.record.sampling import ArcSelector, RateSelector  # noqa: E402
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk  # noqa: E402
+from sawyer_trace.atomic import atomic_path
+from sawyer_trace.plan import trace_steps
+from sawyer_trace.record.sampling import ArcSelector, RateSelector
+from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
 
 #: Colours: the traced path, the rest of the end-effector path, the reference shape.
 TRACED_COLOUR = "#d62728"
@@ -38,6 +39,13 @@ REFERENCE_COLOUR = "#1f5fbf"
 SERIES_RATE = 200.0
 PATH_SPACING = 0.0005
 DPI = 110
+
+
+def _figure(**kwargs) -> Figure:
+    """A figure on an Agg canvas of its own (pyplot and its backend are not involved)."""
+    fig = Figure(dpi=DPI, **kwargs)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def plane_axes(u_axis, v_axis) -> tuple[np.ndarray, np.ndarray, tuple[str, str]]:
@@ -62,7 +70,8 @@ def plot_xy(boundaries, closed, path: np.ndarray, traced: np.ndarray, axes=None,
     ``path`` ``(K, 3)``; ``traced`` ``(K,)`` bool marks the points taken while tracing a boundary.
     ``axes`` = ``(a, b, labels)`` from :func:`plane_axes`."""
     a, b, labels = axes if axes is not None else plane_axes((1, 0, 0), (0, 1, 0))
-    fig, ax = plt.subplots(figsize=(6.4, 5.6), dpi=DPI)
+    fig = _figure(figsize=(6.4, 5.6))
+    ax = fig.subplots()
     path = np.asarray(path, dtype=float)
     ax.plot(path @ a, path @ b, color=TRAVEL_COLOUR, lw=0.8, label="end effector (travel)", zorder=1)
     for i, (line, is_closed) in enumerate(zip(boundaries, closed)):
@@ -85,7 +94,7 @@ def plot_xy(boundaries, closed, path: np.ndarray, traced: np.ndarray, axes=None,
 
 def plot_surface(grid_x, grid_y, grid_z, path: np.ndarray, traced: np.ndarray, title: str = ""):
     """The surface (2-D grids, m; NaN outside it) with the end-effector ``path`` ``(K, 3)`` in 3-D."""
-    fig = plt.figure(figsize=(7.0, 5.6), dpi=DPI)
+    fig = _figure(figsize=(7.0, 5.6))
     ax = fig.add_subplot(projection="3d")
     z = np.ma.masked_invalid(np.asarray(grid_z, dtype=float))
     ax.plot_surface(grid_x, grid_y, z, cmap="viridis", alpha=0.55, linewidth=0, antialiased=True, rstride=1, cstride=1)
@@ -106,7 +115,8 @@ def plot_surface(grid_x, grid_y, grid_z, path: np.ndarray, traced: np.ndarray, t
 
 def plot_tracking_error(time: np.ndarray, error: np.ndarray, traced: np.ndarray, title: str = ""):
     """|end effector - reference| (``error`` m, plotted in mm) over ``time`` (s); tracing shaded."""
-    fig, ax = plt.subplots(figsize=(8.0, 3.8), dpi=DPI)
+    fig = _figure(figsize=(8.0, 3.8))
+    ax = fig.subplots()
     time = np.asarray(time, dtype=float)
     for run in runs_of(traced):
         ax.axvspan(time[run.start], time[run.stop - 1], color="#2ca02c", alpha=0.08, lw=0)
@@ -124,7 +134,8 @@ def plot_joint_torques(time: np.ndarray, torque: np.ndarray, names, limits, titl
     names = list(names)
     cols = 2
     rows = (len(names) + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(9.0, 1.7 * rows + 0.6), dpi=DPI, sharex=True, squeeze=False)
+    fig = _figure(figsize=(9.0, 1.7 * rows + 0.6))
+    axes = fig.subplots(rows, cols, sharex=True, squeeze=False)
     torque = np.asarray(torque, dtype=float)
     for j, name in enumerate(names):
         ax = axes[j // cols][j % cols]
@@ -145,10 +156,9 @@ def plot_joint_torques(time: np.ndarray, torque: np.ndarray, names, limits, titl
 
 
 def save_figure(fig, path: Path) -> Path:
-    """Write ``fig`` as PNG atomically and release it."""
+    """Write ``fig`` as PNG atomically."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
-    plt.close(fig)
     return path
 
 
