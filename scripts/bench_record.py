@@ -4,7 +4,8 @@ The plan and the plant of a scenario (default: the circle) are built once. Then,
 several trials:
 
 * MCAP: closed-loop steps/s of ``sawyer_trace.sim.simulate`` with the metrics subscriber alone, and
-  with the metrics plus :class:`~sawyer_trace.record.mcap.McapRecorder` (file closed inside the timing).
+  with the metrics plus :class:`~sawyer_trace.record.mcap.McapRecorder` (file closed inside the timing),
+  recording on its own thread (the default) and on the loop's thread (``background=False``).
   Printed: both medians and their ratio (target: MCAP on / off >= 0.90).
 * Video: the states of one closed-loop run are kept; then frames/s of
   :class:`~sawyer_trace.record.video.VideoRecorder` on them (render, trail, target, H.264 encode and MP4
@@ -67,24 +68,26 @@ def main() -> int:
     output = dataclasses.replace(scenario.output, video=False, width=args.width, height=args.height)
     tmp = Path(tempfile.mkdtemp(prefix="bench_record_"))
 
-    def closed_loop(with_mcap: bool) -> tuple[float, int]:
+    def closed_loop(with_mcap: bool, background: bool = True) -> tuple[float, int]:
         metrics = RunMetrics(ee_site=robot.ee_site, joint_names=robot.joint_names, effort_limits=robot.effort_limits)
         subscribers = [metrics]
         recorder = None
         if with_mcap:
-            recorder = McapRecorder(tmp / "run.mcap", output, scenario)
+            recorder = McapRecorder(tmp / "run.mcap", output, scenario, background=background)
             subscribers.append(recorder)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         outcome = simulate(plant, plan, scenario.control, scenario.sim, context, subscribers)
         if recorder is not None:
             recorder.close(metrics.summary(0.0))
+        cpu_seconds[(with_mcap, background)].append(time.process_time() - cpu)
         return time.perf_counter() - start, outcome.steps
 
+    cpu_seconds: dict[tuple[bool, bool], list[float]] = {(False, True): [], (True, True): [], (True, False): []}
     closed_loop(True)  # warm-up (imports, first-call costs)
-    on, off = [], []
+    on, off, in_place = [], [], []
     for _ in range(args.trials):
-        for flag, sink in ((False, off), (True, on)):
-            wall, steps = closed_loop(flag)
+        for flag, background, sink in ((False, True, off), (True, True, on), (True, False, in_place)):
+            wall, steps = closed_loop(flag, background)
             sink.append(steps / wall)
     size = (tmp / "run.mcap").stat().st_size
     ratio = statistics.median(on) / statistics.median(off)
@@ -92,7 +95,13 @@ def main() -> int:
           f"{args.trials} trials, run.mcap {size / 1e6:.2f} MB")
     print(f"closed loop, MCAP off: {statistics.median(off):10.0f} steps/s (median)")
     print(f"closed loop, MCAP on:  {statistics.median(on):10.0f} steps/s (median)")
-    print(f"MCAP on / off: {ratio:.3f}  (target >= 0.90)")
+    print(f"closed loop, MCAP on, recorded on the loop's thread: {statistics.median(in_place):10.0f} steps/s (median)")
+    print(f"MCAP on / off: {ratio:.3f}  (target >= 0.90); on the loop's thread / off: "
+          f"{statistics.median(in_place) / statistics.median(off):.3f}")
+    simulated = steps * plant.timestep
+    cpu = {k: statistics.median(v[1:] if len(v) > 1 else v) for k, v in cpu_seconds.items()}
+    print(f"process CPU (all threads) per simulated second: MCAP off {1e3 * cpu[False, True] / simulated:.1f} ms, "
+          f"on {1e3 * cpu[True, True] / simulated:.1f} ms, on the loop's thread {1e3 * cpu[True, False] / simulated:.1f} ms")
     if args.no_video:
         return 0
 

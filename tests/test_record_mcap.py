@@ -219,6 +219,22 @@ def test_identical_input_gives_identical_bytes(planned, recording, tmp_path):
     again = tmp_path / "run.mcap"
     feed([McapRecorder(again, scenario.output, scenario)], run, SUMMARY)
     assert again.read_bytes() == recording.read_bytes()
+    in_place = tmp_path / "in_place.mcap"  # recorded on the loop's thread instead of the worker's
+    feed([McapRecorder(in_place, scenario.output, scenario, background=False)], run, SUMMARY)
+    assert in_place.read_bytes() == recording.read_bytes()
+
+
+def test_an_error_on_the_recording_thread_reaches_the_loop(planned, tmp_path):
+    scenario, run = planned
+    recorder = McapRecorder(tmp_path / "run.mcap", scenario.output, scenario)
+    recorder.on_start(run.context)
+    broken = dataclasses.replace(run.chunks[0], qpos=run.chunks[0].qpos[:, :3])  # too few joints for the FK
+    recorder.on_chunk(broken)
+    with pytest.raises(ValueError):
+        for chunk in run.chunks[1:]:
+            recorder.on_chunk(chunk)
+        recorder.close(None)
+    assert not (tmp_path / "run.mcap").exists() and list(tmp_path.iterdir()) == []
 
 
 def test_closing_mid_run_leaves_a_complete_shorter_file(planned, tmp_path):

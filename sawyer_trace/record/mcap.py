@@ -168,71 +168,94 @@ def _json_schema(schema: dict) -> foxglove.Schema:
     return foxglove.Schema(name=schema.get("title", ""), encoding="jsonschema", data=json.dumps(schema).encode())
 
 
-class _FileWriter:
-    """Hands the file's messages to foxglove-sdk on a thread of its own, in the order they were logged.
+class _Worker:
+    """Runs the recorder's per-chunk work on a thread of its own, job after job, in the order submitted.
 
-    foxglove-sdk compresses each finished chunk (zstd) inside ``log`` without holding the GIL: about
-    4 µs a message, most of the SDK's cost. On this thread it overlaps with the simulation loop. The
-    recorder appends ``(channel, data, log_time)`` to :attr:`pending` and :meth:`submit` s them once per
-    chunk; one FIFO queue and one thread keep the order, so the file's bytes are those of logging
-    in place. :meth:`drain` waits for everything submitted (before any other write to the file) and
-    re-raises an error the thread met.
+    The simulation loop hands a chunk over and goes on preparing the next one while MuJoCo steps on
+    the other core; the FK, the encoding and foxglove-sdk's logging (which compresses each chunk of the
+    file without holding the GIL) run here meanwhile. One FIFO queue and one thread keep the order of
+    every message, so the file's bytes are those of recording in place. Messages of a job are collected
+    in :attr:`pending` and handed to foxglove-sdk in one loop at its end (:meth:`flush`).
+
+    ``threaded=False`` runs each job at once on the caller's thread (the live view, which paces the
+    loop itself). At most ``depth`` jobs wait; then the loop waits for the recorder. An error in a job is
+    raised by the next :meth:`submit` or :meth:`drain`.
     """
 
-    def __init__(self):
+    def __init__(self, threaded: bool = True, depth: int = 64):
         self.pending: list[tuple[foxglove.Channel, bytes, int]] = []
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="sawyer-trace-mcap", daemon=True)
-        self._thread.start()
+        self._thread = None
+        if threaded:
+            self._queue: queue.Queue = queue.Queue(maxsize=depth)
+            self._thread = threading.Thread(target=self._run, name="sawyer-trace-mcap", daemon=True)
+            self._thread.start()
+
+    def flush(self) -> None:
+        """Hand the collected messages to foxglove-sdk (on the worker's thread)."""
+        pending, self.pending = self.pending, []
+        for channel, data, log_time in pending:
+            channel.log(data, log_time=log_time)
+
+    def _job(self, fn, args) -> None:
+        fn(*args)
+        self.flush()
 
     def _run(self) -> None:
         while True:
-            batch = self._queue.get()
-            if batch is None:
+            job = self._queue.get()
+            if job is None:
                 return
-            if isinstance(batch, threading.Event):
-                batch.set()
-                continue
-            if self._error is not None:
-                continue
-            try:
-                for channel, data, log_time in batch:
-                    channel.log(data, log_time=log_time)
-            except BaseException as error:  # re-raised on the recorder's thread by drain()
-                self._error = error
+            if isinstance(job, threading.Event):
+                job.set()
+            elif self._error is None:
+                try:
+                    self._job(*job)
+                except BaseException as error:  # raised on the loop's thread by submit() / drain()
+                    self._error = error
 
-    def submit(self) -> None:
-        if self.pending:
-            self._queue.put(self.pending)
-            self.pending = []
-
-    def drain(self) -> None:
-        self.submit()
-        done = threading.Event()
-        self._queue.put(done)
-        while not done.wait(0.1):
-            if not self._thread.is_alive():
-                break
+    def _raise(self) -> None:
         if self._error is not None:
             error, self._error = self._error, None
             raise error
 
+    def submit(self, fn, *args) -> None:
+        """Run ``fn(*args)`` after every job submitted before."""
+        self._raise()
+        if self._thread is None:
+            self._job(fn, (*args,))
+        else:
+            self._queue.put((fn, args))
+
+    def drain(self) -> None:
+        """Wait for every job submitted (before any other write to the file)."""
+        if self._thread is not None:
+            done = threading.Event()
+            self._queue.put(done)
+            while not done.wait(0.1):
+                if not self._thread.is_alive():
+                    break
+        else:
+            self.flush()
+        self._raise()
+
     def stop(self) -> None:
-        self._queue.put(None)
-        self._thread.join()
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
 
 
 class Topic:
     """One channel of the recording, logged with pre-encoded bytes: in the file (through a
-    :class:`_FileWriter`) and, with a live view, mirrored to it. The file's channel and the writer
+    :class:`_Worker`) and, with a live view, mirrored to it. The file's channel and the writer
     thread are the one place that hands messages to foxglove-sdk.
 
     ``schema`` is a foxglove-sdk message class (protobuf), a :class:`foxglove.Schema`, or a JSON Schema
     dict; ``latch`` resends the last message to a live client that subscribes later (messages logged once
     or every second)."""
 
-    def __init__(self, topic: str, schema, ctx: foxglove.Context, writer: _FileWriter, live=None, *,
+    def __init__(self, topic: str, schema, ctx: foxglove.Context, writer: _Worker, live=None, *,
                  latch: bool = False):
         if isinstance(schema, dict):
             schema, encoding = _json_schema(schema), "json"
@@ -272,8 +295,9 @@ class McapRecorder:
     ``scenario`` the validated :class:`~sawyer_trace.scenario.Scenario` (written as
     metadata); ``source_image`` the PNG for ``/source/image`` (default: for an image
     scenario, :func:`annotated_source_image` of the run's model and path); ``live`` a
-    :class:`~sawyer_trace.record.live.LiveServer` every message is mirrored to.
-    Video frames arrive through :meth:`log_video_frame` from a
+    :class:`~sawyer_trace.record.live.LiveServer` every message is mirrored to;
+    ``background`` records each chunk on a thread of its own (see :class:`_Worker`; off with a live
+    view), the same bytes as in place. Video frames arrive through :meth:`log_video_frame` from a
     :class:`~sawyer_trace.record.video.VideoRecorder`.
 
     To add a channel: declare it in :meth:`_declare_channels` (a :class:`Topic`) and feed it from
@@ -281,12 +305,13 @@ class McapRecorder:
     """
 
     def __init__(self, path: str | Path, output: OutputConfig, scenario: Any, *, source_image: bytes | None = None,
-                 live=None):
+                 live=None, background: bool = True):
         self.path = Path(path)
         self.output = output
         self.scenario = scenario
         self.source_image = source_image
         self.live = live
+        self.background = background and live is None
         self._stack: contextlib.ExitStack | None = None
         self._writer = None
         self._outcome: SimOutcome | None = None
@@ -342,7 +367,7 @@ class McapRecorder:
             stack.__exit__(*sys.exc_info())
             raise
         self._stack = stack
-        self._file = _FileWriter()
+        self._file = _Worker(threaded=self.background)
         stack.callback(self._file.stop)
         if self.source_image is None and getattr(self.scenario.source, "kind", None) == "image":
             self.source_image = annotated_source_image(model, context.plan.task_path, self.scenario.mapping)
@@ -369,7 +394,7 @@ class McapRecorder:
         self._pose_encoder = wire.pose_in_frame(WORLD_FRAME)
 
         self._ch_description.log(json.dumps({"data": robot.urdf_text}).encode(), 0)
-        self._file.drain()  # the attachment follows the first message in the file
+        self._file.flush()  # the attachment follows the first message in the file
         self._writer.attach(log_time=0, create_time=0, name="robot_description.urdf", media_type="application/xml",
                             data=robot.urdf_text.encode("utf-8"))
         entities = scene.path_entities(context.plan.task_path, 0)
@@ -380,7 +405,7 @@ class McapRecorder:
         if self.source_image is not None:
             self._ch_image.log(CompressedImage(timestamp=scene.timestamp(0), frame_id="source_image",
                                                data=self.source_image, format="png").encode(), 0)
-        self._file.submit()
+        self._file.flush()
         self._flush_live(0)
 
     def _static_transforms(self) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
@@ -420,6 +445,10 @@ class McapRecorder:
     def on_chunk(self, chunk: StateChunk) -> None:
         if self._writer is None or not len(chunk):
             return
+        self._file.submit(self._record_chunk, chunk)
+        self._flush_live(to_ns(chunk.time[-1]))
+
+    def _record_chunk(self, chunk: StateChunk) -> None:
         time = chunk.time
         # every channel fed from the state stream is fed here, each from the rows its selector picks
         for k in self._second_rows.select(time):
@@ -433,8 +462,6 @@ class McapRecorder:
         self._log_tf(self._ch_ghost_tf, self._ghost_tf_encoder, chunk.q_ref, chunk.time, tf_rows)
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
-        self._file.submit()
-        self._flush_live(to_ns(time[-1]))
 
     def _flush_live(self, until: int | None) -> None:
         if self.live is not None:
@@ -485,8 +512,9 @@ class McapRecorder:
             self._trace_points += wire.line_points(chunk.ee_pos[kept[cursor:upto]])
             cursor = upto
             ns = to_ns(chunk.time[k])
-            self._ch_trace.log(self._trace_encoder.encode(ns, bytes(self._trace_points)
-                                                          + wire.line_points(chunk.ee_pos[k])), ns)
+            with memoryview(self._trace_points) as so_far:  # released before the path grows again
+                data = self._trace_encoder.encode(ns, so_far, wire.line_points(chunk.ee_pos[k]))
+            self._ch_trace.log(data, ns)
         self._trace_points += wire.line_points(chunk.ee_pos[kept[cursor:]])
 
     # ------------------------------------------------------------------ events, video, end
@@ -494,19 +522,23 @@ class McapRecorder:
     def on_event(self, event: SimEvent) -> None:
         if self._writer is None:
             return
+        self._file.submit(self._record_event, event)
+
+    def _record_event(self, event: SimEvent) -> None:
         ns = to_ns(event.time)
         self._ch_events.log(json.dumps({"timestamp": _stamp(ns), "kind": event.kind,
                                         "detail": event.detail}).encode(), ns)
-        self._file.submit()
 
     def log_video_frame(self, time: float, data: bytes) -> None:
         """Log one H.264 access unit (Annex B) shown at simulation time ``time`` (s) on ``/camera/NAME``."""
         if self._writer is None or not self.camera:
             return
+        self._file.submit(self._record_video_frame, time, data)
+
+    def _record_video_frame(self, time: float, data: bytes) -> None:
         ns = to_ns(time)
         self._ch_video.log(CompressedVideo(timestamp=scene.timestamp(ns), frame_id=optical_frame(self.camera),
                                            data=data, format="h264").encode(), ns)
-        self._file.submit()
 
     def on_finish(self, outcome: SimOutcome) -> None:
         self._outcome = outcome

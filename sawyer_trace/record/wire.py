@@ -258,11 +258,11 @@ class LineStripUpdate:
         self._line_tail = _double_bytes(3, float(thickness)) + key(6, WIRE_LEN) + varint(len(colour)) + colour
         self._names = b"".join(p for p in string(2, frame_id) + string(3, entity_id) if isinstance(p, bytes))
 
-    def encode(self, ns: int, points: bytes) -> bytes:
-        """The SceneUpdate at time ``ns`` drawing ``points`` (the bytes of :func:`line_points`)."""
+    def encode(self, ns: int, *points) -> bytes:
+        """The SceneUpdate at time ``ns`` drawing ``points``: one or more pieces (bytes, bytearray or
+        memoryview of :func:`line_points`), joined in one copy."""
         sec, nsec = divmod(int(ns), NS_PER_S)
         stamp = key(1, WIRE_VARINT) + varint(sec) + key(2, WIRE_VARINT) + varint(nsec)
-        line = points + self._line_tail
-        entity = (key(1, WIRE_LEN) + varint(len(stamp)) + stamp + self._names
-                  + key(11, WIRE_LEN) + varint(len(line)) + line)
-        return key(2, WIRE_LEN) + varint(len(entity)) + entity
+        line_size = sum(len(p) for p in points) + len(self._line_tail)
+        head = key(1, WIRE_LEN) + varint(len(stamp)) + stamp + self._names + key(11, WIRE_LEN) + varint(line_size)
+        return b"".join([key(2, WIRE_LEN), varint(len(head) + line_size), head, *points, self._line_tail])
