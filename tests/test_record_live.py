@@ -3,7 +3,8 @@
 The client is written here with the `websockets` package from the protocol's spec (JSON
 ``advertise``/``subscribe``, binary message frames: opcode 1, uint32 subscription id, uint64 log
 time, payload). foxglove-sdk 0.30's server accepts the subprotocol ``foxglove.sdk.v1`` (it answers
-``foxglove.websocket.v1`` with HTTP 400). What it receives is checked against the run.mcap written
+``foxglove.websocket.v1`` with HTTP 400), and can answer a subscription to a channel it has just
+advertised with "Unknown channel ID" (the client then subscribes again). What it receives is checked against the run.mcap written
 alongside, decoded by the `mcap` reader; that file against a run without --live.
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import signal
 import socket
 import struct
@@ -57,11 +59,20 @@ async def _client(port: int, deadline: float, stop_after: int | None = None) -> 
     assert ws.subprotocol == SUBPROTOCOL
     channels: dict[int, dict] = {}
     topic_of: dict[int, str] = {}
+    channel_of: dict[int, int] = {}
     received = []
     try:
         async for frame in ws:
             if isinstance(frame, str):
                 message = json.loads(frame)
+                unknown = re.fullmatch(r"Unknown channel ID: (\d+)", message.get("message", ""))
+                if message["op"] == "status" and unknown:
+                    # foxglove-sdk 0.30 can advertise a channel a moment before it accepts subscriptions
+                    # to it: subscribe again, as a client that saw the error would
+                    await asyncio.sleep(0.05)
+                    channel_id = int(unknown.group(1))
+                    sid = next(s for s, c in channel_of.items() if c == channel_id)
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": sid, "channelId": channel_id}]}))
                 if message["op"] == "advertise":
                     new = [c for c in message["channels"] if c["id"] not in channels]
                     subscriptions = []
@@ -69,6 +80,7 @@ async def _client(port: int, deadline: float, stop_after: int | None = None) -> 
                         channels[c["id"]] = c
                         sid = len(topic_of) + 1
                         topic_of[sid] = c["topic"]
+                        channel_of[sid] = c["id"]
                         subscriptions.append({"id": sid, "channelId": c["id"]})
                     await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
             elif frame[0] == 1:  # message data

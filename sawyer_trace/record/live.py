@@ -40,6 +40,11 @@ class LiveOptions:
 
 #: Seconds after a subscription before its latched message is sent again.
 RESEND_AFTER = 0.05
+#: Seconds the last flush waits for the server to deliver what it queued.
+DELIVERY_GRACE = 0.5
+#: Every so many wall-clock seconds every latched message is sent again (a subscription the server
+#: registered late, a client that joined in between).
+RESEND_PERIOD = 1.0
 
 
 class _Listener(foxglove.ServerListener):
@@ -76,6 +81,7 @@ class LiveServer:
         self._latched: dict[int, tuple[foxglove.Channel, bytes, int]] = {}
         self._order = 0
         self._wall_start: float | None = None
+        self._last_resend = _time.perf_counter()
         self._sim_start = 0
         self.sent = 0
         self._stopped = False
@@ -102,8 +108,8 @@ class LiveServer:
         if self._stopped:
             return
         if until is None:  # the last flush: let recent subscriptions settle and get their latched messages
-            _time.sleep(RESEND_AFTER if self._listener.subscribed else 0)
-        self._resend_latched()
+            _time.sleep(RESEND_AFTER)
+        self._resend_latched(every=until is None or _time.perf_counter() - self._last_resend >= RESEND_PERIOD)
         if until is None:
             due, self._queue = self._queue, []
         else:
@@ -118,6 +124,8 @@ class LiveServer:
             self.sent += 1
         if due:
             self._server.broadcast_time(due[-1][0])
+        if until is None:  # the server sends from a queue of its own: give it time before the run stops it
+            _time.sleep(DELIVERY_GRACE)
 
     def _wait_for(self, log_time: int, speed: float) -> None:
         now = _time.perf_counter()
@@ -127,15 +135,19 @@ class LiveServer:
         if delay > 0.002:  # a few ms of slack: batch what is due together
             _time.sleep(delay)
 
-    def _resend_latched(self) -> None:
-        # the callback can run before the subscription takes effect: resend once it is RESEND_AFTER s old
+    def _resend_latched(self, every: bool = False) -> None:
+        """Send again the latched messages of channels subscribed to at least RESEND_AFTER s ago (the
+        callback can run before the subscription takes effect), or all of them when ``every``."""
         now = _time.perf_counter()
         with self._listener.lock:
             pending = self._listener.subscribed
-            wanted = sorted(cid for cid, when in pending.items() if now - when >= RESEND_AFTER)
+            wanted = {cid for cid, when in pending.items() if now - when >= RESEND_AFTER}
             for cid in wanted:
                 del pending[cid]
-        for cid in wanted:
+        if every:
+            wanted = set(self._latched)
+            self._last_resend = now
+        for cid in sorted(wanted):
             if cid in self._latched:
                 channel, data, log_time = self._latched[cid]
                 channel.log(data, log_time=log_time)
