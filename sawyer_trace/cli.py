@@ -99,9 +99,11 @@ def _cmd_keys(args: argparse.Namespace) -> int:
 def _add_waypoints(sub) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "waypoints", help="write a scenario's task-space path (approach, hover and trace points) as CSV",
-        description="Build the task-space path of a scenario (image boundaries, membrane, CSV or parametric "
-                    "shape) and write it as CSV with columns x,y,z,qw,qx,qy,qz,kind,segment "
-                    "(metres, world frame; quaternion w,x,y,z).",
+        description="Build the task-space path of a scenario (image boundaries, membrane, CSV, parametric "
+                    "shape, SVG drawing or text) and write it as CSV with columns x,y,z,qw,qx,qy,qz,kind,segment "
+                    "(metres, world frame; quaternion w,x,y,z). With source.order = joint_time it also prints "
+                    "the estimated joint-space travel time between strokes and what it saved against the "
+                    "input order.",
     )
     _add_scenario_args(p)
     p.add_argument("-o", "--output", metavar="PATH.csv", default="waypoints.csv",
@@ -110,13 +112,16 @@ def _add_waypoints(sub) -> argparse.ArgumentParser:
 
 
 def _cmd_waypoints(args: argparse.Namespace) -> int:
-    from sawyer_trace.paths import build_task_path, summary
+    from sawyer_trace.paths import summary
+    from sawyer_trace.paths.build import build_task_path_ordered
     from sawyer_trace.scenario import load_scenario
 
     loaded = load_scenario(args.scenario, args.overrides)
-    path = build_task_path(loaded.scenario, loaded.base_dir)
+    path, order = build_task_path_ordered(loaded.scenario, loaded.base_dir)
     out = path.to_csv(args.output)
     print(f"wrote {out}: {summary(path)}")
+    if order is not None and len(order.order) > 1:
+        print(order.describe())
     return 0
 
 
@@ -209,6 +214,43 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------- export
+
+
+def _add_export(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "export", help="export a run's plan for a real Sawyer: Intera SDK CSV, ROS 2 trajectory, plain CSV",
+        description="Read a plan (a run folder's plan.npz, or a plan.npz file), check it against the joint ranges, "
+                    "velocity and acceleration limits and for self-collision, and write it: --format intera: the "
+                    "CSV of the Intera SDK's joint_trajectory_file_playback.py; ros2: a trajectory_msgs/"
+                    "JointTrajectory as YAML for ros2 topic pub / ros2 action send_goal (FollowJointTrajectory), "
+                    "or in an MCAP file when FILE ends in .mcap; csv: t, q, qd, qdd per joint. A trajectory over "
+                    "a limit is refused (exit 2, nothing written). See docs/export.md before running it on an arm.")
+    p.add_argument("source", metavar="RUN_DIR|plan.npz", help="a run folder (holding plan.npz) or a plan.npz file")
+    p.add_argument("--format", dest="fmt", required=True, choices=["intera", "ros2", "csv"],
+                   help="intera, ros2 (YAML; MCAP when FILE ends in .mcap) or csv")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="the file to write")
+    p.add_argument("--rate", type=float, default=100.0, metavar="HZ",
+                   help="rows per second; must divide the plan's sample rate (default: 100)")
+    p.add_argument("--gripper", type=float, default=None, metavar="M",
+                   help="gripper position for the Intera CSV's right_gripper column, in m (default: open, 0.041667)")
+    p.add_argument("--acceleration-limit", type=float, default=None, metavar="RAD/S2",
+                   help="joint acceleration limit to check against (default: the run's "
+                        "trajectory.acceleration_limit, else 4)")
+    return p
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from sawyer_trace.export import GRIPPER_OPEN, describe, export
+
+    out, rows = export(args.source, args.fmt, args.output, rate=args.rate,
+                       gripper=GRIPPER_OPEN if args.gripper is None else args.gripper,
+                       acceleration_limit=args.acceleration_limit)
+    print(describe(rows))
+    print(f"wrote {out}")
+    return 0
+
+
 # ---------------------------------------------------------------------------- main
 
 _COMMANDS: list[tuple[str, Callable, Callable]] = [
@@ -218,6 +260,7 @@ _COMMANDS: list[tuple[str, Callable, Callable]] = [
     ("waypoints", _add_waypoints, _cmd_waypoints),
     ("plan", _add_plan, _cmd_plan),
     ("inspect", _add_inspect, _cmd_inspect),
+    ("export", _add_export, _cmd_export),
 ]
 
 

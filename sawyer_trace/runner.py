@@ -1,7 +1,8 @@
 """A whole run: scenario -> path -> plan -> closed-loop simulation -> metrics and recordings in a folder.
 
 :func:`run_scenario` is what ``sawyer-trace run`` calls. It writes, into the
-output folder: ``summary.json`` (the metrics, see :mod:`sawyer_trace.metrics`),
+output folder: ``plan.npz`` (the plan, see :mod:`sawyer_trace.plan`; what ``sawyer-trace export``
+reads), ``summary.json`` (the metrics, see :mod:`sawyer_trace.metrics`),
 ``scenario.toml`` (the scenario as resolved: every key with the value used)
 and whatever the enabled recorders write (``run.mcap``, ``video.mp4``,
 ``plots/``). Every file is written atomically. A run that fails after it
@@ -28,7 +29,7 @@ from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.model import ConvertOptions, load_sawyer
 from sawyer_trace.paths import build_task_path
 from sawyer_trace.resources import resolve_data_path
-from sawyer_trace.plan import plan_path
+from sawyer_trace.plan import plan_path, write_plan
 from sawyer_trace.progress import Progress
 from sawyer_trace.record import make_recorders
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
@@ -123,6 +124,7 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
     summary = metrics.summary(wall)
     summary["scenario"] = scenario.name
     prepare_folder(out_dir)
+    files.append(write_plan(plan, out_dir / "plan.npz"))  # for `sawyer-trace export`
     files.append(write_json(out_dir / "summary.json", summary))
     with atomic_open(out_dir / "scenario.toml", "w", encoding="utf-8") as handle:
         handle.write(f"# {scenario.name}: the scenario as run (from {loaded.source})\n")

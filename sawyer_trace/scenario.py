@@ -108,21 +108,46 @@ class ShapeConfig:
 
 
 @dataclass(frozen=True)
+class FontConfig:
+    """Single-stroke (Hershey) lettering for ``source.kind = "text"`` (fonts of the hershey-fonts package)."""
+
+    name: str = option("futural", "Hershey font: futural, futuram, rowmans, rowmand, scripts, timesr, cursive, ... "
+                                  "(an unknown name lists them all).")
+    size: float = option(0.03, "Cap height: height of a capital letter (m).", min=0, exclusive_min=True)
+    line_spacing: float = option(1.6, "Baseline-to-baseline distance between lines of text, in multiples of size.",
+                                 min=0, exclusive_min=True)
+    align: Literal["left", "centre", "right"] = option(
+        "left", "Each line starts at (left), is centred on (centre) or ends at (right) mapping.origin's line.")
+
+
+@dataclass(frozen=True)
 class SourceConfig:
     """Where the shape comes from."""
 
-    kind: Literal["image", "membrane", "csv", "circle", "rectangle", "spiral"] = option(
-        "image", "Shape source: boundaries in an image, the MATLAB membrane, a CSV of waypoints, or a parametric shape.")
+    kind: Literal["image", "membrane", "csv", "circle", "rectangle", "spiral", "svg", "text"] = option(
+        "image", "Shape source: boundaries in an image, the MATLAB membrane, a CSV of waypoints, a parametric shape, "
+                 "the paths and shapes of an SVG drawing, or a line of single-stroke text.")
     image: str = option("images/coins.png", "Image file (any format OpenCV reads) for kind = image.", path=True)
     csv: Optional[str] = option(
         None, "CSV of waypoints for kind = csv: header with x,y,z (m), optional qw,qx,qy,qz, segment, kind.", path=True)
-    spacing: float = option(0.002, "Distance between trace points along image and parametric boundaries (m).",
+    svg: Optional[str] = option(None, "SVG file for kind = svg: paths, basic shapes, groups with transforms, use.",
+                                path=True)
+    text: Optional[str] = option(None, "The text to write for kind = text (a newline starts a new line).")
+    spacing: float = option(0.002, "Distance between trace points along image, parametric, SVG and text strokes (m).",
                             min=0, exclusive_min=True)
+    tolerance: float = option(5e-5, "Largest distance between the traced polyline and the exact SVG or glyph curve "
+                                    "(chord error, m); curves are sampled more densely where needed.",
+                              min=0, exclusive_min=True)
+    order: Optional[Literal["input", "nearest", "joint_time"]] = option(
+        None, "Order and direction of the strokes: input (as given), nearest (task-space nearest neighbour), "
+              "joint_time (least estimated joint-space travel time); none: joint_time for svg and text, nearest "
+              "for image, input for the other kinds.")
     direction: Literal["ccw", "cw"] = option(
         "ccw", "Direction closed boundaries are traced, seen from the side the plane normal points to.")
     segmentation: SegmentationConfig = section(SegmentationConfig, "Image segmentation.")
     membrane: MembraneConfig = section(MembraneConfig, "The membrane surface and its path.")
     shape: ShapeConfig = section(ShapeConfig, "Parametric shapes.")
+    font: FontConfig = section(FontConfig, "Lettering for kind = text.")
 
 
 @dataclass(frozen=True)
@@ -133,10 +158,22 @@ class MappingConfig:
     ``origin + scale * (u * u_axis + v * v_axis)``; the plane normal is ``u_axis x v_axis``
     (world +z with the defaults: columns run along -y, rows along +x). Hover and approach
     points lie along that normal (for the membrane: along world +z).
+
+    SVG drawings and text (x to the right, y down the page) map to
+    ``origin + s * (x * u_axis - y * v_axis)``, so that they read the right way round seen from
+    the tip of the plane normal (see ``docs/sources.md``).
     """
 
-    origin: tuple[float, ...] = option((0.4, 0.2, 0.08), "World position of the centre of image pixel (0, 0) (m).", length=3)
-    scale: float = option(0.0015, "Image scale (m per pixel).", min=0, exclusive_min=True)
+    origin: tuple[float, ...] = option(
+        (0.4, 0.2, 0.08), "World position (m) of: the centre of image pixel (0, 0) (image); SVG point (0, 0), or the "
+                          "centre of the drawing with mapping.fit (svg); the start of the first baseline (text, "
+                          "see source.font.align).", length=3)
+    scale: float = option(0.0015, "Image: m per pixel. SVG: m per SVG user unit (CSS px after viewBox and units; "
+                                  "0.0254/96 = 0.000264583 draws the file at its own size). Unused for text.",
+                          min=0, exclusive_min=True)
+    fit: Optional[tuple[float, ...]] = option(
+        None, "SVG only: scale the drawing uniformly to fit a [width, height] box (m, along u_axis and v_axis), "
+              "centred on mapping.origin; overrides mapping.scale.", min=0, exclusive_min=True, length=2)
     u_axis: tuple[float, ...] = option((0.0, -1.0, 0.0), "World direction of increasing image column (unit vector).", length=3)
     v_axis: tuple[float, ...] = option((1.0, 0.0, 0.0), "World direction of increasing image row (unit vector).", length=3)
     tool_euler_zyx: tuple[float, ...] = option(

@@ -10,8 +10,14 @@
   hovering along world +z; the reference is the surface.
 * ``csv``: waypoints from ``source.csv`` (:mod:`~sawyer_trace.paths.csvfile`).
 * ``circle``, ``rectangle``, ``spiral``: :mod:`~sawyer_trace.paths.parametric`.
+* ``svg``: the strokes of ``source.svg`` (:mod:`~sawyer_trace.paths.svg`); the reference is the
+  exact curves, densely sampled.
+* ``text``: ``source.text`` in a Hershey font (:mod:`~sawyer_trace.paths.text`).
 
-then adds the approach and hover points (:mod:`~sawyer_trace.paths.compose`).
+``source.order`` then orders the strokes (:mod:`~sawyer_trace.paths.order`; default joint_time for
+svg and text, the kind's own order for the others, so their paths are unchanged), and
+:mod:`~sawyer_trace.paths.compose` adds the approach and hover points. Strokes may be open or
+closed: each is pen-down at its first point and pen-up at its last.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from sawyer_trace.paths.compose import approach_start, compose_path, order_loops
 from sawyer_trace.paths.image import find_boundaries
 from sawyer_trace.paths.mapping import pixels_to_world, plane_normal, tool_quaternion
 from sawyer_trace.paths.membrane import membrane_segments
+from sawyer_trace.paths.order import StrokeOrder, input_order, joint_time_order, nearest_order
 from sawyer_trace.paths.reference import PolylineReference
 from sawyer_trace.paths.resample import orient, resample
 from sawyer_trace.paths.waypoints import Kind, TaskPath
@@ -47,7 +54,7 @@ def image_loops(scenario: Scenario, base_dir: str | Path | None = None) -> tuple
     return traces, references
 
 
-def _from_csv(scenario: Scenario, base_dir: str | Path | None) -> TaskPath:
+def _from_csv(scenario: Scenario, base_dir: str | Path | None) -> tuple[TaskPath, StrokeOrder | None]:
     if scenario.source.csv is None:
         raise UserError("source.kind is csv but no file is given; set source.csv = \"waypoints.csv\"",
                         field="source.csv")
@@ -56,35 +63,98 @@ def _from_csv(scenario: Scenario, base_dir: str | Path | None) -> TaskPath:
         path = csvfile.read_task_path_csv(resolve_data_path(scenario.source.csv, base_dir))
         traces = [path.trace(s) for s in range(path.n_segments)]
         return TaskPath(position=path.position, quat=path.quat, kind=path.kind, segment=path.segment,
-                        reference=PolylineReference(tuple(traces), tuple(False for _ in traces)))
+                        reference=PolylineReference(tuple(traces), tuple(False for _ in traces))), None
     slices = csvfile.split_segments(table)
     lines = [table.position[s] for s in slices]
     quats = None if table.quat is None else [table.quat[s] for s in slices]
-    reference = PolylineReference(tuple(lines), tuple(False for _ in lines))
-    return compose_path(lines, [False] * len(lines), scenario.mapping, plane_normal(scenario.mapping),
-                        tool_quaternion(scenario.mapping), reference, quats=quats)
+    order = order_strokes(lines, [False] * len(lines), scenario, scenario.source.order or "input")
+    reference = PolylineReference(tuple(lines[i] for i in order.order), tuple(False for _ in lines))
+    if quats is not None:
+        quats = order.apply(quats)
+    return compose_path(order.apply(lines), [False] * len(lines), scenario.mapping, plane_normal(scenario.mapping),
+                        tool_quaternion(scenario.mapping), reference, quats=quats), order
+
+
+def order_strokes(strokes: list[np.ndarray], closed: list[bool], scenario: Scenario, method: str) -> StrokeOrder:
+    """The order of ``strokes`` (world m) for ``method`` = input | nearest | joint_time."""
+    mapping = scenario.mapping
+    normal = plane_normal(mapping)
+    start = approach_start(mapping, np.asarray(mapping.origin, dtype=float), normal)
+    if method == "input" or len(strokes) == 0:
+        return input_order(len(strokes))
+    if method == "nearest":
+        return nearest_order(strokes, closed, start)
+    from sawyer_trace.model import load_sawyer
+
+    robot = load_sawyer()
+    arm = [robot.joint_names.index(n) for n in robot.arm_joint_names]
+    vmax = np.asarray(robot.velocity_limits, dtype=float)[arm] * scenario.trajectory.velocity_fraction
+    approach_from_start = start if mapping.approach_from == "origin" and mapping.approach_points > 0 else None
+    return joint_time_order(robot, strokes, closed, tool_quaternion(mapping), scenario.ik, vmax,
+                            approach_from_start, start)
+
+
+def _drawing_path(strokes, scenario: Scenario) -> tuple[TaskPath, StrokeOrder]:
+    """Orient the closed strokes of an SVG or text source, order them all, compose the path."""
+    source, mapping = scenario.source, scenario.mapping
+    normal = plane_normal(mapping)
+    traces = [orient(t, normal, source.direction) if c else t for t, c in zip(strokes.traces, strokes.closed)]
+    references = [orient(r, normal, source.direction) if c else r for r, c in zip(strokes.references, strokes.closed)]
+    order = order_strokes(traces, list(strokes.closed), scenario, source.order or "joint_time")
+    ordered = order.apply(traces)
+    closed = [strokes.closed[i] for i in order.order]
+    reference = PolylineReference(tuple(references[i] for i in order.order), tuple(False for _ in order.order))
+    return compose_path(ordered, closed, mapping, normal, tool_quaternion(mapping), reference), order
+
+
+def build_task_path_ordered(scenario: Scenario, base_dir: str | Path | None = None) -> tuple[TaskPath, StrokeOrder | None]:
+    """:func:`build_task_path` and the stroke order it used (None where the kind has no strokes to order:
+    a CSV with a kind column)."""
+    source, mapping = scenario.source, scenario.mapping
+    quat = tool_quaternion(mapping)
+    if source.kind == "svg":
+        if source.svg is None:
+            raise UserError("source.kind is svg but no file is given; set source.svg = \"drawing.svg\"",
+                            field="source.svg")
+        from sawyer_trace.paths.svg import svg_strokes
+
+        strokes = svg_strokes(resolve_data_path(source.svg, base_dir), source.spacing, source.tolerance, mapping)
+        return _drawing_path(strokes, scenario)
+    if source.kind == "text":
+        from sawyer_trace.paths.text import text_strokes
+
+        return _drawing_path(text_strokes(source.text, source.font, source.spacing, mapping), scenario)
+    if source.kind == "image":
+        traces, references = image_loops(scenario, base_dir)
+        normal = plane_normal(mapping)
+        if source.order in (None, "nearest"):  # the image's own order (unchanged): nearest loop first
+            start = approach_start(mapping, np.asarray(mapping.origin, dtype=float), normal)
+            traces, order_index = order_loops(traces, start)
+            order = StrokeOrder(order=np.asarray(order_index), reverse=np.zeros(len(traces), dtype=bool),
+                                rotation=np.zeros(len(traces), dtype=np.int64), method="nearest")
+        else:
+            order = order_strokes(traces, [True] * len(traces), scenario, source.order)
+            traces = order.apply(traces)
+        reference = PolylineReference(tuple(references[i] for i in order.order), tuple(True for _ in order.order))
+        return compose_path(traces, [True] * len(traces), mapping, normal, quat, reference), order
+    if source.kind == "membrane":
+        segments, surface = membrane_segments(source.membrane)
+        order = order_strokes(segments, [False] * len(segments), scenario, source.order or "input")
+        return compose_path(order.apply(segments), [False] * len(segments), mapping, np.array([0.0, 0.0, 1.0]),
+                            quat, surface), order
+    if source.kind == "csv":
+        return _from_csv(scenario, base_dir)
+    shape = parametric.SHAPES[source.kind](source.shape, mapping, source.spacing, source.direction)
+    order = order_strokes([shape.trace], [shape.closed], scenario, source.order or "input")
+    reference = PolylineReference((shape.reference,), (shape.closed,))
+    return compose_path(order.apply([shape.trace]), [shape.closed], mapping, plane_normal(mapping), quat,
+                        reference), order
 
 
 def build_task_path(scenario: Scenario, base_dir: str | Path | None = None) -> TaskPath:
     """The task-space path of a scenario. ``base_dir`` resolves relative file names (the scenario's
     folder; default the working directory), with the package's ``assets/`` as fallback."""
-    source, mapping = scenario.source, scenario.mapping
-    quat = tool_quaternion(mapping)
-    if source.kind == "image":
-        traces, references = image_loops(scenario, base_dir)
-        normal = plane_normal(mapping)
-        start = approach_start(mapping, np.asarray(mapping.origin, dtype=float), normal)
-        traces, order = order_loops(traces, start)
-        reference = PolylineReference(tuple(references[i] for i in order), tuple(True for _ in order))
-        return compose_path(traces, [True] * len(traces), mapping, normal, quat, reference)
-    if source.kind == "membrane":
-        segments, surface = membrane_segments(source.membrane)
-        return compose_path(segments, [False] * len(segments), mapping, np.array([0.0, 0.0, 1.0]), quat, surface)
-    if source.kind == "csv":
-        return _from_csv(scenario, base_dir)
-    shape = parametric.SHAPES[source.kind](source.shape, mapping, source.spacing, source.direction)
-    reference = PolylineReference((shape.reference,), (shape.closed,))
-    return compose_path([shape.trace], [shape.closed], mapping, plane_normal(mapping), quat, reference)
+    return build_task_path_ordered(scenario, base_dir)[0]
 
 
 def summary(path: TaskPath) -> str:
