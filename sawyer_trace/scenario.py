@@ -88,6 +88,10 @@ class MembraneConfig:
     box_min: tuple[float, ...] = option((0.5, -0.125, 0.25), "Lower corner of the task-space box the surface maps into (m, world).", length=3)
     box_max: tuple[float, ...] = option((0.75, 0.125, 0.5), "Upper corner of the task-space box the surface maps into (m, world).", length=3)
     serpentine: bool = option(True, "Trace every other segment backwards, so each starts near where the last one ended.")
+    follow_surface: bool = option(
+        True, "Follow the surface between the samples: trace points every source.spacing along it, each chord within "
+              "source.tolerance of it; false: MATLAB's num_samples points per segment joined by chords that cut "
+              "through the surface (the original example).")
 
     def __post_init__(self) -> None:
         if any(hi <= lo for lo, hi in zip(self.box_min, self.box_max)):
@@ -118,6 +122,8 @@ class SourceConfig:
         None, "CSV of waypoints for kind = csv: header with x,y,z (m), optional qw,qx,qy,qz, segment, kind.", path=True)
     spacing: float = option(0.002, "Distance between trace points along image and parametric boundaries (m).",
                             min=0, exclusive_min=True)
+    tolerance: float = option(5e-5, "Largest distance of a chord between trace points from the curve or surface it "
+                                     "samples (m): membrane with follow_surface.", min=0, exclusive_min=True)
     direction: Literal["ccw", "cw"] = option(
         "ccw", "Direction closed boundaries are traced, seen from the side the plane normal points to.")
     segmentation: SegmentationConfig = section(SegmentationConfig, "Image segmentation.")

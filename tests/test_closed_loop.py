@@ -96,10 +96,23 @@ def test_trajectory_mode_tracks_within_bounds(name, request):
         vertical = np.abs(p[:, 2] - path.reference.height(x, y))
         assert s["trace"]["samples"] == rows.sum() > 1000
         assert s["trace"]["max_mm"] == pytest.approx(vertical.max() * 1e3, rel=1e-9)
+        # following the surface (the default): planned and executed paths on it to 0.1 mm RMS
+        assert s["trace"]["rms_mm"] == pytest.approx(np.sqrt(np.mean(vertical ** 2)) * 1e3, rel=1e-9)
+        assert s["trace"]["rms_mm"] <= 0.1 and s["trace"]["plan_rms_mm"] <= 0.1
         # on its waypoints (which lie on the surface) the tool is on the surface, to the tracking error
         reached = {e.detail["waypoint"]: e.detail["error_mm"] for e in collect.events if e.kind == "waypoint_reached"}
         trace_waypoints = np.flatnonzero(np.asarray(path.kind) == 2)
         assert max(reached[int(i)] for i in trace_waypoints) <= 0.2
+
+
+def test_membrane_with_matlab_chords_reproduces_the_original_example(tmp_path):
+    """follow_surface = false: MATLAB's 7 x 7 samples joined by joint-space chords, which leave the surface
+    by up to 18.5 cm (the figures of the release before surface following: 32.67 mm RMS, 184.79 mm max)."""
+    result, _ = _run("membrane", tmp_path, "source.membrane.follow_surface=false")
+    trace = result.summary["trace"]
+    assert result.summary["ik"]["waypoints"] == 49 + 7 * 2 + 50
+    assert trace["plan_rms_mm"] == pytest.approx(32.674, abs=1e-3)
+    assert trace["plan_max_mm"] == pytest.approx(184.788, abs=1e-3)
 
 
 def test_circle_shape_error_from_the_analytic_circle(circle):

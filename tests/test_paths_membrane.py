@@ -65,7 +65,7 @@ def test_solves_the_helmholtz_equation():
 
 
 def test_segments_lie_inside_the_task_space_box_on_the_surface():
-    config = MembraneConfig()
+    config = MembraneConfig(follow_surface=False)  # MATLAB's 7 x 7 samples
     segments, surface = membrane_segments(config)
     assert len(segments) == 7 and all(s.shape == (7, 3) for s in segments)
     allpts = np.vstack(segments)
@@ -82,11 +82,51 @@ def test_segments_lie_inside_the_task_space_box_on_the_surface():
     assert segments[0][0, 0] < segments[0][-1, 0] and segments[1][0, 0] > segments[1][-1, 0]
 
 
+def test_surface_following_segments_stay_on_the_surface_between_their_points():
+    config = MembraneConfig()
+    spacing, tolerance = 0.002, 5e-5
+    segments, surface = membrane_segments(config, spacing, tolerance)
+    lo, hi = np.array(config.box_min), np.array(config.box_max)
+    rows = np.linspace(lo[1], hi[1], config.num_samples)
+    for i, seg in enumerate(segments):
+        assert np.abs(surface.distance(seg)).max() < 1e-12  # every point on the surface
+        assert np.allclose(seg[:, 1], rows[i], atol=1e-12)  # along x at MATLAB's row y_i
+        ends = sorted([seg[0, 0], seg[-1, 0]])
+        assert ends == pytest.approx([lo[0], hi[0]], abs=1e-12)  # edge to edge of the box
+        assert (np.diff(seg[:, 0]) > 0).all() or (np.diff(seg[:, 0]) < 0).all()  # monotone in x
+        step = np.linalg.norm(np.diff(seg, axis=0), axis=1)
+        assert step.max() <= spacing * (1 + 1e-9)
+        # arc length of the surface curve from a fine independent sampling: the points are spaced evenly
+        x = np.linspace(lo[0], hi[0], 200001)
+        z = surface.height(x, np.full_like(x, rows[i]))
+        length = np.hypot(np.diff(x), np.diff(z)).sum()
+        assert len(seg) - 1 >= np.ceil(length / spacing - 1e-6)
+        # every chord, checked at 49 points between its ends (the sampler checks 7), within the bound
+        w = np.linspace(0.0, 1.0, 51)[1:-1]
+        chords = seg[:-1, None, :] + w[None, :, None] * (seg[1:] - seg[:-1])[:, None, :]
+        gaps = surface.distance(chords.reshape(-1, 3))
+        assert gaps.max() <= 1.2 * tolerance
+    # the kink where a row with y < 0 crosses the missing quadrant's edge (x = 0 of the square) is a point
+    kink_x = (lo[0] + hi[0]) / 2
+    for i in range(config.num_samples // 2):
+        assert np.isclose(segments[i][:, 0], kink_x, atol=1e-12).any()
+
+
+def test_matlab_chords_leave_the_surface():
+    """The original example's sparse chords: half-way between neighbouring samples the straight line
+    is more than 4 cm off the surface (what follow_surface fixes)."""
+    segments, surface = membrane_segments(MembraneConfig(follow_surface=False))
+    mids = np.vstack([(s[1:] + s[:-1]) / 2 for s in segments])
+    assert np.nanmax(surface.distance(mids)) > 0.04
+
+
 def test_membrane_scene_path():
-    loaded = load_scenario("membrane")
+    loaded = load_scenario("membrane", ["source.membrane.follow_surface=false"])
     path = build_task_path(loaded.scenario, loaded.base_dir)
     assert path.n_segments == 7
     assert path.counts()[Kind.TRACE] == 49
+    following = build_task_path(load_scenario("membrane").scenario)
+    assert following.n_segments == 7 and following.counts()[Kind.TRACE] > 20 * 49
     trace = path.position[path.kind == Kind.TRACE]
     assert np.abs(path.reference.distance(trace)).max() < 1e-12
     # pointing down: the quaternion turns the tool z axis to world -z

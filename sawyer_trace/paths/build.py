@@ -7,7 +7,8 @@
   normal), resampled every ``source.spacing`` metres and ordered to shorten travel. The
   reference is each full-resolution sub-pixel boundary in world metres (the trace points lie on it).
 * ``membrane``: the segments across MATLAB's membrane (:mod:`~sawyer_trace.paths.membrane`),
-  hovering along world +z; the reference is the surface.
+  following the surface every ``source.spacing`` (or MATLAB's sparse chords with
+  ``source.membrane.follow_surface = false``), hovering along world +z; the reference is the surface.
 * ``csv``: waypoints from ``source.csv`` (:mod:`~sawyer_trace.paths.csvfile`).
 * ``circle``, ``rectangle``, ``spiral``: :mod:`~sawyer_trace.paths.parametric`.
 
@@ -78,7 +79,7 @@ def build_task_path(scenario: Scenario, base_dir: str | Path | None = None) -> T
         reference = PolylineReference(tuple(references[i] for i in order), tuple(True for _ in order))
         return compose_path(traces, [True] * len(traces), mapping, normal, quat, reference)
     if source.kind == "membrane":
-        segments, surface = membrane_segments(source.membrane)
+        segments, surface = membrane_segments(source.membrane, source.spacing, source.tolerance)
         return compose_path(segments, [False] * len(segments), mapping, np.array([0.0, 0.0, 1.0]), quat, surface)
     if source.kind == "csv":
         return _from_csv(scenario, base_dir)

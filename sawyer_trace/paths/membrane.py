@@ -37,7 +37,8 @@ from sawyer_trace.paths.reference import SurfaceReference
 from sawyer_trace.scenario import MembraneConfig
 
 EIGENVALUE_TERMS = 24  # basis functions for the eigenvalue itself (exponential convergence)
-_BRACKET = (9.0, 9.7, 10.5)  # σ(9.7) is below σ at both ends; λ₂ ≈ 15.2 is far away
+_BRACKET = (9.0, 9.7, 10.5)
+KINK_GRADING = 4  # extra points at spacing / 2**k, k = 1..4, on both sides of a kink of the surface path  # σ(9.7) is below σ at both ends; λ₂ ≈ 15.2 is far away
 
 
 def orders(terms: int) -> np.ndarray:
@@ -145,13 +146,68 @@ def membrane(terms: int = 9, m: int = 15) -> Membrane:
     return Membrane(lam=lam, alphas=shape.alphas, coefficients=coefficients, gain=1.0 / peak)
 
 
-def membrane_segments(config: MembraneConfig) -> tuple[list[np.ndarray], SurfaceReference]:
+def _sample_surface_line(f, a: float, b: float, breaks: tuple[float, ...], spacing: float,
+                         tolerance: float) -> np.ndarray:
+    """Parameters ``x`` in ``[a, b]`` of points along the world curve ``c(x)`` (``f(x) -> (K, 3)``),
+    spaced about ``spacing`` apart by arc length, with every chord within ``tolerance`` of the curve.
+
+    The curve is cut at ``breaks`` (kinks of the surface: where the L's boundary crosses the line);
+    each piece gets ``ceil(L / spacing)`` chords of equal arc length (arc length from a dense
+    table, refined geometrically towards the breaks and ends, where the membrane's slope can grow
+    without bound at the re-entrant corner). ``x`` maps linearly to world x, so the chord from
+    ``c(x0)`` to ``c(x1)`` passes above or below ``c(x)`` at height
+    ``z0 + (x - x0)/(x1 - x0) (z1 - z0)``; every chord is checked at 7 interior points of the exact
+    curve and halved (in arc length) while this *vertical* gap (the distance the metrics measure)
+    exceeds ``tolerance``. The points themselves are evaluated exactly on the surface.
+    """
+    knots = sorted({a, b, *(t for t in breaks if a < t < b)})
+    xs: list[float] = [a]
+    for lo, hi in zip(knots[:-1], knots[1:]):
+        # dense table, graded towards both ends of the piece (r^(2/3) behaviour at the corner)
+        g = np.geomspace(1e-9, 1.0, 400)
+        u = np.unique(np.concatenate([np.linspace(0.0, 1.0, 4001), 0.5 * g, 1.0 - 0.5 * g]))
+        t = lo + (hi - lo) * u
+        pts = f(t)
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        n = max(int(np.ceil(arc[-1] / spacing - 1e-9)), 1)
+        params = list(np.interp(np.linspace(0.0, arc[-1], n + 1), arc, t))
+        params[0], params[-1] = lo, hi
+        # a joint-space spline rounds a kink: points graded towards it (spacing/2, /4, ... /16) keep the
+        # rounding within the tolerance
+        grading = spacing * 0.5 ** np.arange(1, KINK_GRADING + 1)
+        near = [arc[-1] - grading if hi in breaks else (), grading if lo in breaks else ()]
+        extra = np.interp(np.concatenate([np.ravel(g) for g in near]), arc, t) if any(len(g) for g in near) else []
+        params = sorted(set(params) | {float(e) for e in extra if lo < e < hi})
+        i = 0
+        while i < len(params) - 1:
+            p0, p1 = params[i], params[i + 1]
+            inner = p0 + (p1 - p0) * np.linspace(0.0, 1.0, 9)[1:-1]
+            ends = f(np.array([p0, p1]))
+            frac = (inner - p0) / (p1 - p0)
+            gap = np.abs(ends[0, 2] + frac * (ends[1, 2] - ends[0, 2]) - f(inner)[:, 2]).max()
+            if gap > tolerance and p1 - p0 > 1e-12:
+                mid = float(np.interp(0.5 * (np.interp(p0, t, arc) + np.interp(p1, t, arc)), arc, t))
+                if not p0 < mid < p1:
+                    mid = 0.5 * (p0 + p1)
+                params.insert(i + 1, mid)
+                continue
+            i += 1
+        xs.extend(params[1:])
+    return np.asarray(xs)
+
+
+def membrane_segments(config: MembraneConfig, spacing: float = 0.002,
+                      tolerance: float = 5e-5) -> tuple[list[np.ndarray], SurfaceReference]:
     """The path across the surface and the surface itself, in world metres.
 
     Segment ``i`` (``i = 0 .. num_samples-1``) runs along x at ``y_i = linspace(−1, 1, num_samples)[i]``
-    through ``num_samples`` points ``x_k = linspace(−1, 1, num_samples)[k]`` at height ``u(x_k, y_i)``
-    (every other one reversed when ``serpentine``). The square maps linearly onto the box
-    ``box_min .. box_max``: ``[-1, 1] -> [x0, x1]``, ``[-1, 1] -> [y0, y1]``, ``u ∈ [0, 1] -> [z0, z1]``.
+    (every other one reversed when ``serpentine``). With ``config.follow_surface`` (the default) its
+    points follow the surface curve ``(x, y_i, u(x, y_i))`` spaced ``spacing`` metres apart along it,
+    every chord within ``tolerance`` metres of the surface (:func:`_sample_surface_line`; the kink where
+    the line crosses the L's boundary is a point of the path). Without it the segment has MATLAB's
+    ``num_samples`` points ``x_k = linspace(−1, 1, num_samples)[k]`` at height ``u(x_k, y_i)``, joined
+    by chords that cut through the surface (the original example). The square maps linearly onto the
+    box ``box_min .. box_max``: ``[-1, 1] -> [x0, x1]``, ``[-1, 1] -> [y0, y1]``, ``u ∈ [0, 1] -> [z0, z1]``.
     The reference's ``height(x, y)`` is NaN outside the box's footprint.
     """
     shape = membrane(config.terms, config.grid)
@@ -174,7 +230,14 @@ def membrane_segments(config: MembraneConfig) -> tuple[list[np.ndarray], Surface
     s = np.linspace(-1.0, 1.0, config.num_samples)
     segments = []
     for i, y in enumerate(s):
-        x = s[::-1] if (config.serpentine and i % 2 == 1) else s
+        if config.follow_surface:
+            def curve(x, y=y):
+                return np.column_stack(world(x, np.full_like(x, y), shape(x, np.full_like(x, y))))
+            x = _sample_surface_line(curve, -1.0, 1.0, (0.0,), spacing, tolerance)
+        else:
+            x = s
+        if config.serpentine and i % 2 == 1:
+            x = x[::-1]
         u = shape(x, np.full_like(x, y))
         segments.append(np.column_stack(world(x, np.full_like(x, y), u)))
     return segments, reference
