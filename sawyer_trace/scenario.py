@@ -88,6 +88,10 @@ class MembraneConfig:
     box_min: tuple[float, ...] = option((0.5, -0.125, 0.25), "Lower corner of the task-space box the surface maps into (m, world).", length=3)
     box_max: tuple[float, ...] = option((0.75, 0.125, 0.5), "Upper corner of the task-space box the surface maps into (m, world).", length=3)
     serpentine: bool = option(True, "Trace every other segment backwards, so each starts near where the last one ended.")
+    follow_surface: bool = option(
+        True, "Follow the surface between the samples: trace points every source.spacing along it, each chord within "
+              "source.tolerance of it; false: MATLAB's num_samples points per segment joined by chords that cut "
+              "through the surface (the original example).")
 
     def __post_init__(self) -> None:
         if any(hi <= lo for lo, hi in zip(self.box_min, self.box_max)):
@@ -135,9 +139,9 @@ class SourceConfig:
     text: Optional[str] = option(None, "The text to write for kind = text (a newline starts a new line).")
     spacing: float = option(0.002, "Distance between trace points along image, parametric, SVG and text strokes (m).",
                             min=0, exclusive_min=True)
-    tolerance: float = option(5e-5, "Largest distance between the traced polyline and the exact SVG or glyph curve "
-                                    "(chord error, m); curves are sampled more densely where needed.",
-                              min=0, exclusive_min=True)
+    tolerance: float = option(5e-5, "Largest distance of a chord between trace points from the curve or surface it "
+                                     "samples (m): membrane with follow_surface, SVG curves (sampled more densely "
+                                     "where needed).", min=0, exclusive_min=True)
     order: Optional[Literal["input", "nearest", "joint_time"]] = option(
         None, "Order and direction of the strokes: input (as given), nearest (task-space nearest neighbour), "
               "joint_time (least estimated joint-space travel time); none: joint_time for svg and text, nearest "

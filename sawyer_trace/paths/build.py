@@ -7,7 +7,8 @@
   normal), resampled every ``source.spacing`` metres and ordered to shorten travel. The
   reference is each full-resolution sub-pixel boundary in world metres (the trace points lie on it).
 * ``membrane``: the segments across MATLAB's membrane (:mod:`~sawyer_trace.paths.membrane`),
-  hovering along world +z; the reference is the surface.
+  following the surface every ``source.spacing`` (or MATLAB's sparse chords with
+  ``source.membrane.follow_surface = false``), hovering along world +z; the reference is the surface.
 * ``csv``: waypoints from ``source.csv`` (:mod:`~sawyer_trace.paths.csvfile`).
 * ``circle``, ``rectangle``, ``spiral``: :mod:`~sawyer_trace.paths.parametric`.
 * ``svg``: the strokes of ``source.svg`` (:mod:`~sawyer_trace.paths.svg`); the reference is the
@@ -138,7 +139,7 @@ def build_task_path_ordered(scenario: Scenario, base_dir: str | Path | None = No
         reference = PolylineReference(tuple(references[i] for i in order.order), tuple(True for _ in order.order))
         return compose_path(traces, [True] * len(traces), mapping, normal, quat, reference), order
     if source.kind == "membrane":
-        segments, surface = membrane_segments(source.membrane)
+        segments, surface = membrane_segments(source.membrane, source.spacing, source.tolerance)
         order = order_strokes(segments, [False] * len(segments), scenario, source.order or "input")
         return compose_path(order.apply(segments), [False] * len(segments), mapping, np.array([0.0, 0.0, 1.0]),
                             quat, surface), order
