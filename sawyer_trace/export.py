@@ -224,18 +224,18 @@ def check_trajectory(plan: PlanSamples, acceleration_limit: float, robot=None) -
     hit = _first((q < lower - tol) | (q > upper + tol))
     if hit:
         k, j = hit
-        problems.append((k, f"{joints[j]} at {q[k, j]:.4f} rad is outside its range "
-                            f"[{lower[j]:.4f}, {upper[j]:.4f}] rad"))
+        problems.append((k, (f"{joints[j]} at {q[k, j]:.4f} rad is outside its range "
+                             f"[{lower[j]:.4f}, {upper[j]:.4f}] rad")))
     hit = _first(np.abs(qd) > vmax * (1 + _LIMIT_SLACK))
     if hit:
         k, j = hit
-        problems.append((k, f"{joints[j]} moves at {abs(qd[k, j]):.4f} rad/s, over its velocity limit "
-                            f"{vmax[j]:.4f} rad/s"))
+        problems.append((k, (f"{joints[j]} moves at {abs(qd[k, j]):.4f} rad/s, over its velocity limit "
+                             f"{vmax[j]:.4f} rad/s")))
     hit = _first(np.abs(qdd) > acceleration_limit * (1 + _LIMIT_SLACK))
     if hit:
         k, j = hit
-        problems.append((k, f"{joints[j]} accelerates at {abs(qdd[k, j]):.4f} rad/s^2, over the acceleration "
-                            f"limit {acceleration_limit:g} rad/s^2"))
+        problems.append((k, (f"{joints[j]} accelerates at {abs(qdd[k, j]):.4f} rad/s^2, over the acceleration "
+                             f"limit {acceleration_limit:g} rad/s^2")))
     collision = first_self_collision(robot, plan, limit_index=min(p[0] for p in problems) if problems else None)
     if collision:
         problems.append(collision)
@@ -371,8 +371,9 @@ def export(source: str | Path, fmt: str, output: str | Path, rate: float = 100.0
     output = Path(output)
     if fmt == "ros2" and output.suffix.lower() == ".mcap":
         return write_ros2_mcap(rows, output), rows
-    text = {"intera": lambda: intera_csv(rows, gripper), "csv": lambda: plain_csv(rows),
-            "ros2": lambda: ros2_yaml(rows)}[fmt]()
+    writers = {"intera": lambda: intera_csv(rows, gripper), "csv": lambda: plain_csv(rows),
+               "ros2": lambda: ros2_yaml(rows)}
+    text = writers[fmt]()
     with atomic_open(output, "w", encoding="utf-8", newline="") as handle:
         handle.write(text)
     return output, rows

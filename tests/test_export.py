@@ -194,7 +194,7 @@ def test_plain_csv_columns(tmp_path, robot, plan_file):
     assert main(["export", str(plan_file), "--format", "csv", "-o", str(out), "--rate", "50"]) == 0
     rows = list(csv.DictReader(out.open()))
     assert len(rows) == 101 and float(rows[1]["t"]) == 0.02
-    q, qd, qdd = expected(robot, [float(r["t"]) for r in rows])
+    q, _, qdd = expected(robot, [float(r["t"]) for r in rows])
     for j, name in enumerate(ARM):
         assert np.abs(np.array([float(r[f"qdd_{name}"]) for r in rows]) - qdd[:, j]).max() < 1e-9
         assert np.abs(np.array([float(r[f"q_{name}"]) for r in rows]) - q[:, j]).max() < 1e-9

@@ -56,7 +56,7 @@ CASES = {
     "arc": (f'<path d="M {float(_arc[0, 0])!r} {float(_arc[0, 1])!r} A {ARC_RX} {ARC_RY} {ARC_PHI} 1 1 {float(_arc[1, 0])!r} {float(_arc[1, 1])!r}"/>',
             'width="100" height="100"', 1e-3, ellipse(ARC_C, ARC_RX, ARC_RY, ARC_PHI, ARC_A0, ARC_A1)),
     "group": ('<defs><circle id="c" r="10"/></defs>'
-              '<g transform="translate(50 40) rotate(30) scale(2 0.5)"><use xlink:href="#c"/></g>',
+              + '<g transform="translate(50 40) rotate(30) scale(2 0.5)"><use xlink:href="#c"/></g>',
               'width="100" height="100"', 1e-3,
               (rot(30) @ np.diag([2.0, 0.5]) @ ellipse((0, 0), 10, 10).T + GROUP).T),
     # 1 user unit = 0.5 mm = 0.5 * 96 / 25.4 CSS px; scale 0.0254 / 96 m per px: drawn at the file's size

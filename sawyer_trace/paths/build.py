@@ -33,7 +33,12 @@ from sawyer_trace.paths.compose import approach_start, compose_path, order_loops
 from sawyer_trace.paths.image import find_boundaries
 from sawyer_trace.paths.mapping import pixels_to_world, plane_normal, tool_quaternion
 from sawyer_trace.paths.membrane import membrane_segments
-from sawyer_trace.paths.order import StrokeOrder, input_order, joint_time_order, nearest_order
+from sawyer_trace.paths.order import (
+    StrokeOrder,
+    input_order,
+    joint_time_order,
+    nearest_order,
+)
 from sawyer_trace.paths.reference import PolylineReference
 from sawyer_trace.paths.resample import orient, resample
 from sawyer_trace.paths.waypoints import Kind, TaskPath

@@ -37,8 +37,8 @@ strokes) or vertex (closed strokes, then rotated to start there) is next.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -108,8 +108,9 @@ def read_svg(path: str | Path) -> list[list]:
 
     A file that is not XML or holds malformed path data is a one-line UserError.
     """
-    import svgelements as se
     from xml.etree.ElementTree import ParseError
+
+    import svgelements as se
 
     raw = read_input(path, "SVG", field="source.svg", text=False)
     try:
@@ -219,10 +220,11 @@ def sample_subpath(segments: list, spacing: float, tolerance: float) -> _Stroke2
 
 
 def drawing_to_world(points: np.ndarray, mapping: MappingConfig, scale: float,
-                     offset: np.ndarray = np.zeros(2)) -> np.ndarray:
+                     offset: np.ndarray | None = None) -> np.ndarray:
     """Drawing points ``(M, 2)`` (x right, y down) -> world ``(M, 3)``:
     ``origin + scale ((x - x0) u_axis - (y - y0) v_axis)`` with ``offset = (x0, y0)``."""
-    local = (np.asarray(points, dtype=float) - np.asarray(offset, dtype=float)) * np.array([1.0, -1.0])
+    offset = np.zeros(2) if offset is None else np.asarray(offset, dtype=float)
+    local = (np.asarray(points, dtype=float) - offset) * np.array([1.0, -1.0])
     axes = np.array([mapping.u_axis, mapping.v_axis], dtype=float)
     return np.asarray(mapping.origin, dtype=float) + scale * local @ axes
 
