@@ -248,6 +248,11 @@ def _cmd_export(args: argparse.Namespace) -> int:
                        acceleration_limit=args.acceleration_limit)
     print(describe(rows))
     print(f"wrote {out}")
+    size = out.stat().st_size
+    if args.fmt == "ros2" and out.suffix.lower() != ".mcap" and size > 128 * 1024:
+        print(f"note: {out} is {size / 1024:.0f} kB, more than Linux passes in one command-line argument (128 kB) "
+              "to ros2 topic pub / send_goal: export at a lower --rate (the controller interpolates quintically) "
+              "or as .mcap")
     return 0
 
 
