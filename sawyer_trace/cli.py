@@ -120,7 +120,7 @@ def _cmd_waypoints(args: argparse.Namespace) -> int:
     path, order = build_task_path_ordered(loaded.scenario, loaded.base_dir)
     out = path.to_csv(args.output)
     print(f"wrote {out}: {summary(path)}")
-    if order is not None and len(order.order) > 1:
+    if order is not None and order.method == "joint_time" and len(order.order) > 1:
         print(order.describe())
     return 0
 

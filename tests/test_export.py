@@ -198,3 +198,19 @@ def test_plain_csv_columns(tmp_path, robot, plan_file):
     for j, name in enumerate(ARM):
         assert np.abs(np.array([float(r[f"qdd_{name}"]) for r in rows]) - qdd[:, j]).max() < 1e-9
         assert np.abs(np.array([float(r[f"q_{name}"]) for r in rows]) - q[:, j]).max() < 1e-9
+
+
+def test_run_folder_of_the_text_scene_exports(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["run", "text", "--out", str(run), "--quiet", "--set", "output.video=false",
+                 "--set", "output.plots=false", "--set", "output.mcap=false"]) == 0
+    capsys.readouterr()
+    out = tmp_path / "text.csv"
+    assert main(["export", str(run), "--format", "intera", "-o", str(out)]) == 0
+    with np.load(run / "plan.npz") as plan:
+        names = list(plan["joint_names"])
+        first = plan["q"][0, [names.index(j) for j in ARM]]
+        duration = float(plan["waypoint_t"][-1])
+    rows = out.read_text().splitlines()
+    assert len(rows) - 1 == int(np.ceil(duration * 100 - 1e-9)) + 1
+    assert np.array_equal(np.array([float(x) for x in rows[1].split(",")[1:8]]), first)

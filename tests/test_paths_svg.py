@@ -157,3 +157,16 @@ def test_bad_svg_is_one_line_exit_2(tmp_path, capsys, content, words):
                  "--set", "source.order=input", "-o", str(tmp_path / "w.csv"))
     assert words in err and "source.svg" in err and str(svg) in err
     assert not (tmp_path / "w.csv").exists()
+
+
+def test_svg_logo_scene_prints_the_travel_time_saved(tmp_path, capsys):
+    out = tmp_path / "logo.csv"
+    assert main(["waypoints", "svg-logo", "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    line = [t for t in printed.splitlines() if t.startswith("stroke order joint_time")][0]
+    saved = float(line.split("saved ")[1].split(" s")[0])
+    travel = float(line.split("travel ")[1].split(" s")[0])
+    given = float(line.split("input order ")[1].split(" s")[0])
+    assert saved == pytest.approx(given - travel, abs=0.011) and travel <= given
+    rows = out.read_text().splitlines()
+    assert rows[0] == "x,y,z,qw,qx,qy,qz,kind,segment" and len({r.split(",")[-1] for r in rows[1:]}) == 7

@@ -1,6 +1,7 @@
 """Boundaries -> a full task path: order, approach, hover (lift) points, trace.
 
-Given world boundaries ``B_0 .. B_{K-1}`` (closed loops or open polylines), an "up"
+Given world boundaries (strokes) ``B_0 .. B_{K-1}`` (closed loops or open polylines: every
+stroke is pen-down at its first point and pen-up at its last, so strokes need not be closed), an "up"
 unit vector ``n``, hover height ``h`` and approach settings, the path is:
 
 1. **Approach** (``APPROACH``, segment -1): ``N = approach_points`` points equally spaced on
