@@ -139,6 +139,8 @@ def read_plan(source: str | Path) -> PlanSamples:
     import zipfile
 
     plan_file, scenario_file = locate_plan(source)
+    if not zipfile.is_zipfile(plan_file):
+        raise UserError("not a plan.npz file (not a NumPy .npz archive)", file=plan_file)
     try:
         with np.load(plan_file, allow_pickle=False) as data:
             arrays = {k: data[k] for k in ("joint_names", "t", "q", "qd", "qdd", "waypoint_t") if k in data}
