@@ -204,7 +204,9 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
     path = Path(args.recording)
     if path.is_dir():
-        path = path / "run.mcap"
+        from sawyer_trace.record import MCAP_NAME
+
+        path = path / MCAP_NAME
     print(describe(path))
     return 0
 

@@ -34,10 +34,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from sawyer_trace.names import EE_POS_SENSOR, EE_QUAT_SENSOR, SERVO_PREFIX, TORQUE_SENSOR_PREFIX
 from sawyer_trace.scenario import ControlConfig
-
-#: Prefix of the position (PD) actuators added next to each joint's torque actuator.
-SERVO_PREFIX = "pd:"
 
 
 @dataclass(frozen=True)
@@ -124,11 +122,11 @@ def build_plant(spec: mujoco.MjSpec, ee_site: str, effort_limits: np.ndarray, q0
             servo.gainprm[0] = kp
             servo.biasprm[:3] = [0.0, -kp, -kd]
     for name in joint_names:
-        spec.add_sensor(name=f"torque:{name}", type=mujoco.mjtSensor.mjSENS_JOINTACTFRC, objname=name,
+        spec.add_sensor(name=f"{TORQUE_SENSOR_PREFIX}{name}", type=mujoco.mjtSensor.mjSENS_JOINTACTFRC, objname=name,
                         objtype=mujoco.mjtObj.mjOBJ_JOINT)
-    spec.add_sensor(name="ee:pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS, objname=ee_site,
+    spec.add_sensor(name=EE_POS_SENSOR, type=mujoco.mjtSensor.mjSENS_FRAMEPOS, objname=ee_site,
                     objtype=mujoco.mjtObj.mjOBJ_SITE)
-    spec.add_sensor(name="ee:quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT, objname=ee_site,
+    spec.add_sensor(name=EE_QUAT_SENSOR, type=mujoco.mjtSensor.mjSENS_FRAMEQUAT, objname=ee_site,
                     objtype=mujoco.mjtObj.mjOBJ_SITE)
     model = spec.compile()
     dynamics = spec.compile()

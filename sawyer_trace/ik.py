@@ -9,7 +9,7 @@ At a configuration q each iteration takes the step Δq that solves the QP
 with, for the tasks below stacked as weighted residuals W_k Δq ≈ w_k,
 ``H = Σ W_kᵀ W_k + (λ + μ) I`` and ``c = −Σ w_kᵀ W_k``:
 
-* **FrameTask** on the ``right_hand`` site: error e = log(T_bt) ∈ se(3), the body
+* **FrameTask** on the end-effector site (the profile's ``ee_site``, ``right_hand`` on the Sawyer): error e = log(T_bt) ∈ se(3), the body
   twist from the site to its target; Jacobian −Jlog(T_tb)·ᵇJ with ᵇJ the body
   Jacobian (site Jacobian rotated into the site frame). Costs: position
   (tool x, y, z) and orientation (rotation about tool x, y, z).
@@ -24,8 +24,8 @@ with, for the tasks below stacked as weighted residuals W_k Δq ≈ w_k,
 
 ``μ = lm_damping·‖w_frame‖²`` is mink's Levenberg–Marquardt term (it vanishes at
 convergence, keeping Newton's quadratic rate) and λ a tiny global damping.
-The step is full (mink's ``dt = 1``). ``head_pan`` is no part of any task: its
-column is left out of the QP and it keeps the value it is given.
+The step is full (mink's ``dt = 1``). Joints that are not arm joints (the Sawyer's ``head_pan``) are no
+part of any task: their columns are left out of the QP and they keep the values they are given.
 
 mink builds this QP with freshly allocated arrays each call (≈200 µs); here it
 is assembled in preallocated buffers and handed straight to daqp, mink's
@@ -44,7 +44,6 @@ Quaternions are w, x, y, z (MuJoCo order).
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from typing import Callable, Literal
 
@@ -52,41 +51,20 @@ import daqp
 import mujoco
 import numpy as np
 
+from sawyer_trace._compat import se3_frame_pose, se3_jlog_tb, se3_rminus
 from sawyer_trace.errors import UserError
-
-try:  # mink's compiled SE(3) helpers; mink itself falls back to its Python Lie groups the same way
-    if os.environ.get("MINK_DISABLE_NATIVE", ""):
-        raise ImportError
-    from mink.lie import _lie_ops_c as _se3
-except ImportError:  # pragma: no cover - exercised only without mink's native extension
-    _se3 = None
-from mink.lie import SE3
+from sawyer_trace.rotations import quats_to_matrices, relative_rotation_vectors
+from sawyer_trace.scenario import IKConfig
 
 Orientation = Literal["full", "axis"]
 
-#: Default tolerances: 0.01 mm and 0.01 degree.
-POSITION_TOLERANCE = 1e-5
-ORIENTATION_TOLERANCE = math.radians(0.01)
+#: Default tolerances (the schema's, ``ik.position_tolerance`` and ``ik.orientation_tolerance_deg``).
+POSITION_TOLERANCE = IKConfig().position_tolerance
+ORIENTATION_TOLERANCE = math.radians(IKConfig().orientation_tolerance_deg)
 
-
-def _rminus(target: np.ndarray, frame: np.ndarray) -> np.ndarray:
-    if _se3 is not None:
-        return _se3.se3_rminus(target, frame)
-    return SE3(wxyz_xyz=target).minus(SE3(wxyz_xyz=frame))
-
-
-def _jlog_tb(target: np.ndarray, frame: np.ndarray) -> np.ndarray:
-    if _se3 is not None:
-        return _se3.se3_jlog(_se3.se3_inverse_multiply(target, frame))
-    return (SE3(wxyz_xyz=target).inverse() @ SE3(wxyz_xyz=frame)).jlog()
-
-
-def _frame_pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
-    if _se3 is not None:
-        return _se3.xmat_xpos_to_wxyz_xyz(xmat, xpos)
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, xmat)
-    return np.concatenate([quat, xpos])
+_rminus = se3_rminus
+_jlog_tb = se3_jlog_tb
+_frame_pose = se3_frame_pose
 
 
 @dataclass(frozen=True)
@@ -188,21 +166,22 @@ class UnreachableWaypoints(UserError):
 class PathIK:
     """Solve a sequence of end-effector poses for the arm of ``robot`` (a :class:`sawyer_trace.model.Robot`).
 
-    ``weights`` is the MATLAB ``inverseKinematics`` weight vector
+    ``config`` is the scenario's ``[ik]`` section. ``config.weights`` is the MATLAB ``inverseKinematics`` weight vector
     ``[rot_x rot_y rot_z pos_x pos_y pos_z]`` (orientation first), mapped onto the
     frame task's orientation and position costs. In axis mode the roll weight
     (``rot_z``, about the tool axis) is unused and the axis-align cost is the mean
     of ``rot_x`` and ``rot_y``.
     """
 
-    def __init__(self, robot, *, weights=(1.0, 1.0, 1.0, 1.0, 1.0, 1.0), orientation: Orientation = "full",
-                 position_tolerance: float = POSITION_TOLERANCE, orientation_tolerance: float = ORIENTATION_TOLERANCE,
-                 max_iterations: int = 100, lm_damping: float = 1e-3, damping: float = 1e-12,
-                 posture_cost: float = 1e-3, limit_gain: float = 0.95, flip_threshold: float = 0.2,
-                 check_collisions: bool = True):
-        if orientation not in ("full", "axis"):
-            raise ValueError(f"orientation must be 'full' or 'axis', not {orientation!r}")
+    #: Global damping λ of the QP (tiny: it only keeps H positive definite) and mink's limit gain g.
+    DAMPING = 1e-12
+    LIMIT_GAIN = 0.95
+
+    def __init__(self, robot, config: IKConfig = IKConfig()):
+        if config.orientation not in ("full", "axis"):
+            raise ValueError(f"orientation must be 'full' or 'axis', not {config.orientation!r}")
         self.robot = robot
+        self.config = config
         self.model: mujoco.MjModel = robot.model
         self.data = mujoco.MjData(self.model)
         self.site_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, robot.ee_site)
@@ -214,20 +193,20 @@ class PathIK:
         self.arm_names = tuple(robot.arm_joint_names)
         self.lower = np.asarray(robot.lower, float)[self.arm]
         self.upper = np.asarray(robot.upper, float)[self.arm]
-        weights = np.asarray(weights, dtype=float)
-        self.orientation = orientation
+        weights = np.asarray(config.weights, dtype=float)
+        self.orientation = orientation = config.orientation
         self.position_cost = weights[3:6].copy()
         self.orientation_cost = weights[0:3].copy() if orientation == "full" else np.zeros(3)
         self.axis_cost = float(np.mean(weights[0:2]))
-        self.position_tolerance = position_tolerance
-        self.orientation_tolerance = orientation_tolerance
-        self.max_iterations = max_iterations
-        self.lm_damping = lm_damping
-        self.damping = damping
-        self.posture_cost = posture_cost
-        self.limit_gain = limit_gain
-        self.flip_threshold = flip_threshold
-        self.check_collisions = check_collisions
+        self.position_tolerance = config.position_tolerance
+        self.orientation_tolerance = math.radians(config.orientation_tolerance_deg)
+        self.max_iterations = config.max_iterations
+        self.lm_damping = config.lm_damping
+        self.damping = damping = self.DAMPING
+        self.posture_cost = posture_cost = config.posture_cost
+        self.limit_gain = limit_gain = self.LIMIT_GAIN
+        self.flip_threshold = config.flip_threshold
+        self.check_collisions = config.check_collisions
         n = len(self.arm)
         nv = self.model.nv
         self._jac = np.zeros((6, nv))
@@ -425,11 +404,7 @@ def pose_steps(position: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """
     steps = np.zeros((len(position) - 1, 6))
     steps[:, :3] = np.diff(position, axis=0)
-    relative = np.empty(4)
-    for i in range(len(position) - 1):
-        inverse = np.array([quat[i][0], -quat[i][1], -quat[i][2], -quat[i][3]])
-        mujoco.mju_mulQuat(relative, quat[i + 1], inverse)
-        mujoco.mju_quat2Vel(steps[i, 3:], relative, 1.0)
+    steps[:, 3:] = relative_rotation_vectors(quat)
     return steps
 
 
@@ -455,8 +430,5 @@ def pose_targets(position: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np
     position = np.asarray(position, dtype=float)
     quat = np.asarray(quat, dtype=float)
     quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-    w, x, y, z = quat.T
-    mats = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
+    mats = quats_to_matrices(quat)
     return np.hstack([quat, position]), mats, mats[:, 2::3].copy()

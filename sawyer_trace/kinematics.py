@@ -16,14 +16,18 @@ supported. ``tests/test_kinematics.py`` checks it against ``mj_kinematics``.
 
 from __future__ import annotations
 
+import weakref
+
 import mujoco
 import numpy as np
 
+from sawyer_trace.rotations import frame_with_z, matrices_to_quats, quat_angles, quat_to_mat
+
+__all__ = ["body_poses", "matrices_to_quats", "quat_angles", "site_pose_quats", "site_poses"]
+
 
 def _quat_to_matrix(quat: np.ndarray) -> np.ndarray:
-    mat = np.zeros(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=float))
-    return mat.reshape(3, 3)
+    return quat_to_mat(quat, normalize=False)  # the model's own unit quaternions, to the last bit
 
 
 # Poses are kept "structure of arrays": positions (3, N), rotations (3, 3, N), so that each product of
@@ -103,13 +107,12 @@ class _HingeChain:
         while b != 0:
             chain.append(int(b))
             b = model.body_parentid[b]
-        self.model = model
         self.steps = []
         previous = np.eye(3)
         for b in reversed(chain):
             j = model.body_jntadr[b]
             axis = model.jnt_axis[j]
-            frame = _frame_with_z(axis)
+            frame = frame_with_z(axis)
             constant = previous.T @ _quat_to_matrix(model.body_quat[b]) @ frame
             self.steps.append((constant, previous.T @ model.body_pos[b], int(model.jnt_qposadr[j])))
             previous = frame
@@ -142,18 +145,8 @@ class _HingeChain:
         return site_pos.T.copy(), site_rot.transpose(2, 0, 1).copy()
 
 
-def _frame_with_z(axis: np.ndarray) -> np.ndarray:
-    """An orthonormal matrix whose third column is the unit vector ``axis`` (identity for +z)."""
-    z = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-    if np.allclose(z, [0.0, 0.0, 1.0]):
-        return np.eye(3)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
-
-
-_CHAINS: dict[tuple[int, str], _HingeChain] = {}
+#: Folded chains per model and site; a model that is no longer used anywhere drops its entries.
+_CHAINS: weakref.WeakKeyDictionary[mujoco.MjModel, dict[str, _HingeChain | None]] = weakref.WeakKeyDictionary()
 
 
 def site_poses(model: mujoco.MjModel, qpos: np.ndarray, site: str) -> tuple[np.ndarray, np.ndarray]:
@@ -163,12 +156,10 @@ def site_poses(model: mujoco.MjModel, qpos: np.ndarray, site: str) -> tuple[np.n
     URDF arm) takes the folded fast path of :class:`_HingeChain`.
     """
     qpos = np.atleast_2d(np.asarray(qpos, dtype=float))
-    key = (id(model), site)
-    chain = _CHAINS.get(key)
-    if chain is None or chain.model is not model:
-        chain = _HingeChain(model, site) if _HingeChain.applies(model, site) else None
-        if chain is not None:
-            _CHAINS[key] = chain
+    chains = _CHAINS.setdefault(model, {})
+    if site not in chains:
+        chains[site] = _HingeChain(model, site) if _HingeChain.applies(model, site) else None
+    chain = chains[site]
     if chain is not None:
         return chain.poses(qpos)
     sid = model.site(site).id
@@ -186,44 +177,7 @@ def site_poses(model: mujoco.MjModel, qpos: np.ndarray, site: str) -> tuple[np.n
     return site_pos.T.copy(), site_rot.transpose(2, 0, 1).copy()
 
 
-def matrices_to_quats(rot: np.ndarray) -> np.ndarray:
-    """Unit quaternions (N, 4) w, x, y, z (w >= 0) of rotation matrices (N, 3, 3).
-
-    Shepperd's method, vectorised: of 4w², 4x², 4y², 4z² (1 ± the diagonal terms) the largest gives its
-    component as a square root, the other three follow from the off-diagonal sums and differences
-    divided by it, so no branch divides by a small number.
-    """
-    m = rot
-    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
-    squares = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], axis=1)
-    branch = np.argmax(squares, axis=1)
-    big = np.sqrt(np.maximum(np.take_along_axis(squares, branch[:, None], axis=1)[:, 0], 1e-300)) / 2
-    quarter = 0.25 / big
-    d21, d02, d10 = m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]
-    s01, s02, s12 = m[:, 0, 1] + m[:, 1, 0], m[:, 0, 2] + m[:, 2, 0], m[:, 1, 2] + m[:, 2, 1]
-    candidates = np.stack([
-        np.stack([big, d21 * quarter, d02 * quarter, d10 * quarter], axis=1),  # w largest
-        np.stack([d21 * quarter, big, s01 * quarter, s02 * quarter], axis=1),  # x largest
-        np.stack([d02 * quarter, s01 * quarter, big, s12 * quarter], axis=1),  # y largest
-        np.stack([d10 * quarter, s02 * quarter, s12 * quarter, big], axis=1),  # z largest
-    ], axis=1)
-    quat = candidates[np.arange(len(m)), branch]
-    return np.where(quat[:, :1] < 0, -quat, quat)
-
-
 def site_pose_quats(model: mujoco.MjModel, qpos: np.ndarray, site: str) -> tuple[np.ndarray, np.ndarray]:
     """World position (N, 3) m and orientation (N, 4) w, x, y, z (w >= 0) of ``site`` for configurations (N, nq)."""
     pos, rot = site_poses(model, qpos, site)
     return pos, matrices_to_quats(rot)
-
-
-def quat_angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle (rad) of the rotation between unit quaternions a_k and b_k (K, 4), w, x, y, z.
-
-    With d = conj(b) a = (w, v): θ = 2 atan2(|v|, |w|), accurate near zero (unlike 2 acos |a·b|).
-    """
-    w1, v1 = a[:, 0], a[:, 1:]
-    w2, v2 = b[:, 0], b[:, 1:]
-    w = np.abs(w1 * w2 + np.einsum("ij,ij->i", v1, v2))
-    v = w2[:, None] * v1 - w1[:, None] * v2 - np.cross(v2, v1)
-    return 2.0 * np.arctan2(np.linalg.norm(v, axis=1), w)

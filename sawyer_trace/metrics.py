@@ -31,10 +31,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sawyer_trace.kinematics import quat_angles
 from sawyer_trace.paths.reference import PolylineReference
-from sawyer_trace.plan import trace_steps
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
+from sawyer_trace.plan import Plan, trace_steps
+from sawyer_trace.rotations import quat_angles
+from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
+
 
 @dataclass
 class _Stat:
@@ -56,13 +57,12 @@ class _Stat:
 
 
 @dataclass
-class RunMetrics:
+class RunMetrics(SimSubscriber):
     """Accumulates the fidelity metrics of a run (a :class:`~sawyer_trace.simtypes.SimSubscriber`)."""
 
-    ee_site: str
     joint_names: tuple[str, ...]
     effort_limits: np.ndarray
-    plan: object = None
+    plan: Plan | None = None
     tracking: _Stat = field(default_factory=_Stat)
     orientation: _Stat = field(default_factory=_Stat)
     trace: _Stat = field(default_factory=_Stat)
@@ -77,7 +77,6 @@ class RunMetrics:
     warnings: list[str] = field(default_factory=list)
     outcome: SimOutcome | None = None
     traced_points: dict[int, list[np.ndarray]] = field(default_factory=dict)
-    trace_max_by_segment: dict[int, float] = field(default_factory=dict)
     mode: str = "trajectory"
 
     # ------------------------------------------------------------------ subscriber
@@ -118,8 +117,6 @@ class RunMetrics:
             if self._polylines:
                 distances = self._reference.distance(points, segment=int(seg))
                 self.trace.add(distances)
-                self.trace_max_by_segment[int(seg)] = max(self.trace_max_by_segment.get(int(seg), 0.0),
-                                                          float(distances.max()))
                 self.trace_plan.add(self._reference.distance(ref_pos[rows], segment=int(seg)))
                 self.traced_points.setdefault(int(seg), []).append(points)
             else:
@@ -139,17 +136,13 @@ class RunMetrics:
     def hausdorff(self) -> float | None:
         """The largest symmetric Hausdorff distance (m) between a traced boundary and its shape, or None.
 
-        One direction (traced points to the boundary) is the per-boundary maximum
-        already measured step by step; the other is from the boundary's vertices to
-        the traced path as a polyline.
+        Per boundary, :meth:`~sawyer_trace.paths.reference.PolylineReference.hausdorff` of the traced path
+        (an open polyline) and the boundary.
         """
         if not self.traced_points or not self._polylines:
             return None
-        worst = 0.0
-        for seg, parts in sorted(self.traced_points.items()):
-            back = self._reference.distance_from_boundary(seg, np.vstack(parts)).max()
-            worst = max(worst, self.trace_max_by_segment[seg], float(back))
-        return worst
+        return max(self._reference.hausdorff(np.vstack(parts), seg, closed=False)
+                   for seg, parts in sorted(self.traced_points.items()))
 
     def summary(self, wall_s: float) -> dict:
         """The nested metrics dict of ``summary.json`` (lengths in mm, angles in degrees)."""
@@ -193,6 +186,8 @@ class RunMetrics:
                     "warnings": len(self.warnings)},
         }
         if self.mode == "supervisor":
-            summary["supervisor"] = {"reached": len(self.reached), "waypoints": len(self.plan.ik.index),
-                                     "in_order": self.reached == sorted(self.reached)}
+            planned = [int(i) for i in self.plan.ik.index]
+            summary["supervisor"] = {"reached": len(self.reached), "waypoints": len(planned),
+                                     # the reached waypoints are the plan's, in plan order, none skipped
+                                     "in_order": self.reached == planned[:len(self.reached)]}
         return summary

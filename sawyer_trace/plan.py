@@ -1,5 +1,7 @@
 """Plan a scenario: task-space path → IK → timed joint trajectory, as one plain :class:`Plan`.
 
+``trace_segments`` is re-exported from :mod:`sawyer_trace.pathtypes`.
+
 The closed-loop stage consumes the :class:`Plan` directly (its trajectory is
 evaluable at any time); ``sawyer-trace plan`` writes it as ``plan.npz``:
 
@@ -20,7 +22,6 @@ q, qd, qdd         (K, n)       joint positions (rad), velocities (rad/s), accel
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -30,26 +31,54 @@ import numpy as np
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.errors import UserError
 from sawyer_trace.ik import IKResult, PathIK, UnreachableWaypoints
+from sawyer_trace.pathtypes import Kind, TaskPath, trace_segments
 from sawyer_trace.progress import Progress
 from sawyer_trace.scenario import IKConfig, Scenario, TrajectoryConfig
 from sawyer_trace.trajectory import JointTrajectory, TrajectorySample, time_path
 
 if TYPE_CHECKING:
     from sawyer_trace.model import Robot
-    from sawyer_trace.paths import TaskPath
 
-TRACE_KIND = 2  # sawyer_trace.paths.Kind.TRACE (not imported here: the paths stack loads OpenCV)
+#: The held joint the ``ik.head_pan`` key sets (the Sawyer's head), when the robot's profile holds it.
+HEAD_PAN = "head_pan"
+
+
+@dataclass(frozen=True)
+class Waypoints:
+    """The task-space targets a plan visits, in plan order (the reachable ones).
+
+    ``index`` (M,) into the task path; ``q`` (M, nq) their IK solutions;
+    ``position`` (M, 3) m; ``quat`` (M, 4) w, x, y, z; ``kind`` and ``segment``
+    (M,) as in the task path; ``time`` (M,) s: when the plan's trajectory reaches each.
+    """
+
+    index: np.ndarray
+    q: np.ndarray
+    position: np.ndarray
+    quat: np.ndarray
+    kind: np.ndarray
+    segment: np.ndarray
+    time: np.ndarray
+
+    def trace_bounds(self) -> list[tuple[int, int, int]]:
+        """``(segment, first, last)`` plan positions of each traced boundary's trace waypoints."""
+        bounds = []
+        trace = self.kind == Kind.TRACE
+        for seg in np.unique(self.segment[trace]):
+            where = np.flatnonzero(trace & (self.segment == seg))
+            bounds.append((int(seg), int(where[0]), int(where[-1])))
+        return bounds
 
 
 @dataclass(frozen=True, eq=False)
 class Plan:
     """Everything the closed-loop stage needs to follow a path.
 
-    ``task_path`` all waypoints as built (a :class:`sawyer_trace.paths.TaskPath`);
+    ``task_path`` all waypoints as built (a :class:`sawyer_trace.pathtypes.TaskPath`);
     ``ik`` solutions of the reachable ones (``ik.index`` into ``task_path``) and the
     report over all; ``trajectory`` through ``ik.q``; ``velocity_limits``
     (rad/s) and ``acceleration_limits`` (rad/s²) it was fitted within;
-    ``sample_rate`` (Hz) the simulation rate. Joint arrays in qpos order.
+    ``sample_rate`` (Hz) the rate :meth:`sample` uses by default (``plan.npz``). Joint arrays in qpos order.
     """
 
     task_path: TaskPath
@@ -67,6 +96,14 @@ class Plan:
     @property
     def waypoint_index(self) -> np.ndarray:
         return self.ik.index
+
+    def waypoints(self) -> Waypoints:
+        """The reachable waypoints with their solutions and times (what the simulator and ``plan.npz`` use)."""
+        path = self.task_path
+        index = np.asarray(self.ik.index)
+        return Waypoints(index=index, q=np.asarray(self.ik.q), position=np.asarray(path.position)[index],
+                         quat=np.asarray(path.quat)[index], kind=np.asarray(path.kind)[index],
+                         segment=np.asarray(path.segment)[index], time=np.asarray(self.trajectory.waypoint_times))
 
     def sample(self, rate: float | None = None) -> TrajectorySample:
         """The trajectory on the grid k / rate (default: the simulation rate)."""
@@ -88,13 +125,6 @@ class Plan:
                 f"{len(traj.stops) - 1} piece(s); peak joint speed {fraction:.1%} of its limit ({joint})")
 
 
-def trace_segments(kind: np.ndarray, segment: np.ndarray) -> np.ndarray:
-    """(N-1,) bool: True where waypoint i → i+1 runs along one traced boundary."""
-    kind = np.asarray(kind)
-    segment = np.asarray(segment)
-    return (kind[1:] == TRACE_KIND) & (kind[:-1] == TRACE_KIND) & (segment[1:] == segment[:-1])
-
-
 def trace_steps(plan: "Plan", waypoint: np.ndarray) -> np.ndarray:
     """(K,) bool for simulation steps heading to task-path waypoints ``waypoint`` (K,): True when that waypoint
     and the reachable waypoint before it in the plan lie on one traced boundary (the step runs along it)."""
@@ -106,13 +136,21 @@ def trace_steps(plan: "Plan", waypoint: np.ndarray) -> np.ndarray:
 
 
 def path_ik(robot: Robot, config: IKConfig) -> PathIK:
-    """The IK solver a scenario's ``[ik]`` section describes."""
-    return PathIK(robot, weights=config.weights, orientation=config.orientation,
-                  position_tolerance=config.position_tolerance,
-                  orientation_tolerance=math.radians(config.orientation_tolerance_deg),
-                  max_iterations=config.max_iterations, lm_damping=config.lm_damping,
-                  posture_cost=config.posture_cost, flip_threshold=config.flip_threshold,
-                  check_collisions=config.check_collisions)
+    """The IK solver a scenario's ``[ik]`` section describes (same as ``PathIK(robot, config)``)."""
+    return PathIK(robot, config)
+
+
+def start_configuration(robot: Robot, ik_config: IKConfig) -> np.ndarray:
+    """Where a plan starts: the robot's home pose, its held joints at their profile angles (``ik.head_pan``
+    for a held ``head_pan``)."""
+    q = np.array(robot.home_q, dtype=float)
+    held = dict(robot.profile.held)
+    if HEAD_PAN in held:
+        held[HEAD_PAN] = ik_config.head_pan
+    names = list(robot.joint_names)
+    for name, value in held.items():
+        q[names.index(name)] = value
+    return q
 
 
 def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(), trajectory_config: TrajectoryConfig = TrajectoryConfig(),
@@ -122,9 +160,8 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
     Raises :class:`~sawyer_trace.ik.UnreachableWaypoints` (a UserError naming ``source``)
     when a waypoint is unreachable and ``ik_config.on_unreachable`` is ``"error"``.
     """
-    solver = path_ik(robot, ik_config)
-    q_start = np.array(robot.neutral_q, dtype=float)
-    q_start[list(robot.joint_names).index("head_pan")] = ik_config.head_pan
+    solver = PathIK(robot, ik_config)
+    q_start = start_configuration(robot, ik_config)
     with Progress(len(task_path.position), "IK solve", unit="waypoints", enabled=progress) as bar:
         result = solver.solve_path(task_path.position, task_path.quat, q_start, progress=bar.set)
     report = result.report
@@ -151,26 +188,26 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
 
 def plan_scenario(scenario: Scenario, base_dir: str | Path | None = None, *, source: str | None = None,
                   progress: bool = True) -> Plan:
-    """Build the scenario's task path (``base_dir`` resolves its relative file names) and plan it
-    on the embedded Sawyer; ``source`` names the scenario file in error messages."""
-    from sawyer_trace.model import load_sawyer
+    """Build the scenario's task path and plan it on the scenario's robot (``[robot]``, with the joint
+    damping, armature and timestep of ``[sim]``); ``source`` names the scenario file in error messages.
+    ``base_dir`` is accepted for compatibility: a validated scenario's paths are absolute already."""
+    from sawyer_trace.model import load_robot
     from sawyer_trace.paths import build_task_path
 
     task_path = build_task_path(scenario, base_dir)
-    return plan_path(load_sawyer(), task_path, scenario.ik, scenario.trajectory, progress=progress, source=source)
+    robot = load_robot(scenario.robot, scenario.sim, source=source)
+    return plan_path(robot, task_path, scenario.ik, scenario.trajectory, progress=progress, source=source)
 
 
 def write_plan(plan: Plan, destination: str | Path, sample: TrajectorySample | None = None) -> Path:
     """Write ``plan.npz`` (keys in the module docstring) atomically; returns its path."""
     sample = plan.sample() if sample is None else sample
-    index = plan.waypoint_index
-    path = plan.task_path
+    wp = plan.waypoints()
     destination = Path(destination)
     with atomic_path(destination) as tmp:
         with open(tmp, "wb") as handle:
             np.savez_compressed(
-                handle, joint_names=np.array(plan.joint_names), waypoint_q=plan.waypoint_q,
-                waypoint_t=plan.trajectory.waypoint_times, waypoint_index=index,
-                waypoint_position=np.asarray(path.position)[index], waypoint_quat=np.asarray(path.quat)[index],
-                waypoint_kind=np.asarray(path.kind)[index], t=sample.t, q=sample.q, qd=sample.qd, qdd=sample.qdd)
+                handle, joint_names=np.array(plan.joint_names), waypoint_q=wp.q, waypoint_t=wp.time,
+                waypoint_index=wp.index, waypoint_position=wp.position, waypoint_quat=wp.quat,
+                waypoint_kind=wp.kind, t=sample.t, q=sample.q, qd=sample.qd, qdd=sample.qdd)
     return destination

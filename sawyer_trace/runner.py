@@ -23,45 +23,41 @@ from pathlib import Path
 from typing import Sequence
 
 from sawyer_trace.atomic import atomic_open, prepare_folder
-from sawyer_trace.control import build_plant
+from sawyer_trace.control import Plant, build_plant
 from sawyer_trace.metrics import RunMetrics
-from sawyer_trace.model import ConvertOptions, load_sawyer
+from sawyer_trace.model import Robot, load_robot
 from sawyer_trace.paths import build_task_path
-from sawyer_trace.resources import resolve_data_path
-from sawyer_trace.plan import plan_path
+from sawyer_trace.plan import Plan, plan_path
 from sawyer_trace.progress import Progress
 from sawyer_trace.record import make_recorders
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
 from sawyer_trace.scene import add_tracing_surface
 from sawyer_trace.sim import simulate
-from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber
+from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber, StateChunk
 
 
 @dataclass
 class RunResult:
-    """What a run produced: the ``summary`` dict, the simulation ``outcome``, the folder and its files."""
+    """What a run produced: the ``summary`` dict, the simulation ``outcome``, the folder and its files,
+    and the ``plan`` it followed."""
 
     summary: dict
     outcome: SimOutcome
     out_dir: Path
     files: list[Path] = field(default_factory=list)
-    plan: object = None
+    plan: Plan | None = None
 
 
-class _SimProgress:
-    """A progress bar over simulated time (a subscriber)."""
+class _SimProgress(SimSubscriber):
+    """A progress bar over simulated time."""
 
     def __init__(self, duration: float, enabled: bool):
         self.bar = Progress(int(math.ceil(duration * 1000)), "simulate", unit="ms simulated", enabled=enabled)
 
-    def on_start(self, context) -> None: ...
-
-    def on_chunk(self, chunk) -> None:
+    def on_chunk(self, chunk: StateChunk) -> None:
         self.bar.set(int(round(chunk.time[-1] * 1000)) + 1)
 
-    def on_event(self, event) -> None: ...
-
-    def on_finish(self, outcome) -> None:
+    def on_finish(self, outcome: SimOutcome) -> None:
         self.bar.close(note=None if outcome.ok else "stopped")
 
 
@@ -77,23 +73,21 @@ def write_json(path: Path, data: dict) -> Path:
 class RunSetup:
     """Everything a run simulates: the robot, the planned path, the plant (scene + control) and the context."""
 
-    robot: object
-    plan: object
-    plant: object
+    robot: Robot
+    plan: Plan
+    plant: Plant
     context: SimContext
 
 
 def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
-    """Robot (with the scenario's joint damping, armature, timestep), path, plan, scene with the tracing
-    surface, and the plant, for ``loaded.scenario``. Bad input raises UserError."""
+    """Robot (``[robot]``, with the joint damping, armature, timestep of ``[sim]``), path, plan, scene with
+    the tracing surface, and the plant, for ``loaded.scenario``. Bad input raises UserError."""
     scenario = loaded.scenario
-    robot = load_sawyer(ConvertOptions(damping=scenario.sim.joint_damping, armature=scenario.sim.armature,
-                                       timestep=scenario.sim.timestep))
-    task_path = build_task_path(scenario, loaded.base_dir)
+    robot = load_robot(scenario.robot, scenario.sim, source=loaded.source)
+    task_path = build_task_path(scenario)
     plan = plan_path(robot, task_path, scenario.ik, scenario.trajectory, progress=progress, source=loaded.source)
     spec = robot.spec.copy()
-    image = resolve_data_path(scenario.source.image, loaded.base_dir) if scenario.source.kind == "image" else None
-    add_tracing_surface(spec, scenario, task_path, image)
+    add_tracing_surface(spec, scenario, task_path)
     plant = build_plant(spec, robot.ee_site, robot.effort_limits, plan.waypoint_q[0], scenario.control)
     context = SimContext(robot=robot, model=plant.model, plan=plan, scenario=scenario, timestep=plant.timestep,
                          mode=scenario.control.mode)
@@ -107,7 +101,7 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
     out_dir = Path(out_dir)
     setup = prepare_run(loaded, progress=progress)
     robot, plan, plant, context = setup.robot, setup.plan, setup.plant, setup.context
-    metrics = RunMetrics(ee_site=robot.ee_site, joint_names=robot.joint_names, effort_limits=robot.effort_limits)
+    metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
     recorders = list(make_recorders(scenario, out_dir, progress=progress)) if record else []
     bar = _SimProgress(plan.trajectory.duration + scenario.sim.settle_time, progress)
     subscribers = [metrics, *recorders, *extra_subscribers, bar]

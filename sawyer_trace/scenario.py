@@ -39,14 +39,17 @@ from sawyer_trace.resources import resolve_data_path, scene_path
 
 
 def option(default: Any, doc: str, *, min: float | None = None, max: float | None = None,
-           exclusive_min: bool = False, path: bool = False, length: int | None = None) -> Any:
+           exclusive_min: bool = False, path: bool = False, length: int | None = None,
+           packages: bool = False) -> Any:
     """A scenario field: default value, one-line documentation and its valid range.
 
     ``min``/``max`` bound numbers (and every element of a number list);
     ``exclusive_min`` makes ``min`` strict; ``path`` marks a file path resolved
-    against the scenario's folder; ``length`` fixes the length of a list.
+    against the scenario's folder; ``length`` fixes the length of a list; ``packages`` marks a list of
+    ``NAME=DIR`` items whose folders resolve like paths.
     """
-    meta = {"doc": doc, "min": min, "max": max, "exclusive_min": exclusive_min, "path": path, "length": length}
+    meta = {"doc": doc, "min": min, "max": max, "exclusive_min": exclusive_min, "path": path, "length": length,
+            "packages": packages}
     if isinstance(default, (list, dict)):
         raise TypeError("use a tuple for list defaults")
     return field(default=default, metadata=meta)
@@ -198,7 +201,8 @@ class TrajectoryConfig:
     velocity_fraction: float = option(1.0, "Fraction of each joint's URDF velocity limit the trajectory may use.",
                                       min=0, exclusive_min=True, max=1)
     acceleration_limit: float = option(4.0, "Joint acceleration limit (rad/s^2), every arm joint.", min=0, exclusive_min=True)
-    sample_rate: float = option(1000.0, "Rate plan.npz is sampled at (Hz): the simulation rate.", min=0, exclusive_min=True)
+    sample_rate: float = option(1000.0, "Rate plan.npz (sawyer-trace plan) is sampled at (Hz); a run steps at "
+                                        "1 / sim.timestep whatever this is.", min=0, exclusive_min=True)
 
 
 @dataclass(frozen=True)
@@ -281,6 +285,56 @@ class OutputConfig:
 
 
 @dataclass(frozen=True)
+class RobotConfig:
+    """The robot: the embedded Sawyer, or a URDF or MJCF of your own, and its profile's entries.
+
+    Unset keys keep the embedded Sawyer's profile (``assets/sawyer/profile.toml``): end-effector site
+    ``right_hand``, arm joints ``right_j0..6``, its neutral pose as home.
+    """
+
+    urdf: Optional[str] = option(
+        None, "URDF file of the robot (e.g. sawyer_description's urdf/sawyer.urdf); default: the embedded Sawyer.",
+        path=True)
+    mjcf: Optional[str] = option(
+        None, "MJCF file of the robot instead (one written by sawyer-trace convert, or MuJoCo Menagerie's); "
+              "exclusive with urdf.", path=True)
+    packages: Optional[tuple[str, ...]] = option(
+        None, "ROS packages the URDF's package:// mesh URIs name, as NAME=DIR items (a comma-separated string "
+              "works with --set); searched before ROS_PACKAGE_PATH.", packages=True)
+    ee_site: Optional[str] = option(None, "End-effector site the IK, controller and metrics follow (default: the "
+                                          "profile's, right_hand).")
+    arm_joints: Optional[tuple[str, ...]] = option(
+        None, "Joints the IK moves (default: the profile's, right_j0..right_j6); other joints are held.")
+    home: Optional[tuple[float, ...]] = option(
+        None, "Home pose every plan starts from: one angle (rad) per arm joint, in arm_joints order "
+              "(default: the profile's neutral pose).")
+
+    def __post_init__(self) -> None:
+        if self.urdf is not None and self.mjcf is not None:
+            raise ValueError("give robot.urdf or robot.mjcf, not both")
+        if self.home is not None and self.arm_joints is not None and len(self.home) != len(self.arm_joints):
+            raise ValueError(f"home has {len(self.home)} angles for {len(self.arm_joints)} arm joints")
+
+    def package_map(self) -> dict[str, str]:
+        """``packages`` as ``{NAME: DIR}`` (folders made absolute and checked by the validator)."""
+        return dict(item.split("=", 1) for item in (self.packages or ()))
+
+    def profile(self, base: Any, *, source: str | None = None) -> Any:
+        """``base`` (a :class:`~sawyer_trace.model.profile.RobotProfile`) with this section's entries applied."""
+        arm = self.arm_joints if self.arm_joints is not None else base.arm_joints
+        home = None
+        if self.home is not None:
+            if len(self.home) != len(arm):
+                raise UserError(f"{len(self.home)} angles given for the {len(arm)} arm joints {', '.join(arm)}",
+                                file=source, field="robot.home")
+            home = {**base.home, **dict(zip(arm, self.home))}
+        held = None
+        if self.arm_joints is not None:  # a joint of the base profile's held ones that is now an arm joint moves
+            held = {k: v for k, v in base.held.items() if k not in self.arm_joints}
+        return base.replace(ee_site=self.ee_site, arm_joints=self.arm_joints, home=home, held=held)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole run: where the shape comes from and how each stage treats it."""
 
@@ -292,6 +346,7 @@ class Scenario:
     output: OutputConfig = section(OutputConfig, "What a run records: run.mcap, video.mp4, plots.")
     control: ControlConfig = section(ControlConfig, "The joint controller and how it is driven.")
     sim: SimConfig = section(SimConfig, "The physics simulation.")
+    robot: RobotConfig = section(RobotConfig, "The robot: embedded Sawyer, your URDF or MJCF, its profile.")
 
 
 # --------------------------------------------------------------------------------------
@@ -362,12 +417,13 @@ class _Validator:
             options = [a for a in get_args(tp) if a is not type(None)]
             if value is None or (isinstance(value, str) and value.lower() == "none" and str not in options):
                 return None
-            errors = []
+            if len(options) == 1:  # Optional[X]: X's own message
+                return self.value(options[0], value, dotted, meta)
             for opt in options:
                 try:
                     return self.value(opt, value, dotted, meta)
-                except UserError as error:
-                    errors.append(error)
+                except UserError:
+                    continue
             self.fail(dotted, f"expected {_type_name(tp)}, got {value!r}")
         if origin is Literal:
             choices = get_args(tp)
@@ -375,6 +431,8 @@ class _Validator:
                 self.fail(dotted, f"{value!r} is not valid; valid: " + ", ".join(repr(c) for c in choices))
             return value
         if origin is tuple:
+            if meta.get("packages"):
+                return self.packages(value, dotted)
             if not isinstance(value, (list, tuple)):
                 self.fail(dotted, f"expected {_type_name(tp)}, got {value!r}")
             length = meta.get("length")
@@ -417,6 +475,23 @@ class _Validator:
 
     def resolve_path(self, text: str) -> Path:
         return resolve_data_path(text, self.base_dir)
+
+    def packages(self, value: Any, dotted: str) -> tuple[str, ...]:
+        """``NAME=DIR`` items (a list, or one comma-separated string) with DIR made absolute and checked."""
+        items = value.split(",") if isinstance(value, str) else value
+        if not isinstance(items, (list, tuple)) or not all(isinstance(i, str) for i in items):
+            self.fail(dotted, f"expected a list of NAME=DIR strings, got {value!r}")
+        out = []
+        for item in items:
+            name, sep, folder = item.strip().partition("=")
+            if not sep or not name or not folder:
+                self.fail(dotted, f"{item!r}: expected NAME=DIR, e.g. sawyer_description=/path/to/it")
+            resolved = Path(folder).expanduser()
+            resolved = resolved if resolved.is_absolute() else (self.base_dir / resolved).resolve()
+            if not resolved.is_dir():
+                self.fail(dotted, f"{item!r}: no such folder {resolved}")
+            out.append(f"{name}={resolved}")
+        return tuple(out)
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
@@ -495,6 +570,19 @@ def _path_keys(cls: type = Scenario, prefix: str = "") -> set[str]:
     return keys
 
 
+def _package_keys(cls: type = Scenario, prefix: str = "") -> set[str]:
+    """Dotted names of the ``NAME=DIR`` list fields of the schema."""
+    keys = set()
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        dotted = f"{prefix}.{f.name}" if prefix else f.name
+        if f.metadata.get("section"):
+            keys |= _package_keys(hints[f.name], dotted)
+        elif f.metadata.get("packages"):
+            keys.add(dotted)
+    return keys
+
+
 def _paths_from_cwd(overrides: typing.Iterable[str]) -> list[str]:
     """A relative file path given with ``--set`` names a file in the working folder when one is there."""
     out = []
@@ -505,6 +593,15 @@ def _paths_from_cwd(overrides: typing.Iterable[str]) -> list[str]:
         if dotted in path_keys and isinstance(value, str) and not Path(value).is_absolute() \
                 and (Path.cwd() / value).exists():
             text = f"{dotted}={_toml_value(str((Path.cwd() / value).resolve()))}"
+        elif dotted in _package_keys() and isinstance(value, (str, list)):
+            items = value.split(",") if isinstance(value, str) else value
+            fixed = []
+            for item in items:
+                name, sep, folder = str(item).strip().partition("=")
+                if sep and folder and not Path(folder).expanduser().is_absolute() and (Path.cwd() / folder).is_dir():
+                    item = f"{name}={(Path.cwd() / folder).resolve()}"
+                fixed.append(item)
+            text = f"{dotted}={_toml_value(fixed)}"
         out.append(text)
     return out
 

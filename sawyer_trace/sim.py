@@ -26,17 +26,24 @@ from __future__ import annotations
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, NamedTuple, Sequence
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
 from sawyer_trace.control import InverseDynamics, Plant, computed_torque, feedforward_controls
-from sawyer_trace.kinematics import quat_angles, site_pose_quats
-from sawyer_trace.plan import TRACE_KIND
+from sawyer_trace.kinematics import site_pose_quats
+from sawyer_trace.plan import Waypoints
+from sawyer_trace.rotations import quat_angles
 from sawyer_trace.scenario import ControlConfig, SimConfig
 from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
+
+if TYPE_CHECKING:
+    from sawyer_trace.plan import Plan
+    from sawyer_trace.trajectory import JointTrajectory
+
+__all__ = ["ChunkResult", "Reference", "Simulation", "SimulationError", "Waypoints", "simulate"]
 
 
 #: A reference: times (K,) s -> (q, q̇, q̈), each (K, nq).
@@ -45,41 +52,6 @@ Reference = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 class SimulationError(Exception):
     """The physics went wrong (non-finite state, a MuJoCo warning) or the supervisor gave up."""
-
-
-@dataclass(frozen=True)
-class Waypoints:
-    """The task-space targets the run visits, in plan order (the reachable ones).
-
-    ``index`` (M,) into the task path; ``q`` (M, nq) their IK solutions;
-    ``position`` (M, 3) m; ``quat`` (M, 4) w, x, y, z; ``kind`` and ``segment``
-    (M,) as in the task path; ``time`` (M,) s: when the plan reaches each.
-    """
-
-    index: np.ndarray
-    q: np.ndarray
-    position: np.ndarray
-    quat: np.ndarray
-    kind: np.ndarray
-    segment: np.ndarray
-    time: np.ndarray
-
-    @classmethod
-    def from_plan(cls, plan) -> "Waypoints":
-        path = plan.task_path
-        index = np.asarray(plan.ik.index)
-        return cls(index=index, q=np.asarray(plan.ik.q), position=np.asarray(path.position)[index],
-                   quat=np.asarray(path.quat)[index], kind=np.asarray(path.kind)[index],
-                   segment=np.asarray(path.segment)[index], time=np.asarray(plan.trajectory.waypoint_times))
-
-    def trace_bounds(self) -> list[tuple[int, int, int]]:
-        """``(segment, first, last)`` plan positions of each traced boundary's trace waypoints."""
-        bounds = []
-        trace = self.kind == TRACE_KIND
-        for seg in np.unique(self.segment[trace]):
-            where = np.flatnonzero(trace & (self.segment == seg))
-            bounds.append((int(seg), int(where[0]), int(where[-1])))
-        return bounds
 
 
 class _Feedforward:
@@ -130,6 +102,19 @@ class _ChunkPlan:
     ref_ee_quat: np.ndarray
 
 
+class ChunkResult(NamedTuple):
+    """A simulated chunk, as :meth:`Simulation.execute` returns it: ``qpos`` (K, nq), ``qvel`` (K, nv) and
+    ``sensors`` (K, nsensordata) of the states *before* each step, the ``final`` state (mjSTATE_FULLPHYSICS),
+    MuJoCo's ``warnings`` counters raised (name, count) and the warning texts (``messages``) it printed."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    sensors: np.ndarray
+    final: np.ndarray
+    warnings: list[tuple[str, int]]
+    messages: list[str]
+
+
 class _TrajectoryEvents:
     """Waypoint and trace-segment events of trajectory mode: a waypoint is reached at its planned time."""
 
@@ -149,6 +134,7 @@ class _TrajectoryEvents:
             if i in self.ends:
                 self.loop.emit(chunk.time[k], "segment_end", segment=self.ends[i])
             self.loop.emit(chunk.time[k], "waypoint_reached", waypoint=int(wp.index[i]), error_mm=error * 1e3)
+            self.loop.reached += 1
             if i in self.starts:
                 self.loop.emit(chunk.time[k], "segment_start", segment=self.starts[i])
             self.passed += 1
@@ -159,7 +145,7 @@ class Simulation:
 
     def __init__(self, plant: Plant, waypoints: Waypoints, control: ControlConfig, sim: SimConfig,
                  velocity_limits: np.ndarray, acceleration_limits: np.ndarray,
-                 subscribers: Sequence[SimSubscriber] = ()):
+                 subscribers: Sequence[SimSubscriber] = (), *, ee_site: str):
         self.plant = plant
         self.model = plant.model
         self.waypoints = waypoints
@@ -168,7 +154,7 @@ class Simulation:
         self.vmax = np.asarray(velocity_limits, dtype=float)
         self.amax = np.asarray(acceleration_limits, dtype=float)
         self.subscribers = list(subscribers)
-        self.ee_site = self.model.site(self.model.sensor_objid[self.model.sensor("ee:pos").id]).name
+        self.ee_site = ee_site
         self.messages: list[str] = []  # MuJoCo's warning texts, collected by simulate()
         self.nq = self.model.nq
         self.h = plant.timestep
@@ -178,6 +164,7 @@ class Simulation:
         self.inverse = InverseDynamics(plant)
         self.state = plant.state(waypoints.q[0])
         self.step = 0
+        self.reached = 0  # waypoints reached so far (trajectory mode: passed at their planned time)
         self._was_saturated = False
         self._qpos_slice = slice(1, 1 + self.nq)
         self._qvel_slice = slice(1 + self.nq, 1 + self.nq + self.model.nv)
@@ -210,9 +197,8 @@ class Simulation:
         return _ChunkPlan(t=t, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, controls=controls, target=target,
                           ref_ee_pos=ref_pos, ref_ee_quat=ref_quat)
 
-    def execute(self, plan: _ChunkPlan, initial: np.ndarray) -> tuple:
-        """Simulate a prepared chunk from the state ``initial``: (qpos, qvel, sensordata, final state,
-        MuJoCo's warning counters and the warning texts it printed during the chunk).
+    def execute(self, plan: _ChunkPlan, initial: np.ndarray) -> ChunkResult:
+        """Simulate a prepared chunk from the state ``initial`` (see :class:`ChunkResult`).
 
         Rows are the states *before* each step, so they pair with the sensors of that step.
         """
@@ -226,12 +212,12 @@ class Simulation:
             qpos, qvel, final = before[:, self._qpos_slice], before[:, self._qvel_slice], states[-1].copy()
         # read here, on the thread that stepped, before the next chunk reuses self.data
         warnings = [(mujoco.mjtWarning(i).name, int(w.number)) for i, w in enumerate(self.data.warning) if w.number]
-        return qpos, qvel, sensors, final, warnings, self.messages[heard:]
+        return ChunkResult(qpos, qvel, sensors, final, warnings, self.messages[heard:])
 
-    def finish(self, plan: _ChunkPlan, result) -> StateChunk:
+    def finish(self, plan: _ChunkPlan, result: ChunkResult) -> StateChunk:
         """Hand a simulated chunk to the subscribers, emit its saturation events, check its health."""
-        qpos, qvel, sensors, final, warnings, messages = result
-        self.state = final
+        qpos, qvel, sensors = result.qpos, result.qvel, result.sensors
+        self.state = result.final
         torque = sensors[:, self.plant.torque]
         saturated = np.any(np.abs(torque) >= self.plant.effort_limits * (1 - 1e-9), axis=1)
         target = plan.target
@@ -243,7 +229,7 @@ class Simulation:
             ref_ee_pos=plan.ref_ee_pos, ref_ee_quat=plan.ref_ee_quat)
         self._saturation_events(chunk)
         self.step += len(plan.t)
-        self._check_health(chunk, warnings, messages)
+        self._check_health(chunk, result.warnings, result.messages)
         for s in self.subscribers:
             s.on_chunk(chunk)
         return chunk
@@ -296,14 +282,14 @@ class Simulation:
 
     # ------------------------------------------------------------------ trajectory mode
 
-    def run_trajectory(self, trajectory) -> None:
+    def run_trajectory(self, trajectory: JointTrajectory) -> int:
         """Follow the plan's trajectory, then hold its end for ``settle_time``.
 
         The controls of a chunk do not depend on the simulated state (the
         feedback runs inside MuJoCo's actuators), so the next chunk is prepared,
         and the last one handed to the subscribers, while MuJoCo simulates the
         current one on a second thread (``mujoco.rollout`` releases the GIL).
-        The results are the same as stepping chunk after chunk.
+        The results are the same as stepping chunk after chunk. Returns how many waypoints were passed.
         """
         wp = self.waypoints
         total = int(math.ceil((trajectory.duration + self.sim.settle_time) / self.h - 1e-9)) + 1
@@ -328,12 +314,13 @@ class Simulation:
                 following = plan_at(starts[n + 1]) if n + 1 < len(starts) else None
                 result = future.result()
                 if following is not None and pipelined:
-                    future = pool.submit(self.execute, following, result[3])
+                    future = pool.submit(self.execute, following, result.final)
                 chunk = self.finish(current, result)
                 events.after(chunk)
                 if following is not None and not pipelined:
                     future = pool.submit(self.execute, following, self.state)
                 current = following
+        return self.reached
 
     # ------------------------------------------------------------------ supervisor mode
 
@@ -356,7 +343,6 @@ class Simulation:
         hold_steps = max(1, int(round(0.01 / self.h)))
         bounds = {first: seg for seg, first, _ in wp.trace_bounds()}
         ends = {last: seg for seg, _, last in wp.trace_bounds()}
-        reached = 0
         q_prev = wp.q[0]
         for i in range(len(wp.q)):
             planned = float(wp.time[i] - wp.time[i - 1]) if i > 0 else 0.0
@@ -364,8 +350,6 @@ class Simulation:
             start = self.step * self.h
             reference = _min_jerk(q_prev, wp.q[i], start, duration)
             self.feedforward.forget()
-            if i in bounds:
-                self.emit(start, "segment_start", segment=bounds[i])
             steps = int(round(duration / self.h))
             # steps + 1 rows: row `steps` is the state at start + duration, when the move is complete; it is
             # the first row checked (then every held row counts)
@@ -382,7 +366,9 @@ class Simulation:
                     k = ok[0]
                     self.emit(chunk.time[rows][k], "waypoint_reached", waypoint=int(wp.index[i]),
                               error_mm=float(err[k]) * 1e3)
-                    reached += 1
+                    self.reached += 1
+                    if i in bounds:  # as in trajectory mode: the tool sets off along the boundary from here
+                        self.emit(chunk.time[rows][k], "segment_start", segment=bounds[i])
                     break
                 if self.step * self.h >= deadline:
                     where = ", ".join(f"{v:.4f}" for v in wp.position[i])
@@ -398,7 +384,7 @@ class Simulation:
         settle = int(math.ceil(self.sim.settle_time / self.h - 1e-9))
         if settle:
             self.run_chunk(_hold(q_prev), settle, np.full(settle, len(wp.q) - 1))
-        return reached
+        return self.reached
 
 
 def _min_jerk(q0: np.ndarray, q1: np.ndarray, start: float, duration: float) -> Reference:
@@ -423,7 +409,7 @@ def _hold(q: np.ndarray) -> Reference:
     return reference
 
 
-def simulate(plant: Plant, plan, control: ControlConfig, sim: SimConfig, context: SimContext,
+def simulate(plant: Plant, plan: Plan, control: ControlConfig, sim: SimConfig, context: SimContext,
              subscribers: Sequence[SimSubscriber] = ()) -> SimOutcome:
     """Run the closed loop for ``plan`` in ``control.mode``; every subscriber sees start, chunks, events, finish.
 
@@ -432,30 +418,34 @@ def simulate(plant: Plant, plan, control: ControlConfig, sim: SimConfig, context
     everything simulated until then. ``KeyboardInterrupt`` finishes the
     subscribers (reason "interrupted") and propagates.
     """
-    waypoints = Waypoints.from_plan(plan)
-    loop = Simulation(plant, waypoints, control, sim, plan.velocity_limits, plan.acceleration_limits, subscribers)
+    loop = Simulation(plant, plan.waypoints(), control, sim, plan.velocity_limits, plan.acceleration_limits,
+                      subscribers, ee_site=context.robot.ee_site)
     for s in loop.subscribers:
         s.on_start(context)
     loop.emit(0.0, "run_start", mode=control.mode)
     previous_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(loop.messages.append)  # collect, instead of writing MUJOCO_LOG.TXT into the cwd
+
+    def outcome(ok: bool, reason: str = "") -> SimOutcome:
+        return SimOutcome(ok=ok, steps=loop.step, time=loop.step * loop.h, reason=reason, reached=loop.reached)
+
     try:
         if control.mode == "trajectory":
             loop.run_trajectory(plan.trajectory)
         else:
             loop.run_supervisor()
     except SimulationError as error:
-        outcome = SimOutcome(ok=False, steps=loop.step, time=loop.step * loop.h, reason=str(error))
+        result = outcome(False, str(error))
     except KeyboardInterrupt:
-        outcome = SimOutcome(ok=False, steps=loop.step, time=loop.step * loop.h, reason="interrupted")
+        result = outcome(False, "interrupted")
         for s in loop.subscribers:
-            s.on_finish(outcome)
+            s.on_finish(result)
         raise
     else:
-        outcome = SimOutcome(ok=True, steps=loop.step, time=loop.step * loop.h)
+        result = outcome(True)
     finally:
         mujoco.set_mju_user_warning(previous_handler)
-    loop.emit(outcome.time, "run_end", ok=outcome.ok, reason=outcome.reason)
+    loop.emit(result.time, "run_end", ok=result.ok, reason=result.reason)
     for s in loop.subscribers:
-        s.on_finish(outcome)
-    return outcome
+        s.on_finish(result)
+    return result

@@ -16,9 +16,16 @@ are w, x, y, z.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from sawyer_trace.model import Robot
+    from sawyer_trace.plan import Plan
+    from sawyer_trace.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -57,7 +64,16 @@ class StateChunk:
         return len(self.time)
 
 
-#: Kinds of :class:`SimEvent`.
+#: Kinds of :class:`SimEvent` and the ``detail`` keys each carries:
+#:
+#: * ``run_start``: ``mode``;
+#: * ``segment_start``: ``segment``, when the tool sets off along a traced boundary from its first trace
+#:   waypoint (trajectory mode: the planned time it is there; supervisor mode: once it was reached there);
+#: * ``waypoint_reached``: ``waypoint`` (index in the task path), ``error_mm``;
+#: * ``segment_end``: ``segment``, when the boundary's last trace waypoint is reached;
+#: * ``saturation``: ``joints``, the names of the joints whose torque reached its limit;
+#: * ``warning``: ``message``, MuJoCo's warning;
+#: * ``run_end``: ``ok``, ``reason``.
 EVENT_KINDS = ("run_start", "waypoint_reached", "segment_start", "segment_end", "saturation", "warning", "run_end")
 
 
@@ -66,13 +82,16 @@ class SimEvent:
     """Something that happened at simulation time ``time`` (s).
 
     ``kind`` is one of :data:`EVENT_KINDS`; ``detail`` carries plain JSON-able
-    values (``waypoint``: index in the task path, ``segment``: boundary index,
-    ``joint``: joint name, ``message``: text).
+    values, the keys listed there.
     """
 
     time: float
     kind: str
     detail: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.kind not in EVENT_KINDS:
+            raise ValueError(f"unknown event kind {self.kind!r}; valid: {', '.join(EVENT_KINDS)}")
 
 
 @dataclass(frozen=True)
@@ -86,10 +105,10 @@ class SimContext:
     (``"trajectory"`` or ``"supervisor"``).
     """
 
-    robot: Any
-    model: Any
-    plan: Any
-    scenario: Any
+    robot: Robot
+    model: mujoco.MjModel
+    plan: Plan
+    scenario: Scenario
     timestep: float
     mode: str
 
@@ -97,21 +116,33 @@ class SimContext:
 @dataclass(frozen=True)
 class SimOutcome:
     """How the run ended: ``ok``; ``reason`` when it did not (diverged, supervisor timeout, interrupted);
-    ``steps`` simulated and the simulated time ``time`` (s)."""
+    ``steps`` simulated, the simulated time ``time`` (s) and how many waypoints were ``reached``
+    (supervisor: within tolerance; trajectory: passed at their planned time)."""
 
     ok: bool
     steps: int
     time: float
     reason: str = ""
+    reached: int = 0
 
 
-class SimSubscriber(Protocol):
-    """Receives the run as it happens. Every method is optional to act on, none may change the physics."""
+class SimSubscriber:
+    """Receives the run as it happens: subclass it and override the hooks you need (each is a no-op here).
 
-    def on_start(self, context: SimContext) -> None: ...
+    None may change the physics. The loop calls :meth:`on_start` once, then
+    :meth:`on_chunk` for every chunk and :meth:`on_event` for every event in
+    time order, and :meth:`on_finish` once, also when the run failed or was
+    interrupted.
+    """
 
-    def on_chunk(self, chunk: StateChunk) -> None: ...
+    def on_start(self, context: SimContext) -> None:
+        """Before the first chunk."""
 
-    def on_event(self, event: SimEvent) -> None: ...
+    def on_chunk(self, chunk: StateChunk) -> None:
+        """A chunk of consecutive steps."""
 
-    def on_finish(self, outcome: SimOutcome) -> None: ...
+    def on_event(self, event: SimEvent) -> None:
+        """A discrete happening."""
+
+    def on_finish(self, outcome: SimOutcome) -> None:
+        """After the last chunk."""

@@ -14,16 +14,12 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+import cv2
 
-import cv2  # noqa: E402
-
-from sawyer_trace.paths import build_task_path  # noqa: E402
-from sawyer_trace.resources import resolve_data_path  # noqa: E402
-from sawyer_trace.scenario import load_scenario  # noqa: E402
+from sawyer_trace.paths import build_task_path
+from sawyer_trace.resources import resolve_data_path
+from sawyer_trace.scenario import load_scenario
 
 
 def _median_seconds(work, repeat: int) -> float:
@@ -41,7 +37,7 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=50, help="timed runs of each (default: 50)")
     args = parser.parse_args()
 
-    loaded = load_scenario(REPO / "scenes" / "coins.toml")
+    loaded = load_scenario("coins")  # the embedded scenes/coins.toml
     image = resolve_data_path(loaded.scenario.source.image, loaded.base_dir)
 
     def baseline():

@@ -68,7 +68,7 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="bench_record_"))
 
     def closed_loop(with_mcap: bool) -> tuple[float, int]:
-        metrics = RunMetrics(ee_site=robot.ee_site, joint_names=robot.joint_names, effort_limits=robot.effort_limits)
+        metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
         subscribers = [metrics]
         recorder = None
         if with_mcap:

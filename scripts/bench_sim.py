@@ -41,7 +41,7 @@ def main() -> int:
     robot, plan, plant, context = setup.robot, setup.plan, setup.plant, setup.context
 
     def closed_loop() -> tuple[float, int, float]:
-        metrics = RunMetrics(ee_site=robot.ee_site, joint_names=robot.joint_names, effort_limits=robot.effort_limits)
+        metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
         start = time.perf_counter()
         outcome = simulate(plant, plan, scenario.control, scenario.sim, context, [metrics])
         metrics.summary(0.0)

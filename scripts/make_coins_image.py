@@ -24,10 +24,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-from sawyer_trace.atomic import atomic_open  # noqa: E402
+from sawyer_trace.atomic import atomic_open
+from sawyer_trace.resources import asset_path
 
 WIDTH, HEIGHT = 300, 246
 SUPERSAMPLE = 4
@@ -112,7 +110,7 @@ def render(seed: int = SEED) -> np.ndarray:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("-o", "--output", type=Path, default=REPO / "assets" / "images" / "coins.png")
+    parser.add_argument("-o", "--output", type=Path, default=asset_path("images", "coins.png"))
     args = parser.parse_args()
     ok, data = cv2.imencode(".png", render())
     if not ok:  # pragma: no cover

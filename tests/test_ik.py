@@ -72,7 +72,7 @@ def test_step_equals_mink_solve_ik(robot, orientation):
     """One QP step equals mink.solve_ik (FrameTask [+ AxisAlignTask] + PostureTask + ConfigurationLimit, daqp)."""
     model = robot.model
     weights = (0.7, 0.8, 0.9, 1.0, 1.2, 1.1)
-    ik = PathIK(robot, orientation=orientation, weights=weights)
+    ik = PathIK(robot, IKConfig(orientation=orientation, weights=weights))
     rng = np.random.default_rng(7)
     limited = 0
     for _ in range(12):
@@ -192,7 +192,7 @@ def test_axis_mode_leaves_roll_free(robot, start):
     rng = np.random.default_rng(3)
     points = membrane_grid()
     quat = np.array([tool_down_quat(rng.uniform(-math.pi, math.pi)) for _ in points])
-    result = PathIK(robot, orientation="axis").solve_path(points, quat, start)
+    result = PathIK(robot, IKConfig(orientation="axis")).solve_path(points, quat, start)
     assert result.report.reachable.all()
     assert result.report.max_joint_step < 0.5
     for q, p in zip(result.q, points):

@@ -51,9 +51,10 @@ def _from_csv(scenario: Scenario, base_dir: str | Path | None) -> TaskPath:
     if scenario.source.csv is None:
         raise UserError("source.kind is csv but no file is given; set source.csv = \"waypoints.csv\"",
                         field="source.csv")
-    table = csvfile.read_waypoint_table(resolve_data_path(scenario.source.csv, base_dir))
+    file = resolve_data_path(scenario.source.csv, base_dir)
+    table = csvfile.read_waypoint_table(file)
     if table.kind is not None:
-        path = csvfile.read_task_path_csv(resolve_data_path(scenario.source.csv, base_dir))
+        path = csvfile.task_path_from_table(table, file)
         traces = [path.trace(s) for s in range(path.n_segments)]
         return TaskPath(position=path.position, quat=path.quat, kind=path.kind, segment=path.segment,
                         reference=PolylineReference(tuple(traces), tuple(False for _ in traces)))

@@ -126,7 +126,11 @@ def read_waypoint_table(source: str | Path) -> WaypointTable:
 
 def read_task_path_csv(source: str | Path) -> TaskPath:
     """Read a complete task path (all nine columns) back; ``reference`` is ``None``."""
-    table = read_waypoint_table(source)
+    return task_path_from_table(read_waypoint_table(source), source)
+
+
+def task_path_from_table(table: WaypointTable, source: str | Path) -> TaskPath:
+    """A complete task path from a table with all nine columns (``source`` names the file in errors)."""
     if table.quat is None or table.kind is None or table.segment is None:
         raise UserError(f"a task path needs every column: {','.join(COLUMNS)}", file=source, field="line 1")
     return TaskPath(position=table.position, quat=table.quat, kind=table.kind, segment=table.segment)

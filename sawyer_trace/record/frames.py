@@ -26,46 +26,12 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.model import urdf_joints
+from sawyer_trace.rotations import mat_to_quat, quat_conjugate, quat_multiply, quat_rotate
+
+__all__ = ["WORLD_FRAME", "Edge", "LinkFrames", "mat_to_quat", "quat_conjugate", "quat_multiply", "quat_rotate"]
 
 #: The fixed frame every world-frame quantity of a recording is expressed in.
 WORLD_FRAME = "world"
-
-
-def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a ⊗ b`` of quaternions (w, x, y, z), broadcast over leading axes."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
-
-
-def quat_conjugate(q: np.ndarray) -> np.ndarray:
-    """``q*`` (w, x, y, z): the inverse rotation of a unit quaternion."""
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
-
-
-def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate vectors ``v`` (..., 3) by unit quaternions ``q`` (..., 4, w, x, y, z):
-    ``v + 2 w (u × v) + 2 u × (u × v)`` with ``u = (x, y, z)``."""
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * _cross(u, v)
-    return v + w * t + _cross(u, t)
-
-
-def mat_to_quat(mat: np.ndarray) -> np.ndarray:
-    """A 3x3 rotation matrix (row-major, 9 values) as a unit quaternion (w, x, y, z)."""
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.asarray(mat, dtype=float).reshape(9))
-    return quat
 
 
 @dataclass(frozen=True)

@@ -67,11 +67,12 @@ from sawyer_trace.atomic import atomic_path
 from sawyer_trace.record import scene, wire
 from sawyer_trace.record.frames import WORLD_FRAME, LinkFrames, mat_to_quat, quat_multiply
 from sawyer_trace.record.sampling import ArcSelector, RateSelector, to_ns
+from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.scenario import OutputConfig, dumps_toml, scenario_to_dict
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
+from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
-#: Colour of the traced path (RGBA).
-TRACE_COLOUR = (0.95, 0.10, 0.85, 1.0)  # magenta: the robot itself is red
+#: Colour of the traced path (RGBA), the video trail's.
+TRACE_COLOUR = TRAIL_RGBA
 
 _STRING_SCHEMA = foxglove.Schema(name="std_msgs/String", encoding="jsonschema", data=json.dumps({
     "type": "object", "properties": {"data": {"type": "string"}}}).encode())
@@ -159,7 +160,7 @@ def optical_frame(camera: str) -> str:
     return f"{camera}_optical"
 
 
-class McapRecorder:
+class McapRecorder(SimSubscriber):
     """A simulation subscriber that writes ``run.mcap`` (see the module docstring).
 
     ``path`` is the file to write; ``output`` the scenario's ``[output]`` section;

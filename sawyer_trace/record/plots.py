@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 from sawyer_trace.atomic import atomic_path  # noqa: E402
 from sawyer_trace.plan import trace_steps  # noqa: E402
 from sawyer_trace.record.sampling import ArcSelector, RateSelector  # noqa: E402
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk  # noqa: E402
+from sawyer_trace.simtypes import SimContext, SimSubscriber, StateChunk  # noqa: E402
 
 #: Colours: the traced path, the rest of the end-effector path, the reference shape.
 TRACED_COLOUR = "#d62728"
@@ -160,7 +160,7 @@ class _Series:
     traced: list
 
 
-class PlotRecorder:
+class PlotRecorder(SimSubscriber):
     """A simulation subscriber that keeps what the plots need and writes them on :meth:`close`.
 
     Time series are kept at :data:`SERIES_RATE`, the path every :data:`PATH_SPACING` m.
@@ -198,12 +198,6 @@ class PlotRecorder:
         s.torque.append(chunk.torque[rows])
         s.traced.append(traced[rows])
 
-    def on_event(self, event: SimEvent) -> None:
-        pass
-
-    def on_finish(self, outcome: SimOutcome) -> None:
-        pass
-
     def arrays(self) -> dict[str, np.ndarray]:
         """What was kept: ``path`` (K, 3) m and ``path_traced`` (K,); ``time`` (T,) s, ``error`` (T,) m,
         ``torque`` (T, nu) N·m, ``traced`` (T,)."""
@@ -218,12 +212,14 @@ class PlotRecorder:
         data = self.arrays()
         name = self.scenario.name
         figures = {}
-        reference = getattr(self._task_path, "reference", None)
-        if getattr(reference, "boundaries", None):
+        from sawyer_trace.paths.reference import PolylineReference, SurfaceReference
+
+        reference = self._task_path.reference
+        if isinstance(reference, PolylineReference) and reference.boundaries:
             axes = plane_axes(self.scenario.mapping.u_axis, self.scenario.mapping.v_axis)
             figures["path_xy.png"] = plot_xy(reference.boundaries, reference.closed, data["path"], data["path_traced"],
                                              axes, title=f"{name}: boundaries and traced path")
-        elif getattr(reference, "grid_z", None) is not None:
+        elif isinstance(reference, SurfaceReference):
             figures["surface_3d.png"] = plot_surface(reference.grid_x, reference.grid_y, reference.grid_z, data["path"],
                                                      data["path_traced"], title=f"{name}: surface and end-effector path")
         figures["tracking_error.png"] = plot_tracking_error(data["time"], data["error"], data["traced"],

@@ -23,6 +23,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
 from sawyer_trace.errors import UserError
+from sawyer_trace.rotations import quat_multiply, quat_rotate
 
 
 class JsonDecoderFactory:
@@ -140,22 +141,9 @@ class Recording:
                 raise ValueError(f"the transforms above {link!r} form a cycle")
         position, quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
         for t, q in reversed(chain):  # world -> ... -> link: p = p + R t, q = q ⊗ q_edge
-            position = position + _rotate(quat, t)
-            quat = _multiply(quat, q)
+            position = position + quat_rotate(quat, t)
+            quat = quat_multiply(quat, q)
         return position, quat
-
-
-def _multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
-
-
-def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    u = q[1:]
-    t = 2.0 * np.cross(u, v)
-    return v + q[0] * t + np.cross(u, t)
 
 
 def _wxyz(q) -> list[float]:

@@ -30,7 +30,7 @@ from foxglove.messages import (
     SceneEntity, SpherePrimitive, Timestamp, TriangleListPrimitive, Vector3,
 )
 
-from sawyer_trace.model import GEOM_GROUP_VISUAL
+from sawyer_trace.names import GEOM_GROUP_VISUAL, IMAGE_PLANE, SURFACE
 from sawyer_trace.record.frames import WORLD_FRAME, quat_rotate
 from sawyer_trace.record.sampling import NS_PER_S
 
@@ -172,12 +172,12 @@ def _height_field(model: mujoco.MjModel, g: int) -> TriangleListPrimitive:
 def surface_entity(model: mujoco.MjModel, ns: int) -> SceneEntity | None:
     """The tracing surface in ``model`` (``image_plane`` or ``surface``), or None when there is none."""
     triangles = []
-    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "image_plane")
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, IMAGE_PLANE)
     if g >= 0:
         plane = _image_plane(model, g)
         if plane is not None:
             triangles.append(plane)
-    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "surface")
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, SURFACE)
     if g >= 0 and model.geom_type[g] == _GEOM.mjGEOM_HFIELD:
         triangles.append(_height_field(model, g))
     if not triangles:

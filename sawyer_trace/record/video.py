@@ -37,12 +37,12 @@ from sawyer_trace.atomic import atomic_path
 from sawyer_trace.errors import UserError
 from sawyer_trace.progress import Progress
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
+from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.scenario import OutputConfig
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
+from sawyer_trace.simtypes import SimContext, SimSubscriber, StateChunk
 
 #: Most trail segments drawn per frame (a longer trail is drawn with a stride).
 MAX_TRAIL_SEGMENTS = 1000
-TRAIL_RGBA = (0.95, 0.10, 0.85, 1.0)  # magenta: the robot itself is red
 TARGET_RGBA = (0.10, 0.80, 0.30, 0.6)
 TARGET_RADIUS = 0.008  # m
 _ZERO3 = np.zeros(3)
@@ -233,7 +233,7 @@ class H264Writer:
         return rest
 
 
-class VideoRecorder:
+class VideoRecorder(SimSubscriber):
     """A simulation subscriber that renders and encodes ``video.mp4`` (see the module docstring).
 
     ``listeners`` get ``(time_s, access_unit_bytes)`` for every encoded frame.
@@ -263,7 +263,7 @@ class VideoRecorder:
         self._frames = RateSelector(out.fps)
         self._trail_keep = ArcSelector(out.trace_spacing)
         self._trail: list[np.ndarray] = []
-        settle = float(getattr(getattr(context.scenario, "sim", None), "settle_time", 0.0))
+        settle = float(context.scenario.sim.settle_time)
         expected = math.ceil((float(context.plan.trajectory.duration) + settle) * out.fps)  # trajectory mode
         self._progress = Progress(expected, "video", unit="frames", enabled=self.progress_enabled)
 
@@ -302,12 +302,6 @@ class VideoRecorder:
     def _emit(self, time: float, unit: bytes) -> None:
         for listener in self.listeners:
             listener(time, unit)
-
-    def on_event(self, event: SimEvent) -> None:
-        pass
-
-    def on_finish(self, outcome: SimOutcome) -> None:
-        pass
 
     def close(self, summary: dict | None) -> list[Path]:
         """Finish ``video.mp4`` (``[]`` and no file when not a single frame was rendered)."""

@@ -1,0 +1,49 @@
+"""Every use of a dependency's private API, in one place, each with a public fallback.
+
+* mink's compiled SE(3) helpers (``mink.lie._lie_ops_c``, private): the IK's
+  inner loop calls them thousands of times per path; without them (another mink
+  version, or ``MINK_DISABLE_NATIVE`` set, as mink itself honours) the same
+  operations run through mink's public :class:`mink.lie.SE3` (slower, same
+  numbers to rounding). pyproject bounds mink below the next major version.
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+from mink.lie import SE3
+
+try:  # mink falls back to its Python Lie groups the same way
+    if os.environ.get("MINK_DISABLE_NATIVE", ""):
+        raise ImportError
+    from mink.lie import _lie_ops_c as _se3
+except ImportError:  # pragma: no cover - exercised only without mink's native extension
+    _se3 = None
+
+#: Whether mink's native SE(3) helpers are in use.
+NATIVE_SE3 = _se3 is not None
+
+
+def se3_rminus(target: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """``log(frame⁻¹ target)`` as a twist (6,), poses as ``[w x y z, x y z]`` (mink's ``SE3.minus``)."""
+    if _se3 is not None:
+        return _se3.se3_rminus(target, frame)
+    return SE3(wxyz_xyz=target).minus(SE3(wxyz_xyz=frame))
+
+
+def se3_jlog_tb(target: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """The right Jacobian of log at ``target⁻¹ frame`` (6, 6) (mink's ``SE3.jlog``)."""
+    if _se3 is not None:
+        return _se3.se3_jlog(_se3.se3_inverse_multiply(target, frame))
+    return (SE3(wxyz_xyz=target).inverse() @ SE3(wxyz_xyz=frame)).jlog()
+
+
+def se3_frame_pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
+    """A MuJoCo frame (row-major ``xmat`` (9,), ``xpos`` (3,)) as ``[w x y z, x y z]``."""
+    if _se3 is not None:
+        return _se3.xmat_xpos_to_wxyz_xyz(xmat, xpos)
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, xmat)
+    return np.concatenate([quat, xpos])
