@@ -101,6 +101,7 @@ class PlanSamples:
     duration: float
     rate: float
     acceleration_limit: float | None = None  # from the run folder's scenario.toml
+    scenario_file: Path | None = None  # the run folder's scenario.toml
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,7 +166,8 @@ def read_plan(source: str | Path) -> PlanSamples:
     duration = float(arrays["waypoint_t"][-1]) if "waypoint_t" in arrays and len(arrays["waypoint_t"]) else float(t[-1])
     return PlanSamples(file=plan_file, joint_names=names, t=t, q=np.asarray(arrays["q"], float),
                        qd=np.asarray(arrays["qd"], float), qdd=np.asarray(arrays["qdd"], float),
-                       duration=duration, rate=rate, acceleration_limit=_scenario_acceleration(scenario_file))
+                       duration=duration, rate=rate, acceleration_limit=_scenario_acceleration(scenario_file),
+                       scenario_file=scenario_file)
 
 
 def _scenario_acceleration(scenario_file: Path | None) -> float | None:
@@ -207,13 +209,26 @@ def _first(mask: np.ndarray) -> tuple[int, int] | None:
     return None if not len(hits) else (int(hits[0, 0]), int(hits[0, 1]))
 
 
+def plan_robot(plan: PlanSamples):
+    """The robot to check against: the run's own when its scenario.toml names a URDF or MJCF in ``[robot]``,
+    else the embedded Sawyer."""
+    from sawyer_trace.model import load_robot, load_sawyer
+
+    if plan.scenario_file is not None:
+        from sawyer_trace.scenario import load_scenario, read_toml
+
+        robot_table = read_toml(plan.scenario_file).get("robot", {})
+        if isinstance(robot_table, dict) and (robot_table.get("urdf") or robot_table.get("mjcf")):
+            scenario = load_scenario(plan.scenario_file).scenario
+            return load_robot(scenario.robot, scenario.sim, source=str(plan.scenario_file))
+    return load_sawyer()
+
+
 def check_trajectory(plan: PlanSamples, acceleration_limit: float, robot=None) -> None:
     """Raise a one-line UserError naming the first (in time) sample over a joint, velocity or acceleration
-    limit, or in self-collision (module docstring). ``robot`` defaults to the embedded Sawyer."""
+    limit, or in self-collision (module docstring). ``robot`` defaults to :func:`plan_robot`."""
     if robot is None:
-        from sawyer_trace.model import load_sawyer
-
-        robot = load_sawyer()
+        robot = plan_robot(plan)
     names = list(robot.joint_names)
     joints = [n for n in plan.joint_names if n in names]
     plan_cols = [plan.joint_names.index(j) for j in joints]

@@ -1,4 +1,4 @@
-"""Scenario -> :class:`~sawyer_trace.paths.waypoints.TaskPath`: runs the configured shape source.
+"""Scenario -> :class:`~sawyer_trace.pathtypes.TaskPath`: runs the configured shape source.
 
 ``build_task_path(scenario, base_dir)`` reads ``scenario.source`` and ``scenario.mapping``:
 
@@ -41,7 +41,7 @@ from sawyer_trace.paths.order import (
 )
 from sawyer_trace.paths.reference import PolylineReference
 from sawyer_trace.paths.resample import orient, resample
-from sawyer_trace.paths.waypoints import Kind, TaskPath
+from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.resources import resolve_data_path
 from sawyer_trace.scenario import Scenario
 
@@ -64,9 +64,10 @@ def _from_csv(scenario: Scenario, base_dir: str | Path | None) -> tuple[TaskPath
     if scenario.source.csv is None:
         raise UserError("source.kind is csv but no file is given; set source.csv = \"waypoints.csv\"",
                         field="source.csv")
-    table = csvfile.read_waypoint_table(resolve_data_path(scenario.source.csv, base_dir))
+    file = resolve_data_path(scenario.source.csv, base_dir)
+    table = csvfile.read_waypoint_table(file)
     if table.kind is not None:
-        path = csvfile.read_task_path_csv(resolve_data_path(scenario.source.csv, base_dir))
+        path = csvfile.task_path_from_table(table, file)
         traces = [path.trace(s) for s in range(path.n_segments)]
         return TaskPath(position=path.position, quat=path.quat, kind=path.kind, segment=path.segment,
                         reference=PolylineReference(tuple(traces), tuple(False for _ in traces))), None
@@ -90,9 +91,9 @@ def order_strokes(strokes: list[np.ndarray], closed: list[bool], scenario: Scena
         return input_order(len(strokes))
     if method == "nearest":
         return nearest_order(strokes, closed, start)
-    from sawyer_trace.model import load_sawyer
+    from sawyer_trace.model import load_robot
 
-    robot = load_sawyer()
+    robot = load_robot(scenario.robot, scenario.sim)
     arm = [robot.joint_names.index(n) for n in robot.arm_joint_names]
     vmax = np.asarray(robot.velocity_limits, dtype=float)[arm] * scenario.trajectory.velocity_fraction
     approach_from_start = start if mapping.approach_from == "origin" and mapping.approach_points > 0 else None

@@ -273,16 +273,16 @@ def end_configurations(robot, strokes: Sequence[np.ndarray], quat: np.ndarray, i
     """IK of every stroke's first and last point: ``(ends (K, 2, 7), start (7,) or None, arm index)``.
 
     All from one seed (the IK of the centroid of the strokes, itself from the IK of the start position,
-    which starts from the neutral pose), so that neighbouring points get neighbouring solutions; the
+    which starts from the plan's start configuration, the robot's home pose), so that neighbouring points get neighbouring solutions; the
     tool orientation ``quat`` (w, x, y, z) at every point; unconverged solutions are used as they are
     (this is an estimate; the path's IK reports unreachable points).
     """
-    from sawyer_trace.plan import path_ik
+    from sawyer_trace.ik import PathIK
+    from sawyer_trace.plan import start_configuration
 
-    solver = path_ik(robot, ik_config)
+    solver = PathIK(robot, ik_config)
     arm = solver.arm
-    q0 = np.array(robot.neutral_q, dtype=float)
-    q0[list(robot.joint_names).index("head_pan")] = ik_config.head_pan
+    q0 = np.array(start_configuration(robot, ik_config), dtype=float)
     quat = np.asarray(quat, dtype=float)
     start = None
     if start_position is not None:
