@@ -304,7 +304,8 @@ def joint_time_order(robot, strokes: Sequence[np.ndarray], closed: Sequence[bool
     then :func:`search` over the IK of the stroke ends, seeded with that order too (so never worse).
 
     ``velocity_limits`` (7,) rad/s of the arm joints; ``start_position`` the approach start (m) or None
-    for a free start; ``nearest_from`` where the nearest-neighbour order starts (m)."""
+    for a free start; ``nearest_from`` where the nearest-neighbour order starts (m). ``input_time`` is the
+    input order's travel with the same loop starts (closed strokes rotated as above)."""
     nearest = nearest_order(strokes, closed, nearest_from)
     rotated = [np.roll(s, -int(r), axis=0) for s, r in zip(strokes, nearest.rotation)]
     ends, start, _ = end_configurations(robot, rotated, quat, ik_config, start_position)
