@@ -91,28 +91,36 @@ def input_order(count: int) -> StrokeOrder:
 
 def nearest_order(strokes: Sequence[np.ndarray], closed: Sequence[bool], start: np.ndarray) -> StrokeOrder:
     """Task-space nearest neighbour from ``start`` (m): closed strokes are entered at their nearest
-    vertex (and rotated to start there), open ones at their nearer end. Ties: the lowest index."""
-    remaining = list(range(len(strokes)))
+    vertex (and rotated to start there), open ones at their nearer end. Ties: the lowest stroke index,
+    then the first vertex. Each step is one vectorised distance over the candidate points left."""
+    count = len(strokes)
+    candidates, owner, vertex = [], [], []
+    for i, (points, is_closed) in enumerate(zip(strokes, closed)):
+        points = np.asarray(points, dtype=float)
+        chosen = points if is_closed else points[[0, -1]]
+        candidates.append(chosen)
+        owner.append(np.full(len(chosen), i))
+        vertex.append(np.arange(len(chosen)))
+    points_all = np.vstack(candidates)
+    owner_all = np.concatenate(owner)
+    vertex_all = np.concatenate(vertex)
+    alive = np.ones(len(points_all), dtype=bool)
     position = np.asarray(start, dtype=float)
     order, reverse = [], []
-    rotation = np.zeros(len(strokes), dtype=np.int64)
-    while remaining:
-        best, best_d, best_v = -1, np.inf, 0
-        for i in remaining:
-            points = strokes[i] if closed[i] else strokes[i][[0, -1]]
-            d = np.linalg.norm(points - position, axis=1)
-            v = int(np.argmin(d))
-            if d[v] < best_d:
-                best, best_d, best_v = i, float(d[v]), v
+    rotation = np.zeros(count, dtype=np.int64)
+    for _ in range(count):
+        distance = np.where(alive, np.linalg.norm(points_all - position, axis=1), np.inf)
+        best_point = int(np.argmin(distance))
+        best, v = int(owner_all[best_point]), int(vertex_all[best_point])
         if closed[best]:
-            rotation[best] = best_v
+            rotation[best] = v
             reverse.append(False)
-            position = strokes[best][best_v]
+            position = np.asarray(strokes[best][v], dtype=float)
         else:
-            reverse.append(best_v == 1)
-            position = strokes[best][0 if best_v == 1 else -1]
+            reverse.append(v == 1)
+            position = np.asarray(strokes[best][0 if v == 1 else -1], dtype=float)
         order.append(best)
-        remaining.remove(best)
+        alive[owner_all == best] = False
     return StrokeOrder(order=np.array(order, dtype=np.int64), reverse=np.array(reverse, dtype=bool),
                        rotation=rotation, method="nearest")
 
