@@ -66,9 +66,10 @@ from sawyer_trace import __version__
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.record import scene, wire
 from sawyer_trace.record.frames import WORLD_FRAME, LinkFrames, mat_to_quat, quat_multiply
+from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.record.sampling import NS_PER_S, ArcSelector, RateSelector, to_ns
 from sawyer_trace.scenario import OutputConfig, dumps_toml, scenario_to_dict
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
+from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
 #: Frame (and entity id) prefix of the reference ghost: ``/reference/robot`` is drawn in ``reference/LINK``.
 GHOST_PREFIX = "reference/"
@@ -77,8 +78,8 @@ GHOST_PREFIX = "reference/"
 ROBOT_LARGE_BYTES = 1 << 20
 ROBOT_PERIOD_LARGE = 10.0
 
-#: Colour of the traced path (RGBA).
-TRACE_COLOUR = (0.95, 0.10, 0.85, 1.0)  # magenta: the robot itself is red
+#: Colour of the traced path (RGBA), the video trail's.
+TRACE_COLOUR = TRAIL_RGBA
 
 _STRING_SCHEMA = foxglove.Schema(name="std_msgs/String", encoding="jsonschema", data=json.dumps({
     "type": "object", "properties": {"data": {"type": "string"}}}).encode())
@@ -288,7 +289,7 @@ class Topic:
                 self._live.queue(self._mirror, d, t, latch=self._latch)
 
 
-class McapRecorder:
+class McapRecorder(SimSubscriber):
     """A simulation subscriber that writes ``run.mcap`` (see the module docstring).
 
     ``path`` is the file to write; ``output`` the scenario's ``[output]`` section;
