@@ -21,13 +21,14 @@ from mcap_protobuf.decoder import DecoderFactory
 from record_support import circle_plan, feed, planned_run
 from scipy.spatial.transform import Rotation
 
+from conftest import OFFICIAL_DESCRIPTION
 from sawyer_trace.model import GEOM_GROUP_VISUAL, ConvertOptions, convert_urdf, load_sawyer
 from sawyer_trace.record import scene as drawing
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.reader import load_recording
 
 DURATION = 1.2  # s of the planned circle
-OFFICIAL = Path(__file__).resolve().parents[2] / "shared" / "sawyer_description"
+OFFICIAL = OFFICIAL_DESCRIPTION
 G = mujoco.mjtGeom
 
 
@@ -373,3 +374,59 @@ def test_ghost_is_the_plan_at_the_recorded_times(tmp_path):
     expected = expected_primitives(model, _link_of_body(robot), prefix="reference/", rgba_override=drawing.GHOST_RGBA)
     match_one_to_one(expected, decoded_primitives(ghost), atol=1e-9)
     assert 0 < drawing.GHOST_RGBA[3] < 1
+
+
+def test_run_command_with_the_official_urdf_records_its_meshes(tmp_path):
+    """`sawyer-trace run` with robot.urdf / robot.packages: /robot of the file against the run's own compiled
+    model, geom by geom, and posed with /tf at a recorded time against MuJoCo at the recorded joint state."""
+    from conftest import run_cli
+
+    from sawyer_trace.runner import prepare_run
+    from sawyer_trace.scenario import load_scenario
+
+    if not (OFFICIAL / "urdf" / "sawyer.urdf").is_file():
+        pytest.skip(f"the official sawyer_description is not at {OFFICIAL}")
+    overrides = [f"robot.urdf={OFFICIAL / 'urdf' / 'sawyer.urdf'}", f"robot.packages=sawyer_description={OFFICIAL}",
+                 "ik.on_unreachable=skip",  # the official head collides with right_l2 at the circle's start
+                 "output.video=false", "output.plots=false"]
+    result = run_cli("run", "circle", "--quiet", "--out", str(tmp_path / "run"),
+                     *[arg for o in overrides for arg in ("--set", o)])
+    assert result.returncode in (0, 1), result.stderr
+    path = tmp_path / "run" / "run.mcap"
+    model = prepare_run(load_scenario("circle", overrides)).plant.model
+    link_of_body = {0: "base"} | {b: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(1, model.nbody)}
+    expected = expected_primitives(model, link_of_body)
+    assert sum(e["kind"] == "mesh" for e in expected) >= 8
+    (_t, update), *_rest = _messages(path, "/robot")
+    prims = decoded_primitives(update)
+    match_one_to_one(expected, prims, atol=1e-9)
+    rec = load_recording(path)
+    i = len(rec.tf.time) // 2
+    assert rec.joints.time[i] == rec.tf.time[i]
+    data = mujoco.MjData(model)
+    data.qpos[:] = rec.joints.position[i]
+    mujoco.mj_kinematics(model, data)
+    for p in prims:
+        link_pos, link_quat = rec.link_pose(p["frame"], i)
+        r_link = Rotation.from_quat(link_quat, scalar_first=True)
+        pos = link_pos + r_link.apply(p["pos"])
+        mat = (r_link * Rotation.from_quat(p["quat"], scalar_first=True)).as_matrix()
+        g = next(e["geom"] for e in expected if e["frame"] == p["frame"] and np.allclose(e["pos"], p["pos"], atol=1e-12)
+                 and e["kind"] == p["kind"])
+        if p["kind"] != "sphere" or int(model.geom_type[g]) != int(G.mjGEOM_CAPSULE):
+            np.testing.assert_allclose(pos, data.geom_xpos[g], rtol=0, atol=1e-6)
+            np.testing.assert_allclose(mat, data.geom_xmat[g].reshape(3, 3), rtol=0, atol=1e-6)
+
+
+def test_robot_without_a_urdf_is_drawn_from_its_body_tree(tmp_path):
+    """An MJCF robot (no URDF): one frame per body, /robot still every visual geom, posed right by /tf."""
+    robot = dataclasses.replace(load_sawyer(), urdf_text=None)
+    path, run = _record(robot, tmp_path)
+    rec = load_recording(path)
+    assert "/robot_description" not in rec.channels and rec.robot_description == ""
+    model = robot.model
+    link_of_body = {0: "world"} | {b: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(1, model.nbody)}
+    (_t, update), *_rest = _messages(path, "/robot")
+    match_one_to_one(expected_primitives(model, link_of_body), decoded_primitives(update), atol=1e-9)
+    assert len(rec.tf.edges) == sum(int(model.body_jntnum[b]) > 0 for b in range(1, model.nbody))
+    _check_world_poses(robot, path, run, samples=(0, 31))

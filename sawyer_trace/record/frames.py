@@ -44,15 +44,33 @@ class Edge:
 
 
 class LinkFrames:
-    """The URDF link tree of ``urdf_text`` located in a compiled MuJoCo ``model``.
+    """The URDF link tree of ``urdf_text`` located in a compiled MuJoCo ``model`` (without a URDF,
+    ``urdf_text=None``: the model's body tree, see :meth:`_from_bodies`).
 
-    ``moving`` and ``fixed`` list the :class:`Edge` s (``fixed`` starts with
+    ``moving`` and ``fixed`` list the :class:`Edge` s (for a URDF ``fixed`` starts with
     ``world -> ROOT``). :meth:`moving_transforms` poses the moving edges for
     many configurations at once; :attr:`fixed_translation` /
     :attr:`fixed_quat` hold the constant ones.
     """
 
-    def __init__(self, model: mujoco.MjModel, urdf_text: str):
+    def __init__(self, model: mujoco.MjModel, urdf_text: str | None):
+        self.model = model
+        if urdf_text is None:
+            self._from_bodies(model)
+        else:
+            self._from_urdf(model, urdf_text)
+        self._data = mujoco.MjData(model)
+        self._located: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        xpos, xquat = self._body_poses(self._data.qpos[None].copy())
+        between = tuple(e for e in self.fixed if e.parent != WORLD_FRAME or e.child != self.root)
+        t, q = self._edge_transforms(between, xpos, xquat) if between else (np.zeros((1, 0, 3)), np.zeros((1, 0, 4)))
+        if len(between) < len(self.fixed):  # world -> ROOT first: the identity
+            self.fixed_translation = np.vstack([np.zeros(3), t[0]])
+            self.fixed_quat = np.vstack([[1.0, 0.0, 0.0, 0.0], q[0]])
+        else:
+            self.fixed_translation, self.fixed_quat = t[0], q[0]
+
+    def _from_urdf(self, model: mujoco.MjModel, urdf_text: str) -> None:
         root_element = ET.fromstring(urdf_text)
         joints = urdf_joints(root_element, Path("<robot_description>"))
         children = {j.child for j in joints}
@@ -61,7 +79,6 @@ class LinkFrames:
         if len(roots) != 1:
             raise ValueError(f"the URDF must have exactly one root link, found {roots}")
         self.root = roots[0]
-        self.model = model
         self._where: dict[str, tuple[str, int]] = {self.root: ("body", 0)}
         for name in links:
             if name == self.root:
@@ -76,17 +93,33 @@ class LinkFrames:
         self.moving = tuple(Edge(j.parent, j.child, True) for j in usable if j.type != "fixed")
         self.fixed = (Edge(WORLD_FRAME, self.root, False),) + tuple(
             Edge(j.parent, j.child, False) for j in usable if j.type == "fixed")
-        self._data = mujoco.MjData(model)
-        self._located: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        xpos, xquat = self._body_poses(self._data.qpos[None].copy())
-        t, q = self._edge_transforms(self.fixed[1:], xpos, xquat)
-        self.fixed_translation = np.vstack([np.zeros(3), t[0]])
-        self.fixed_quat = np.vstack([[1.0, 0.0, 0.0, 0.0], q[0]])
+
+    def _from_bodies(self, model: mujoco.MjModel) -> None:
+        """A robot without a URDF (an MJCF robot): one frame per MuJoCo body, named as the body
+        (``body<N>`` when unnamed), the world body as ``world``; a body with joints is a moving edge
+        from its parent body, one without a fixed edge."""
+        def name(b: int) -> str:
+            return WORLD_FRAME if b == 0 else (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}")
+
+        self.root = WORLD_FRAME
+        self._where = {name(b): ("body", b) for b in range(model.nbody)}
+        edges = [Edge(name(int(model.body_parentid[b])), name(b), int(model.body_jntnum[b]) > 0)
+                 for b in range(1, model.nbody)]
+        self.moving = tuple(e for e in edges if e.moving)
+        self.fixed = tuple(e for e in edges if not e.moving)
 
     @property
     def link_names(self) -> tuple[str, ...]:
-        """Every URDF link MuJoCo knows, as a body or a site of the same name."""
+        """Every URDF link MuJoCo knows, as a body or a site of the same name (every body without a URDF)."""
         return tuple(self._where)
+
+    def link_of_body(self) -> dict[int, str]:
+        """The frame drawn for each body that carries one (body 0: the root)."""
+        out = {0: self.root}
+        for link, (kind, index) in self._where.items():
+            if kind == "body" and index > 0:
+                out[index] = link
+        return out
 
     def _locate(self, names: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For each link: the body it lives on, and its constant pose in that body (m; w, x, y, z)."""

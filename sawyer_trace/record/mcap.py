@@ -328,7 +328,8 @@ class McapRecorder(SimSubscriber):
         def topic(name, schema, latch=False) -> Topic:
             return Topic(name, schema, ctx, self._file, live, latch=latch)
 
-        self._ch_description = topic("/robot_description", _STRING_SCHEMA, latch=True)
+        if self._has_urdf:
+            self._ch_description = topic("/robot_description", _STRING_SCHEMA, latch=True)
         self._ch_tf = topic("/tf", FrameTransforms)
         self._ch_tf_static = topic("/tf_static", FrameTransforms, latch=True)
         self._ch_robot = topic("/robot", SceneUpdate, latch=True)
@@ -351,12 +352,9 @@ class McapRecorder(SimSubscriber):
         robot, model = context.robot, context.model
         self._model = model
         self._frames = LinkFrames(model, robot.urdf_text)
+        self._has_urdf = robot.urdf_text is not None
         self._joint_names = list(robot.joint_names)
-        self._link_of_body = {0: self._frames.root}
-        for name in self._frames.link_names:
-            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
-            if body > 0:
-                self._link_of_body[body] = name
+        self._link_of_body = self._frames.link_of_body()
 
         stack = contextlib.ExitStack()
         tmp = stack.enter_context(atomic_path(self.path))
@@ -394,10 +392,11 @@ class McapRecorder(SimSubscriber):
         self._joints_encoder = wire.joint_states(tuple(self._joint_names))
         self._pose_encoder = wire.pose_in_frame(WORLD_FRAME)
 
-        self._ch_description.log(json.dumps({"data": robot.urdf_text}).encode(), 0)
-        self._file.flush()  # the attachment follows the first message in the file
-        self._writer.attach(log_time=0, create_time=0, name="robot_description.urdf", media_type="application/xml",
-                            data=robot.urdf_text.encode("utf-8"))
+        if robot.urdf_text is not None:  # an MJCF robot has no URDF to show
+            self._ch_description.log(json.dumps({"data": robot.urdf_text}).encode(), 0)
+            self._file.flush()  # the attachment follows the first message in the file
+            self._writer.attach(log_time=0, create_time=0, name="robot_description.urdf",
+                                media_type="application/xml", data=robot.urdf_text.encode("utf-8"))
         entities = scene.path_entities(context.plan.task_path, 0)
         surface = scene.surface_entity(model, 0)
         if surface is not None:
