@@ -2,10 +2,11 @@
 
 The client is written here with the `websockets` package from the protocol's spec (JSON
 ``advertise``/``subscribe``, binary message frames: opcode 1, uint32 subscription id, uint64 log
-time, payload). foxglove-sdk 0.30's server accepts the subprotocol ``foxglove.sdk.v1`` (it answers
-``foxglove.websocket.v1`` with HTTP 400), and can answer a subscription to a channel it has just
-advertised with "Unknown channel ID" (the client then subscribes again). What it receives is checked against the run.mcap written
-alongside, decoded by the `mcap` reader; that file against a run without --live.
+time, payload). foxglove-sdk 0.30's server accepts the subprotocol ``foxglove.sdk.v1`` (it
+answers ``foxglove.websocket.v1`` with HTTP 400), and can answer a subscription to a channel it
+has just advertised with "Unknown channel ID" (the client then subscribes again). What it receives
+is checked against the run.mcap written alongside, decoded by the `mcap` reader; that file against a
+run without --live.
 """
 
 from __future__ import annotations
@@ -24,11 +25,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import websockets
+from conftest import REPO, run_cli
 from foxglove.messages import FrameTransforms
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
-
-from conftest import REPO, run_cli
 
 RUN = ["circle", "--quiet", "--set", "output.video=false", "--set", "output.plots=false"]
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -72,7 +72,8 @@ async def _client(port: int, deadline: float, stop_after: int | None = None) -> 
                     await asyncio.sleep(0.05)
                     channel_id = int(unknown.group(1))
                     sid = next(s for s, c in channel_of.items() if c == channel_id)
-                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": sid, "channelId": channel_id}]}))
+                    again = [{"id": sid, "channelId": channel_id}]
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": again}))
                 if message["op"] == "advertise":
                     new = [c for c in message["channels"] if c["id"] not in channels]
                     subscriptions = []

@@ -16,13 +16,18 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import OFFICIAL_DESCRIPTION
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from record_support import circle_plan, feed, planned_run
 from scipy.spatial.transform import Rotation
 
-from conftest import OFFICIAL_DESCRIPTION
-from sawyer_trace.model import GEOM_GROUP_VISUAL, ConvertOptions, convert_urdf, load_sawyer
+from sawyer_trace.model import (
+    GEOM_GROUP_VISUAL,
+    ConvertOptions,
+    convert_urdf,
+    load_sawyer,
+)
 from sawyer_trace.record import scene as drawing
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.reader import load_recording
@@ -240,7 +245,13 @@ def test_official_urdf_meshes_in_robot(official):
 
 def test_robot_encoding_equals_foxglove_sdk_messages():
     """The pre-encoded SceneUpdate decodes to what foxglove-sdk's own objects give (one geom of each type)."""
-    from foxglove.messages import Color, Point3, SceneEntity, SceneUpdate, TriangleListPrimitive
+    from foxglove.messages import (
+        Color,
+        Point3,
+        SceneEntity,
+        SceneUpdate,
+        TriangleListPrimitive,
+    )
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
     spec = mujoco.MjSpec()
@@ -394,7 +405,8 @@ def test_run_command_with_the_official_urdf_records_its_meshes(tmp_path):
     assert result.returncode in (0, 1), result.stderr
     path = tmp_path / "run" / "run.mcap"
     model = prepare_run(load_scenario("circle", overrides)).plant.model
-    link_of_body = {0: "base"} | {b: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(1, model.nbody)}
+    link_of_body = {0: "base"} | {b: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
+                                 for b in range(1, model.nbody)}
     expected = expected_primitives(model, link_of_body)
     assert sum(e["kind"] == "mesh" for e in expected) >= 8
     (_t, update), *_rest = _messages(path, "/robot")
@@ -425,7 +437,8 @@ def test_robot_without_a_urdf_is_drawn_from_its_body_tree(tmp_path):
     rec = load_recording(path)
     assert "/robot_description" not in rec.channels and rec.robot_description == ""
     model = robot.model
-    link_of_body = {0: "world"} | {b: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(1, model.nbody)}
+    link_of_body = {0: "world"} | {b: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
+                                 for b in range(1, model.nbody)}
     (_t, update), *_rest = _messages(path, "/robot")
     match_one_to_one(expected_primitives(model, link_of_body), decoded_primitives(update), atol=1e-9)
     assert len(rec.tf.edges) == sum(int(model.body_jntnum[b]) > 0 for b in range(1, model.nbody))
