@@ -149,14 +149,16 @@ class LinkFrames:
 
     def _body_poses(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo's ``xpos`` ``(N, nbody, 3)`` and ``xquat`` ``(N, nbody, 4)`` for configurations ``(N, nq)``."""
-        data = self._data
-        xpos = np.empty((len(qpos), self.model.nbody, 3))
-        xquat = np.empty((len(qpos), self.model.nbody, 4))
-        for k, q in enumerate(qpos):
-            data.qpos[:] = q
-            mujoco.mj_kinematics(self.model, data)
-            xpos[k] = data.xpos
-            xquat[k] = data.xquat
+        model, data = self.model, self._data
+        xpos = np.empty((len(qpos), model.nbody, 3))
+        xquat = np.empty((len(qpos), model.nbody, 4))
+        q_in, x_out, quat_out = data.qpos, data.xpos, data.xquat  # views into MjData, made once
+        kinematics = mujoco.mj_kinematics
+        for k in range(len(qpos)):
+            q_in[:] = qpos[k]
+            kinematics(model, data)
+            xpos[k] = x_out
+            xquat[k] = quat_out
         return xpos, xquat
 
     @staticmethod

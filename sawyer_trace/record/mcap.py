@@ -458,8 +458,11 @@ class McapRecorder(SimSubscriber):
             self._ch_robot.log(self._robot.encode(ns), ns)
             self._ch_ghost.log(self._ghost.encode(ns), ns)
         tf_rows = self._tf_rows.select(time)
-        self._log_tf(self._ch_tf, self._tf_encoder, chunk.qpos, chunk.time, tf_rows)
-        self._log_tf(self._ch_ghost_tf, self._ghost_tf_encoder, chunk.q_ref, chunk.time, tf_rows)
+        if len(tf_rows):  # the measured arm on /tf, the ghost at q_ref on /reference/tf: one FK pass for both
+            ns = _ns(time[tf_rows])
+            values = self._transform_values(np.vstack([chunk.qpos[tf_rows], chunk.q_ref[tf_rows]]))
+            self._ch_tf.log_many(self._tf_encoder.encode(ns, values[:len(ns)]), ns.tolist())
+            self._ch_ghost_tf.log_many(self._ghost_tf_encoder.encode(ns, values[len(ns):]), ns.tolist())
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
 
@@ -467,14 +470,11 @@ class McapRecorder(SimSubscriber):
         if self.live is not None:
             self.live.flush(until)
 
-    def _log_tf(self, channel: Topic, encoder, qpos: np.ndarray, time: np.ndarray, rows: np.ndarray) -> None:
-        """The moving link transforms at configurations ``qpos[rows]`` on ``channel``."""
-        if not len(rows):
-            return
-        translation, quat = self._frames.moving_transforms(qpos[rows])
-        values = np.concatenate([translation, quat[..., [1, 2, 3, 0]]], axis=2).reshape(len(rows), -1)
-        ns = _ns(time[rows])
-        channel.log_many(encoder.encode(ns, values), ns.tolist())
+    def _transform_values(self, qpos: np.ndarray) -> np.ndarray:
+        """The moving link transforms at configurations ``qpos`` ``(N, nq)`` as encoder columns ``(N, 7 E)``:
+        translation x, y, z and rotation x, y, z, w of each edge."""
+        translation, quat = self._frames.moving_transforms(qpos)
+        return np.concatenate([translation, quat[..., [1, 2, 3, 0]]], axis=2).reshape(len(qpos), -1)
 
     def _log_state(self, chunk: StateChunk, rows: np.ndarray) -> None:
         if not len(rows):
