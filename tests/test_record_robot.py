@@ -404,7 +404,8 @@ def test_run_command_with_the_official_urdf_records_its_meshes(tmp_path):
                      *[arg for o in overrides for arg in ("--set", o)])
     assert result.returncode in (0, 1), result.stderr
     path = tmp_path / "run" / "run.mcap"
-    model = prepare_run(load_scenario("circle", overrides)).plant.model
+    setup = prepare_run(load_scenario("circle", overrides))
+    model = setup.plant.model
     link_of_body = {0: "base"} | {b: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
                                  for b in range(1, model.nbody)}
     expected = expected_primitives(model, link_of_body)
@@ -428,6 +429,16 @@ def test_run_command_with_the_official_urdf_records_its_meshes(tmp_path):
         if p["kind"] != "sphere" or int(model.geom_type[g]) != int(G.mjGEOM_CAPSULE):
             np.testing.assert_allclose(pos, data.geom_xpos[g], rtol=0, atol=1e-6)
             np.testing.assert_allclose(mat, data.geom_xmat[g].reshape(3, 3), rtol=0, atol=1e-6)
+    # the ghost of the closed-loop run: /reference/tf at the plan's q_d(t), t the recorded times
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, setup.robot.ee_site)
+    times = rec.reference_tf.time
+    q_d = setup.plan.trajectory.evaluate(times).q
+    assert len(times) == len(rec.tf.time) > 100
+    for i in range(0, len(times), 25):
+        data.qpos[:] = q_d[i]
+        mujoco.mj_kinematics(model, data)
+        pos, _quat = rec.link_pose(f"reference/{setup.robot.ee_site}", i)
+        np.testing.assert_allclose(pos, data.site_xpos[site], rtol=0, atol=1e-9)
 
 
 def test_robot_without_a_urdf_is_drawn_from_its_body_tree(tmp_path):
