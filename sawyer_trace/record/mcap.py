@@ -10,13 +10,18 @@ runs of the same scenario give the same bytes.
 topic                          schema                       content
 =============================  ===========================  ====================================================
 ``/robot_description``         ``std_msgs/String`` (JSON)   the URDF (primitive geometry), once at t = 0; also
-                                                            the attachment ``robot_description.urdf``
+                                                            the attachment ``robot_description.urdf`` (none
+                                                            for an MJCF robot)
 ``/tf``                        foxglove.FrameTransforms     every moving URDF joint, parent link -> child link,
-                                                            at ``output.tf_rate``
+                                                            at ``output.tf_rate`` (an MJCF robot: its bodies)
 ``/tf_static``                 foxglove.FrameTransforms     fixed joints, ``world -> ROOT``, camera optical
-                                                            frames; at t = 0 and every second
-``/robot``                     foxglove.SceneUpdate         the robot's visual geoms, frame-locked to the link
-                                                            frames; at t = 0 and every second
+                                                            frames, the ghost's fixed edges; at t = 0 and
+                                                            every second
+``/robot``                     foxglove.SceneUpdate         every visual geom, frame-locked to the link frames;
+                                                            at t = 0 and every second (10 s when over 1 MB)
+``/reference/robot``           foxglove.SceneUpdate         the ghost: the same under ``reference/`` frames,
+                                                            translucent; as ``/robot``
+``/reference/tf``              foxglove.FrameTransforms     the ``reference/`` transforms at ``q_ref``; as /tf
 ``/scene``                     foxglove.SceneUpdate         the surface, the desired path and the reference
                                                             shape, once at t = 0
 ``/joint_states``              foxglove.JointStates         position, velocity, effort per joint (state_rate)
