@@ -167,6 +167,8 @@ def test_live_on_a_busy_port_is_one_line(tmp_path):
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and f"cannot serve on 127.0.0.1:{port}" in result.stderr
     assert not (tmp_path / "run").exists()
+    result = run_cli("run", *RUN, "--out", str(tmp_path / "run"), "--live", "--set", "output.mcap=false")
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "output.mcap" in result.stderr
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child process")
