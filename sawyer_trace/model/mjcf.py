@@ -21,6 +21,7 @@ import dataclasses
 import filecmp
 import os
 import shutil
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -89,8 +90,55 @@ def load_mjcf(mjcf: str | os.PathLike, options: ConvertOptions = ConvertOptions(
     model = repair.compile_spec(spec, path)
     if dressed:
         options = dataclasses.replace(options, scene=False)
-    return finish_robot(spec, model, path, options, report, profile, velocity=velocity, effort=efforts,
-                        urdf_text=None)
+    robot = finish_robot(spec, model, path, options, report, profile, velocity=velocity, effort=efforts,
+                         urdf_text=None)
+    return dataclasses.replace(robot, urdf_text=kinematic_urdf(robot.model))
+
+
+def _number_list(values) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def kinematic_urdf(model: mujoco.MjModel) -> str:
+    """A URDF of ``model``'s kinematic tree (no geometry, no inertia): one link per body, one joint per body
+    named after its MuJoCo joint (``BODY_fixed`` for a body without one), origins from the compiled model
+    (``rpy`` through scipy's Rotation), axes and limits of hinges and slides. What the recorders publish as
+    ``/robot_description`` and lay ``/tf`` on for a robot that came as MJCF."""
+    from scipy.spatial.transform import Rotation
+
+    names = {model.body(i).name for i in range(model.nbody)}
+    root_name = next(n for n in ("root", "mjcf_root", "mjcf_world") if n not in names)
+    link = [root_name] + [model.body(b).name or f"body{b}" for b in range(1, model.nbody)]
+    robot = ET.Element("robot", name=model.names[:model.names.index(b"\0")].decode() or "robot")
+    for name in link:
+        ET.SubElement(robot, "link", name=name)
+    for b in range(1, model.nbody):
+        first, count = model.body_jntadr[b], model.body_jntnum[b]
+        kinds = [model.jnt_type[j] for j in range(first, first + count)]
+        if count == 0:
+            joint_type, joint_name = "fixed", f"{link[b]}_fixed"
+        elif count == 1 and kinds[0] == mujoco.mjtJoint.mjJNT_HINGE:
+            joint_type = "revolute" if model.jnt_limited[first] else "continuous"
+            joint_name = model.joint(first).name
+        elif count == 1 and kinds[0] == mujoco.mjtJoint.mjJNT_SLIDE:
+            joint_type, joint_name = "prismatic", model.joint(first).name
+        else:  # several joints, a ball or a free joint: a URDF cannot say it; its pose still moves on /tf
+            joint_type, joint_name = "floating", model.joint(first).name
+        joint = ET.SubElement(robot, "joint", name=joint_name, type=joint_type)
+        w, x, y, z = model.body_quat[b]
+        with warnings.catch_warnings():  # at gimbal lock scipy picks one of the equivalent triples: still exact
+            warnings.simplefilter("ignore", UserWarning)
+            rpy = Rotation.from_quat([x, y, z, w]).as_euler("xyz")
+        ET.SubElement(joint, "origin", xyz=_number_list(model.body_pos[b]), rpy=_number_list(rpy))
+        ET.SubElement(joint, "parent", link=link[model.body_parentid[b]])
+        ET.SubElement(joint, "child", link=link[b])
+        if joint_type in ("revolute", "continuous", "prismatic"):
+            ET.SubElement(joint, "axis", xyz=_number_list(model.jnt_axis[first]))
+            if joint_type != "continuous":
+                ET.SubElement(joint, "limit", lower=repr(float(model.jnt_range[first, 0])),
+                              upper=repr(float(model.jnt_range[first, 1])), effort="0", velocity="0")
+    ET.indent(robot)
+    return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
 
 
 def load_robot_file(path: str | os.PathLike, options: ConvertOptions = ConvertOptions(),

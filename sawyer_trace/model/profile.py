@@ -50,7 +50,8 @@ class RobotProfile:
 
     ``arm_joints`` may be empty: then every hinge and slide joint not in
     ``held`` is an arm joint. ``home`` and ``held`` map joint names to angles
-    (rad); joints ``home`` leaves out stay at 0.
+    (rad); joints ``home`` leaves out stay at 0. ``collision_excludes`` are body pairs never checked against
+    each other (pairs naming a body the model lacks are skipped).
     """
 
     name: str
@@ -60,10 +61,12 @@ class RobotProfile:
     home: Mapping[str, float] = field(default_factory=dict)
     cameras: Mapping[str, CameraPlacement] = field(default_factory=dict)
     wrist_camera: WristCamera | None = WristCamera()
+    collision_excludes: tuple[tuple[str, str], ...] = ()
 
     def __hash__(self) -> int:
         return hash((self.name, self.ee_site, self.arm_joints, tuple(sorted(self.held.items())),
-                     tuple(sorted(self.home.items())), tuple(sorted(self.cameras.items())), self.wrist_camera))
+                     tuple(sorted(self.home.items())), tuple(sorted(self.cameras.items())), self.wrist_camera,
+                     self.collision_excludes))
 
     def replace(self, **changes) -> "RobotProfile":
         """A copy with some entries changed (``None`` values are ignored)."""
@@ -101,7 +104,7 @@ def load_profile(path: str | Path) -> RobotProfile:
         data = tomllib.loads(read_input(path, "robot profile"))
     except tomllib.TOMLDecodeError as error:
         raise UserError(f"malformed TOML: {error}", file=path) from None
-    known = {"name", "ee_site", "arm_joints", "held", "home", "cameras", "wrist_camera"}
+    known = {"name", "ee_site", "arm_joints", "held", "home", "cameras", "wrist_camera", "collision_excludes"}
     unknown = sorted(set(data) - known)
     if unknown:
         raise UserError(f"unknown key; valid keys: {', '.join(sorted(known))}", file=path, field=unknown[0])
@@ -118,13 +121,18 @@ def load_profile(path: str | Path) -> RobotProfile:
         cameras[name] = CameraPlacement(eye=_triple(table.get("eye"), f"{where}.eye", path),
                                         target=_triple(table.get("target"), f"{where}.target", path),
                                         fovy=float(table.get("fovy", 45.0)))
+    excludes = data.get("collision_excludes", [])
+    if not isinstance(excludes, list) or not all(
+            isinstance(p, list) and len(p) == 2 and all(isinstance(b, str) for b in p) for p in excludes):
+        raise UserError("expected a list of [body, body] pairs", file=path, field="collision_excludes")
     wrist = data.get("wrist_camera")
     wrist_camera = None if wrist is None else WristCamera(
         offset=_triple(wrist.get("offset", [0.07, 0.0, -0.05]), "wrist_camera.offset", path),
         fovy=float(wrist.get("fovy", 70.0)))
     return RobotProfile(name=str(data.get("name", path.stem)), ee_site=data["ee_site"], arm_joints=tuple(arm),
                         held=_angles(data.get("held", {}), "held", path),
-                        home=_angles(data.get("home", {}), "home", path), cameras=cameras, wrist_camera=wrist_camera)
+                        home=_angles(data.get("home", {}), "home", path), cameras=cameras, wrist_camera=wrist_camera,
+                        collision_excludes=tuple((a, b) for a, b in excludes))
 
 
 def sawyer_profile() -> RobotProfile:

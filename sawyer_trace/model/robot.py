@@ -87,7 +87,8 @@ class Robot:
     (or the MJCF's ``velocity_limit:JOINT`` numerics and force ranges);
     ``lower``/``upper`` (rad) are the joint ranges. ``spec`` is the MjSpec the
     model was compiled from: copy it (``spec.copy()``) before adding to it.
-    ``urdf_text`` is the URDF the robot came from (``None`` for an MJCF robot);
+    ``urdf_text`` is the URDF the robot came from (for an MJCF robot, a kinematic URDF made from the model,
+    :func:`sawyer_trace.model.mjcf.kinematic_urdf`);
     ``profile`` the robot-specific facts (end-effector site, arm, home pose).
     """
 
@@ -100,7 +101,7 @@ class Robot:
     effort_limits: np.ndarray
     report: ConversionReport
     urdf_path: str
-    urdf_text: str | None
+    urdf_text: str
     profile: RobotProfile
 
     @property

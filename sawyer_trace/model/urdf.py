@@ -243,8 +243,16 @@ def finish_robot(spec: mujoco.MjSpec, model: mujoco.MjModel, path: Path, options
         if not profile_fits(profile, model):
             profile = fitted_profile(profile, model)
     check_profile(profile, model, path)
+    profile = dataclasses.replace(  # home and held angles of joints this robot lacks (a Sawyer's head_pan) go
+        profile, home={k: v for k, v in profile.home.items() if k in names},
+        held={k: v for k, v in profile.held.items() if k in names})
     lower, upper = joint_ranges(model)
     home = profile.home_q(names, lower, upper)
+    bodies = {model.body(i).name for i in range(model.nbody)}
+    for a, b in profile.collision_excludes:
+        if a in bodies and b in bodies:
+            spec.add_exclude(bodyname1=a, bodyname2=b)
+            report.excludes.append((a, b, "the robot profile's collision_excludes"))
     if options.scene:
         add_world(spec, repair.lowest_static_point(model), profile)
     set_home_keyframe(spec, home)
@@ -290,18 +298,19 @@ def fitted_profile(base: RobotProfile, model: mujoco.MjModel) -> RobotProfile:
 
 
 def check_profile(profile: RobotProfile, model: mujoco.MjModel, path: Path) -> None:
-    """The profile's end-effector site and joints exist in ``model`` (a UserError naming the robot.* key)."""
+    """The profile's end-effector site and arm joints exist in ``model`` (a UserError naming the robot.* key);
+    home and held angles of joints the model lacks are left out by the caller."""
     if profile.ee_site and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, profile.ee_site) < 0:
         sites = [model.site(i).name for i in range(model.nsite)]
         raise UserError(f"the robot has no site {profile.ee_site!r}; its sites: {', '.join(sites) or 'none'}",
                         file=path, field="robot.ee_site")
     joints = {model.joint(i).name for i in range(model.njnt)}
-    for key, names in (("robot.arm_joints", profile.arm_joints), ("robot.home", tuple(profile.home)),
-                       ("robot.held", tuple(profile.held))):
-        missing = [n for n in names if n not in joints]
-        if missing:
-            raise UserError(f"no joint {missing[0]!r} in the robot; its joints: {', '.join(sorted(joints))}",
-                            file=path, field=key)
+    missing = [n for n in profile.arm_joints if n not in joints]
+    if missing:
+        raise UserError(f"no joint {missing[0]!r} in the robot; its joints: {', '.join(sorted(joints))}",
+                        file=path, field="robot.arm_joints")
+    if not profile.arm_joint_names(tuple(model.joint(i).name for i in range(model.njnt))):
+        raise UserError("none of the robot's joints is an arm joint", file=path, field="robot.arm_joints")
 
 
 def convert_urdf(urdf: str | os.PathLike | None = None, options: ConvertOptions = ConvertOptions(),
