@@ -221,6 +221,13 @@ def test_supervisor_reaches_every_coins_waypoint_in_order(tmp_path):
     tolerance = load_scenario("coins").scenario.control.supervisor.position_tolerance
     errors = [e.detail["error_mm"] for e in collect.events if e.kind == "waypoint_reached"]
     assert max(errors) <= tolerance * 1e3
+    assert result.outcome.reached == s["supervisor"]["reached"]
+    # as in trajectory mode, a boundary starts when its first trace waypoint is reached, not when the move to it does
+    starts = [k for k, e in enumerate(collect.events) if e.kind == "segment_start"]
+    assert len(starts) == result.plan.task_path.n_segments
+    for k in starts:
+        before = collect.events[k - 1]
+        assert before.kind == "waypoint_reached" and before.time == collect.events[k].time
     # the reference is smooth: no step in q_ref or its velocity between consecutive steps
     q_ref, qd_ref = collect.stack("q_ref"), collect.stack("qd_ref")
     dt = collect.context.timestep

@@ -86,3 +86,17 @@ def test_site_poses_on_tilted_axes_anchors_and_slides():
         model = mujoco.MjModel.from_xml_string(_CHAIN_XML.format(anchor=anchor, third=third))
         qs = np.random.default_rng(4).uniform(-2.0, 2.0, size=(40, model.nq))
         _assert_site_poses_match_mujoco(model, qs, "tip")
+
+
+def test_cached_chains_do_not_keep_models_alive():
+    import gc
+
+    from sawyer_trace import kinematics
+
+    model = load_sawyer().spec.copy().compile()
+    site_poses(model, np.zeros((1, model.nq)), "right_hand")
+    assert model in kinematics._CHAINS
+    count = len(kinematics._CHAINS)
+    del model
+    gc.collect()
+    assert len(kinematics._CHAINS) == count - 1

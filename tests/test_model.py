@@ -398,3 +398,49 @@ def test_package_option_must_name_a_folder():
     with pytest.raises(UserError, match="NAME=DIR"):
         from sawyer_trace.model import parse_package_args
         parse_package_args(["just_a_name"])
+
+
+def _stl_box(path: Path, header: bytes) -> None:
+    """A binary STL of a unit-ish tetrahedron with an 80-byte ``header`` (the header does not change the shape)."""
+    import struct
+
+    corners = [(0, 0, 0), (0.05, 0, 0), (0, 0.05, 0), (0, 0, 0.05)]
+    faces = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    body = b"".join(struct.pack("<12fH", 0, 0, 0, *corners[a], *corners[b], *corners[c], 0) for a, b, c in faces)
+    path.write_bytes(header.ljust(80, b" ") + struct.pack("<I", len(faces)) + body)
+
+
+def test_write_scene_recopies_a_changed_mesh_of_the_same_size(tmp_path):
+    (tmp_path / "meshes").mkdir()
+    mesh = tmp_path / "meshes" / "part.stl"
+    _stl_box(mesh, b"first")
+    urdf = _write_urdf(tmp_path, _ONE_LINK.format(
+        geometry='<visual><geometry><mesh filename="meshes/part.stl"/></geometry></visual>'))
+    out = tmp_path / "out" / "scene.xml"
+    write_scene(convert_urdf(urdf, ConvertOptions(scene=False)), out)
+    copy = out.parent / "scene_meshes" / "part.stl"
+    assert copy.read_bytes() == mesh.read_bytes()
+    _stl_box(mesh, b"second")  # same size, other bytes
+    write_scene(convert_urdf(urdf, ConvertOptions(scene=False)), out)
+    assert copy.read_bytes() == mesh.read_bytes()
+
+
+def test_write_scene_with_a_file_in_the_way_is_a_user_error(ours, tmp_path):
+    (tmp_path / "blocked").write_text("a file, not a folder")
+    with pytest.raises(UserError, match="exists and is not a folder") as caught:
+        write_scene(ours, tmp_path / "blocked" / "scene.xml")
+    assert caught.value.file == str(tmp_path / "blocked")
+    spec_with_texture = ours.spec.copy()
+    add_image_plane(spec_with_texture, np.zeros((4, 4, 3), dtype=np.uint8), center=(0.6, 0, 0.1), size=(0.1, 0.1))
+    (tmp_path / "scene_meshes").write_text("in the way of the texture folder")
+    robot = dataclasses.replace(ours, spec=spec_with_texture)
+    with pytest.raises(UserError, match="exists and is not a folder"):
+        write_scene(robot, tmp_path / "scene.xml")
+    assert not (tmp_path / "scene.xml").exists()
+
+
+def test_home_keyframe_is_the_profile_neutral_pose(ours):
+    key = ours.model.key("home").id
+    named = dict(zip(ours.joint_names, ours.model.key_qpos[key]))
+    assert named == {**{n: 0.0 for n in ours.joint_names}, **ours.profile.home}
+    assert named["right_j3"] == 2.18 and named["right_j6"] == 3.3161  # sawyer_description's named_poses.yaml

@@ -18,6 +18,9 @@ import numpy as np
 
 from sawyer_trace.model.profile import RobotProfile
 from sawyer_trace.names import VELOCITY_LIMIT_PREFIX
+from sawyer_trace.scenario import SimConfig
+
+_SIM = SimConfig()  # the schema states the defaults
 
 
 @dataclass(frozen=True)
@@ -28,13 +31,14 @@ class ConvertOptions:
     ``ROS_PACKAGE_PATH`` / ``AMENT_PREFIX_PATH``). ``damping`` (N*m*s/rad) and
     ``armature`` (kg*m^2) are added to every hinge. ``exclude_samples`` random
     in-limit configurations (seeded by ``seed``) decide which collision pairs
-    are excluded. ``timestep`` in s.
+    are excluded. ``timestep`` in s. Defaults: the schema's ``sim.joint_damping``, ``sim.armature`` and
+    ``sim.timestep``.
     """
 
     packages: Mapping[str, str] = field(default_factory=dict)
-    damping: float = 0.0
-    armature: float = 0.0
-    timestep: float = 0.001
+    damping: float = _SIM.joint_damping
+    armature: float = _SIM.armature
+    timestep: float = _SIM.timestep
     exclude_samples: int = 200
     seed: int = 0
     scene: bool = True
