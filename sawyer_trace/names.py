@@ -39,6 +39,8 @@ EE_QUAT_SENSOR = "ee:quat"
 VELOCITY_LIMIT_PREFIX = "velocity_limit:"
 #: The keyframe holding the robot's home pose.
 HOME_KEYFRAME = "home"
+#: The held joint the scenario key ``ik.head_pan`` sets (the Sawyer's head), where the robot's profile holds it.
+HEAD_PAN = "head_pan"
 
 # ------------------------------------------------------------------ colours
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.errors import UserError
+from sawyer_trace.names import HEAD_PAN
 from sawyer_trace.ik import IKResult, PathIK, UnreachableWaypoints
 from sawyer_trace.pathtypes import Kind, TaskPath, trace_segments
 from sawyer_trace.progress import Progress
@@ -38,9 +39,6 @@ from sawyer_trace.trajectory import JointTrajectory, TrajectorySample, time_path
 
 if TYPE_CHECKING:
     from sawyer_trace.model import Robot
-
-#: The held joint the ``ik.head_pan`` key sets (the Sawyer's head), when the robot's profile holds it.
-HEAD_PAN = "head_pan"
 
 
 @dataclass(frozen=True)
