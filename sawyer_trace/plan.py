@@ -76,7 +76,8 @@ class Plan:
     ``ik`` solutions of the reachable ones (``ik.index`` into ``task_path``) and the
     report over all; ``trajectory`` through ``ik.q``; ``velocity_limits``
     (rad/s) and ``acceleration_limits`` (rad/s²) it was fitted within;
-    ``sample_rate`` (Hz) the rate :meth:`sample` uses by default (``plan.npz``). Joint arrays in qpos order.
+    ``sample_rate`` (Hz) the rate :meth:`sample` uses by default (``plan.npz``): ``trajectory.sample_rate``, else
+    the simulation rate 1 / timestep of the robot's model. Joint arrays in qpos order.
     """
 
     task_path: TaskPath
@@ -181,7 +182,8 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
                            trace_speed=trajectory_config.trace_speed, travel_speed=trajectory_config.travel_speed,
                            velocity_limits=vmax, acceleration_limits=amax)
     return Plan(task_path=task_path, ik=result, trajectory=trajectory, joint_names=tuple(robot.joint_names),
-                velocity_limits=vmax, acceleration_limits=amax, sample_rate=trajectory_config.sample_rate)
+                velocity_limits=vmax, acceleration_limits=amax,
+                sample_rate=trajectory_config.sample_rate or 1.0 / float(robot.model.opt.timestep))
 
 
 def plan_scenario(scenario: Scenario, base_dir: str | Path | None = None, *, source: str | None = None,

@@ -207,8 +207,9 @@ class TrajectoryConfig:
     velocity_fraction: float = option(1.0, "Fraction of each joint's URDF velocity limit the trajectory may use.",
                                       min=0, exclusive_min=True, max=1)
     acceleration_limit: float = option(4.0, "Joint acceleration limit (rad/s^2), every arm joint.", min=0, exclusive_min=True)
-    sample_rate: float = option(1000.0, "Rate plan.npz (sawyer-trace plan) is sampled at (Hz); a run steps at "
-                                        "1 / sim.timestep whatever this is.", min=0, exclusive_min=True)
+    sample_rate: Optional[float] = option(
+        None, "Rate plan.npz (sawyer-trace plan) is sampled at (Hz); default: the simulation rate, 1 / sim.timestep.",
+        min=0, exclusive_min=True)
 
 
 @dataclass(frozen=True)

@@ -46,3 +46,11 @@ def test_supervisor_in_order_compares_with_the_plan(order, expected):
         metrics.on_event(SimEvent(0.0, "waypoint_reached", {"waypoint": i, "error_mm": 0.0}))
     metrics.on_finish(SimOutcome(ok=False, steps=0, time=0.0, reason="stopped", reached=len(reached)))
     assert metrics.summary(1.0)["supervisor"]["in_order"] is expected
+
+
+def test_plan_sample_rate_follows_the_timestep_unless_set():
+    plan = plan_scenario(load_scenario("circle", ["sim.timestep=0.002"]).scenario, progress=False)
+    assert plan.sample_rate == 500.0
+    assert np.allclose(np.diff(plan.sample().t), 0.002)
+    plan = plan_scenario(load_scenario("circle", ["trajectory.sample_rate=250"]).scenario, progress=False)
+    assert plan.sample_rate == 250.0
