@@ -58,6 +58,11 @@ class Waypoints:
     segment: np.ndarray
     time: np.ndarray
 
+    @classmethod
+    def from_plan(cls, plan: "Plan") -> "Waypoints":
+        """Same as :meth:`Plan.waypoints`."""
+        return plan.waypoints()
+
     def trace_bounds(self) -> list[tuple[int, int, int]]:
         """``(segment, first, last)`` plan positions of each traced boundary's trace waypoints."""
         bounds = []
