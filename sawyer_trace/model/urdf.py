@@ -238,11 +238,12 @@ def finish_robot(spec: mujoco.MjSpec, model: mujoco.MjModel, path: Path, options
     from sawyer_trace.scene import add_world
 
     names = tuple(model.joint(i).name for i in range(model.njnt))
+    asked = profile is not None
     if profile is None:  # no profile asked for: the Sawyer's where it fits, else one made from the model
         profile = sawyer_profile()
         if not profile_fits(profile, model):
             profile = fitted_profile(profile, model)
-    check_profile(profile, model, path)
+    check_profile(profile, model, path, need_arm=asked)
     profile = dataclasses.replace(  # home and held angles of joints this robot lacks (a Sawyer's head_pan) go
         profile, home={k: v for k, v in profile.home.items() if k in names},
         held={k: v for k, v in profile.held.items() if k in names})
@@ -297,9 +298,10 @@ def fitted_profile(base: RobotProfile, model: mujoco.MjModel) -> RobotProfile:
         home={k: v for k, v in base.home.items() if k in joints}, held={k: v for k, v in base.held.items() if k in joints})
 
 
-def check_profile(profile: RobotProfile, model: mujoco.MjModel, path: Path) -> None:
-    """The profile's end-effector site and arm joints exist in ``model`` (a UserError naming the robot.* key);
-    home and held angles of joints the model lacks are left out by the caller."""
+def check_profile(profile: RobotProfile, model: mujoco.MjModel, path: Path, *, need_arm: bool = True) -> None:
+    """The profile's end-effector site and arm joints exist in ``model`` (a UserError naming the robot.* key),
+    and (``need_arm``) at least one joint is an arm joint; home and held angles of joints the model lacks are
+    left out by the caller."""
     if profile.ee_site and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, profile.ee_site) < 0:
         sites = [model.site(i).name for i in range(model.nsite)]
         raise UserError(f"the robot has no site {profile.ee_site!r}; its sites: {', '.join(sites) or 'none'}",
@@ -309,7 +311,7 @@ def check_profile(profile: RobotProfile, model: mujoco.MjModel, path: Path) -> N
     if missing:
         raise UserError(f"no joint {missing[0]!r} in the robot; its joints: {', '.join(sorted(joints))}",
                         file=path, field="robot.arm_joints")
-    if not profile.arm_joint_names(tuple(model.joint(i).name for i in range(model.njnt))):
+    if need_arm and not profile.arm_joint_names(tuple(model.joint(i).name for i in range(model.njnt))):
         raise UserError("none of the robot's joints is an arm joint", file=path, field="robot.arm_joints")
 
 
