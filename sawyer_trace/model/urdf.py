@@ -250,8 +250,9 @@ def finish_robot(spec: mujoco.MjSpec, model: mujoco.MjModel, path: Path, options
     lower, upper = joint_ranges(model)
     home = profile.home_q(names, lower, upper)
     bodies = {model.body(i).name for i in range(model.nbody)}
+    present = {frozenset((e.bodyname1, e.bodyname2)) for e in spec.excludes}  # e.g. an MJCF written by convert
     for a, b in profile.collision_excludes:
-        if a in bodies and b in bodies:
+        if a in bodies and b in bodies and frozenset((a, b)) not in present:
             spec.add_exclude(bodyname1=a, bodyname2=b)
             report.excludes.append((a, b, "the robot profile's collision_excludes"))
     if options.scene:
