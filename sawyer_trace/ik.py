@@ -9,9 +9,10 @@ At a configuration q each iteration takes the step Δq that solves the QP
 with, for the tasks below stacked as weighted residuals W_k Δq ≈ w_k,
 ``H = Σ W_kᵀ W_k + (λ + μ) I`` and ``c = −Σ w_kᵀ W_k``:
 
-* **FrameTask** on the end-effector site (the profile's ``ee_site``, ``right_hand`` on the Sawyer): error e = log(T_bt) ∈ se(3), the body
-  twist from the site to its target; Jacobian −Jlog(T_tb)·ᵇJ with ᵇJ the body
-  Jacobian (site Jacobian rotated into the site frame). Costs: position
+* **FrameTask** on the end-effector site (the profile's ``ee_site``, ``right_hand`` on the
+  Sawyer): error e = log(T_bt) ∈ se(3), the body twist from the site to its target;
+  Jacobian −Jlog(T_tb)·ᵇJ with ᵇJ the body Jacobian (site Jacobian rotated into the
+  site frame). Costs: position
   (tool x, y, z) and orientation (rotation about tool x, y, z).
 * **AxisAlignTask** (``orientation="axis"``: the tool's +z axis along a direction,
   roll free, 5 constrained DoF) instead of the orientation part of the frame
@@ -166,8 +167,8 @@ class UnreachableWaypoints(UserError):
 class PathIK:
     """Solve a sequence of end-effector poses for the arm of ``robot`` (a :class:`sawyer_trace.model.Robot`).
 
-    ``config`` is the scenario's ``[ik]`` section. ``config.weights`` is the MATLAB ``inverseKinematics`` weight vector
-    ``[rot_x rot_y rot_z pos_x pos_y pos_z]`` (orientation first), mapped onto the
+    ``config`` is the scenario's ``[ik]`` section. ``config.weights`` is the MATLAB
+    ``inverseKinematics`` weight vector ``[rot_x rot_y rot_z pos_x pos_y pos_z]`` (orientation first), mapped onto the
     frame task's orientation and position costs. In axis mode the roll weight
     (``rot_z``, about the tool axis) is unused and the axis-align cost is the mean
     of ``rot_x`` and ``rot_y``.

@@ -102,8 +102,8 @@ def add_image_plane(spec: mujoco.MjSpec, rgb: np.ndarray, center: Sequence[float
 
 
 def add_height_field(spec: mujoco.MjSpec, heights: np.ndarray, center_xy: Sequence[float],
-                     size_xy: Sequence[float], z_range: Sequence[float], rgba: Sequence[float] = (0.85, 0.45, 0.15, 0.9),
-                     name: str = SURFACE) -> None:
+                     size_xy: Sequence[float], z_range: Sequence[float],
+                     rgba: Sequence[float] = (0.85, 0.45, 0.15, 0.9), name: str = SURFACE) -> None:
     """Show a surface z(x, y) sampled on a grid as a visual-only height field.
 
     ``heights`` is (nrow, ncol), row index along +y, column index along +x;

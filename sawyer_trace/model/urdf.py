@@ -296,7 +296,8 @@ def fitted_profile(base: RobotProfile, model: mujoco.MjModel) -> RobotProfile:
     return dataclasses.replace(
         base, name=model.names[:model.names.index(b"\0")].decode() or base.name, ee_site=site,
         arm_joints=tuple(n for n in base.arm_joints if n in joints),
-        home={k: v for k, v in base.home.items() if k in joints}, held={k: v for k, v in base.held.items() if k in joints})
+        home={k: v for k, v in base.home.items() if k in joints},
+        held={k: v for k, v in base.held.items() if k in joints})
 
 
 def check_profile(profile: RobotProfile, model: mujoco.MjModel, path: Path, *, need_arm: bool = True) -> None:
