@@ -30,6 +30,7 @@ import numpy as np
 
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.errors import UserError
+from sawyer_trace.names import HEAD_PAN
 from sawyer_trace.ik import IKResult, PathIK, UnreachableWaypoints
 from sawyer_trace.pathtypes import Kind, TaskPath, trace_segments
 from sawyer_trace.progress import Progress
@@ -38,9 +39,6 @@ from sawyer_trace.trajectory import JointTrajectory, TrajectorySample, time_path
 
 if TYPE_CHECKING:
     from sawyer_trace.model import Robot
-
-#: The held joint the ``ik.head_pan`` key sets (the Sawyer's head), when the robot's profile holds it.
-HEAD_PAN = "head_pan"
 
 
 @dataclass(frozen=True)
@@ -60,6 +58,11 @@ class Waypoints:
     segment: np.ndarray
     time: np.ndarray
 
+    @classmethod
+    def from_plan(cls, plan: "Plan") -> "Waypoints":
+        """Same as :meth:`Plan.waypoints`."""
+        return plan.waypoints()
+
     def trace_bounds(self) -> list[tuple[int, int, int]]:
         """``(segment, first, last)`` plan positions of each traced boundary's trace waypoints."""
         bounds = []
@@ -78,7 +81,8 @@ class Plan:
     ``ik`` solutions of the reachable ones (``ik.index`` into ``task_path``) and the
     report over all; ``trajectory`` through ``ik.q``; ``velocity_limits``
     (rad/s) and ``acceleration_limits`` (rad/s²) it was fitted within;
-    ``sample_rate`` (Hz) the rate :meth:`sample` uses by default (``plan.npz``). Joint arrays in qpos order.
+    ``sample_rate`` (Hz) the rate :meth:`sample` uses by default (``plan.npz``): ``trajectory.sample_rate``, else
+    the simulation rate 1 / timestep of the robot's model. Joint arrays in qpos order.
     """
 
     task_path: TaskPath
@@ -183,7 +187,8 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
                            trace_speed=trajectory_config.trace_speed, travel_speed=trajectory_config.travel_speed,
                            velocity_limits=vmax, acceleration_limits=amax)
     return Plan(task_path=task_path, ik=result, trajectory=trajectory, joint_names=tuple(robot.joint_names),
-                velocity_limits=vmax, acceleration_limits=amax, sample_rate=trajectory_config.sample_rate)
+                velocity_limits=vmax, acceleration_limits=amax,
+                sample_rate=trajectory_config.sample_rate or 1.0 / float(robot.model.opt.timestep))
 
 
 def plan_scenario(scenario: Scenario, base_dir: str | Path | None = None, *, source: str | None = None,
