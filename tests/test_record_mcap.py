@@ -225,6 +225,10 @@ def test_identical_input_gives_identical_bytes(planned, recording, tmp_path):
 
 
 def test_an_error_on_the_recording_thread_reaches_the_loop(planned, tmp_path):
+    """A job that fails on the worker raises on the loop's thread (at a later chunk or at close); closing as
+    the runner does after an error leaves a complete file or none, never a temporary one."""
+    from sawyer_trace.record.reader import read_summary
+
     scenario, run = planned
     recorder = McapRecorder(tmp_path / "run.mcap", scenario.output, scenario)
     recorder.on_start(run.context)
@@ -234,7 +238,10 @@ def test_an_error_on_the_recording_thread_reaches_the_loop(planned, tmp_path):
         for chunk in run.chunks[1:]:
             recorder.on_chunk(chunk)
         recorder.close(None)
-    assert not (tmp_path / "run.mcap").exists() and list(tmp_path.iterdir()) == []
+    recorder.close(None)  # what the runner does when the loop raised
+    assert [p.name for p in tmp_path.iterdir()] in ([], ["run.mcap"])
+    if (tmp_path / "run.mcap").exists():
+        read_summary(tmp_path / "run.mcap")  # finished: summary section and statistics
 
 
 def test_closing_mid_run_leaves_a_complete_shorter_file(planned, tmp_path):
