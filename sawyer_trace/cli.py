@@ -185,6 +185,68 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------- sweep
+
+
+def _add_sweep(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "sweep", help="run many variants of a scenario (a grid, random samples) on every core or a Ray cluster",
+        description="Run every variant of a scenario: each combination of the --grid values (and of the --random "
+                    "samples), each as an ordinary run folder under DIR named by a short stable id, with "
+                    "summary.json and the resolved scenario.toml (recordings off unless --record). Writes "
+                    "DIR/results.csv (id, the swept keys, the summary metrics, ok, reason), DIR/results.parquet "
+                    "(when pyarrow is installed), DIR/report.md (best and worst by --rank) and DIR/plots/. A variant "
+                    "that is bad input or diverges is a row with ok = false and the reason; the sweep goes on. "
+                    "Exit status 0 when the sweep ran (whatever its variants did), 2 on bad input in the sweep "
+                    "itself, 130 interrupted (the finished rows are written; --resume finishes).")
+    _add_scenario_args(p)
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="sweep a scenario key over these values, every combination with the other --grid keys "
+                        "(repeatable; list values in brackets: --grid source.shape.centre=[0.6,0,0.2],[0.5,0,0.2])")
+    p.add_argument("--random", action="append", default=[], metavar="KEY=LO:HI",
+                   help="sample a number key uniformly in [LO, HI] (repeatable; needs --samples)")
+    p.add_argument("--samples", type=int, default=0, metavar="N", help="random points to draw (with --random)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the random points (default: 0)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="worker processes (default: the cores; 1 runs the variants in this process)")
+    p.add_argument("--engine", choices=("local", "ray"), default="local",
+                   help="local: a process pool on this machine (default); ray: Ray tasks "
+                        '(pip install "sawyer-trace[ray]")')
+    p.add_argument("--address", metavar="ADDR",
+                   help="with --engine ray: the cluster to join (auto, or host:port); default: a local Ray instance")
+    p.add_argument("--rank", default="trace.rms_mm", metavar="METRIC",
+                   help="the summary metric report.md ranks by, lower is better (METRIC:max: higher is better; "
+                        "default: trace.rms_mm)")
+    p.add_argument("--batch", choices=("auto", "off"), default="auto",
+                   help="auto: variants that differ only in control.natural_frequency / control.damping_ratio "
+                        "share one plan and are simulated together (default); off: one run per variant")
+    p.add_argument("--record", action="store_true",
+                   help="keep the scenario's recordings (run.mcap, video, plots) in every run folder")
+    p.add_argument("--resume", action="store_true", help="skip the variants already finished in DIR")
+    p.add_argument("--out", metavar="DIR", help="sweep folder (default: runs/<scenario>-sweep)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from sawyer_trace.sweep import parse_grid, parse_random, run_sweep
+
+    grid = parse_grid(args.grid)
+    ranges = parse_random(args.random)
+    if not grid and not ranges:
+        raise UserError("sweep: nothing to sweep; give --grid KEY=V1,V2 or --random KEY=LO:HI --samples N")
+    name = Path(args.scenario).stem if args.scenario else "coins"
+    out = Path(args.out) if args.out else Path("runs") / f"{name}-sweep"
+    results = run_sweep(args.scenario, grid=grid, random=ranges, samples=args.samples, seed=args.seed,
+                        sets=args.overrides, jobs=args.jobs, engine=args.engine, address=args.address,
+                        rank=args.rank, record=args.record, resume=args.resume, out=out, batch=args.batch,
+                        progress=not args.quiet)
+    failed = sum(not r["ok"] for r in results)
+    print(f"{len(results)} variants, {len(results) - failed} ok, {failed} failed: "
+          f"{out / 'results.csv'}, {out / 'report.md'}")
+    return 0
+
+
 # ---------------------------------------------------------------------------- inspect
 
 
@@ -218,6 +280,7 @@ _COMMANDS: list[tuple[str, Callable, Callable]] = [
     ("waypoints", _add_waypoints, _cmd_waypoints),
     ("plan", _add_plan, _cmd_plan),
     ("inspect", _add_inspect, _cmd_inspect),
+    ("sweep", _add_sweep, _cmd_sweep),
 ]
 
 

@@ -24,6 +24,7 @@ the chunk to every subscriber (see :mod:`sawyer_trace.simtypes`).
 from __future__ import annotations
 
 import math
+import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -41,6 +42,12 @@ from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscribe
 
 #: A reference: times (K,) s -> (q, q̇, q̈), each (K, nq).
 Reference = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def pipelining_enabled() -> bool:
+    """Whether trajectory mode simulates the next chunk on a second thread: yes unless the environment sets
+    ``SAWYER_TRACE_SIM_PIPELINE=0`` (sweep workers do: their pool already fills the cores)."""
+    return os.environ.get("SAWYER_TRACE_SIM_PIPELINE", "1").strip() != "0"
 
 
 class SimulationError(Exception):
@@ -321,6 +328,11 @@ class Simulation:
         starts = list(range(0, total, self.sim.chunk_steps))
         pipelined = self.plant.law == "feedforward_pd" or not self.control.enabled
         events = _TrajectoryEvents(self, wp)
+        if not pipelining_enabled():  # one thread: the same chunks in the same order
+            for first in starts:
+                current = plan_at(first)
+                events.after(self.finish(current, self.execute(current, self.state)))
+            return
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sawyer-trace-sim") as pool:
             current = plan_at(starts[0])
             future = pool.submit(self.execute, current, self.state)
