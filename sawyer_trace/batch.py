@@ -30,8 +30,8 @@ import math
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import mujoco
 import numpy as np
@@ -93,7 +93,7 @@ def simulate_batch(setup, members: Sequence[_Member]) -> float:
     trajectory = plan.trajectory
     lead = members[0].loop
     h, sim = lead.h, lead.sim
-    total = int(math.ceil((trajectory.duration + sim.settle_time) / h - 1e-9)) + 1
+    total = math.ceil((trajectory.duration + sim.settle_time) / h - 1e-9) + 1
     wp = lead.waypoints
 
     def reference(t: np.ndarray):
@@ -178,7 +178,7 @@ def run_batch(items: Sequence[tuple[str, LoadedScenario]]) -> list:
         return outcomes
     except UserError as error:
         return [Outcome(vid, "bad_input", str(error)) for vid, _ in items]
-    except Exception as error:  # a problem of the batch, not of a variant: run them one by one
+    except Exception as error:  # noqa: BLE001 - a problem of the batch, not of a variant: run them one by one
         print(f"sawyer-trace: sweep: batch of {len(items)} variants failed ({type(error).__name__}: {error}); "
               "running them one by one", file=sys.stderr)
         return [run_one(vid, loaded) for vid, loaded in items]

@@ -53,14 +53,20 @@ import tempfile
 import time
 import traceback
 from collections import deque
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 from sawyer_trace.atomic import atomic_open, atomic_path, prepare_folder
 from sawyer_trace.errors import UserError
 from sawyer_trace.progress import Progress
-from sawyer_trace.scenario import LoadedScenario, load_scenario, parse_override, scenario_to_dict
+from sawyer_trace.scenario import (
+    LoadedScenario,
+    load_scenario,
+    parse_override,
+    scenario_to_dict,
+)
 
 #: Summary keys that measure the wall clock, not the run: kept in summary.json, left out of results.csv.
 WALL_CLOCK_KEYS = ("sim.wall_s", "sim.real_time_factor")
@@ -295,7 +301,7 @@ def run_one(vid: str, loaded: LoadedScenario) -> Outcome:
             files = _read_tree(Path(tmp) / "run")
     except UserError as error:
         return Outcome(vid, "bad_input", str(error))
-    except Exception as error:  # a bug in one variant must not cost the others; the traceback travels along
+    except Exception as error:  # noqa: BLE001 - a bug in one variant must not cost the others; the traceback travels along
         return Outcome(vid, "error", f"{type(error).__name__}: {' '.join(str(error).split())}",
                        detail=traceback.format_exc())
     ok = result.outcome.ok
@@ -469,8 +475,10 @@ def _stop_workers(workers: Sequence[_Worker], on_done) -> None:
             pass
 
 
-def _remote_task(task: Task) -> list[Outcome]:  # runs in a Ray worker
-    os.environ.update(WORKER_ENV)
+def _remote_task(task: Task) -> list[Outcome]:
+    """A Ray task. Ray's worker has numpy loaded already, with ``OMP_NUM_THREADS`` = the task's one CPU
+    (Ray's default), which OpenBLAS follows; the pipelining switch is read when the run starts."""
+    os.environ["SAWYER_TRACE_SIM_PIPELINE"] = "0"
     return run_task(task)
 
 
@@ -486,8 +494,7 @@ def run_ray(tasks: Sequence[Task], jobs: int | None, address: str | None,
 
     started = not ray.is_initialized()
     if started:
-        options = dict(runtime_env={"env_vars": dict(WORKER_ENV)}, include_dashboard=False,
-                       logging_level=logging.ERROR, log_to_driver=False)
+        options = {"include_dashboard": False, "logging_level": logging.ERROR, "log_to_driver": False}
         try:
             if address:
                 ray.init(address=address, **options)
@@ -679,21 +686,40 @@ def write_report(path: Path, rows: Sequence[dict], keys: Sequence[str], rank: st
         lines.append("")
     if plots:
         lines += ["## Plots", ""] + [f"![{p}]({p})" for p in plots] + [""]
+    _, constant = plotted_metrics(rows, keys)
+    if constant:
+        lines += ["The same in every ok variant (not plotted): "
+                  + ", ".join(f"`{c}` = {_fmt(next(r[c] for r in rows if r.get('ok')))}" for c in constant) + ".", ""]
     with atomic_open(path, "w", encoding="utf-8") as handle:
         handle.write("\n".join(lines))
     return path
 
 
-def plot_metrics(folder: Path, rows: Sequence[dict], keys: Sequence[str]) -> list[str]:
-    """``plots/<key>.png``: every numeric metric of the ok rows (per-joint breakdowns aside) against each
-    swept key, one panel per metric. Matplotlib's Agg canvas on its own figure: no global backend switch."""
+def plotted_metrics(rows: Sequence[dict], keys: Sequence[str]) -> tuple[list[str], list[str]]:
+    """The numeric metrics of the ok rows (per-joint breakdowns aside): (those that vary, those the same in
+    every ok variant)."""
     ok = [r for r in rows if r.get("ok")]
-    metrics = [c for c in _columns(ok, keys) if c not in ("id", "ok", "reason") and c not in keys
-               and "_by_joint." not in c and any(_is_number(r.get(c)) for r in ok)]
+    varying, constant = [], []
+    for c in _columns(ok, keys):
+        if c in ("id", "ok", "reason") or c in keys or "_by_joint." in c:
+            continue
+        values = [r.get(c) for r in ok if _is_number(r.get(c))]
+        if values:
+            (varying if len(set(values)) > 1 else constant).append(c)
+    return varying, constant
+
+
+def plot_metrics(folder: Path, rows: Sequence[dict], keys: Sequence[str]) -> list[str]:
+    """``plots/<key>.png``: every metric that varies over the ok rows (per-joint breakdowns aside) against
+    each swept key, one panel per metric. Matplotlib's Agg canvas on a figure of its own (no pyplot, no
+    global backend switch)."""
+    ok = [r for r in rows if r.get("ok")]
+    metrics, _ = plotted_metrics(rows, keys)
     if not ok or not metrics or not keys:
         return []
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     written = []
     for key in keys:
@@ -703,21 +729,27 @@ def plot_metrics(folder: Path, rows: Sequence[dict], keys: Sequence[str]) -> lis
         x = xs if numeric else [labels.index(_csv_cell(v)) for v in xs]
         ncols = min(4, len(metrics))
         nrows = math.ceil(len(metrics) / ncols)
-        fig = Figure(figsize=(3.2 * ncols, 2.4 * nrows), layout="constrained")
+        height = 2.3 * nrows + 0.8
+        fig = Figure(figsize=(3.2 * ncols, height))
         FigureCanvasAgg(fig)
+        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.5 / height, top=1 - 0.8 / height,
+                            wspace=0.4, hspace=0.7)
         for i, metric in enumerate(metrics):
             ax = fig.add_subplot(nrows, ncols, i + 1)
-            pairs = [(xi, r.get(metric)) for xi, r in zip(x, ok) if _is_number(r.get(metric))]
-            pairs.sort(key=lambda p: p[0])
+            pairs = sorted((xi, r[metric]) for xi, r in zip(x, ok) if _is_number(r.get(metric)))
             ax.plot([p[0] for p in pairs], [p[1] for p in pairs], "o", markersize=4)
             ax.set_title(metric, fontsize=8)
             ax.tick_params(labelsize=7)
-            if not numeric:
+            ax.yaxis.set_major_locator(MaxNLocator(4))
+            ax.ticklabel_format(axis="y", useOffset=False)
+            if numeric:
+                ax.xaxis.set_major_locator(MaxNLocator(4))
+            else:
                 ax.set_xticks(range(len(labels)), labels)
         fig.suptitle(f"metrics against {key} ({len(ok)} ok variants)", fontsize=10)
         name = f"plots/{key}.png"
         with atomic_path(folder / name) as tmp:
-            fig.savefig(tmp, format="png", dpi=80)
+            fig.savefig(tmp, format="png", dpi=72)
         written.append(name)
     return written
 
