@@ -16,10 +16,11 @@ and ``plots/`` (every metric against every swept key).
 Engines:
 
 ``local``
-    worker processes (``jobs``, default: the cores), started with the spawn
-    method; a worker sets its BLAS thread counts to 1 and turns the
-    simulation's second-thread pipelining off before it imports numpy (the
-    pool already fills the cores). ``jobs = 1`` runs in this process.
+    worker processes (``jobs``, default: the cores), forked from a forkserver
+    that imported the simulation once (spawned where there is no forkserver);
+    the server starts with the BLAS thread counts at 1 and the simulation's
+    second-thread pipelining off (:data:`WORKER_ENV`; the pool already fills
+    the cores), set before it imports numpy. ``jobs = 1`` runs in this process.
 ``ray``
     the same units of work as Ray tasks, on a cluster (``address``) or a
     local Ray instance; the tasks return the files and the driver writes
@@ -407,7 +408,7 @@ def run_local(tasks: Sequence[Task], jobs: int, on_done: Callable[[list[Outcome]
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
-    ctx = mp.get_context("spawn")
+    ctx = _context()
     pending = deque(tasks)
     workers: list[_Worker] = []
     try:
@@ -450,6 +451,32 @@ def run_local(tasks: Sequence[Task], jobs: int, on_done: Callable[[list[Outcome]
             if w.process.is_alive():
                 w.process.terminate()
                 w.process.join()
+
+
+def _context():
+    """The forkserver (POSIX), started with :data:`WORKER_ENV` and SIGINT ignored, that has imported the
+    simulation once, so that each worker is a cheap fork of it; spawn elsewhere (each worker then imports
+    it itself, with the environment set by :func:`_worker_main` first)."""
+    import multiprocessing as mp
+
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    from multiprocessing import forkserver
+
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["sawyer_trace.batch"])  # runner, sim, numpy, mujoco
+    saved = {key: os.environ.get(key) for key in WORKER_ENV}
+    os.environ.update(WORKER_ENV)
+    try:
+        with _SignalsIgnored():
+            forkserver.ensure_running()
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+    return ctx
 
 
 def _stop_workers(workers: Sequence[_Worker], on_done) -> None:
