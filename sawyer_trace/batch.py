@@ -7,7 +7,9 @@ and the torque actuators' ``K_d q̇_d + h (K_d + b) q̈_d`` term). So the plan
 is made once, every variant gets its own plant from the same scene
 (:func:`sawyer_trace.control.build_plant`, as a single run builds it) and its
 own :class:`sawyer_trace.sim.Simulation` (metrics, events, health checks),
-and each chunk of every variant is stepped by one ``mujoco.rollout`` call
+the reference of each chunk and the inverse-dynamics feed-forward of the
+plan (``mj_inverse`` involves no actuator, so no gain) are computed once for
+all, and each chunk of every variant is stepped by one ``mujoco.rollout`` call
 with one model per variant. MuJoCo's rollout sets each rollout's full
 physics state, zeroes its warm start and clears its warning counters, so a
 rollout in the list computes exactly what the single run's one-rollout
@@ -96,9 +98,17 @@ def simulate_batch(setup, members: Sequence[_Member]) -> float:
     total = math.ceil((trajectory.duration + sim.settle_time) / h - 1e-9) + 1
     wp = lead.waypoints
 
-    def reference(t: np.ndarray):
-        sample = trajectory.evaluate(t)
-        return sample.q, sample.qd, sample.qdd
+    last: list = [None, None]
+
+    def reference(t: np.ndarray):  # every member asks for the same chunk in turn: evaluate it once
+        key = t.tobytes()
+        if last[0] != key:
+            sample = trajectory.evaluate(t)
+            last[:] = [key, (sample.q, sample.qd, sample.qdd)]
+        return last[1]
+
+    for m in members[1:]:  # the plan's inverse dynamics does not depend on the gains: computed once
+        m.loop.feedforward = lead.feedforward
 
     def plan_at(loop: Simulation, first: int):
         count = min(sim.chunk_steps, total - first)

@@ -362,7 +362,10 @@ def _worker_main(conn) -> None:
             task = conn.recv()
             if task is None:
                 return
-            conn.send(run_task(task))
+            outcomes = run_task(task)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # a result is sent whole: the driver keeps it
+            conn.send(outcomes)
+            signal.signal(signal.SIGINT, _interrupt_once)
     except (KeyboardInterrupt, EOFError, BrokenPipeError):
         return
 
@@ -405,7 +408,6 @@ def run_local(tasks: Sequence[Task], jobs: int, on_done: Callable[[list[Outcome]
         for task in tasks:
             on_done(run_task(task))
         return
-    import multiprocessing as mp
     from multiprocessing.connection import wait
 
     ctx = _context()
@@ -480,7 +482,10 @@ def _context():
 
 
 def _stop_workers(workers: Sequence[_Worker], on_done) -> None:
-    """Interrupt every worker (once: it may have had the terminal's SIGINT already), keep what they finished."""
+    """Interrupt every worker (once: it may have had the terminal's SIGINT already), keep the results that
+    arrive meanwhile, tell the idle ones to exit; after 20 s the rest are terminated."""
+    from multiprocessing.connection import wait
+
     for w in workers:
         if w.process.is_alive() and w.process.pid:
             try:
@@ -488,18 +493,29 @@ def _stop_workers(workers: Sequence[_Worker], on_done) -> None:
             except ProcessLookupError:
                 pass
     deadline = time.monotonic() + 20
-    for w in workers:
-        w.process.join(max(0.0, deadline - time.monotonic()))
-        if w.process.is_alive():
-            w.process.terminate()
-            w.process.join()
-        try:
-            while w.task is not None and w.conn.poll():
+    while time.monotonic() < deadline:
+        alive = [w for w in workers if w.process.is_alive()]
+        if not alive:
+            break
+        wait([w.conn for w in alive] + [w.process.sentinel for w in alive], timeout=0.2)
+        for w in alive:
+            try:
+                if not w.conn.poll():
+                    continue
                 outcomes = w.conn.recv()
+            except Exception:  # noqa: BLE001, S112 - the pipe closed, or a message cut short: nothing to keep
+                continue
+            if w.task is not None:
                 w.task = None
                 on_done(outcomes)
-        except (EOFError, OSError):
-            pass
+            try:
+                w.conn.send(None)
+            except OSError:
+                pass
+    for w in workers:
+        if w.process.is_alive():
+            w.process.terminate()
+        w.process.join()
 
 
 def _remote_task(task: Task) -> list[Outcome]:
@@ -545,6 +561,13 @@ def run_ray(tasks: Sequence[Task], jobs: int | None, address: str | None,
             on_done(outcomes)
     except KeyboardInterrupt:
         with _SignalsIgnored():
+            ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=0) if refs else ([], [])
+            for ref in ready:  # finished meanwhile: keep them
+                refs.pop(ref)
+                try:
+                    on_done(ray.get(ref))
+                except ray.exceptions.RayError:
+                    pass
             for ref in refs:
                 ray.cancel(ref, force=True)
             if started:
@@ -790,7 +813,7 @@ def write_variant(folder: Path, variant: Variant, outcome: Outcome) -> None:
     record = {"id": variant.id, "values": variant.values, "overrides": list(variant.overrides),
               "status": outcome.status, "ok": outcome.ok, "reason": outcome.reason}
     with atomic_open(target / VARIANT_FILE, "w", encoding="utf-8") as handle:
-        json.dump(record, handle, indent=2, sort_keys=True)
+        json.dump(record, handle, indent=2, sort_keys=True, default=str)
         handle.write("\n")
 
 

@@ -48,15 +48,15 @@ def main() -> int:
     speed_grid = {"trajectory.trace_speed": SPEEDS}
     gain_grid = {"control.natural_frequency": GAINS}
     configs = {
-        "speeds serial (jobs 1)": dict(grid=speed_grid, jobs=1),
-        f"speeds pool (jobs {cores})": dict(grid=speed_grid, jobs=cores),
-        "gains serial, one run each": dict(grid=gain_grid, jobs=1, batch="off"),
-        "gains serial, batched": dict(grid=gain_grid, jobs=1, batch="auto"),
-        f"gains pool (jobs {cores}), one run each": dict(grid=gain_grid, jobs=cores, batch="off"),
-        f"gains pool (jobs {cores}), batched": dict(grid=gain_grid, jobs=cores, batch="auto"),
+        "speeds serial (jobs 1)": {"grid": speed_grid, "jobs": 1},
+        f"speeds pool (jobs {cores})": {"grid": speed_grid, "jobs": cores},
+        "gains serial, one run each": {"grid": gain_grid, "jobs": 1, "batch": "off"},
+        "gains serial, batched": {"grid": gain_grid, "jobs": 1, "batch": "auto"},
+        f"gains pool (jobs {cores}), one run each": {"grid": gain_grid, "jobs": cores, "batch": "off"},
+        f"gains pool (jobs {cores}), batched": {"grid": gain_grid, "jobs": cores, "batch": "auto"},
     }
     if not args.no_ray:
-        configs[f"speeds ray, cold (local instance, {cores} CPUs)"] = dict(grid=speed_grid, jobs=cores, engine="ray")
+        configs[f"speeds ray, cold (local instance, {cores} CPUs)"] = {"grid": speed_grid, "jobs": cores, "engine": "ray"}
     times: dict[str, list[float]] = {name: [] for name in configs}
     reference: dict[str, list[dict]] = {}
     for trial in range(args.trials):
