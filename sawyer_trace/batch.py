@@ -28,12 +28,11 @@ batched (the supervisor's chunks depend on each variant's state).
 
 from __future__ import annotations
 
+import json
 import math
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -42,11 +41,16 @@ from mujoco import rollout
 from sawyer_trace.control import build_plant
 from sawyer_trace.errors import UserError
 from sawyer_trace.metrics import RunMetrics
-from sawyer_trace.resources import resolve_data_path
-from sawyer_trace.runner import prepare_run, write_json
+from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
 from sawyer_trace.scene import add_tracing_surface
-from sawyer_trace.sim import Simulation, SimulationError, Waypoints, _TrajectoryEvents
+from sawyer_trace.sim import (
+    ChunkResult,
+    Simulation,
+    SimulationError,
+    Waypoints,
+    _TrajectoryEvents,
+)
 from sawyer_trace.simtypes import SimContext, SimOutcome
 
 
@@ -57,12 +61,11 @@ class _Member:
         scenario = loaded.scenario
         robot, plan = setup.robot, setup.plan
         self.id, self.loaded = vid, loaded
-        self.metrics = RunMetrics(ee_site=robot.ee_site, joint_names=robot.joint_names,
-                                  effort_limits=robot.effort_limits)
+        self.metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
         self.context = SimContext(robot=robot, model=plant.model, plan=plan, scenario=scenario,
                                   timestep=plant.timestep, mode=scenario.control.mode)
         self.loop = Simulation(plant, waypoints, scenario.control, scenario.sim, plan.velocity_limits,
-                               plan.acceleration_limits, [self.metrics])
+                               plan.acceleration_limits, [self.metrics], ee_site=robot.ee_site)
         self.events = _TrajectoryEvents(self.loop, waypoints)
         self.outcome: SimOutcome | None = None
 
@@ -73,15 +76,18 @@ class _Member:
             s.on_finish(outcome)
 
 
+def _outcome(loop: Simulation, ok: bool, reason: str = "") -> SimOutcome:
+    """The outcome as :func:`sawyer_trace.sim.simulate` reports it."""
+    return SimOutcome(ok=ok, steps=loop.step, time=loop.step * loop.h, reason=reason, reached=loop.reached)
+
+
 def _build(items: Sequence[tuple[str, LoadedScenario]]):
     first = items[0][1]
     setup = prepare_run(first)
     robot, plan = setup.robot, setup.plan
-    waypoints = Waypoints.from_plan(plan)
-    scenario = first.scenario
+    waypoints = plan.waypoints()
     spec = robot.spec.copy()  # the scene as prepare_run builds it, for the other variants' plants
-    image = resolve_data_path(scenario.source.image, first.base_dir) if scenario.source.kind == "image" else None
-    add_tracing_surface(spec, scenario, plan.task_path, image)
+    add_tracing_surface(spec, first.scenario, plan.task_path)
     members = [_Member(items[0][0], first, setup.plant, setup, waypoints)]
     for vid, loaded in items[1:]:
         plant = build_plant(spec, robot.ee_site, robot.effort_limits, plan.waypoint_q[0], loaded.scenario.control)
@@ -140,20 +146,20 @@ def simulate_batch(setup, members: Sequence[_Member]) -> float:
                 loop = m.loop
                 if clean:
                     before = np.vstack([initial[k][None], states[k, :-1]])
-                    result = (before[:, loop._qpos_slice], before[:, loop._qvel_slice], sensors[k],
-                              states[k, -1].copy(), [], [])
+                    result = ChunkResult(before[:, loop._qpos_slice], before[:, loop._qvel_slice], sensors[k],
+                                         states[k, -1].copy(), [], [])
                 else:  # attribute the warning: this chunk again, variant by variant, as a single run steps it
                     mujoco.set_mju_user_warning(loop.messages.append)
                     result = loop.execute(p, loop.state)
                 try:
                     m.events.after(loop.finish(p, result))
                 except SimulationError as error:
-                    m.stop(SimOutcome(ok=False, steps=loop.step, time=loop.step * loop.h, reason=str(error)))
+                    m.stop(_outcome(loop, False, str(error)))
     finally:
         mujoco.set_mju_user_warning(previous_handler)
     for m in members:
         if m.outcome is None:
-            m.stop(SimOutcome(ok=True, steps=m.loop.step, time=m.loop.step * m.loop.h))
+            m.stop(_outcome(m.loop, True))
     return time.perf_counter() - started
 
 
@@ -162,9 +168,8 @@ def _files(member: _Member, wall: float) -> dict[str, bytes]:
     loaded = member.loaded
     summary = member.metrics.summary(wall)
     summary["scenario"] = loaded.scenario.name
-    with tempfile.TemporaryDirectory(prefix="sawyer-trace-batch-") as tmp:
-        path = write_json(Path(tmp) / "summary.json", summary)
-        files = {"summary.json": path.read_bytes()}
+    text = json.dumps(summary, indent=2, sort_keys=True, allow_nan=False) + "\n"  # runner.write_json's bytes
+    files = {"summary.json": text.encode("utf-8")}
     toml = f"# {loaded.scenario.name}: the scenario as run (from {loaded.source})\n"
     toml += dumps_toml(scenario_to_dict(loaded.scenario))
     files["scenario.toml"] = toml.encode("utf-8")

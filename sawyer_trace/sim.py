@@ -318,7 +318,7 @@ class Simulation:
             for first in starts:
                 current = plan_at(first)
                 events.after(self.finish(current, self.execute(current, self.state)))
-            return
+            return self.reached
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sawyer-trace-sim") as pool:
             current = plan_at(starts[0])
             future = pool.submit(self.execute, current, self.state)

@@ -48,6 +48,7 @@ import io
 import json
 import math
 import os
+import shutil
 import signal
 import sys
 import tempfile
@@ -292,19 +293,35 @@ def _read_tree(folder: Path) -> dict[str, bytes]:
     return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+def _remove_tree(folder: Path) -> None:
+    """Remove ``folder`` whole, even when Ctrl-C lands meanwhile (then re-raised once it is gone)."""
+    interrupted = False
+    while folder.exists():
+        try:
+            shutil.rmtree(folder, ignore_errors=True)
+        except KeyboardInterrupt:
+            interrupted = True
+    if interrupted:
+        raise KeyboardInterrupt
+
+
 def run_one(vid: str, loaded: LoadedScenario) -> Outcome:
     """Run one variant exactly as ``sawyer-trace run`` would, in a private temporary folder; return its files."""
     from sawyer_trace.runner import run_scenario
 
+    tmp = None
     try:
-        with tempfile.TemporaryDirectory(prefix="sawyer-trace-sweep-") as tmp:
-            result = run_scenario(loaded, Path(tmp) / "run", progress=False)
-            files = _read_tree(Path(tmp) / "run")
+        tmp = Path(tempfile.mkdtemp(prefix="sawyer-trace-sweep-"))
+        result = run_scenario(loaded, tmp / "run", progress=False)
+        files = _read_tree(tmp / "run")
     except UserError as error:
         return Outcome(vid, "bad_input", str(error))
     except Exception as error:  # noqa: BLE001 - a bug in one variant must not cost the others; the traceback travels along
         return Outcome(vid, "error", f"{type(error).__name__}: {' '.join(str(error).split())}",
                        detail=traceback.format_exc())
+    finally:
+        if tmp is not None:
+            _remove_tree(tmp)
     ok = result.outcome.ok
     return Outcome(vid, "ok" if ok else "failed", "" if ok else result.outcome.reason, files)
 
@@ -384,6 +401,28 @@ class _SignalsIgnored:
     def __exit__(self, *exc):
         if self.previous is not None:
             signal.signal(signal.SIGINT, self.previous)
+
+
+class _SignalsDeferred:
+    """SIGINT held back inside (main thread only) and raised as KeyboardInterrupt on the way out: a variant's
+    folder and its row are kept together."""
+
+    def __enter__(self):
+        self.caught = False
+        try:
+            self.previous = signal.signal(signal.SIGINT, self._catch)
+        except ValueError:  # not the main thread
+            self.previous = None
+        return self
+
+    def _catch(self, signum, frame):
+        self.caught = True
+
+    def __exit__(self, exc_type, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+        if self.caught and exc_type is None:
+            raise KeyboardInterrupt
 
 
 class _Worker:
@@ -902,9 +941,10 @@ def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] 
         nonlocal failures
         for o in outcomes:
             v = by_id[o.id]
-            if folder is not None:
-                write_variant(folder, v, o)
-            rows[o.id] = Row(v, o.status, o.reason, o.summary())
+            with _SignalsDeferred():
+                if folder is not None:
+                    write_variant(folder, v, o)
+                rows[o.id] = Row(v, o.status, o.reason, o.summary())
             if o.detail:
                 print(f"sawyer-trace: sweep: variant {o.id} {v.values}: {o.reason}\n{o.detail}", file=sys.stderr)
             failures += not o.ok
@@ -921,7 +961,7 @@ def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] 
         interrupted = True
     results = SweepResults(rows[v.id].as_dict() for v in variants if v.id in rows)
     results.keys = keys
-    with _SignalsIgnored() if interrupted else _Nothing():
+    with _SignalsIgnored() if interrupted else _SignalsDeferred():  # the results are written whole
         bar.close(note="interrupted" if interrupted else None)
         if folder is not None:
             results.out_dir = folder
@@ -935,14 +975,6 @@ def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] 
     if interrupted:
         raise KeyboardInterrupt
     return results
-
-
-class _Nothing:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return None
 
 
 def sweep(scenario: str | Path | None = None, grid: Mapping[str, Sequence[Any]] | None = None, *,
