@@ -13,9 +13,12 @@ included, file writing and plots not):
   and ``ray.shutdown`` inside the timing, as ``sawyer-trace sweep --engine ray`` does), then on an instance
   already up; the per-variant overhead is (Ray on a running instance - local pool) / 8.
 
+* **command line**: ``sawyer-trace sweep`` end to end in a subprocess (start-up, imports, the forkserver,
+  writing the folders, results, report and plots), ``--jobs 1`` against ``--jobs cores``, trace speeds.
+
 Every configuration's results (wall-clock keys aside) are checked equal to the serial ones.
 
-    python scripts/bench_sweep.py [--trials 3] [--jobs N] [--no-ray]
+    python scripts/bench_sweep.py [--trials 3] [--jobs N] [--no-ray] [--no-cli]
 """
 
 from __future__ import annotations
@@ -24,7 +27,11 @@ import argparse
 import logging
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 from sawyer_trace.sweep import sweep
 
@@ -43,6 +50,7 @@ def main() -> int:
     parser.add_argument("--trials", type=int, default=3)
     parser.add_argument("--jobs", type=int, default=len(os.sched_getaffinity(0)))
     parser.add_argument("--no-ray", action="store_true", help="leave the Ray engine out")
+    parser.add_argument("--no-cli", action="store_true", help="leave the command-line timings out")
     args = parser.parse_args()
     cores = args.jobs
     speed_grid = {"trajectory.trace_speed": SPEEDS}
@@ -83,6 +91,24 @@ def main() -> int:
             times[warm_name].append(wall)
         ray.shutdown()
 
+    if not args.no_cli:
+        script = Path(sys.executable).with_name("sawyer-trace")
+        grid = "trajectory.trace_speed=" + ",".join(map(str, SPEEDS))
+        cli_names = {1: "command line, --jobs 1", cores: f"command line, --jobs {cores}"}
+        for name in cli_names.values():
+            times[name] = []
+        with tempfile.TemporaryDirectory() as tmp:
+            for trial in range(args.trials):
+                csvs = []
+                for jobs, name in cli_names.items():
+                    out = Path(tmp) / f"{trial}-{jobs}"
+                    started = time.perf_counter()
+                    subprocess.run([str(script), "sweep", "circle", "--grid", grid, "--jobs", str(jobs), "--quiet",
+                                    "--out", str(out)], check=True, capture_output=True)
+                    times[name].append(time.perf_counter() - started)
+                    csvs.append((out / "results.csv").read_bytes())
+                assert csvs[0] == csvs[1], "command line: results.csv differs between --jobs 1 and --jobs cores"
+
     med = {name: statistics.median(values) for name, values in times.items()}
     width = max(map(len, med))
     print(f"\n8 circle variants, {cores} jobs, medians of {args.trials} trials (wall s)")
@@ -97,6 +123,9 @@ def main() -> int:
           f"{med[f'gains pool (jobs {cores}), batched'] / med[f'gains pool (jobs {cores}), one run each']:.2f}x")
     print(f"batched pool / serial (gains):       "
           f"{med[f'gains pool (jobs {cores}), batched'] / med['gains serial, one run each']:.2f}x")
+    if not args.no_cli:
+        print(f"command line --jobs {cores} / --jobs 1:    "
+              f"{med[f'command line, --jobs {cores}'] / med['command line, --jobs 1']:.2f}x")
     if not args.no_ray:
         cold = med[f"speeds ray, cold (local instance, {cores} CPUs)"]
         warm = med[warm_name]

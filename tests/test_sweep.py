@@ -203,3 +203,36 @@ def test_ray_engine_on_a_local_instance_writes_the_same_results(grid_runs, tmp_p
     for row in _rows(out / "results.csv"):
         assert (out / row["id"] / "scenario.toml").read_bytes() == \
             (grid_runs["base"] / "serial" / row["id"] / "scenario.toml").read_bytes()
+
+
+class _Threads:
+    """A subscriber that notes the live threads' names at every chunk."""
+
+    def __init__(self):
+        self.names: set[str] = set()
+
+    def on_start(self, context): ...
+
+    def on_chunk(self, chunk):
+        import threading
+
+        self.names |= {t.name for t in threading.enumerate()}
+
+    def on_event(self, event): ...
+
+    def on_finish(self, outcome): ...
+
+
+def test_worker_switch_turns_the_second_thread_off_and_changes_nothing(tmp_path, monkeypatch):
+    from sawyer_trace.runner import run_scenario
+    from sawyer_trace.scenario import load_scenario
+
+    loaded = load_scenario("circle", [o for o in OFF if o != "--set"])
+    summaries, threads = [], []
+    for value in ("1", "0"):
+        monkeypatch.setenv("SAWYER_TRACE_SIM_PIPELINE", value)
+        spy = _Threads()
+        summaries.append(run_scenario(loaded, tmp_path / value, progress=False, extra_subscribers=[spy]).summary)
+        threads.append(any(name.startswith("sawyer-trace-sim") for name in spy.names))
+    assert threads == [True, False]
+    assert _physics(summaries[0]) == _physics(summaries[1])
