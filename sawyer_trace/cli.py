@@ -242,6 +242,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                         rank=args.rank, record=args.record, resume=args.resume, out=out, batch=args.batch,
                         progress=not args.quiet)
     failed = sum(not r["ok"] for r in results)
+    metric = args.rank.partition(":")[0]
+    if failed < len(results) and not any(isinstance(r.get(metric), (int, float)) for r in results if r["ok"]):
+        print(f"sawyer-trace: warning: --rank {metric}: not a numeric metric of these runs; report.md lists "
+              f"them (rerun with --resume --rank METRIC to rank)", file=sys.stderr)
     print(f"{len(results)} variants, {len(results) - failed} ok, {failed} failed: "
           f"{out / 'results.csv'}, {out / 'report.md'}")
     return 0

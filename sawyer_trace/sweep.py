@@ -296,9 +296,10 @@ def _read_tree(folder: Path) -> dict[str, bytes]:
 def _remove_tree(folder: Path) -> None:
     """Remove ``folder`` whole, even when Ctrl-C lands meanwhile (then re-raised once it is gone)."""
     interrupted = False
-    while folder.exists():
+    for _ in range(5):
         try:
             shutil.rmtree(folder, ignore_errors=True)
+            break
         except KeyboardInterrupt:
             interrupted = True
     if interrupted:
