@@ -456,10 +456,16 @@ def run_local(tasks: Sequence[Task], jobs: int, on_done: Callable[[list[Outcome]
     try:
         workers = [_Worker(ctx) for _ in range(min(jobs, len(tasks)))]
         while pending or any(w.task for w in workers):
-            for w in workers:
+            for i, w in enumerate(workers):
                 if w.task is None and pending:
                     w.task = pending.popleft()
-                    w.conn.send(w.task)
+                    try:
+                        w.conn.send(w.task)
+                    except OSError:  # the worker is gone: its task is a row, a new worker takes its place
+                        task, w.task = w.task, None
+                        w.process.join(1)
+                        on_done(_crashed(task, w.process.exitcode))
+                        workers[i] = _Worker(ctx)
             busy = [w for w in workers if w.task is not None]
             ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy])
             for i, w in enumerate(workers):
@@ -481,6 +487,11 @@ def run_local(tasks: Sequence[Task], jobs: int, on_done: Callable[[list[Outcome]
     except KeyboardInterrupt:
         with _SignalsIgnored():
             _stop_workers(workers, on_done)
+        raise
+    except BaseException:  # e.g. the sweep folder became unwritable: no worker outlives the sweep
+        for w in workers:
+            w.process.terminate()
+            w.process.join()
         raise
     else:
         for w in workers:
@@ -610,11 +621,11 @@ def run_ray(tasks: Sequence[Task], jobs: int | None, address: str | None,
                     pass
             for ref in refs:
                 ray.cancel(ref, force=True)
-            if started:
-                ray.shutdown()
         raise
-    if started:
-        ray.shutdown()
+    finally:
+        if started:
+            with _SignalsIgnored():
+                ray.shutdown()
 
 
 # ============================================================================ outputs
