@@ -54,6 +54,7 @@ import sys
 import tempfile
 import time
 import traceback
+import types
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -1017,3 +1018,15 @@ def sweep(scenario: str | Path | None = None, grid: Mapping[str, Sequence[Any]] 
                         batch=batch, progress=progress)
     return results.frame() if as_frame else results
 
+
+
+class _CallableModule(types.ModuleType):
+    """``sawyer_trace.sweep`` is this module and, called, the :func:`sweep` function: importing the module
+    (``import sawyer_trace.sweep``) makes it the package's ``sweep`` attribute, which would otherwise hide a
+    top-level ``sawyer_trace.sweep(...)`` function of the same name."""
+
+    def __call__(self, *args, **kwargs):
+        return sweep(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -150,8 +150,12 @@ def test_interrupt_keeps_finished_rows_and_resume_completes(tmp_path):
 
 
 def test_python_api_rows_and_frame(grid_runs):
-    rows = sweep("circle", grid={"control.natural_frequency": [20.0, 30.0]},
-                 set={"trajectory.trace_speed": 0.081}, jobs=1)
+    import sawyer_trace
+    import sawyer_trace.sweep
+
+    assert sawyer_trace.sweep.sweep is sweep  # and the package attribute, called, is the function
+    rows = sawyer_trace.sweep("circle", grid={"control.natural_frequency": [20.0, 30.0]},
+                              set={"trajectory.trace_speed": 0.081}, jobs=1)
     assert rows.out_dir is None
     csv_rows = {r["control.natural_frequency"]: r for r in _rows(grid_runs["base"] / "serial" / "results.csv")
                 if r["trajectory.trace_speed"] == "0.081"}
