@@ -919,6 +919,8 @@ def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] 
     if address and engine != "ray":
         raise UserError("--address needs --engine ray")
     rank_rows([], rank)
+    if engine == "local" and (jobs or _cpu_count()) > 1:
+        _context()  # the forkserver imports the simulation while this process validates the variants
     grid = dict(grid or {})
     combos = points(grid, random or {}, samples, seed)
     keys = tuple(combos[0]) if combos else ()
