@@ -104,14 +104,14 @@ def simulate_batch(setup, members: Sequence[_Member]) -> float:
     total = math.ceil((trajectory.duration + sim.settle_time) / h - 1e-9) + 1
     wp = lead.waypoints
 
-    last: list = [None, None]
+    evaluated: dict[bytes, tuple] = {}  # this chunk's: every member asks for the same times in turn
 
-    def reference(t: np.ndarray):  # every member asks for the same chunk in turn: evaluate it once
+    def reference(t: np.ndarray):
         key = t.tobytes()
-        if last[0] != key:
+        if key not in evaluated:
             sample = trajectory.evaluate(t)
-            last[:] = [key, (sample.q, sample.qd, sample.qdd)]
-        return last[1]
+            evaluated[key] = (sample.q, sample.qd, sample.qdd)
+        return evaluated[key]
 
     for m in members[1:]:  # the plan's inverse dynamics does not depend on the gains: computed once
         m.loop.feedforward = lead.feedforward
@@ -135,6 +135,7 @@ def simulate_batch(setup, members: Sequence[_Member]) -> float:
             active = [m for m in members if m.outcome is None]
             if not active:
                 break
+            evaluated.clear()
             plans = [plan_at(m.loop, first) for m in active]
             heard.clear()
             mujoco.set_mju_user_warning(heard.append)
