@@ -454,6 +454,22 @@ def run_local(tasks: Sequence[Task], jobs: int, on_done: Callable[[list[Outcome]
     ctx = _context()
     pending = deque(tasks)
     workers: list[_Worker] = []
+    crashes = 0  # in a row: workers that die before any result (e.g. an unguarded main module) stop the sweep
+
+    def crashed(i: int, w: _Worker) -> None:
+        nonlocal crashes
+        task, w.task = w.task, None
+        w.process.join(1)
+        on_done(_crashed(task, w.process.exitcode))
+        crashes += 1
+        if crashes > len(workers) + 1:
+            left = [t for t in pending]
+            pending.clear()
+            for t in left:
+                on_done([Outcome(vid, "error", "not run: the worker processes keep dying (see the errors above)")
+                         for vid, _ in t.items])
+        workers[i] = _Worker(ctx)
+
     try:
         workers = [_Worker(ctx) for _ in range(min(jobs, len(tasks)))]
         while pending or any(w.task for w in workers):
@@ -463,28 +479,24 @@ def run_local(tasks: Sequence[Task], jobs: int, on_done: Callable[[list[Outcome]
                     try:
                         w.conn.send(w.task)
                     except OSError:  # the worker is gone: its task is a row, a new worker takes its place
-                        task, w.task = w.task, None
-                        w.process.join(1)
-                        on_done(_crashed(task, w.process.exitcode))
-                        workers[i] = _Worker(ctx)
+                        crashed(i, w)
             busy = [w for w in workers if w.task is not None]
+            if not busy:
+                continue
             ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy])
             for i, w in enumerate(workers):
                 if w.task is None or (w.conn not in ready and w.process.sentinel not in ready):
                     continue
-                if w.conn.poll():
-                    try:
-                        outcomes = w.conn.recv()
-                    except EOFError:
-                        outcomes = None
-                    if outcomes is not None:
-                        w.task = None
-                        on_done(outcomes)
-                        continue
-                w.process.join(1)
-                task, w.task = w.task, None
-                on_done(_crashed(task, w.process.exitcode))
-                workers[i] = _Worker(ctx)
+                try:
+                    outcomes = w.conn.recv() if w.conn.poll() else None
+                except (EOFError, OSError):
+                    outcomes = None
+                if outcomes is not None:
+                    w.task = None
+                    crashes = 0
+                    on_done(outcomes)
+                    continue
+                crashed(i, w)
     except KeyboardInterrupt:
         with _SignalsIgnored():
             _stop_workers(workers, on_done)
@@ -920,6 +932,11 @@ def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] 
         raise UserError("--address needs --engine ray")
     rank_rows([], rank)
     if engine == "local" and (jobs or _cpu_count()) > 1:
+        import multiprocessing as mp
+
+        if getattr(mp.current_process(), "_inheriting", False):
+            raise UserError("sweep(jobs > 1) ran while a worker process imported the main module: guard the "
+                            "script's top level with `if __name__ == \"__main__\":`")
         _context()  # the forkserver imports the simulation while this process validates the variants
     grid = dict(grid or {})
     combos = points(grid, random or {}, samples, seed)
