@@ -177,7 +177,7 @@ def _files(member: _Member, wall: float) -> dict[str, bytes]:
     return files
 
 
-def run_batch(items: Sequence[tuple[str, LoadedScenario]]) -> list:
+def run_batch(items: Sequence[tuple[str, LoadedScenario]], scratch: str | None = None) -> list:
     """Run variants that share a plan together; their outcomes, in order (see :mod:`sawyer_trace.batch`).
 
     Bad input in the shared plan is every variant's; anything unexpected falls back to one run each.
@@ -197,4 +197,4 @@ def run_batch(items: Sequence[tuple[str, LoadedScenario]]) -> list:
     except Exception as error:  # noqa: BLE001 - a problem of the batch, not of a variant: run them one by one
         print(f"sawyer-trace: sweep: batch of {len(items)} variants failed ({type(error).__name__}: {error}); "
               "running them one by one", file=sys.stderr)
-        return [run_one(vid, loaded) for vid, loaded in items]
+        return [run_one(vid, loaded, scratch) for vid, loaded in items]

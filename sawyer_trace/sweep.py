@@ -288,6 +288,7 @@ class Task:
 
     items: tuple[tuple[str, LoadedScenario], ...]
     batch: bool = False
+    scratch: str | None = None  # where its runs' temporary folders go (None: the system's temporary folder)
 
 
 def _read_tree(folder: Path) -> dict[str, bytes]:
@@ -307,13 +308,14 @@ def _remove_tree(folder: Path) -> None:
         raise KeyboardInterrupt
 
 
-def run_one(vid: str, loaded: LoadedScenario) -> Outcome:
-    """Run one variant exactly as ``sawyer-trace run`` would, in a private temporary folder; return its files."""
+def run_one(vid: str, loaded: LoadedScenario, scratch: str | None = None) -> Outcome:
+    """Run one variant exactly as ``sawyer-trace run`` would, in a private temporary folder (in ``scratch``);
+    return its files."""
     from sawyer_trace.runner import run_scenario
 
     tmp = None
     try:
-        tmp = Path(tempfile.mkdtemp(prefix="sawyer-trace-sweep-"))
+        tmp = Path(tempfile.mkdtemp(prefix="sawyer-trace-sweep-", dir=scratch))
         result = run_scenario(loaded, tmp / "run", progress=False)
         files = _read_tree(tmp / "run")
     except UserError as error:
@@ -333,11 +335,11 @@ def run_task(task: Task) -> list[Outcome]:
     if task.batch and len(task.items) > 1:
         from sawyer_trace.batch import run_batch
 
-        return run_batch(task.items)
-    return [run_one(vid, loaded) for vid, loaded in task.items]
+        return run_batch(task.items, task.scratch)
+    return [run_one(vid, loaded, task.scratch) for vid, loaded in task.items]
 
 
-def plan_tasks(variants: Sequence[Variant], batch: str, workers: int) -> list[Task]:
+def plan_tasks(variants: Sequence[Variant], batch: str, workers: int, scratch: str | None = None) -> list[Task]:
     """Units of work: variants that share a plan form batches (``batch = "auto"``), split into at most
     ``workers`` parts so every worker gets some; every other variant is a task of its own."""
     groups: dict[str, list[Variant]] = {}
@@ -357,8 +359,8 @@ def plan_tasks(variants: Sequence[Variant], batch: str, workers: int) -> list[Ta
         size = math.ceil(len(members) / parts)
         for i in range(0, len(members), size):
             part = members[i:i + size]
-            tasks.append(Task(tuple((v.id, v.loaded) for v in part), batch=len(part) > 1))
-    tasks.extend(Task(((v.id, v.loaded),)) for v in singles)
+            tasks.append(Task(tuple((v.id, v.loaded) for v in part), batch=len(part) > 1, scratch=scratch))
+    tasks.extend(Task(((v.id, v.loaded),), scratch=scratch) for v in singles)
     order = {v.id: i for i, v in enumerate(variants)}
     tasks.sort(key=lambda t: order[t.items[0][0]])
     return tasks
@@ -385,7 +387,7 @@ def _worker_main(conn) -> None:
             signal.signal(signal.SIGINT, signal.SIG_IGN)  # a result is sent whole: the driver keeps it
             conn.send(outcomes)
             signal.signal(signal.SIGINT, _interrupt_once)
-    except (KeyboardInterrupt, EOFError, BrokenPipeError):
+    except (KeyboardInterrupt, EOFError, OSError):  # interrupted, or the sweep closed the pipe
         return
 
 
@@ -431,8 +433,11 @@ class _Worker:
     def __init__(self, ctx):
         self.conn, child = ctx.Pipe()
         self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True, name="sawyer-trace-sweep")
-        with _SignalsIgnored():
+        if ctx.get_start_method() == "forkserver":  # its children inherit the server's ignored SIGINT
             self.process.start()
+        else:  # spawned: start with SIGINT ignored until _worker_main handles it
+            with _SignalsIgnored():
+                self.process.start()
         child.close()
         self.task: Task | None = None
 
@@ -460,6 +465,10 @@ def run_local(tasks: Sequence[Task], jobs: int, on_done: Callable[[list[Outcome]
         nonlocal crashes
         task, w.task = w.task, None
         w.process.join(1)
+        if w.process.is_alive():
+            w.process.terminate()
+            w.process.join()
+        w.conn.close()
         on_done(_crashed(task, w.process.exitcode))
         crashes += 1
         if crashes > len(workers) + 1:
@@ -499,7 +508,7 @@ def run_local(tasks: Sequence[Task], jobs: int, on_done: Callable[[list[Outcome]
                 crashed(i, w)
     except KeyboardInterrupt:
         with _SignalsIgnored():
-            _stop_workers(workers, on_done)
+            _stop_workers(workers)
         raise
     except BaseException:  # e.g. the sweep folder became unwritable: no worker outlives the sweep
         for w in workers:
@@ -545,41 +554,23 @@ def _context():
     return ctx
 
 
-def _stop_workers(workers: Sequence[_Worker], on_done) -> None:
-    """Interrupt every worker (once: it may have had the terminal's SIGINT already), keep the results that
-    arrive meanwhile, tell the idle ones to exit; after 20 s the rest are terminated."""
-    from multiprocessing.connection import wait
-
+def _stop_workers(workers: Sequence[_Worker]) -> None:
+    """Interrupt the busy workers (once more: they may have had the terminal's SIGINT already) and close the
+    pipes, so that an idle worker reads the end and a busy one stops its run (or fails to send its result,
+    which a ``resume`` runs again); after 20 s the rest are terminated."""
     for w in workers:
-        if w.process.is_alive() and w.process.pid:
+        if w.task is not None and w.process.is_alive() and w.process.pid:
             try:
                 os.kill(w.process.pid, signal.SIGINT)
             except ProcessLookupError:
                 pass
+        w.conn.close()
     deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:
-        alive = [w for w in workers if w.process.is_alive()]
-        if not alive:
-            break
-        wait([w.conn for w in alive] + [w.process.sentinel for w in alive], timeout=0.2)
-        for w in alive:
-            try:
-                if not w.conn.poll():
-                    continue
-                outcomes = w.conn.recv()
-            except Exception:  # noqa: BLE001, S112 - the pipe closed, or a message cut short: nothing to keep
-                continue
-            if w.task is not None:
-                w.task = None
-                on_done(outcomes)
-            try:
-                w.conn.send(None)
-            except OSError:
-                pass
     for w in workers:
+        w.process.join(max(0.0, deadline - time.monotonic()))
         if w.process.is_alive():
             w.process.terminate()
-        w.process.join()
+            w.process.join()
 
 
 def _remote_task(task: Task) -> list[Outcome]:
@@ -982,7 +973,10 @@ def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] 
             failures += not o.ok
             bar.count(failures)
 
-    tasks = plan_tasks(todo, batch, jobs)
+    # local runs keep their temporary folders in one of the sweep's own, removed when the workers are done
+    # (whatever instant Ctrl-C caught them at); Ray's workers use their machines' temporary folders
+    scratch = tempfile.mkdtemp(prefix="sawyer-trace-sweep-") if engine == "local" and todo else None
+    tasks = plan_tasks(todo, batch, jobs, scratch)
     interrupted = False
     try:
         if engine == "ray" and tasks:
@@ -991,6 +985,10 @@ def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] 
             run_local(tasks, jobs, on_done)
     except KeyboardInterrupt:
         interrupted = True
+    finally:
+        if scratch is not None:
+            with _SignalsIgnored():
+                shutil.rmtree(scratch, ignore_errors=True)
     results = SweepResults(rows[v.id].as_dict() for v in variants if v.id in rows)
     results.keys = keys
     with _SignalsIgnored() if interrupted else _SignalsDeferred():  # the results are written whole
