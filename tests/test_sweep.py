@@ -132,7 +132,12 @@ def test_interrupt_keeps_finished_rows_and_resume_completes(tmp_path):
     while not list(out.glob("*/variant.json")) and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
     os.killpg(process.pid, signal.SIGINT)  # Ctrl-C in a terminal: the whole process group
-    _, err = process.communicate(timeout=120)
+    try:
+        _, err = process.communicate(timeout=120)
+    except subprocess.TimeoutExpired:  # leave nothing running behind a failed test
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
+        raise
     assert process.returncode == 130, err
     assert "Traceback" not in err
     finished = {p.parent.name for p in out.glob("*/variant.json")}
