@@ -101,20 +101,22 @@ def test_report_ranks_by_the_metric_and_plots_every_key(grid_runs):
 
 def test_divergence_and_bad_input_are_rows(tmp_path):
     out = tmp_path / "sweep"
-    _sweep(out, "--set", "sim.timestep=0.01", "--grid", "control.natural_frequency=20,2000,fast", "--jobs", "1")
+    coarse = ["--set", "sim.timestep=0.01", "--set", "sim.chunk_steps=100"]  # 2000 rad/s diverges in chunk 1 of 6
+    _sweep(out, *coarse, "--grid", "control.natural_frequency=20,2000,fast", "--jobs", "1")
     rows = {r["control.natural_frequency"]: r for r in _rows(out / "results.csv")}
     assert rows["20"]["ok"] == "true" and float(rows["20"]["trace.rms_mm"]) > 0
     assert rows["2000"]["ok"] == "false" and "mjWARN_BADQACC" in rows["2000"]["reason"]
     assert rows["fast"]["ok"] == "false"
     assert "control.natural_frequency: expected a number, got 'fast'" in rows["fast"]["reason"]
     assert rows["fast"]["trace.rms_mm"] == ""
-    # the diverged variant (simulated in a batch with the good one) says what a single run says
-    single = tmp_path / "single"
-    assert cli.main(["run", "circle", *OFF, "--set", "sim.timestep=0.01", "--set", "control.natural_frequency=2000",
-                     "--quiet", "--out", str(single)]) == 1
-    expected = json.loads((single / "summary.json").read_text())
-    assert _physics(json.loads((out / rows["2000"]["id"] / "summary.json").read_text())) == _physics(expected)
-    assert rows["2000"]["reason"] == expected["reason"]
+    # simulated in one batch: the diverged variant left it, the good one went on; each says what a single run says
+    for gain, status in (("2000", 1), ("20", 0)):
+        single = tmp_path / f"single-{gain}"
+        assert cli.main(["run", "circle", *OFF, *coarse, "--set", f"control.natural_frequency={gain}",
+                         "--quiet", "--out", str(single)]) == status
+        expected = json.loads((single / "summary.json").read_text())
+        assert _physics(json.loads((out / rows[gain]["id"] / "summary.json").read_text())) == _physics(expected)
+        assert rows[gain]["reason"] == expected["reason"]
     assert "2000" in (out / "report.md").read_text().split("## Failed")[1]
 
 
