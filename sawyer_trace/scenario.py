@@ -273,6 +273,9 @@ class OutputConfig:
     shadows: bool = option(False, "Render shadows (slow on a software renderer).")
     multisamples: int = option(0, "Multisample anti-aliasing samples per pixel (0 = off, fast on a software renderer).",
                                min=0, max=16)
+    reflections: bool = option(False, "Render the floor's reflection of the robot (draws the scene twice: about 2x the "
+                               "render time on a software renderer).")
+    ghost: bool = option(False, "Draw the arm at the reference configuration (the plan's q_ref) translucent in the video.")
     plots: bool = option(True, "Write PNG plots into plots/: X-Y or surface plot of the path, tracking error, joint torques.")
 
     def __post_init__(self) -> None:

@@ -3,30 +3,44 @@
 Frames are taken on the simulation clock: frame ``i`` shows the first state
 with ``t >= i / fps``, so a run of ``T`` s gives ``T x fps`` frames (rounded
 up). Each frame draws the scene from one of the model's named cameras
-(``front``, ``side``, ``top``, ``wrist``) plus the end-effector trail (points
-``output.trace_spacing`` apart along the path) and the current target
-waypoint (a sphere).
+(``front``, ``side``, ``top``, ``wrist``), the current target waypoint (a
+sphere), optionally the arm at the reference configuration (``output.ghost``,
+translucent) and the overlay polylines (:class:`Overlay`): the end-effector
+trail (points ``output.trace_spacing`` apart along the path so far).
+
+A frame depends only on the recorded state of its row and the overlay points
+kept up to it, so frames are rendered out of order, in worker processes
+(:class:`FrameRenderer`, each with its own offscreen OpenGL context), while the
+simulation runs and after it; the main process encodes them in frame order.
+The bytes do not depend on the number of workers (environment variable
+``SAWYER_TRACE_VIDEO_WORKERS``; default one per CPU core, at most 16, with
+``LP_NUM_THREADS`` = cores // workers for Mesa's llvmpipe). A worker that dies
+fails the video (:class:`VideoWorkerError`, no file) rather than cutting it short.
 
 Rendering is offscreen OpenGL: EGL when ``MUJOCO_GL`` is unset and there is no
 display (Mesa's software EGL works without a GPU), else what ``MUJOCO_GL``
-names. Shadows and multisampling are off by default: on a software renderer
-they cost 2-20x.
+names. Shadows, multisampling and the floor reflection are off by default: on a
+software renderer they cost 2-20x. Frames are read back as RGBA (the fast
+format of ``glReadPixels``) and converted to yuv420p in the worker.
 
 Encoding: libx264 through PyAV, yuv420p, constant rate factor ``output.crf``,
 ``preset=veryfast``, ``tune=zerolatency``, no B-frames, a keyframe every
 second with SPS/PPS repeated on it, one thread (the same bytes on every
 machine). Every encoded access unit (Annex B) goes into the MP4 (moov atom in
-front: ``movflags=+faststart``) and to the listeners, e.g. the MCAP recorder's
-``/camera/NAME`` channel.
+front: ``movflags=+faststart``) and, in frame order when the video is closed,
+to the listeners, e.g. the MCAP recorder's ``/camera/NAME`` channel.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fractions
 import math
+import multiprocessing
 import os
 import sys
+from multiprocessing.connection import wait as wait_connections
 from pathlib import Path
 from typing import Callable
 
@@ -34,7 +48,7 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.atomic import atomic_path
-from sawyer_trace.errors import UserError
+from sawyer_trace.errors import RunFailed, UserError
 from sawyer_trace.progress import Progress
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
 from sawyer_trace.scenario import OutputConfig
@@ -48,6 +62,22 @@ TARGET_RADIUS = 0.008  # m
 _ZERO3 = np.zeros(3)
 _TRAIL = np.array(TRAIL_RGBA, dtype=np.float32)
 _IDENTITY9 = np.eye(3).ravel()
+GHOST_RGBA = (0.30, 0.60, 1.00, 0.35)  # the reference arm: translucent blue
+#: Frames per job handed to a worker (consecutive frames share most of their overlay geometry).
+BATCH_FRAMES = 8
+#: Most worker processes (environment variable SAWYER_TRACE_VIDEO_WORKERS overrides, up to 64).
+MAX_WORKERS = 16
+WORKERS_ENV = "SAWYER_TRACE_VIDEO_WORKERS"
+
+
+def _own_geom(geom) -> None:
+    """Set the fields of an added scene geom that ``mjv_initGeom`` leaves as they were (they steer how
+    ``mjr_render`` draws it, and whatever the slot held before would make frames depend on history)."""
+    geom.category = mujoco.mjtCatBit.mjCAT_DECOR
+    geom.objtype = mujoco.mjtObj.mjOBJ_UNKNOWN
+    geom.objid = -1
+    geom.segid = -1
+    geom.camdist = 0.0
 
 
 def gl_backend() -> str:
@@ -88,15 +118,19 @@ def probe_gl() -> None:
     context.free()
 
 
+_CURRENT_RENDERER = None  # the OffscreenRenderer whose context is current in this process
+
+
 class OffscreenRenderer:
     """Renders ``model`` from one of its cameras into ``(height, width, 3)`` uint8 RGB frames.
 
-    ``shadows`` turns MuJoCo's shadow maps on; ``multisamples`` sets
-    ``model.vis.quality.offsamples`` while the render context is made (restored after).
+    ``shadows`` turns MuJoCo's shadow maps on; ``reflections`` the floor's reflection (MuJoCo's
+    default, on here for compatibility); ``multisamples`` sets ``model.vis.quality.offsamples``
+    while the render context is made (restored after).
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str, *,
-                 shadows: bool = False, multisamples: int = 0, max_geom: int = 10000):
+                 shadows: bool = False, multisamples: int = 0, max_geom: int = 10000, reflections: bool = True):
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise UserError(f"{width}x{height} is larger than the model's offscreen buffer "
                             f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}", field="output.width")
@@ -114,8 +148,13 @@ class OffscreenRenderer:
         finally:
             model.vis.quality.offsamples = saved
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        global _CURRENT_RENDERER
+        _CURRENT_RENDERER = self
         self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(shadows)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = int(reflections)
+        self._multisamples = multisamples
+        self._rgba = np.empty((height, width, 4), dtype=np.uint8)
         self._option = mujoco.MjvOption()
         self._perturb = mujoco.MjvPerturb()
         self._camera = mujoco.MjvCamera()
@@ -139,6 +178,7 @@ class OffscreenRenderer:
         mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, start, end)
         geom.emission = 1.0  # its own colour, whatever the lighting
         geom.specular = 0.0
+        _own_geom(geom)
         scene.ngeom += 1
         return True
 
@@ -147,19 +187,48 @@ class OffscreenRenderer:
         scene = self.scene
         if scene.ngeom >= scene.maxgeom:
             return False
-        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
                             np.asarray(centre, dtype=float), _IDENTITY9, np.asarray(rgba, dtype=np.float32))
+        _own_geom(geom)
         scene.ngeom += 1
         return True
 
+    def _current(self) -> None:
+        """Make this renderer's context the current one (several renderers may live in one thread)."""
+        global _CURRENT_RENDERER
+        if _CURRENT_RENDERER is not self:
+            self._gl.make_current()
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+            _CURRENT_RENDERER = self
+
     def render(self) -> np.ndarray:
         """Render the scene; returns the frame, row 0 at the top (a view reused by the next call)."""
+        self._current()
         mujoco.mjr_render(self._rect, self.scene, self._context)
         mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
         return self._pixels[::-1]
 
+    def render_rgba(self) -> np.ndarray:
+        """Render the scene; returns ``(height, width, 4)`` RGBA, row 0 at the *bottom* (a buffer reused by
+        the next call). RGBA is the format ``glReadPixels`` copies without repacking (RGB, what
+        ``mjr_readPixels`` reads, is repacked pixel by pixel on a software renderer)."""
+        self._current()
+        mujoco.mjr_render(self._rect, self.scene, self._context)
+        if self._multisamples:  # resolved into the second framebuffer by MuJoCo's own read-back
+            mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
+            self._rgba[..., :3] = self._pixels
+            self._rgba[..., 3] = 255
+            return self._rgba
+        from OpenGL import GL
+
+        GL.glReadPixels(0, 0, self.width, self.height, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, self._rgba)
+        return self._rgba
+
     def close(self) -> None:
+        global _CURRENT_RENDERER
         if self._gl is not None:
+            _CURRENT_RENDERER = None
             self._gl.make_current()
             self._context.free()
             self._gl.free()
@@ -199,6 +268,13 @@ class H264Writer:
     def write(self, rgb: np.ndarray) -> list[bytes]:
         """Encode one frame ``(height, width, 3)`` uint8 RGB; returns the access units it produced."""
         frame = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24").reformat(format="yuv420p")
+        return self._encode(frame)
+
+    def write_yuv(self, planes: np.ndarray) -> list[bytes]:
+        """Encode one yuv420p frame, its planes stacked as ``(height * 3 / 2, width)`` uint8 (see :func:`to_yuv420p`)."""
+        return self._encode(self._av.VideoFrame.from_ndarray(planes, format="yuv420p"))
+
+    def _encode(self, frame) -> list[bytes]:
         frame.pts = self.frames
         frame.time_base = self.time_base
         self.frames += 1
@@ -233,21 +309,397 @@ class H264Writer:
         return rest
 
 
+def to_yuv420p(rgba_bottom_up: np.ndarray) -> np.ndarray:
+    """yuv420p planes ``(height * 3 / 2, width)`` of an RGBA read-back whose row 0 is the bottom one."""
+    import av
+
+    top_down = np.ascontiguousarray(rgba_bottom_up[::-1])
+    return av.VideoFrame.from_ndarray(top_down, format="rgba").reformat(format="yuv420p").to_ndarray()
+
+
+class VideoWorkerError(RunFailed):
+    """A render worker died or failed: the video is not written (never a short one)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Overlay:
+    """A polyline drawn over the scene, its points growing with the run (the trail, ink strokes).
+
+    Each frame shows the first ``count`` points of the overlay's point buffer plus, optionally, a
+    live tail point (the trail ends at the tool). A non-finite row breaks the line (pen up). Beyond
+    ``max_segments`` segments every ``stride``-th point is drawn.
+    """
+
+    name: str
+    rgba: tuple[float, float, float, float]
+    width: float = 3.0  # pixels
+    max_segments: int = MAX_TRAIL_SEGMENTS
+
+
+TRAIL = Overlay("trail", TRAIL_RGBA)
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderSettings:
+    """What a frame looks like: size, camera, render flags, the ghost, the overlays (drawn in this order)."""
+
+    width: int
+    height: int
+    camera: str
+    shadows: bool = False
+    multisamples: int = 0
+    reflections: bool = False
+    ghost: bool = False
+    overlays: tuple[Overlay, ...] = (TRAIL,)
+
+    @classmethod
+    def from_output(cls, output: OutputConfig, overlays: tuple[Overlay, ...] = (TRAIL,)) -> RenderSettings:
+        return cls(width=output.width, height=output.height, camera=output.camera, shadows=output.shadows,
+                   multisamples=output.multisamples, reflections=bool(getattr(output, "reflections", False)),
+                   ghost=bool(getattr(output, "ghost", False)), overlays=overlays)
+
+
+@dataclasses.dataclass
+class FrameBatch:
+    """Consecutive frames ``first, first + 1, ...`` for a worker.
+
+    ``qpos`` (B, nq) the measured state; ``target`` (B, 3) m the target sphere; ``ghost`` (B, nq) the
+    reference (or None); per overlay name: ``points`` (M, 3) appended to its buffer before these
+    frames, ``counts`` (B,) buffer points shown, ``tails`` (B, 3) the live end point (NaN: none).
+    """
+
+    first: int
+    qpos: np.ndarray
+    target: np.ndarray
+    ghost: np.ndarray | None
+    points: dict[str, np.ndarray]
+    counts: dict[str, np.ndarray]
+    tails: dict[str, np.ndarray]
+
+
+class _Polyline:
+    """One overlay's point buffer and the scene slots its segments occupy (see :meth:`FrameRenderer.draw`).
+
+    Segment ``j`` joins sampled points ``j·stride`` and ``(j+1)·stride`` (the last one may end at the
+    final point); it lives in slot ``base + j``. A segment whose end is a buffered stride multiple is
+    the same in every later frame with the same stride, so it is written once and kept.
+    """
+
+    def __init__(self, overlay: Overlay):
+        self.overlay = overlay
+        self.rgba = np.asarray(overlay.rgba, dtype=np.float32)
+        self.points = np.empty((0, 3))
+        self.size = 0
+        self.breaks = np.zeros(1, dtype=np.int64)  # breaks[i]: non-finite rows among the first i
+        self.base = -1
+        self.stride = 0
+        self.kept = 0  # segments 0..kept-1 are in place
+        self.used = 0  # slots holding a segment this frame
+
+    @property
+    def capacity(self) -> int:
+        return self.overlay.max_segments + 1
+
+    def extend(self, points: np.ndarray) -> None:
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        if not len(points):
+            return
+        need = self.size + len(points)
+        if need > len(self.points):
+            grown = np.empty((max(need, 2 * len(self.points), 256), 3))
+            grown[:self.size] = self.points[:self.size]
+            self.points = grown
+        self.points[self.size:need] = points
+        bad = np.cumsum(~np.isfinite(points).all(axis=1)) + self.breaks[-1]
+        self.breaks = np.concatenate([self.breaks, bad])
+        self.size = need
+
+
+class FrameRenderer:
+    """Renders frames of a run from recorded states (one offscreen context; one per worker process)."""
+
+    def __init__(self, model: mujoco.MjModel, settings: RenderSettings):
+        self.model = model
+        self.settings = settings
+        self.lines = [_Polyline(o) for o in settings.overlays]
+        extra = sum(line.capacity for line in self.lines)
+        max_geom = 2 * (model.ngeom + 64) + 1 + extra
+        self.renderer = OffscreenRenderer(model, settings.width, settings.height, settings.camera,
+                                          shadows=settings.shadows, multisamples=settings.multisamples,
+                                          reflections=settings.reflections, max_geom=max_geom)
+        self.data = mujoco.MjData(model)
+        self.reference = mujoco.MjData(model) if settings.ghost else None
+        self._ghost_rgba = np.asarray(GHOST_RGBA, dtype=np.float32)
+        self._base = -1
+
+    def extend(self, points: dict[str, np.ndarray]) -> None:
+        """Append points to the overlays' buffers (by overlay name)."""
+        for line in self.lines:
+            if line.overlay.name in points:
+                line.extend(points[line.overlay.name])
+
+    def draw(self, qpos: np.ndarray, target: np.ndarray | None, ghost: np.ndarray | None,
+             counts: dict[str, int], tails: dict[str, np.ndarray | None]) -> None:
+        """Fill the scene for one frame: the model at ``qpos``, the ghost at ``ghost``, the target sphere,
+        then each overlay's first ``counts[name]`` buffered points and its tail point."""
+        model, data, scene = self.model, self.data, self.renderer.scene
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        self.renderer.update(data)
+        if self.reference is not None and ghost is not None:
+            first = scene.ngeom
+            self.reference.qpos[:] = ghost
+            mujoco.mj_kinematics(model, self.reference)
+            mujoco.mjv_addGeoms(model, self.reference, self.renderer._option, self.renderer._perturb,
+                                mujoco.mjtCatBit.mjCAT_DYNAMIC, scene)
+            for i in range(first, scene.ngeom):
+                geom = scene.geoms[i]
+                geom.rgba = self._ghost_rgba
+                geom.texid = -1
+                geom.matid = -1
+                geom.castshadow = 0
+        if target is not None:
+            self.renderer.add_sphere(target, TARGET_RADIUS, TARGET_RGBA)
+        base = scene.ngeom
+        if base != self._base:  # first frame (or the model's own geoms changed): lay out the overlay slots
+            self._base = base
+            slot = base
+            for line in self.lines:
+                line.base, line.stride, line.kept, line.used = slot, 0, 0, line.capacity
+                self._clear(line, 0)
+                slot += line.capacity
+        end = base
+        for line in self.lines:
+            tail = tails.get(line.overlay.name)
+            used = self._draw_line(line, int(counts.get(line.overlay.name, 0)), tail)
+            if used:
+                end = line.base + used
+        scene.ngeom = end
+
+    def _clear(self, line: _Polyline, start: int) -> None:
+        """Empty the slots ``start..used-1`` of ``line`` (mjGEOM_NONE draws nothing)."""
+        geoms = self.renderer.scene.geoms
+        for j in range(start, line.used):
+            mujoco.mjv_initGeom(geoms[line.base + j], mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3, _IDENTITY9,
+                                line.rgba)
+            _own_geom(geoms[line.base + j])
+        line.used = min(line.used, start)
+
+    def _draw_line(self, line: _Polyline, count: int, tail: np.ndarray | None) -> int:
+        count = min(count, line.size)
+        has_tail = tail is not None and bool(np.isfinite(tail).all())
+        n = count + int(has_tail)
+        if n < 2:
+            self._clear(line, 0)
+            line.kept = 0
+            return 0
+        stride = max(1, math.ceil((n - 1) / line.overlay.max_segments))
+        if stride != line.stride:
+            line.stride, line.kept = stride, 0
+        index = list(range(0, n, stride))
+        if (n - 1) % stride:
+            index.append(n - 1)
+        segments = len(index) - 1
+        stable = (count - 1) // stride  # segments ending on a buffered stride multiple
+        geoms = self.renderer.scene.geoms
+        width = line.overlay.width
+        start = min(line.kept, stable)
+        for j in range(start, segments):
+            a, b = index[j], index[j + 1]
+            geom = geoms[line.base + j]
+            p = line.points[a]
+            q = line.points[b] if b < count else tail
+            broken = line.breaks[min(b, count - 1) + 1] - line.breaks[a] > 0 or (b >= count and not has_tail)
+            if broken:
+                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3, _IDENTITY9, line.rgba)
+                _own_geom(geom)
+                continue
+            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, _ZERO3, _ZERO3, _IDENTITY9, line.rgba)
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, p, q)
+            geom.emission = 1.0  # its own colour, whatever the lighting
+            geom.specular = 0.0
+            _own_geom(geom)
+        line.kept = max(start, stable)
+        if segments < line.used:
+            self._clear(line, segments)
+        line.used = segments
+        return segments
+
+    def render_batch(self, batch: FrameBatch):
+        """Render every frame of ``batch``; yields ``(frame index, yuv420p planes)`` in order."""
+        self.extend(batch.points)
+        names = [line.overlay.name for line in self.lines]
+        for k in range(len(batch.qpos)):
+            counts = {name: int(batch.counts[name][k]) for name in names if name in batch.counts}
+            tails = {name: batch.tails[name][k] for name in names if name in batch.tails}
+            ghost = batch.ghost[k] if batch.ghost is not None else None
+            self.draw(batch.qpos[k], batch.target[k], ghost, counts, tails)
+            yield batch.first + k, self.frame_yuv()
+
+    def frame_rgba(self) -> np.ndarray:
+        """Render the filled scene: RGBA, row 0 at the bottom."""
+        return self.renderer.render_rgba()
+
+    def frame_yuv(self) -> np.ndarray:
+        return to_yuv420p(self.renderer.render_rgba())
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def _worker_main(model: mujoco.MjModel, settings: RenderSettings, backend: str, lp_threads: int, jobs, results) -> None:
+    """A render worker: frame batches in (``jobs``), ``("frame", index, planes)`` out (``results``)."""
+    os.environ["MUJOCO_GL"] = backend
+    os.environ["LP_NUM_THREADS"] = str(lp_threads)  # read by Mesa when the context is made
+    renderer = None
+    try:
+        renderer = FrameRenderer(model, settings)
+        while True:
+            batch = jobs.get()
+            if batch is None:
+                break
+            for index, planes in renderer.render_batch(batch):
+                results.send(("frame", index, planes))
+        results.send(("done", -1, None))
+    except BaseException as error:  # report it; the main process turns it into a VideoWorkerError
+        with contextlib.suppress(Exception):
+            results.send(("error", -1, f"{type(error).__name__}: {' '.join(str(error).split())[:300]}"))
+    finally:
+        if renderer is not None:
+            renderer.close()
+        results.close()
+
+
+def available_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def default_workers() -> int:
+    """Render workers: ``SAWYER_TRACE_VIDEO_WORKERS`` when set (1-64), else one per core (at most 16)."""
+    text = os.environ.get(WORKERS_ENV, "").strip()
+    if text:
+        try:
+            value = int(text)
+        except ValueError:
+            value = 0
+        if not 1 <= value <= 64:
+            raise UserError(f"{WORKERS_ENV}={text!r}: expected a whole number of render workers from 1 to 64")
+        return value
+    return min(MAX_WORKERS, available_cores())
+
+
+class _Pool:
+    """The render workers: batches round-robin in, frames back in any order."""
+
+    def __init__(self, model: mujoco.MjModel, settings: RenderSettings, workers: int):
+        context = multiprocessing.get_context("spawn")  # a fresh process: no inherited GL or threads
+        lp_threads = max(1, available_cores() // workers)
+        backend = gl_backend()
+        self.processes, self.jobs, self.results = [], [], []
+        for _ in range(workers):
+            jobs = context.Queue()
+            jobs.cancel_join_thread()  # a dead worker must not hang the main process at exit
+            receive, send = context.Pipe(duplex=False)
+            process = context.Process(target=_worker_main, args=(model, settings, backend, lp_threads, jobs, send),
+                                      daemon=True, name="sawyer-trace-video")
+            process.start()
+            send.close()
+            self.processes.append(process)
+            self.jobs.append(jobs)
+            self.results.append(receive)
+        self.open = list(range(workers))  # workers whose result pipe is still open
+        self.finished: set[int] = set()
+        self.sent = 0
+
+    @property
+    def pids(self) -> list[int]:
+        return [p.pid for p in self.processes]
+
+    def submit(self, batch: FrameBatch, worker: int) -> None:
+        self.jobs[worker].put(batch)
+
+    def stop(self) -> None:
+        for jobs in self.jobs:
+            with contextlib.suppress(Exception):
+                jobs.put(None)
+
+    def receive(self, timeout: float | None):
+        """``(index, planes)`` of frames that arrived within ``timeout`` s (None: until one does or all are done).
+
+        Raises :class:`VideoWorkerError` when a worker reports an error or dies before saying it is done.
+        """
+        frames = []
+        if not self.open:
+            return frames
+        ready = wait_connections([self.results[w] for w in self.open], timeout)
+        for connection in ready:
+            worker = self.results.index(connection)
+            while True:
+                try:
+                    kind, index, payload = connection.recv()
+                except (EOFError, OSError):
+                    self.open.remove(worker)
+                    if worker not in self.finished:
+                        process = self.processes[worker]
+                        process.join(5)
+                        raise VideoWorkerError(f"video render worker {worker} (pid {process.pid}) died "
+                                               f"(exit code {process.exitcode}); {VIDEO_FILE} not written")
+                    break
+                if kind == "error":
+                    raise VideoWorkerError(f"video render worker {worker} failed: {payload}; {VIDEO_FILE} not written")
+                if kind == "done":
+                    self.finished.add(worker)
+                else:
+                    frames.append((index, payload))
+                if not connection.poll():
+                    break
+        return frames
+
+    def close(self) -> None:
+        for process in self.processes:
+            if process.is_alive():
+                process.join(2)
+            if process.is_alive():
+                process.terminate()
+                process.join(2)
+        for connection in self.results:
+            connection.close()
+        for jobs in self.jobs:
+            jobs.close()
+
+
+VIDEO_FILE = "video.mp4"
+
+
 class VideoRecorder:
     """A simulation subscriber that renders and encodes ``video.mp4`` (see the module docstring).
 
-    ``listeners`` get ``(time_s, access_unit_bytes)`` for every encoded frame.
+    ``listeners`` get ``(time_s, access_unit_bytes)`` for every encoded frame, in frame order, when the
+    video is closed. ``workers`` render processes (default :func:`default_workers`); ``overlays`` the
+    polylines drawn (their points come from :meth:`overlay_points`; the trail is built in).
     """
 
-    def __init__(self, path: str | Path, output: OutputConfig, *, progress: bool = True):
+    def __init__(self, path: str | Path, output: OutputConfig, *, progress: bool = True, workers: int | None = None,
+                 overlays: tuple[Overlay, ...] = (TRAIL,)):
         self.path = Path(path)
         self.output = output
         self.progress_enabled = progress
         self.listeners: list[Callable[[float, bytes], None]] = []
-        self._renderer: OffscreenRenderer | None = None
+        self.workers = default_workers() if workers is None else int(workers)
+        if self.workers < 1:
+            raise ValueError("workers must be >= 1")
+        self.settings = RenderSettings.from_output(output, overlays)
+        self._pool: _Pool | None = None
         self._writer: H264Writer | None = None
         self._progress: Progress | None = None
-        self._frame_times: list[float] = []
+
+    @property
+    def worker_pids(self) -> list[int]:
+        return self._pool.pids if self._pool is not None else []
 
     def add_listener(self, listener: Callable[[float, bytes], None]) -> None:
         self.listeners.append(listener)
@@ -255,75 +707,143 @@ class VideoRecorder:
     def on_start(self, context: SimContext) -> None:
         out = self.output
         model = context.model
-        self._model = model
-        self._data = mujoco.MjData(model)
-        self._renderer = OffscreenRenderer(model, out.width, out.height, out.camera, shadows=out.shadows,
-                                           multisamples=out.multisamples)
+        if out.width > model.vis.global_.offwidth or out.height > model.vis.global_.offheight:
+            raise UserError(f"{out.width}x{out.height} is larger than the model's offscreen buffer "
+                            f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}", field="output.width")
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, out.camera) < 0:
+            names = [model.camera(i).name for i in range(model.ncam)]
+            raise UserError(f"the model has no camera {out.camera!r}; cameras: {', '.join(names)}", field="output.camera")
         self._writer = H264Writer(self.path, out.width, out.height, out.fps, out.crf)
+        self._pool = _Pool(model, self.settings, self.workers)
         self._frames = RateSelector(out.fps)
         self._trail_keep = ArcSelector(out.trace_spacing)
-        self._trail: list[np.ndarray] = []
+        self._names = [o.name for o in self.settings.overlays]
+        self._points = {name: [] for name in self._names}  # kept overlay points, in arrays
+        self._point_count = dict.fromkeys(self._names, 0)
+        self._sent = [dict.fromkeys(self._names, 0) for _ in range(self.workers)]
+        self._pending: list[tuple] = []  # frames not yet handed to a worker
+        self._batches = 0
+        self._times: list[float] = []
+        self._ready: dict[int, np.ndarray] = {}
+        self._encoded = 0
+        self._units: list[tuple[float, bytes]] = []
         settle = float(getattr(getattr(context.scenario, "sim", None), "settle_time", 0.0))
         expected = math.ceil((float(context.plan.trajectory.duration) + settle) * out.fps)  # trajectory mode
         self._progress = Progress(expected, "video", unit="frames", enabled=self.progress_enabled)
+        self._finished = False
+
+    def overlay_points(self, name: str, points: np.ndarray) -> None:
+        """Append points to overlay ``name``: the frames taken from now on show them."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        if len(points):
+            self._points[name].append(points)
+            self._point_count[name] += len(points)
 
     def on_chunk(self, chunk: StateChunk) -> None:
         if self._writer is None or not len(chunk):
             return
         kept = self._trail_keep.select(chunk.ee_pos)
         cursor = 0
+        ghost = self.settings.ghost
         for k in self._frames.select(chunk.time).tolist():
             upto = int(np.searchsorted(kept, k, side="right"))
-            self._trail.extend(chunk.ee_pos[kept[cursor:upto]])
+            self.overlay_points(TRAIL.name, chunk.ee_pos[kept[cursor:upto]])
             cursor = upto
-            self._frame(chunk, k)
-        self._trail.extend(chunk.ee_pos[kept[cursor:]])
+            counts = dict(self._point_count)
+            tails = {TRAIL.name: chunk.ee_pos[k].copy()} if TRAIL.name in self._points else {}
+            self._pending.append((chunk.qpos[k].copy(), chunk.target_pos[k].copy(),
+                                  chunk.q_ref[k].copy() if ghost else None, counts, tails))
+            self._times.append(float(chunk.time[k]))
+            if len(self._pending) == BATCH_FRAMES:
+                self._dispatch()
+        self.overlay_points(TRAIL.name, chunk.ee_pos[kept[cursor:]])
+        self._collect(timeout=0.0)
 
-    def _frame(self, chunk: StateChunk, k: int) -> None:
-        model, data, renderer = self._model, self._data, self._renderer
-        data.qpos[:] = chunk.qpos[k]
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_camlight(model, data)
-        renderer.update(data)
-        trail = self._trail + [chunk.ee_pos[k]]
-        stride = max(1, math.ceil((len(trail) - 1) / MAX_TRAIL_SEGMENTS))
-        points = trail[::stride] + ([trail[-1]] if (len(trail) - 1) % stride else [])
-        for a, b in zip(points[:-1], points[1:]):
-            if not renderer.add_line(a, b, _TRAIL):
-                break
-        renderer.add_sphere(chunk.target_pos[k], TARGET_RADIUS, TARGET_RGBA)
-        time = float(chunk.time[k])
-        for unit in self._writer.write(renderer.render()):
-            self._emit(time, unit)
-        self._frame_times.append(time)
-        if self._progress is not None:
-            self._progress.update()
+    def _dispatch(self, pool: _Pool | None = None) -> None:
+        pool = pool or self._pool
+        if not self._pending:
+            return
+        worker = self._batches % self.workers
+        sent = self._sent[worker]
+        frames, self._pending = self._pending, []
+        first = len(self._times) - len(frames)
+        need = {name: max(f[3].get(name, 0) for f in frames) for name in self._names}
+        points = {}
+        for name in self._names:
+            if need[name] > sent[name]:
+                points[name] = np.concatenate(self._points[name])[sent[name]:need[name]]
+                sent[name] = need[name]
+        nan3 = np.full(3, np.nan)
+        batch = FrameBatch(
+            first=first, qpos=np.array([f[0] for f in frames]), target=np.array([f[1] for f in frames]),
+            ghost=np.array([f[2] for f in frames]) if self.settings.ghost else None, points=points,
+            counts={name: np.array([f[3].get(name, 0) for f in frames]) for name in self._names},
+            tails={name: np.array([f[4].get(name, nan3) for f in frames]) for name in self._names})
+        pool.submit(batch, worker)
+        self._batches += 1
+        for name in self._names:  # keep the kept points as one array (cheap to slice next time)
+            if len(self._points[name]) > 1:
+                self._points[name] = [np.concatenate(self._points[name])]
 
-    def _emit(self, time: float, unit: bytes) -> None:
-        for listener in self.listeners:
-            listener(time, unit)
+    def _collect(self, timeout: float | None, pool: _Pool | None = None, writer: H264Writer | None = None) -> None:
+        """Take the frames the workers finished; encode those next in order."""
+        pool = pool or self._pool
+        writer = writer or self._writer
+        for index, planes in pool.receive(timeout):
+            self._ready[index] = planes
+        while self._encoded in self._ready:
+            planes = self._ready.pop(self._encoded)
+            time = self._times[self._encoded]
+            self._units.extend((time, unit) for unit in writer.write_yuv(planes))
+            self._encoded += 1
+            if self._progress is not None:
+                self._progress.update()
 
     def on_event(self, event: SimEvent) -> None:
         pass
 
     def on_finish(self, outcome: SimOutcome) -> None:
-        pass
+        self._finished = outcome.reason != "interrupted"
 
     def close(self, summary: dict | None) -> list[Path]:
-        """Finish ``video.mp4`` (``[]`` and no file when not a single frame was rendered)."""
+        """Render and encode the frames still due, finish ``video.mp4`` and hand every access unit to the
+        listeners. ``[]`` and no file when not a single frame was taken, or the simulation did not get to
+        its end (interrupted, or a bug: no ``on_finish``); a run that failed (diverged, timed out) keeps
+        the video of what was simulated.
+
+        Raises :class:`VideoWorkerError` (and writes nothing) when a render worker died or failed.
+        """
         writer, self._writer = self._writer, None
-        if self._progress is not None:
-            self._progress.close(None if summary is not None else "run did not finish")
-            self._progress = None
+        pool, self._pool = self._pool, None
+        keep = False
         try:
             if writer is None:
                 return []
-            keep = writer.frames > 0
+            if self._finished and self._times:
+                self._dispatch(pool)
+                pool.stop()
+                while self._encoded < len(self._times):
+                    self._collect(None, pool, writer)
+                    if not pool.open and self._encoded < len(self._times):
+                        raise VideoWorkerError(f"video render workers stopped after {self._encoded} of "
+                                               f"{len(self._times)} frames; {VIDEO_FILE} not written")
+                keep = True
             rest = writer.close(keep=keep)
-            for unit in rest:  # zerolatency emits every frame at once; nothing is expected here
-                self._emit(self._frame_times[-1], unit)
+            if keep:
+                for unit in rest:  # zerolatency emits every frame at once; nothing is expected here
+                    self._units.append((self._times[-1], unit))
+                for time, unit in self._units:
+                    for listener in self.listeners:
+                        listener(time, unit)
             return [self.path] if keep else []
+        except BaseException:
+            keep = False
+            writer.close(keep=False)
+            raise
         finally:
-            if self._renderer is not None:
-                self._renderer.close()
-                self._renderer = None
+            if pool is not None:
+                pool.stop()
+                pool.close()
+            if self._progress is not None:
+                self._progress.close(None if keep else "video not written")
+                self._progress = None
