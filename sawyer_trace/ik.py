@@ -53,6 +53,7 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.errors import UserError
+from sawyer_trace.kinematics import _frame_with_z, matrices_to_quats
 
 try:  # mink's compiled SE(3) helpers; mink itself falls back to its Python Lie groups the same way
     if os.environ.get("MINK_DISABLE_NATIVE", ""):
@@ -63,6 +64,13 @@ except ImportError:  # pragma: no cover - exercised only without mink's native e
 from mink.lie import SE3
 
 Orientation = Literal["full", "axis"]
+
+#: Batched solver (:meth:`PathIK.solve_path_batched`): backbone spacing (waypoints; halved each pass, a power
+#: of two), QP steps per pass, and the pose step that makes a jump (both ends go into the backbone).
+BATCH_STRIDE = 16
+BATCH_ITERATIONS = 4
+JUMP_POSITION = 0.01  # m
+JUMP_ANGLE = math.radians(5.0)
 
 #: Default tolerances: 0.01 mm and 0.01 degree.
 POSITION_TOLERANCE = 1e-5
@@ -209,6 +217,7 @@ class PathIK:
         if self.site_id < 0:
             raise ValueError(f"the model has no site {robot.ee_site!r}")
         self.arm = np.array([robot.joint_names.index(n) for n in robot.arm_joint_names])
+        self.arm_joint_ids = self.arm
         if not np.array_equal(self.model.jnt_dofadr[self.arm], self.model.jnt_qposadr[self.arm]):
             raise ValueError("expected hinge joints with qpos index = dof index")
         self.arm_names = tuple(robot.arm_joint_names)
@@ -323,8 +332,8 @@ class PathIK:
 
     # ------------------------------------------------------------------ a path
 
-    def solve_path(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray,
-                   progress: Callable[[int], None] | None = None) -> IKResult:
+    def solve_path_sequential(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray,
+                              progress: Callable[[int], None] | None = None) -> IKResult:
         """Solve every pose of a path, each warm-started from the previous reachable solution.
 
         ``position`` (N, 3) m, ``quat`` (N, 4) w, x, y, z; ``q_start`` (nq,) the
@@ -359,6 +368,225 @@ class PathIK:
                               tuple(collision))
         keep = report.reachable
         return IKResult(q=q_all[keep], index=np.nonzero(keep)[0], report=report)
+
+    # ------------------------------------------------------------------ batched: many waypoints at once
+
+    def _arm_chain(self) -> ArmChain | None:
+        if not hasattr(self, "_chain"):
+            try:
+                self._chain = ArmChain(self.model, self.site_id, self.arm_joint_ids)
+            except ValueError:
+                self._chain = None
+        return self._chain
+
+    def batch_residuals(self, pos, rot, target_pos, target_rot, direction) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_residuals` for N configurations at once (positions (N, 3), rotations (N, 3, 3))."""
+        position_error = np.linalg.norm(pos - target_pos, axis=1)
+        if self.orientation == "axis":
+            chord = np.linalg.norm(rot[:, :, 2] - direction, axis=1) / 2.0
+        else:
+            chord = np.linalg.norm((rot - target_rot).reshape(len(rot), 9), axis=1) / (2.0 * math.sqrt(2.0))
+        return position_error, 2.0 * np.arcsin(np.minimum(chord, 1.0))
+
+    def batch_step(self, q, pos, rot, jac, target_pos, target_rot, direction, posture) -> np.ndarray:
+        """:meth:`step` for N waypoints at once: the same QP (mink's tasks, the configuration limit as a box),
+        assembled for all of them in arrays. Where the unconstrained minimiser H⁻¹(−c) lies inside the box it is
+        the QP's solution (H is positive definite); the few others go to daqp one by one."""
+        rot_t = rot.transpose(0, 2, 1)
+        body = np.concatenate([rot_t @ jac[:, :3], rot_t @ jac[:, 3:]], axis=1)
+        error, jlog = se3_rminus_jlog(target_rot, target_pos, rot, pos)
+        W = self._neg_cost_col * (jlog @ body)
+        w = self._neg_cost * error
+        mu = self.lm_damping * np.einsum("ni,ni->n", w, w)
+        if self.orientation == "axis":
+            d = np.einsum("nij,j->ni", rot_t, self._axis) if direction is None else np.einsum("nij,nj->ni", rot_t, direction)
+            W = np.concatenate([W, self.axis_cost * (-_skew(d) @ body[:, 3:])], axis=1)
+            w = np.concatenate([w, -self.axis_cost * (self._axis - d)], axis=1)
+        H = np.einsum("nki,nkj->nij", W, W)
+        n = H.shape[1]
+        H[:, np.arange(n), np.arange(n)] += (self._base_damping + mu)[:, None]
+        q_arm = q[:, self.arm]
+        c = self._posture2 * (q_arm - posture) - np.einsum("nk,nkj->nj", w, W)
+        x = np.linalg.solve(H, -c[:, :, None])[:, :, 0]
+        gq = self.limit_gain * q_arm
+        upper, lower = self._gain_upper - gq, self._gain_lower - gq
+        outside = np.flatnonzero(((x > upper) | (x < lower)).any(axis=1))
+        for i in outside:
+            xi, _, exitflag, _ = daqp.solve(np.ascontiguousarray(H[i]), np.ascontiguousarray(c[i]), self._no_rows,
+                                            upper[i].copy(), lower[i].copy(), self._sense)
+            if exitflag < 1:
+                raise RuntimeError(f"daqp found no step (exit flag {exitflag})")
+            x[i] = xi
+        return x
+
+    def _newton(self, q, target_pos, target_rot, direction, posture, iterations: int):
+        """Up to ``iterations`` batched QP steps from ``q`` (N, nq), each waypoint stopping once within
+        tolerance. Returns (q, converged, steps taken, position error, orientation error)."""
+        chain = self._chain
+        q = q.copy()
+        n = len(q)
+        steps = np.zeros(n, dtype=int)
+        active = np.arange(n)
+        pos_err = np.empty(n)
+        ori_err = np.empty(n)
+        for k in range(iterations + 1):
+            pos, rot, jac = chain.site(q[active], jacobian=k < iterations)
+            pe, oe = self.batch_residuals(pos, rot, target_pos[active], target_rot[active], direction[active])
+            pos_err[active], ori_err[active] = pe, oe
+            done = (pe <= self.position_tolerance) & (oe <= self.orientation_tolerance)
+            keep = ~done
+            if k == iterations or not keep.any():
+                break
+            moving = active[keep]
+            q[moving[:, None], self.arm[None, :]] += self.batch_step(
+                q[moving], pos[keep], rot[keep], jac[keep], target_pos[moving], target_rot[moving], direction[moving],
+                posture[moving])
+            steps[moving] += 1
+            active = moving
+        converged = (pos_err <= self.position_tolerance) & (ori_err <= self.orientation_tolerance)
+        return q, converged, steps, pos_err, ori_err
+
+    def solve_path(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray,
+                   progress: Callable[[int], None] | None = None, *, batched: bool = True) -> IKResult:
+        """Solve every pose of a path, each on the branch of the previous reachable solution.
+
+        ``position`` (N, 3) m, ``quat`` (N, 4) w, x, y, z; ``q_start`` (nq,) the configuration the first
+        waypoint starts from (its ``head_pan`` is kept throughout). ``progress(k)`` is called with the number
+        of waypoints done. ``batched`` (default) solves the path in vectorised passes
+        (:meth:`solve_path_batched`); False warm-starts every waypoint from the previous solution in turn
+        (:meth:`solve_path_sequential`).
+        """
+        if batched and self._arm_chain() is not None and len(position) > 2 * BATCH_STRIDE:
+            return self.solve_path_batched(position, quat, q_start, progress)
+        return self.solve_path_sequential(position, quat, q_start, progress)
+
+    def solve_path_batched(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray,
+                           progress: Callable[[int], None] | None = None) -> IKResult:
+        """:meth:`solve_path_sequential`'s solutions, in vectorised passes:
+
+        1. a backbone, solved in turn as the sequential solver does (warm start = the previous reachable
+           backbone solution): every ``BATCH_STRIDE``-th waypoint, the last one, and both ends of every
+           jump in the path (a pose step over ``JUMP_POSITION`` m or ``JUMP_ANGLE`` rad);
+        2. the waypoints between, halving the spacing each pass: each starts from the linear interpolation
+           (in path length) of its two nearest solved neighbours, which is also its posture target, and takes
+           up to ``BATCH_ITERATIONS`` QP steps, all waypoints of the pass at once (:meth:`batch_step`);
+        3. repair, in path order, with the sequential warm start from the previous reachable solution: the
+           waypoints the passes left unconverged, and every branch flip the report finds, going on from a
+           repaired waypoint until the solutions meet the batched ones again.
+
+        Collisions are checked at every converged solution, as in the sequential solver.
+        """
+        position = np.asarray(position, dtype=float)
+        quat = np.asarray(quat, dtype=float)
+        n = len(position)
+        nq = self.model.nq
+        targets, target_mats, directions = pose_targets(position, quat)
+        target_rot = target_mats.reshape(n, 3, 3)
+        q_all = np.tile(np.asarray(q_start, dtype=float), (n, 1))
+        solved = np.zeros(n, dtype=bool)
+        converged = np.zeros(n, dtype=bool)
+        pos_err = np.full(n, np.inf)
+        ori_err = np.full(n, np.inf)
+        iterations = np.zeros(n, dtype=int)
+        collision = [""] * n
+
+        def finish(i: int) -> bool:
+            """Collision check of a converged waypoint; True when it is reachable."""
+            if converged[i] and self.check_collisions:
+                collision[i] = self._contacts(q_all[i])
+            return bool(converged[i] and not collision[i])
+
+        # 1. the backbone
+        steps = pose_steps(position, quat) if n > 1 else np.zeros((0, 6))
+        jump = (np.linalg.norm(steps[:, :3], axis=1) > JUMP_POSITION) | (np.linalg.norm(steps[:, 3:], axis=1) > JUMP_ANGLE)
+        backbone = np.zeros(n, dtype=bool)
+        backbone[::BATCH_STRIDE] = True
+        backbone[-1] = True
+        backbone[np.flatnonzero(jump)] = True
+        backbone[np.flatnonzero(jump) + 1] = True
+        warm = np.array(q_start, dtype=float)
+        reachable = np.zeros(n, dtype=bool)
+        for i in np.flatnonzero(backbone):
+            q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i], warm.copy())
+            q_all[i] = q
+            converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
+            solved[i] = True
+            reachable[i] = finish(i)
+            if reachable[i]:
+                warm = q
+        if progress is not None:
+            progress(int(solved.sum()))
+        # 2. the passes between
+        length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(steps, axis=1))])
+        stride = BATCH_STRIDE
+        while stride > 1:
+            stride //= 2
+            new = np.flatnonzero(~solved & (np.arange(n) % stride == 0))
+            known = np.flatnonzero(reachable)
+            if len(new) and len(known):
+                right = np.minimum(np.searchsorted(known, new), len(known) - 1)
+                left = np.maximum(right - 1, 0)
+                right = np.where(known[right] < new, left, right)  # past the last known one: both on the left
+                lo, hi = known[left], known[right]
+                span = length[hi] - length[lo]
+                weight = np.where(span > 0, (length[new] - length[lo]) / np.where(span > 0, span, 1.0), 0.0)
+                weight = np.clip(weight, 0.0, 1.0)[:, None]
+                predicted = (1 - weight) * q_all[lo] + weight * q_all[hi]
+                posture = predicted[:, self.arm]
+                q, ok, taken, pe, oe = self._newton(predicted, targets[new, 4:], target_rot[new], directions[new],
+                                                    posture, BATCH_ITERATIONS)
+                q_all[new], converged[new], iterations[new], pos_err[new], ori_err[new] = q, ok, taken, pe, oe
+                solved[new] = True
+                for i in new[ok]:
+                    reachable[i] = finish(i)
+            if progress is not None:
+                progress(int(solved.sum()))
+        # 3. repair: what the passes left unconverged, in path order, from the previous reachable solution
+        self._repair(np.flatnonzero(~converged & ~backbone), q_all, converged, reachable, pos_err, ori_err,
+                     iterations, collision, targets, target_mats, directions, q_start, finish)
+        jacobians = np.empty((n, 6, len(self.arm)))
+        _, _, jacobians[:] = self._chain.site(q_all)
+        report = self._report(position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
+                              tuple(collision))
+        if len(report.branch_flips):  # a pass may have landed on another branch: redo those in turn
+            changed = self._repair(report.branch_flips, q_all, converged, reachable, pos_err, ori_err, iterations,
+                                   collision, targets, target_mats, directions, q_start, finish, follow=True)
+            if changed:
+                _, _, jacobians[:] = self._chain.site(q_all)
+                report = self._report(position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
+                                      tuple(collision))
+        if progress is not None:
+            progress(n)
+        keep = report.reachable
+        return IKResult(q=q_all[keep], index=np.nonzero(keep)[0], report=report)
+
+    def _repair(self, indices, q_all, converged, reachable, pos_err, ori_err, iterations, collision, targets,
+                target_mats, directions, q_start, finish, follow: bool = False) -> bool:
+        """Re-solve ``indices`` in path order with the sequential warm start (the previous reachable solution).
+        ``follow``: go on to the next waypoints until a re-solved one equals its earlier solution (1e-6 rad)."""
+        changed = False
+        pending = sorted(int(i) for i in indices)
+        done_upto = -1
+        for first in pending:
+            if first <= done_upto:
+                continue
+            i = first
+            while i < len(q_all):
+                before = q_all[i].copy()
+                earlier = np.flatnonzero(reachable[:i])
+                warm = q_all[earlier[-1]].copy() if len(earlier) else np.array(q_start, dtype=float)
+                q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i], warm)
+                q_all[i] = q
+                converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
+                collision[i] = ""
+                reachable[i] = finish(i)
+                same = float(np.abs(q - before).max()) <= 1e-6
+                changed |= not same
+                done_upto = i
+                if not follow or same:
+                    break
+                i += 1
+        return changed
 
     def _contacts(self, q: np.ndarray) -> str:
         """'' when collision-free at ``q``, else the deepest contact as 'body1/body2 N mm'."""
@@ -460,3 +688,146 @@ def pose_targets(position: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np
                      2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
                      2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
     return np.hstack([quat, position]), mats, mats[:, 2::3].copy()
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Batched: the same per-waypoint problem, solved for many waypoints at once
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """[v]x for vectors (N, 3) -> (N, 3, 3)."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def _so3_log(rot: np.ndarray) -> np.ndarray:
+    """Rotation vectors (N, 3) of rotation matrices (N, 3, 3), through the unit quaternion (accurate near 0)."""
+    quat = matrices_to_quats(rot)
+    w, v = quat[:, 0], quat[:, 1:]
+    s = np.linalg.norm(v, axis=1)
+    safe = np.where(s > 1e-12, s, 1.0)
+    scale = np.where(s > 1e-12, 2.0 * np.arctan2(s, w) / safe, 2.0 / np.maximum(w, 1e-300))
+    return v * scale[:, None]
+
+
+def _series(theta: np.ndarray, exact, terms: tuple[float, float, float], small: float = 0.05) -> np.ndarray:
+    """``exact(θ)`` where θ >= ``small``, else the Taylor series c0 + c1 θ² + c2 θ⁴ (no cancellation)."""
+    t2 = theta * theta
+    series = terms[0] + terms[1] * t2 + terms[2] * t2 * t2
+    big = theta >= small
+    if not big.any():
+        return series
+    out = series.copy()
+    out[big] = exact(theta[big])
+    return out
+
+
+def se3_rminus_jlog(target_rot, target_pos, rot, pos) -> tuple[np.ndarray, np.ndarray]:
+    """For N frames (R, p) and targets (R*, p*): mink's ``target.minus(frame)`` = log(frame⁻¹ target) (N, 6),
+    tangent order [v, ω], and ``jlog(target⁻¹ frame)`` (N, 6, 6), the inverse right Jacobian of SE(3) at
+    log(target⁻¹ frame) = −log(frame⁻¹ target). ``tests/test_ik.py`` checks both against mink's own."""
+    rel_rot = np.einsum("nji,njk->nik", rot, target_rot)  # Rᵀ R*
+    rel_pos = np.einsum("nji,nj->ni", rot, target_pos - pos)  # Rᵀ (p* − p)
+    phi = _so3_log(rel_rot)
+    theta = np.linalg.norm(phi, axis=1)
+    big_phi = _skew(phi)
+    phi2 = big_phi @ big_phi
+    # V⁻¹(φ) = I − ½Φ + d Φ², d = 1/θ² − (1 + cos θ) / (2 θ sin θ)
+    d = _series(theta, lambda t: 1.0 / t ** 2 - (1.0 + np.cos(t)) / (2.0 * t * np.sin(t)), (1 / 12, 1 / 720, 1 / 30240))
+    eye = np.eye(3)
+    v_inv = eye - 0.5 * big_phi + d[:, None, None] * phi2
+    rho = np.einsum("nij,nj->ni", v_inv, rel_pos)
+    error = np.concatenate([rho, phi], axis=1)
+    # τ = log(target⁻¹ frame) = −error; Jr⁻¹(τ) = [[Jr⁻¹(φ'), −Jr⁻¹(φ') Q_r Jr⁻¹(φ')], [0, Jr⁻¹(φ')]], φ' = −φ
+    rho_t, phi_t = -rho, -phi
+    big = -big_phi  # [φ']x
+    big2 = phi2
+    jr_inv = eye + 0.5 * big + d[:, None, None] * big2
+    # Q_r(ρ, φ) = Q_l(−ρ, −φ) (Barfoot's Q with the signs flipped)
+    p = _skew(-rho_t)
+    f = -big
+    a = _series(theta, lambda t: (t - np.sin(t)) / t ** 3, (1 / 6, -1 / 120, 1 / 5040))[:, None, None]
+    b = _series(theta, lambda t: (t * t + 2 * np.cos(t) - 2) / (2 * t ** 4), (1 / 24, -1 / 720, 1 / 40320))[:, None, None]
+    c = _series(theta, lambda t: (2 * t - 3 * np.sin(t) + t * np.cos(t)) / (2 * t ** 5),
+                (1 / 120, -1 / 2520, 1 / 120960))[:, None, None]
+    fp, pf = f @ p, p @ f
+    fpf = fp @ f
+    ff = f @ f
+    q = (0.5 * p + a * (fp + pf + fpf) + b * (ff @ p + pf @ f - 3 * fpf) + c * (fpf @ f + f @ fpf))
+    jlog = np.zeros((len(rot), 6, 6))
+    jlog[:, :3, :3] = jr_inv
+    jlog[:, 3:, 3:] = jr_inv
+    jlog[:, :3, 3:] = -jr_inv @ q @ jr_inv
+    return error, jlog
+
+
+class ArmChain:
+    """Batched forward kinematics and site Jacobian of a serial chain of hinges (world -> site), numpy.
+
+    Every hinge is folded to turn about its own frame's z axis (as :mod:`sawyer_trace.kinematics` does),
+    so a body costs one constant 3x3 product and one z rotation for all configurations at once. The
+    world-frame site Jacobian of the chain's joints: linear z_j x (p − o_j), angular z_j.
+    """
+
+    def __init__(self, model: mujoco.MjModel, site_id: int, joints: np.ndarray):
+        chain = []
+        b = model.site_bodyid[site_id]
+        while b != 0:
+            chain.append(int(b))
+            b = model.body_parentid[b]
+        self.steps = []
+        previous = np.eye(3)
+        adrs = []
+        for b in reversed(chain):
+            n = model.body_jntnum[b]
+            if n == 0:
+                self.steps.append((previous.T @ _quat_matrix(model.body_quat[b]) @ previous, previous.T @ model.body_pos[b], -1))
+                continue
+            j = model.body_jntadr[b]
+            if n != 1 or model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or model.jnt_pos[j].any():
+                raise ValueError("the arm is not a chain of single hinges at the body origins")
+            frame = _frame_with_z(model.jnt_axis[j])
+            self.steps.append((previous.T @ _quat_matrix(model.body_quat[b]) @ frame, previous.T @ model.body_pos[b],
+                               int(model.jnt_qposadr[j])))
+            adrs.append(int(model.jnt_qposadr[j]))
+            previous = frame
+        if sorted(adrs) != sorted(int(model.jnt_qposadr[j]) for j in joints):
+            raise ValueError("the chain to the site does not move exactly the arm joints")
+        self.columns = [list(int(model.jnt_qposadr[j]) for j in joints).index(a) for a in adrs]
+        self.site_offset = previous.T @ model.site_pos[site_id]
+        self.site_rotation = previous.T @ _quat_matrix(model.site_quat[site_id])
+
+    def site(self, qpos: np.ndarray, jacobian: bool = True):
+        """Site position (N, 3), rotation (N, 3, 3) and world Jacobian (N, 6, n_arm) or None."""
+        n = len(qpos)
+        rot = np.broadcast_to(np.eye(3), (n, 3, 3))
+        pos = np.zeros((n, 3))
+        axes, origins = [], []
+        for constant, offset, adr in self.steps:
+            pos = pos + rot @ offset
+            rot = rot @ constant
+            if adr >= 0:
+                c, s = np.cos(qpos[:, adr]), np.sin(qpos[:, adr])
+                x, y = rot[:, :, 0].copy(), rot[:, :, 1]
+                rot = np.stack([x * c[:, None] + y * s[:, None], y * c[:, None] - x * s[:, None], rot[:, :, 2]], axis=2)
+                axes.append(rot[:, :, 2])
+                origins.append(pos)
+        site_pos = pos + rot @ self.site_offset
+        site_rot = rot @ self.site_rotation
+        if not jacobian:
+            return site_pos, site_rot, None
+        jac = np.empty((n, 6, len(axes)))
+        for column, z, o in zip(self.columns, axes, origins):
+            jac[:, :3, column] = np.cross(z, site_pos - o)
+            jac[:, 3:, column] = z
+        return site_pos, site_rot, jac
+
+
+def _quat_matrix(quat: np.ndarray) -> np.ndarray:
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
+    return out.reshape(3, 3)

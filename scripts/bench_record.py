@@ -6,18 +6,28 @@ several trials:
 * MCAP: closed-loop steps/s of ``sawyer_trace.sim.simulate`` with the metrics subscriber alone, and
   with the metrics plus :class:`~sawyer_trace.record.mcap.McapRecorder` (file closed inside the timing).
   Printed: both medians and their ratio (target: MCAP on / off >= 0.90).
-* Video: the states of one closed-loop run are kept; then frames/s of
-  :class:`~sawyer_trace.record.video.VideoRecorder` on them (render, trail, target, H.264 encode and MP4
-  mux), against the bare renderer (``mjv_updateScene`` + ``mjr_render`` + ``mjr_readPixels`` of the same
-  frames, no encoding).
+* Video: the states of one closed-loop run are kept; then frames/s, from the first state to the closed
+  MP4, of
 
-    python scripts/bench_record.py [SCENARIO] [--trials 5] [--width 640 --height 480] [--set KEY=VALUE ...]
+  - the recorder as it was before issue 15 (``legacy``, re-implemented here: one process, render, the
+    trail as up to 1000 line geoms rebuilt every frame, ``mjr_readPixels`` RGB, floor reflection on,
+    H.264 encode and MP4 mux, frame after frame);
+  - :class:`~sawyer_trace.record.video.VideoRecorder` (worker processes, default count, and 1 worker),
+    with the floor reflection off (the default) and on;
+  - the bare renderer (``mjv_updateScene`` + ``mjr_render`` + ``mjr_readPixels`` of the same frames, no
+    trail, no encoding) for reference.
+
+  Printed: medians and the ratio recorder / legacy (target >= 2).
+
+    python scripts/bench_record.py [SCENARIO] [--trials 5] [--video-trials 1] [--width 640 --height 480]
+                                   [--skip-mcap] [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import statistics
 import sys
 import tempfile
@@ -25,11 +35,22 @@ import time
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.record.mcap import McapRecorder, annotated_source_image
-from sawyer_trace.record.sampling import RateSelector
-from sawyer_trace.record.video import OffscreenRenderer, VideoRecorder
+from sawyer_trace.record.sampling import ArcSelector, RateSelector
+from sawyer_trace.record.video import (
+    MAX_TRAIL_SEGMENTS,
+    TARGET_RADIUS,
+    TARGET_RGBA,
+    TRAIL_RGBA,
+    H264Writer,
+    OffscreenRenderer,
+    VideoRecorder,
+    available_cores,
+    default_workers,
+)
 from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.sim import simulate
@@ -57,6 +78,8 @@ def main() -> int:
     parser.add_argument("--trials", type=int, default=5)
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--video-trials", type=int, default=1)
+    parser.add_argument("--skip-mcap", action="store_true", help="only the video part")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     args = parser.parse_args()
     loaded = load_scenario(args.scenario, args.overrides)
@@ -80,31 +103,32 @@ def main() -> int:
             recorder.close(metrics.summary(0.0))
         return time.perf_counter() - start, outcome.steps
 
-    closed_loop(True)  # warm-up (imports, first-call costs)
-    on, off = [], []
-    for _ in range(args.trials):
-        for flag, sink in ((False, off), (True, on)):
-            wall, steps = closed_loop(flag)
-            sink.append(steps / wall)
-    size = (tmp / "run.mcap").stat().st_size
-    ratio = statistics.median(on) / statistics.median(off)
-    print(f"scenario {scenario.name}: {steps} steps ({steps * plant.timestep:.2f} s simulated), "
-          f"{args.trials} trials, run.mcap {size / 1e6:.2f} MB")
-    print(f"closed loop, MCAP off: {statistics.median(off):10.0f} steps/s (median)")
-    print(f"closed loop, MCAP on:  {statistics.median(on):10.0f} steps/s (median)")
-    print(f"MCAP on / off: {ratio:.3f}  (target >= 0.90)")
+    if not args.skip_mcap:
+        closed_loop(True)  # warm-up (imports, first-call costs)
+        on, off = [], []
+        for _ in range(args.trials):
+            for flag, sink in ((False, off), (True, on)):
+                wall, steps = closed_loop(flag)
+                sink.append(steps / wall)
+        size = (tmp / "run.mcap").stat().st_size
+        ratio = statistics.median(on) / statistics.median(off)
+        print(f"scenario {scenario.name}: {steps} steps ({steps * plant.timestep:.2f} s simulated), "
+              f"{args.trials} trials, run.mcap {size / 1e6:.2f} MB")
+        print(f"closed loop, MCAP off: {statistics.median(off):10.0f} steps/s (median)")
+        print(f"closed loop, MCAP on:  {statistics.median(on):10.0f} steps/s (median)")
+        print(f"MCAP on / off: {ratio:.3f}  (target >= 0.90)")
+
 
     keep = _Keep()
     simulate(plant, plan, scenario.control, scenario.sim, context, [keep])
     video_output = dataclasses.replace(output, video=True)
-    bare, full = [], []
-    frames = 0
-    for _ in range(max(1, args.trials // 2)):
+    frames = len(RateSelector(video_output.fps).select(np.concatenate([c.time for c in keep.chunks])))
+
+    def bare() -> float:
         renderer = OffscreenRenderer(plant.model, args.width, args.height, video_output.camera,
                                      shadows=video_output.shadows, multisamples=video_output.multisamples)
         data = mujoco.MjData(plant.model)
         rows = RateSelector(video_output.fps)
-        frames = 0
         start = time.perf_counter()
         for chunk in keep.chunks:
             for k in rows.select(chunk.time):
@@ -113,21 +137,72 @@ def main() -> int:
                 mujoco.mj_camlight(plant.model, data)
                 renderer.update(data)
                 renderer.render()
-                frames += 1
-        bare.append(frames / (time.perf_counter() - start))
+        wall = time.perf_counter() - start
         renderer.close()
-        recorder = VideoRecorder(tmp / "video.mp4", video_output, progress=False)
+        return frames / wall
+
+    def legacy() -> float:
+        """The recorder before issue 15, frame after frame in this process (its code, re-implemented)."""
         start = time.perf_counter()
-        recorder.on_start(context)
+        renderer = OffscreenRenderer(plant.model, args.width, args.height, video_output.camera,
+                                     shadows=video_output.shadows, multisamples=video_output.multisamples)
+        writer = H264Writer(tmp / "legacy.mp4", args.width, args.height, video_output.fps, video_output.crf)
+        data = mujoco.MjData(plant.model)
+        rows, keep_trail, trail = RateSelector(video_output.fps), ArcSelector(video_output.trace_spacing), []
+        rgba = np.array(TRAIL_RGBA, dtype=np.float32)
         for chunk in keep.chunks:
-            recorder.on_chunk(chunk)
-        recorder.close({})
-        full.append(frames / (time.perf_counter() - start))
+            kept = keep_trail.select(chunk.ee_pos)
+            cursor = 0
+            for k in rows.select(chunk.time).tolist():
+                upto = int(np.searchsorted(kept, k, side="right"))
+                trail.extend(chunk.ee_pos[kept[cursor:upto]])
+                cursor = upto
+                data.qpos[:] = chunk.qpos[k]
+                mujoco.mj_kinematics(plant.model, data)
+                mujoco.mj_camlight(plant.model, data)
+                renderer.update(data)
+                points = trail + [chunk.ee_pos[k]]
+                stride = max(1, math.ceil((len(points) - 1) / MAX_TRAIL_SEGMENTS))
+                points = points[::stride] + ([points[-1]] if (len(points) - 1) % stride else [])
+                for a, b in zip(points[:-1], points[1:]):
+                    if not renderer.add_line(a, b, rgba):
+                        break
+                renderer.add_sphere(chunk.target_pos[k], TARGET_RADIUS, TARGET_RGBA)
+                writer.write(renderer.render())
+            trail.extend(chunk.ee_pos[kept[cursor:]])
+        writer.close()
+        renderer.close()
+        return frames / (time.perf_counter() - start)
+
+    def recorder(workers: int, reflections: bool) -> float:
+        out = dataclasses.replace(video_output, reflections=reflections)
+        start = time.perf_counter()
+        video = VideoRecorder(tmp / "video.mp4", out, progress=False, workers=workers)
+        video.on_start(context)
+        for chunk in keep.chunks:
+            video.on_chunk(chunk)
+        video.on_finish(outcome)
+        video.close({})
+        return frames / (time.perf_counter() - start)
+
+    outcome = simulate(plant, plan, scenario.control, scenario.sim, context, [])
+    workers = default_workers()
+    runs = {"legacy": legacy, "bare": bare,
+            f"recorder, {workers} workers": lambda: recorder(workers, False),
+            "recorder, 1 worker": lambda: recorder(1, False),
+            f"recorder, {workers} workers, reflection on": lambda: recorder(workers, True)}
+    rates: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(max(1, args.video_trials)):
+        for name, run in runs.items():
+            rates[name].append(run())
+    med = {name: statistics.median(v) for name, v in rates.items()}
     print(f"video {args.width}x{args.height}, {frames} frames at {video_output.fps:g} fps "
-          f"(shadows {video_output.shadows}, multisamples {video_output.multisamples}):")
-    print(f"bare render (no encoding): {statistics.median(bare):7.1f} frames/s (median)")
-    print(f"video recorder (render, trail, H.264, MP4): {statistics.median(full):7.1f} frames/s (median)")
-    print(f"video recorder / bare render: {statistics.median(full) / statistics.median(bare):.3f}")
+          f"(shadows {video_output.shadows}, multisamples {video_output.multisamples}), "
+          f"{available_cores()} cores, median of {max(1, args.video_trials)}:")
+    for name in runs:
+        print(f"  {name + ':':42s} {med[name]:7.1f} frames/s")
+    ratio = med[f"recorder, {workers} workers"] / med["legacy"]
+    print(f"video recorder / legacy recorder: {ratio:.2f}  (target >= 2)")
     return 0
 
 
