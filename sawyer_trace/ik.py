@@ -542,7 +542,7 @@ class PathIK:
             if progress is not None:
                 progress(int(solved.sum()))
         # 3. repair: what the passes left unconverged, in path order, from the previous reachable solution
-        self._repair(np.flatnonzero(~converged & ~backbone), q_all, converged, reachable, pos_err, ori_err,
+        self._repair(np.flatnonzero(~converged), q_all, converged, reachable, pos_err, ori_err,
                      iterations, collision, targets, target_mats, directions, q_start, finish)
         jacobians = np.empty((n, 6, len(self.arm)))
         _, _, jacobians[:] = self._chain.site(q_all)

@@ -1,0 +1,142 @@
+"""Batched IK: its pieces equal their per-waypoint originals (mink's SE(3) log and Jacobian, MuJoCo's FK and
+site Jacobian, the QP step), and whole paths solved batched equal the sequential warm start: the same
+reachable and unreachable waypoints, the same branch flips, every solution on target by MuJoCo's FK, and
+joint solutions within a small fraction of the flip threshold of each other (the redundant joint may settle a
+little differently: both are least-motion solutions, from different warm starts)."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from mink.lie import SE3
+from scipy.spatial.transform import Rotation
+
+from sawyer_trace.ik import PathIK, pose_targets, se3_rminus_jlog
+from sawyer_trace.model import load_sawyer
+from sawyer_trace.paths import build_task_path
+from sawyer_trace.scenario import load_scenario
+
+
+def tool_down_quat(yaw: float = 0.0) -> np.ndarray:
+    return np.array([0.0, -math.sin(yaw / 2), math.cos(yaw / 2), 0.0])
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_sawyer()
+
+
+@pytest.fixture(scope="module")
+def start(robot):
+    q, *_ = PathIK(robot).solve_pose([0.6, 0.0, 0.35], tool_down_quat(), robot.neutral_q)
+    return q
+
+
+@pytest.mark.parametrize("scale", [1e-3, 0.05, 0.6, 2.0])
+def test_se3_log_and_jacobian_equal_minks(scale):
+    rng = np.random.default_rng(11)
+    frame_rot = Rotation.random(6, random_state=2).as_matrix()
+    frame_pos = rng.normal(size=(6, 3))
+    target_rot = frame_rot @ Rotation.from_rotvec(rng.normal(size=(6, 3)) * scale).as_matrix()
+    target_pos = frame_pos + rng.normal(size=(6, 3)) * scale
+    error, jlog = se3_rminus_jlog(target_rot, target_pos, frame_rot, frame_pos)
+    for i in range(6):
+        target = SE3.from_rotation_and_translation(_so3(target_rot[i]), target_pos[i])
+        frame = SE3.from_rotation_and_translation(_so3(frame_rot[i]), frame_pos[i])
+        np.testing.assert_allclose(error[i], target.minus(frame), atol=1e-12)
+        np.testing.assert_allclose(jlog[i], (target.inverse() @ frame).jlog(), atol=1e-9)
+
+
+def _so3(matrix):
+    from mink.lie import SO3
+
+    return SO3.from_matrix(matrix)
+
+
+def test_batched_kinematics_and_step_equal_mujoco_and_the_sequential_step(robot):
+    ik = PathIK(robot)
+    model = robot.model
+    rng = np.random.default_rng(5)
+    n = 24
+    q = np.clip(robot.neutral_q + rng.normal(0, 0.5, (n, model.nq)), robot.lower + 0.01, robot.upper - 0.01)
+    q[:8, ik.arm[5]] = robot.upper[ik.arm[5]] - 1e-3  # near a limit: the box binds, daqp takes those
+    pos, rot, jac = ik._arm_chain().site(q)
+    positions = pos + rng.normal(0, 0.05, (n, 3))
+    quats = Rotation.from_matrix(rot @ Rotation.from_rotvec(rng.normal(0, 0.2, (n, 3))).as_matrix()).as_quat()[:, [3, 0, 1, 2]]
+    targets, mats, directions = pose_targets(positions, quats)
+    posture = q[:, ik.arm] + rng.normal(0, 0.01, (n, len(ik.arm)))
+    batch = ik.batch_step(q, pos, rot, jac, targets[:, 4:], mats.reshape(n, 3, 3), directions, posture)
+    bound = 0
+    for i in range(n):
+        ik.data.qpos[:] = q[i]
+        mujoco.mj_kinematics(model, ik.data)
+        np.testing.assert_allclose(pos[i], ik.data.site_xpos[ik.site_id], atol=1e-12)
+        np.testing.assert_allclose(rot[i].ravel(), ik.data.site_xmat[ik.site_id], atol=1e-12)
+        np.testing.assert_allclose(jac[i], ik.jacobian(q[i]), atol=1e-12)
+        ik.data.qpos[:] = q[i]
+        mujoco.mj_kinematics(model, ik.data)
+        step = ik.step(q[i], targets[i], directions[i], posture[i])
+        np.testing.assert_allclose(batch[i], step, atol=1e-9)
+        bound += bool(np.isclose(q[i, ik.arm] + step, q[i, ik.arm] + 0.95 * (robot.upper[ik.arm] - q[i, ik.arm])).any())
+    assert bound >= 1, "no sample exercised an active joint limit"
+
+
+def _compare(robot, ik, position, quat, q_start):
+    sequential = ik.solve_path(position, quat, q_start, batched=False)
+    batched = ik.solve_path(position, quat, q_start, batched=True)
+    s, b = sequential.report, batched.report
+    np.testing.assert_array_equal(b.unreachable_indices, s.unreachable_indices)
+    np.testing.assert_array_equal(b.branch_flips, s.branch_flips)
+    np.testing.assert_array_equal(batched.index, sequential.index)
+    data = mujoco.MjData(robot.model)
+    targets, mats, directions = pose_targets(position[batched.index], quat[batched.index])
+    for q, target, mat in zip(batched.q, targets, mats):  # on target, by MuJoCo's own FK
+        data.qpos[:] = q
+        mujoco.mj_kinematics(robot.model, data)
+        assert np.linalg.norm(data.site_xpos[ik.site_id] - target[4:]) <= ik.position_tolerance
+        chord = np.linalg.norm(data.site_xmat[ik.site_id] - mat) / (2 * math.sqrt(2))
+        assert 2 * math.asin(min(chord, 1.0)) <= ik.orientation_tolerance
+        assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
+    difference = np.abs(batched.q - sequential.q).max() if len(batched.q) else 0.0
+    assert difference < 0.25 * ik.flip_threshold
+    return sequential, batched
+
+
+@pytest.mark.parametrize("name", ["coins", "membrane", "circle"])
+def test_batched_equals_sequential_on_the_embedded_paths(robot, name):
+    loaded = load_scenario(name)
+    path = build_task_path(loaded.scenario, loaded.base_dir)
+    ik = PathIK(robot, orientation=loaded.scenario.ik.orientation)
+    position, quat = np.asarray(path.position), np.asarray(path.quat)
+    assert len(position) > 64  # long enough for the batched passes
+    sequential, _ = _compare(robot, ik, position, quat, robot.neutral_q)
+    assert sequential.report.reachable.all()
+
+
+def test_batched_reports_the_same_branch_flip(robot, start):
+    """Two dense lines with a jump between them that swings the wrist: the flip is found at the jump by both."""
+    n = 150
+    first = np.stack([np.full(n, 0.6), np.linspace(-0.35, -0.15, n), np.full(n, 0.3)], axis=1)
+    second = np.stack([np.full(n, 0.55), np.linspace(0.45, 0.65, n), np.full(n, 0.25)], axis=1)
+    position = np.vstack([first, second])
+    quat = np.array([tool_down_quat(0.0)] * n + [tool_down_quat(2.5)] * n)
+    sequential, batched = _compare(robot, PathIK(robot), position, quat, start)
+    assert list(sequential.report.branch_flips) == [n]
+
+
+def test_batched_reports_the_same_unreachable_waypoints(robot, start):
+    """The tool turned about its axis until the wrist roll meets its limit: the rest is unreachable, for both."""
+    n = 300
+    yaw = -np.linspace(0, 2 * math.pi, n)
+    position = np.array([0.6, 0.0, 0.35]) + np.stack([0.1 * np.sin(yaw / 2), 0 * yaw, 0 * yaw], axis=1)
+    quat = np.array([tool_down_quat(y) for y in yaw])
+    ik = PathIK(robot)
+    sequential = ik.solve_path(position, quat, start, batched=False)
+    batched = ik.solve_path(position, quat, start)
+    unreachable = sequential.report.unreachable_indices
+    assert 10 < len(unreachable) < n // 2 and np.array_equal(unreachable, np.arange(unreachable[0], n))
+    np.testing.assert_array_equal(batched.report.unreachable_indices, unreachable)
+    np.testing.assert_array_equal(batched.index, sequential.index)
