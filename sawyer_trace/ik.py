@@ -625,10 +625,15 @@ class PathIK:
         sigma, sigma_index = math.inf, -1
         if len(index):
             q = q_all[index][:, self.arm]
-            u, singular, vt = np.linalg.svd(jacobians[index], full_matrices=False)
+            jac = jacobians[index]
+            # J = U Σ Vᵀ (6 x 7): J Jᵀ = U Σ² Uᵀ gives U and σ² (a 6x6 symmetric eigenproblem, cheaper than
+            # the SVD), and J⁺ = V Σ⁻¹ Uᵀ = Jᵀ U Σ⁻² Uᵀ
+            squares, u = np.linalg.eigh(jac @ jac.transpose(0, 2, 1))
+            squares = np.maximum(squares, 0.0)
+            singular = np.sqrt(squares[:, ::-1])  # descending, as the SVD gives them
             if len(index) > 1:
-                inverse = np.where(singular > 1e-12 * singular[:, :1], 1.0 / np.maximum(singular, 1e-300), 0.0)
-                pinv = np.einsum("nji,nj,nkj->nik", vt, inverse, u)  # V Σ⁺ Uᵀ
+                inverse = np.where(squares > 1e-24 * squares[:, -1:], 1.0 / np.maximum(squares, 1e-300), 0.0)
+                pinv = jac.transpose(0, 2, 1) @ ((u * inverse[:, None, :]) @ u.transpose(0, 2, 1))  # Jᵀ U Σ⁻² Uᵀ
                 unexplained = unexplained_joint_steps(q, pinv, pose_steps(position[index], quat[index]))
                 flips = index[1:][unexplained > self.flip_threshold]
                 max_step = float(np.abs(np.diff(q, axis=0)).max())
@@ -651,13 +656,19 @@ def pose_steps(position: np.ndarray, quat: np.ndarray) -> np.ndarray:
 
     ``position`` (N, 3) m, ``quat`` (N, 4) w, x, y, z.
     """
+    position = np.asarray(position, dtype=float)
+    quat = np.asarray(quat, dtype=float)
     steps = np.zeros((len(position) - 1, 6))
     steps[:, :3] = np.diff(position, axis=0)
-    relative = np.empty(4)
-    for i in range(len(position) - 1):
-        inverse = np.array([quat[i][0], -quat[i][1], -quat[i][2], -quat[i][3]])
-        mujoco.mju_mulQuat(relative, quat[i + 1], inverse)
-        mujoco.mju_quat2Vel(steps[i, 3:], relative, 1.0)
+    if len(steps):  # relative = q_{i+1} ⊗ conj(q_i), then mju_quat2Vel's axis-angle (angle wrapped to ±π)
+        w1, v1 = quat[1:, 0], quat[1:, 1:]
+        w0, v0 = quat[:-1, 0], -quat[:-1, 1:]
+        w = w1 * w0 - np.einsum("ij,ij->i", v1, v0)
+        v = w1[:, None] * v0 + w0[:, None] * v1 + np.cross(v1, v0)
+        s = np.linalg.norm(v, axis=1)
+        angle = 2.0 * np.arctan2(s, w)
+        angle = np.where(angle > math.pi, angle - 2.0 * math.pi, angle)
+        steps[:, 3:] = v * np.where(s > 1e-15, angle / np.where(s > 1e-15, s, 1.0), 0.0)[:, None]
     return steps
 
 
@@ -822,7 +833,10 @@ class ArmChain:
             return site_pos, site_rot, None
         jac = np.empty((n, 6, len(axes)))
         for column, z, o in zip(self.columns, axes, origins):
-            jac[:, :3, column] = np.cross(z, site_pos - o)
+            r = site_pos - o  # z x r, written out (np.cross is slow on small rows)
+            jac[:, 0, column] = z[:, 1] * r[:, 2] - z[:, 2] * r[:, 1]
+            jac[:, 1, column] = z[:, 2] * r[:, 0] - z[:, 0] * r[:, 2]
+            jac[:, 2, column] = z[:, 0] * r[:, 1] - z[:, 1] * r[:, 0]
             jac[:, 3:, column] = z
         return site_pos, site_rot, jac
 

@@ -1,17 +1,24 @@
-"""Benchmark: converged IK waypoints per second on the demo coins path, against baselines in the same run.
+"""Benchmark: converged IK waypoints per second, against baselines in the same run.
 
-Solvers, each over the whole coins path (1,197 poses, tool down), starting from the neutral pose and
-warm-starting every waypoint from the previous solution, to the default tolerance (0.01 mm, 0.01 deg):
+Paths: the demo coins path (1,197 poses, tool down) and a 2,000-point circle (r 0.1 m, tool down). Every
+solver starts from the neutral pose and warm-starts each waypoint from the previous solution, to the default
+tolerance (0.01 mm, 0.01 deg); a waypoint counts as converged when MuJoCo's ``mj_kinematics`` at the
+returned configuration puts the site within that tolerance (checked after the timing, the same for all):
 
-* ours: ``sawyer_trace.ik.PathIK.solve_path`` (mink's tasks and limits, QP assembled in place, daqp),
-  including the collision check and the path report;
+* batched: ``sawyer_trace.ik.PathIK.solve_path`` (the batched passes; mink's tasks and limits), including
+  the collision check and the path report;
+* sequential: ``PathIK.solve_path(batched=False)`` (mink's QP assembled in place, daqp, waypoint by waypoint);
 * DLS: a plain damped-least-squares Newton iteration, Δq = Jᵀ(JJᵀ + λ²I)⁻¹e with MuJoCo's site
   Jacobian and numpy, clipped to the joint range (no report, no collision check);
-* mink: ``mink.solve_ik`` called in the obvious way (same tasks, daqp), for reference.
+* RTB: Robotics Toolbox for Python's C++ ``ETS.ik_LM`` (Levenberg-Marquardt, Chan's damping, joint
+  limits on, one search per waypoint, its tolerance set so that its solutions pass the same FK check), on
+  an ETS of the arm built from the MuJoCo model (joints numbered 0-6); needs the ``bench`` extra;
+* mink: ``mink.solve_ik`` called in the obvious way (same tasks, daqp), for reference (coins only).
 
-Figures are medians over trials of (converged waypoints) / (wall time). Printed ratio: ours / DLS.
+Figures are medians over trials of (converged waypoints) / (wall time). Printed: batched / RTB (target >= 3)
+and batched / DLS (target >= 1.5) per path.
 
-    python scripts/bench_ik.py [--trials 7] [--mink-trials 3] [--scenario coins]
+    python scripts/bench_ik.py [--trials 7] [--mink-trials 3] [--scenario coins] [--circle-points 2000]
 """
 
 from __future__ import annotations
@@ -32,13 +39,24 @@ from sawyer_trace.paths import build_task_path
 from sawyer_trace.scenario import load_scenario
 
 
-def run_ours(robot, position, quat) -> int:
+def run_batched(robot, position, quat) -> np.ndarray:
     result = PathIK(robot).solve_path(position, quat, robot.neutral_q)
-    return int(result.report.converged.sum())
+    return _scatter(robot, len(position), result.index, result.q)
 
 
-def run_dls(robot, position, quat, damping: float = 1e-3, max_iterations: int = 100) -> int:
-    """Plain damped least squares on the world-frame site Jacobian; returns converged waypoints."""
+def run_sequential(robot, position, quat) -> np.ndarray:
+    result = PathIK(robot).solve_path(position, quat, robot.neutral_q, batched=False)
+    return _scatter(robot, len(position), result.index, result.q)
+
+
+def _scatter(robot, n, index, q) -> np.ndarray:
+    out = np.full((n, robot.model.nq), np.nan)
+    out[index] = q
+    return out
+
+
+def run_dls(robot, position, quat, damping: float = 1e-3, max_iterations: int = 100) -> np.ndarray:
+    """Plain damped least squares on the world-frame site Jacobian; returns the configurations."""
     model = robot.model
     data = mujoco.MjData(model)
     site = model.site(robot.ee_site).id
@@ -48,8 +66,8 @@ def run_dls(robot, position, quat, damping: float = 1e-3, max_iterations: int = 
     error = np.zeros(6)
     current, inverse, difference = np.empty(4), np.empty(4), np.empty(4)
     q = robot.neutral_q.copy()
-    converged = 0
-    for p, target in zip(position, quat):
+    out = np.empty((len(position), model.nq))
+    for i, (p, target) in enumerate(zip(position, quat)):
         mujoco.mju_negQuat(inverse, target)
         for iteration in range(max_iterations + 1):
             data.qpos[:] = q
@@ -59,7 +77,6 @@ def run_dls(robot, position, quat, damping: float = 1e-3, max_iterations: int = 
             mujoco.mju_mulQuat(difference, target, np.array([current[0], -current[1], -current[2], -current[3]]))
             mujoco.mju_quat2Vel(error[3:], difference, 1.0)  # world-frame rotation vector to the target
             if np.linalg.norm(error[:3]) <= POSITION_TOLERANCE and np.linalg.norm(error[3:]) <= ORIENTATION_TOLERANCE:
-                converged += 1
                 break
             if iteration == max_iterations:
                 break
@@ -68,11 +85,12 @@ def run_dls(robot, position, quat, damping: float = 1e-3, max_iterations: int = 
             jac = np.vstack([jacp[:, arm], jacr[:, arm]])
             step = jac.T @ np.linalg.solve(jac @ jac.T + damping ** 2 * np.eye(6), error)
             q[arm] = np.clip(q[arm] + step, lower, upper)
-    return converged
+        out[i] = q
+    return out
 
 
-def run_mink(robot, position, quat, max_iterations: int = 100) -> int:
-    """mink.solve_ik in a loop (same tasks and limit as ours); returns converged waypoints."""
+def run_mink(robot, position, quat, max_iterations: int = 100) -> np.ndarray:
+    """mink.solve_ik in a loop (same tasks and limit as ours); returns the configurations."""
     model = robot.model
     configuration = mink.Configuration(model, robot.neutral_q)
     frame = mink.FrameTask(robot.ee_site, "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1e-3)
@@ -80,8 +98,8 @@ def run_mink(robot, position, quat, max_iterations: int = 100) -> int:
     limits = [mink.ConfigurationLimit(model, gain=0.95)]
     site = model.site(robot.ee_site).id
     current, difference = np.empty(4), np.empty(4)
-    converged = 0
-    for p, target in zip(position, quat):
+    out = np.empty((len(position), model.nq))
+    for i, (p, target) in enumerate(zip(position, quat)):
         frame.set_target(mink.SE3(wxyz_xyz=np.concatenate([target, p])))
         posture.set_target_from_configuration(configuration)
         for iteration in range(max_iterations + 1):
@@ -90,20 +108,110 @@ def run_mink(robot, position, quat, max_iterations: int = 100) -> int:
             mujoco.mju_mulQuat(difference, np.array([target[0], -target[1], -target[2], -target[3]]), current)
             angle = 2 * math.atan2(np.linalg.norm(difference[1:]), abs(difference[0]))
             if np.linalg.norm(data.site_xpos[site] - p) <= POSITION_TOLERANCE and angle <= ORIENTATION_TOLERANCE:
-                converged += 1
                 break
             if iteration == max_iterations:
                 break
             velocity = mink.solve_ik(configuration, [frame, posture], dt=1.0, solver="daqp", damping=1e-12,
                                      limits=limits)
             configuration.integrate_inplace(velocity, 1.0)
-    return converged
+        out[i] = configuration.q
+    return out
 
 
-def rate(run, robot, position, quat) -> tuple[float, int]:
-    start = time.perf_counter()
-    converged = run(robot, position, quat)
-    return converged / (time.perf_counter() - start), converged
+def rtb_arm(robot):
+    """The arm as a Robotics Toolbox ETS, from the MuJoCo model: per body its constant offset and rotation,
+    then its hinge folded onto z (joints numbered 0-6 in chain order, with their limits), then the site."""
+    import roboticstoolbox as rtb
+
+    model = robot.model
+    site = model.site(robot.ee_site).id
+    chain, b = [], model.site_bodyid[site]
+    while b != 0:
+        chain.append(int(b))
+        b = model.body_parentid[b]
+    elements, previous, columns = [], np.eye(3), []
+
+    def constant(rotation, offset):
+        transform = np.eye(4)
+        transform[:3, :3], transform[:3, 3] = rotation, offset
+        return rtb.ET.SE3(transform)
+
+    for b in reversed(chain):
+        rotation = previous.T @ _quat_matrix(model.body_quat[b])
+        offset = previous.T @ model.body_pos[b]
+        if model.body_jntnum[b] == 0:
+            elements.append(constant(rotation @ previous, offset))
+            continue
+        j = model.body_jntadr[b]
+        frame = _frame_with_z(model.jnt_axis[j])
+        elements.append(constant(rotation @ frame, offset))
+        elements.append(rtb.ET.Rz(jindex=len(columns), qlim=[model.jnt_range[j][0], model.jnt_range[j][1]]))
+        columns.append(int(model.jnt_qposadr[j]))
+        previous = frame
+    elements.append(constant(previous.T @ _quat_matrix(model.site_quat[site]), previous.T @ model.site_pos[site]))
+    return rtb.ETS(elements), np.array(columns)
+
+
+def _quat_matrix(quat) -> np.ndarray:
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
+    return out.reshape(3, 3)
+
+
+def _frame_with_z(axis) -> np.ndarray:
+    z = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    if np.allclose(z, [0.0, 0.0, 1.0]):
+        return np.eye(3)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def run_rtb(robot, position, quat, ets_columns, tol: float = 5e-11) -> np.ndarray:
+    """Robotics Toolbox's C++ ik_LM, warm-started from the previous solution; returns the configurations.
+
+    Its stopping test is E = ½|e|² < tol with e = [position error (m), rotation error (rad)]: tol = ½(1e-5)²
+    is the loosest that guarantees both of our tolerances (0.01 mm; 0.01 deg = 1.7e-4 rad)."""
+    ets, columns = ets_columns
+    out = np.tile(robot.neutral_q, (len(position), 1))
+    q = robot.neutral_q[columns].copy()
+    targets = np.zeros((len(position), 4, 4))
+    targets[:, 3, 3] = 1.0
+    for i, (p, w) in enumerate(zip(position, quat)):
+        targets[i, :3, :3] = _quat_matrix(w)
+        targets[i, :3, 3] = p
+    for i in range(len(position)):
+        solution = ets.ik_LM(targets[i], q0=q, ilimit=100, slimit=1, tol=tol, joint_limits=True)
+        if solution.success:
+            q = solution.q
+        out[i, columns] = solution.q
+    return out
+
+
+def fk_converged(robot, position, quat, q: np.ndarray) -> int:
+    """Waypoints whose configuration puts the site on its pose within the tolerance, by mj_kinematics."""
+    model = robot.model
+    data = mujoco.MjData(model)
+    site = model.site(robot.ee_site).id
+    count = 0
+    for p, w, x in zip(position, quat, q):
+        if not np.isfinite(x).all():
+            continue
+        data.qpos[:] = x
+        mujoco.mj_kinematics(model, data)
+        target = _quat_matrix(w)
+        chord = np.linalg.norm(data.site_xmat[site].reshape(3, 3) - target) / (2 * math.sqrt(2))
+        count += bool(np.linalg.norm(data.site_xpos[site] - p) <= POSITION_TOLERANCE
+                      and 2 * math.asin(min(chord, 1.0)) <= ORIENTATION_TOLERANCE)
+    return count
+
+
+def circle_path(points: int, radius: float = 0.1, centre=(0.65, 0.0, 0.25)) -> tuple[np.ndarray, np.ndarray]:
+    """``points`` poses on a horizontal circle, tool pointing down (the last one closes the loop)."""
+    angle = np.linspace(0.0, 2 * math.pi, points)
+    position = np.asarray(centre) + radius * np.stack([np.cos(angle), np.sin(angle), 0 * angle], axis=1)
+    return position, np.tile([0.0, 0.0, 1.0, 0.0], (points, 1))
 
 
 def main() -> int:
@@ -111,33 +219,49 @@ def main() -> int:
     parser.add_argument("--trials", type=int, default=7)
     parser.add_argument("--mink-trials", type=int, default=3)
     parser.add_argument("--scenario", default="coins")
+    parser.add_argument("--circle-points", type=int, default=2000)
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="time with the wall clock (default) or this process's CPU time (a loaded machine)")
     args = parser.parse_args()
+    clock = time.perf_counter if args.clock == "wall" else time.process_time
     loaded = load_scenario(args.scenario)
     path = build_task_path(loaded.scenario, loaded.base_dir)
     robot = load_sawyer()
-    position, quat = np.asarray(path.position), np.asarray(path.quat)
-    runs = {"ours": run_ours, "dls": run_dls, "mink": run_mink}
-    rates: dict[str, list[float]] = {k: [] for k in runs}
-    converged: dict[str, int] = {}
-    run_ours(robot, position[:10], quat[:10])  # warm up imports and caches
-    for trial in range(args.trials):
-        for name, run in runs.items():
-            if name == "mink" and trial >= args.mink_trials:
-                continue
-            r, converged[name] = rate(run, robot, position, quat)
-            rates[name].append(r)
-    med = {k: statistics.median(v) for k, v in rates.items()}
-    n = len(position)
-    print(f"{args.scenario} path: {n} waypoints, tolerance {POSITION_TOLERANCE * 1e3:g} mm / "
-          f"{math.degrees(ORIENTATION_TOLERANCE):g} deg, warm-started from neutral")
-    print(f"ours (mink tasks, direct daqp):  {med['ours']:8.0f} converged waypoints/s "
-          f"({converged['ours']}/{n} converged, median of {args.trials})")
-    print(f"plain DLS (numpy):               {med['dls']:8.0f} converged waypoints/s "
-          f"({converged['dls']}/{n} converged, median of {args.trials})")
-    print(f"mink.solve_ik loop:              {med['mink']:8.0f} converged waypoints/s "
-          f"({converged['mink']}/{n} converged, median of {args.mink_trials})")
-    print(f"ratio ours / DLS:                {med['ours'] / med['dls']:.2f}")
-    print(f"ratio ours / mink.solve_ik:      {med['ours'] / med['mink']:.2f}")
+    paths = {f"{args.scenario} path": (np.asarray(path.position), np.asarray(path.quat)),
+             f"{args.circle_points}-point circle": circle_path(args.circle_points)}
+    try:
+        arm = rtb_arm(robot)
+    except ImportError:
+        arm = None
+        print("roboticstoolbox-python not installed (pip install -e '.[bench]'): no RTB figures")
+    runs = {"batched": run_batched, "sequential": run_sequential, "DLS": run_dls}
+    if arm is not None:
+        runs["RTB ik_LM"] = lambda r, p, w: run_rtb(r, p, w, arm)
+    runs["mink.solve_ik"] = run_mink
+    run_batched(robot, paths[f"{args.scenario} path"][0][:80], paths[f"{args.scenario} path"][1][:80])  # warm up
+    print(f"tolerance {POSITION_TOLERANCE * 1e3:g} mm / {math.degrees(ORIENTATION_TOLERANCE):g} deg, warm-started "
+          f"from neutral; converged = on target by mj_kinematics; median of {args.trials} trials, "
+          f"{args.clock} clock")
+    for label, (position, quat) in paths.items():
+        rates: dict[str, list[float]] = {}
+        converged: dict[str, int] = {}
+        for trial in range(args.trials):
+            for name, run in runs.items():
+                if name == "mink.solve_ik" and (trial >= args.mink_trials or "circle" in label):
+                    continue
+                start = clock()
+                q = run(robot, position, quat)
+                wall = clock() - start
+                converged[name] = fk_converged(robot, position, quat, q)
+                rates.setdefault(name, []).append(converged[name] / wall)
+        med = {k: statistics.median(v) for k, v in rates.items()}
+        print(f"{label}: {len(position)} waypoints")
+        for name in med:
+            print(f"  {name + ':':16s} {med[name]:9.0f} converged waypoints/s ({converged[name]}/{len(position)})")
+        print(f"  ratio batched / sequential: {med['batched'] / med['sequential']:.2f}")
+        print(f"  ratio batched / DLS:        {med['batched'] / med['DLS']:.2f}  (target >= 1.5)")
+        if "RTB ik_LM" in med:
+            print(f"  ratio batched / RTB ik_LM:  {med['batched'] / med['RTB ik_LM']:.2f}  (target >= 3)")
     return 0
 
 
