@@ -447,14 +447,14 @@ class PathIK:
         return q, converged, steps, pos_err, ori_err
 
     def solve_path(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray,
-                   progress: Callable[[int], None] | None = None, *, batched: bool = True) -> IKResult:
+                   progress: Callable[[int], None] | None = None, *, batched: bool = False) -> IKResult:
         """Solve every pose of a path, each on the branch of the previous reachable solution.
 
         ``position`` (N, 3) m, ``quat`` (N, 4) w, x, y, z; ``q_start`` (nq,) the configuration the first
         waypoint starts from (its ``head_pan`` is kept throughout). ``progress(k)`` is called with the number
-        of waypoints done. ``batched`` (default) solves the path in vectorised passes
-        (:meth:`solve_path_batched`); False warm-starts every waypoint from the previous solution in turn
-        (:meth:`solve_path_sequential`).
+        of waypoints done. ``batched`` solves the path in vectorised passes (:meth:`solve_path_batched`;
+        short paths and arms that are not a chain of hinges are solved in turn anyway); the default
+        warm-starts every waypoint from the previous solution in turn (:meth:`solve_path_sequential`).
         """
         if batched and self._arm_chain() is not None and len(position) > 2 * BATCH_STRIDE:
             return self.solve_path_batched(position, quat, q_start, progress)

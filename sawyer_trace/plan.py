@@ -126,7 +126,8 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
     q_start = np.array(robot.neutral_q, dtype=float)
     q_start[list(robot.joint_names).index("head_pan")] = ik_config.head_pan
     with Progress(len(task_path.position), "IK solve", unit="waypoints", enabled=progress) as bar:
-        result = solver.solve_path(task_path.position, task_path.quat, q_start, progress=bar.set)
+        result = solver.solve_path(task_path.position, task_path.quat, q_start, progress=bar.set,
+                                   batched=ik_config.batched)
     report = result.report
     if len(report.unreachable_indices) and ik_config.on_unreachable == "error":
         raise UnreachableWaypoints(report, file=source, field="ik")

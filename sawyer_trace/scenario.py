@@ -183,6 +183,9 @@ class IKConfig:
     flip_threshold: float = option(
         0.2, "A joint step between consecutive solutions this much larger than the pose change asks for is a branch flip (rad).",
         min=0, exclusive_min=True)
+    batched: bool = option(
+        False, "Solve the path in vectorised passes (faster on long paths; the same branch and tolerances, the "
+               "redundant joint may settle up to a few hundredths of a radian differently) instead of waypoint by waypoint.")
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ solver starts from the neutral pose and warm-starts each waypoint from the previ
 tolerance (0.01 mm, 0.01 deg); a waypoint counts as converged when MuJoCo's ``mj_kinematics`` at the
 returned configuration puts the site within that tolerance (checked after the timing, the same for all):
 
-* batched: ``sawyer_trace.ik.PathIK.solve_path`` (the batched passes; mink's tasks and limits), including
+* batched: ``sawyer_trace.ik.PathIK.solve_path(batched=True)`` (the vectorised passes; mink's tasks and limits), including
   the collision check and the path report;
 * sequential: ``PathIK.solve_path(batched=False)`` (mink's QP assembled in place, daqp, waypoint by waypoint);
 * DLS: a plain damped-least-squares Newton iteration, Δq = Jᵀ(JJᵀ + λ²I)⁻¹e with MuJoCo's site
@@ -40,7 +40,7 @@ from sawyer_trace.scenario import load_scenario
 
 
 def run_batched(robot, position, quat) -> np.ndarray:
-    result = PathIK(robot).solve_path(position, quat, robot.neutral_q)
+    result = PathIK(robot).solve_path(position, quat, robot.neutral_q, batched=True)
     return _scatter(robot, len(position), result.index, result.q)
 
 

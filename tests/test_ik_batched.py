@@ -135,7 +135,7 @@ def test_batched_reports_the_same_unreachable_waypoints(robot, start):
     quat = np.array([tool_down_quat(y) for y in yaw])
     ik = PathIK(robot)
     sequential = ik.solve_path(position, quat, start, batched=False)
-    batched = ik.solve_path(position, quat, start)
+    batched = ik.solve_path(position, quat, start, batched=True)
     unreachable = sequential.report.unreachable_indices
     assert 10 < len(unreachable) < n // 2 and np.array_equal(unreachable, np.arange(unreachable[0], n))
     np.testing.assert_array_equal(batched.report.unreachable_indices, unreachable)
