@@ -83,35 +83,51 @@ class Waypoints:
 
 
 class _Feedforward:
-    """τ_ff of a reference on a global knot grid (every ``interval`` s), interpolated linearly to any time."""
+    """τ_ff of a reference on a global knot grid (every ``interval`` s), interpolated linearly to any time.
+
+    Knots are computed once, in order: the values of the contiguous knots from ``_first`` on are kept (a
+    chunk's first knot is the previous chunk's last). The interpolation is ``np.interp``'s, done for all
+    joints at once with the same arithmetic (the same bits).
+    """
 
     def __init__(self, plant: Plant, interval: float, enabled: bool):
         self.inverse = InverseDynamics(plant)
         self.interval = max(interval, plant.timestep)
         self.enabled = enabled
-        self._cache: dict[int, np.ndarray] = {}
+        self._first = 0
+        self._values: np.ndarray | None = None
 
     def __call__(self, reference: Reference, t: np.ndarray, nq: int) -> np.ndarray:
         if not self.enabled:
             return np.zeros((len(t), nq))
-        knots = np.arange(math.floor(t[0] / self.interval + 1e-9), math.ceil(t[-1] / self.interval - 1e-9) + 1)
-        missing = [int(k) for k in knots if int(k) not in self._cache]
-        if missing:
-            q, qd, qdd = reference(np.array(missing) * self.interval)
-            for k, tau in zip(missing, self.inverse(q, qd, qdd)):
-                self._cache[k] = tau
-        values = np.array([self._cache[int(k)] for k in knots])
-        if len(knots) == 1:
+        lo = math.floor(t[0] / self.interval + 1e-9)
+        hi = math.ceil(t[-1] / self.interval - 1e-9)
+        values = self._values
+        if values is None or not self._first <= lo <= self._first + len(values):
+            self._first, values = lo, np.empty((0, nq))
+        values = values[lo - self._first:]  # knots before this chunk are not needed again
+        self._first = lo
+        if lo + len(values) <= hi:
+            missing = np.arange(lo + len(values), hi + 1)
+            q, qd, qdd = reference(missing * self.interval)
+            values = np.concatenate([values, self.inverse(q, qd, qdd)])
+        self._values = values
+        values = values[:hi + 1 - lo]
+        if len(values) == 1:
             return np.repeat(values, len(t), axis=0)
-        times = knots * self.interval
-        out = np.empty((len(t), nq))
-        for j in range(nq):
-            out[:, j] = np.interp(t, times, values[:, j])
+        times = np.arange(lo, hi + 1) * self.interval
+        j = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+        slope = (values[j + 1] - values[j]) / (times[j + 1] - times[j])[:, None]
+        out = slope * (t - times[j])[:, None] + values[j]
+        at_knot = t == times[j]
+        out[at_knot] = values[j[at_knot]]
+        out[t < times[0]] = values[0]
+        out[t >= times[-1]] = values[-1]
         return out
 
     def forget(self) -> None:
         """Drop cached knots (a new reference starts: the supervisor's next move)."""
-        self._cache.clear()
+        self._values = None
 
 
 @dataclass(frozen=True)
