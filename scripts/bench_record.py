@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import resource
 import statistics
 import sys
 import tempfile
@@ -70,6 +71,12 @@ class _Keep:
     def on_event(self, event): ...
 
     def on_finish(self, outcome): ...
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and of its children that have ended (the render workers)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def main() -> int:
@@ -192,17 +199,23 @@ def main() -> int:
             "recorder, 1 worker": lambda: recorder(1, False),
             f"recorder, {workers} workers, reflection on": lambda: recorder(workers, True)}
     rates: dict[str, list[float]] = {name: [] for name in runs}
+    per_cpu: dict[str, list[float]] = {name: [] for name in runs}
     for _ in range(max(1, args.video_trials)):
         for name, run in runs.items():
+            before = _cpu()
             rates[name].append(run())
+            per_cpu[name].append(frames / (_cpu() - before))
     med = {name: statistics.median(v) for name, v in rates.items()}
+    cpu = {name: statistics.median(v) for name, v in per_cpu.items()}
     print(f"video {args.width}x{args.height}, {frames} frames at {video_output.fps:g} fps "
           f"(shadows {video_output.shadows}, multisamples {video_output.multisamples}), "
           f"{available_cores()} cores, median of {max(1, args.video_trials)}:")
     for name in runs:
-        print(f"  {name + ':':42s} {med[name]:7.1f} frames/s")
+        print(f"  {name + ':':42s} {med[name]:7.1f} frames/s wall, {cpu[name]:7.1f} frames per CPU-second "
+              "(this process and its workers)")
     ratio = med[f"recorder, {workers} workers"] / med["legacy"]
-    print(f"video recorder / legacy recorder: {ratio:.2f}  (target >= 2)")
+    print(f"video recorder / legacy recorder: {ratio:.2f}  (target >= 2); per CPU-second: "
+          f"{cpu[f'recorder, {workers} workers'] / cpu['legacy']:.2f}")
     return 0
 
 
