@@ -225,7 +225,7 @@ def main() -> int:
     args = parser.parse_args()
     clock = time.perf_counter if args.clock == "wall" else time.process_time
     loaded = load_scenario(args.scenario)
-    path = build_task_path(loaded.scenario, loaded.base_dir)
+    path = build_task_path(loaded.scenario)
     robot = load_sawyer()
     paths = {f"{args.scenario} path": (np.asarray(path.position), np.asarray(path.quat)),
              f"{args.circle_points}-point circle": circle_path(args.circle_points)}

@@ -108,8 +108,8 @@ def _compare(robot, ik, position, quat, q_start):
 @pytest.mark.parametrize("name", ["coins", "membrane", "circle"])
 def test_batched_equals_sequential_on_the_embedded_paths(robot, name):
     loaded = load_scenario(name)
-    path = build_task_path(loaded.scenario, loaded.base_dir)
-    ik = PathIK(robot, orientation=loaded.scenario.ik.orientation)
+    path = build_task_path(loaded.scenario)
+    ik = PathIK(robot, loaded.scenario.ik)
     position, quat = np.asarray(path.position), np.asarray(path.quat)
     assert len(position) > 64  # long enough for the batched passes
     sequential, _ = _compare(robot, ik, position, quat, robot.neutral_q)
