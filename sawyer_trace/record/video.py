@@ -337,6 +337,8 @@ class Overlay:
 
 
 TRAIL = Overlay("trail", TRAIL_RGBA)
+#: The pen's ink (issue 12), drawn when the scenario's tool is a pen (colour from sawyer_trace.record.ink).
+INK = Overlay("ink", (0.08, 0.16, 0.55, 1.0), width=2.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -713,6 +715,20 @@ class VideoRecorder(SimSubscriber):
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, out.camera) < 0:
             names = [model.camera(i).name for i in range(model.ncam)]
             raise UserError(f"the model has no camera {out.camera!r}; cameras: {', '.join(names)}", field="output.camera")
+        self._ink = None  # the pen's ink strokes (the contact-drawing tool), drawn on the surface
+        tool = getattr(context.scenario, "tool", None)
+        if getattr(tool, "kind", "none") == "pen":
+            from sawyer_trace.record.ink import INK_VIDEO_RGBA, InkTrace
+
+            self._ink = InkTrace(tool.ink_threshold, spacing=out.trace_spacing / 2)
+            self._ink_seen = [0, 0]  # strokes finished, points of the current stroke, handed to the overlay
+            if INK.name not in [o.name for o in self.settings.overlays]:
+                ink = Overlay(INK.name, tuple(float(c) for c in INK_VIDEO_RGBA), INK.width, INK.max_segments)
+                self.settings = dataclasses.replace(self.settings, overlays=(ink, *self.settings.overlays))
+        # the robot's joints in the model's qpos (the model may have more: a pen's slide), for the ghost
+        names = list(getattr(context.robot, "joint_names", ()))
+        self._ref_index = (np.array([model.jnt_qposadr[model.joint(n).id] for n in names])
+                           if names and model.njnt >= len(names) else None)
         self._writer = H264Writer(self.path, out.width, out.height, out.fps, out.crf)
         self._pool = _Pool(model, self.settings, self.workers)
         self._frames = RateSelector(out.fps)
@@ -745,19 +761,48 @@ class VideoRecorder(SimSubscriber):
         kept = self._trail_keep.select(chunk.ee_pos)
         cursor = 0
         ghost = self.settings.ghost
+        full_qpos = getattr(chunk, "full_qpos", chunk.qpos)  # the whole model's configuration
+        cursor_ink = 0
         for k in self._frames.select(chunk.time).tolist():
             upto = int(np.searchsorted(kept, k, side="right"))
             self.overlay_points(TRAIL.name, chunk.ee_pos[kept[cursor:upto]])
             cursor = upto
-            counts = dict(self._point_count)
             tails = {TRAIL.name: chunk.ee_pos[k].copy()} if TRAIL.name in self._points else {}
-            self._pending.append((chunk.qpos[k].copy(), chunk.target_pos[k].copy(),
-                                  chunk.q_ref[k].copy() if ghost else None, counts, tails))
+            if self._ink is not None:
+                self._ink.feed(chunk, cursor_ink, k + 1)
+                cursor_ink = k + 1
+                tails[INK.name] = self._ink_points()
+            counts = dict(self._point_count)
+            reference = None
+            if ghost:
+                reference = full_qpos[k].copy()
+                if self._ref_index is not None and len(chunk.q_ref[k]) == len(self._ref_index):
+                    reference[self._ref_index] = chunk.q_ref[k]
+                else:
+                    reference[:len(chunk.q_ref[k])] = chunk.q_ref[k]
+            self._pending.append((full_qpos[k].copy(), chunk.target_pos[k].copy(), reference, counts, tails))
             self._times.append(float(chunk.time[k]))
             if len(self._pending) == BATCH_FRAMES:
                 self._dispatch()
         self.overlay_points(TRAIL.name, chunk.ee_pos[kept[cursor:]])
+        if self._ink is not None:
+            self._ink.feed(chunk, cursor_ink, len(chunk))
         self._collect(timeout=0.0)
+
+    def _ink_points(self) -> np.ndarray:
+        """Hand the ink laid since the last frame to the ink overlay (strokes end with a NaN row, pen up);
+        returns the stroke's live end point (not yet kept by the ink trace) or NaN."""
+        ink, seen = self._ink, self._ink_seen
+        for stroke in ink.strokes[seen[0]:]:  # strokes finished since: their rest, then pen up
+            self.overlay_points(INK.name, np.vstack([stroke[seen[1]:], np.full((1, 3), np.nan)]))
+            seen[0] += 1
+            seen[1] = 0
+        current = getattr(ink, "_current", [])
+        if len(current) > seen[1]:
+            self.overlay_points(INK.name, np.array(current[seen[1]:]))
+            seen[1] = len(current)
+        pending = getattr(ink, "_pending", None)
+        return np.full(3, np.nan) if pending is None else np.asarray(pending, dtype=float).copy()
 
     def _dispatch(self, pool: _Pool | None = None) -> None:
         pool = pool or self._pool

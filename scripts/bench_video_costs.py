@@ -1,0 +1,148 @@
+"""Benchmark: the per-frame costs of the video on this machine's OpenGL, one change at a time, in one run.
+
+Renders the same frames (the coins scenario's first configurations, a 1000-segment trail ending at the
+tool) in this process, and prints CPU milliseconds per frame (this process, all its threads: on a
+software renderer llvmpipe's rasteriser threads are in it) and wall milliseconds for:
+
+* render + read-back: ``mjr_readPixels`` RGB, ``glReadPixels`` RGBA, RGBA through a pixel-buffer object
+  with the next frame's scene built while the read completes;
+* the floor reflection on and off;
+* the trail: 1000 line geoms rebuilt every frame (before issue 15) against kept in their slots
+  (:class:`~sawyer_trace.record.video.FrameRenderer`), the Python side alone;
+* RGBA -> yuv420p conversion, and H.264 encoding (libx264 veryfast, one thread) against ultrafast.
+
+    python scripts/bench_video_costs.py [--frames 60] [--width 640 --height 480]
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from sawyer_trace.model import load_sawyer
+from sawyer_trace.record.video import (TRAIL, FrameRenderer, H264Writer, RenderSettings, gl_backend, to_yuv420p)
+
+
+def timed(function, frames: int) -> tuple[float, float]:
+    """(CPU ms, wall ms) per call, after one warm-up call."""
+    function(0)
+    cpu, wall = time.process_time(), time.perf_counter()
+    for i in range(frames):
+        function(i)
+    return (time.process_time() - cpu) / frames * 1e3, (time.perf_counter() - wall) / frames * 1e3
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=60)
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    args = parser.parse_args()
+    gl_backend()
+    from OpenGL import GL
+
+    robot = load_sawyer()
+    model = robot.model
+    w, h, n = args.width, args.height, args.frames
+    rng = np.random.default_rng(0)
+    q = robot.neutral_q + np.cumsum(rng.normal(0, 0.002, (n + 1, model.nq)), axis=0)
+    data = mujoco.MjData(model)
+    site = model.site(robot.ee_site).id
+    tips = []
+    for x in q:
+        data.qpos[:] = x
+        mujoco.mj_kinematics(model, data)
+        tips.append(data.site_xpos[site].copy())
+    tips = np.array(tips)
+    trail = tips[0] + np.cumsum(rng.normal(0, 0.002, (1000 + n + 1, 3)), axis=0)
+    rows: dict[str, tuple[float, float]] = {}
+    for reflections in (True, False):
+        fr = FrameRenderer(model, RenderSettings(w, h, "front", reflections=reflections))
+        fr.extend({TRAIL.name: trail})
+        r = fr.renderer
+        rgb = np.empty((h, w, 3), np.uint8)
+        out = np.empty((h, w, 4), np.uint8)
+        pbo = GL.glGenBuffers(1)
+        GL.glBindBuffer(GL.GL_PIXEL_PACK_BUFFER, pbo)
+        GL.glBufferData(GL.GL_PIXEL_PACK_BUFFER, w * h * 4, None, GL.GL_STREAM_READ)
+        GL.glBindBuffer(GL.GL_PIXEL_PACK_BUFFER, 0)
+
+        def draw(i):
+            fr.draw(q[i], tips[i], None, {TRAIL.name: 1000 + i}, {TRAIL.name: tips[i]})
+
+        def mjr(i):
+            draw(i)
+            mujoco.mjr_render(r._rect, r.scene, r._context)
+            mujoco.mjr_readPixels(rgb, None, r._rect, r._context)
+
+        def rgba(i):
+            draw(i)
+            r.render_rgba()
+
+        def with_pbo(i):
+            mujoco.mjr_render(r._rect, r.scene, r._context)
+            GL.glBindBuffer(GL.GL_PIXEL_PACK_BUFFER, pbo)
+            GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, ctypes.c_void_p(0))
+            draw(i + 1)  # the next frame's scene while the read completes
+            pointer = GL.glMapBuffer(GL.GL_PIXEL_PACK_BUFFER, GL.GL_READ_ONLY)
+            ctypes.memmove(out.ctypes.data, pointer, w * h * 4)
+            GL.glUnmapBuffer(GL.GL_PIXEL_PACK_BUFFER)
+            GL.glBindBuffer(GL.GL_PIXEL_PACK_BUFFER, 0)
+
+        label = "reflection on" if reflections else "reflection off"
+        rows[f"render + mjr_readPixels RGB, {label}"] = timed(mjr, n)
+        rows[f"render + glReadPixels RGBA, {label}"] = timed(rgba, n)
+        rows[f"render + RGBA through a PBO, {label}"] = timed(with_pbo, n)
+        if not reflections:
+            def rebuilt(i):
+                r.update(data)
+                points = trail[: 1000 + i: 1 + i // 1000]
+                for a, b in zip(points[:-1], points[1:]):
+                    r.add_line(a, b, TRAIL.rgba)
+
+            rows["trail rebuilt every frame (1000 line geoms, Python side)"] = timed(rebuilt, n)
+            rows["trail kept in its slots (FrameRenderer.draw, Python side)"] = timed(draw, n)
+            frame = r.render_rgba().copy()
+            rows["RGBA -> yuv420p"] = timed(lambda i: to_yuv420p(frame), n)
+            planes = to_yuv420p(frame)
+            tmp = Path(tempfile.mkdtemp(prefix="bench_video_costs_"))
+            for preset in ("veryfast", "ultrafast"):
+                writer = H264Writer(tmp / f"{preset}.mp4", w, h, 30.0)
+                if preset != "veryfast":
+                    writer.close(keep=False)
+                    writer = _writer_with_preset(tmp / f"{preset}.mp4", w, h, preset)
+                rows[f"H.264 encode, {preset}, 1 thread"] = timed(lambda i: writer.write_yuv(planes), n)
+                writer.close(keep=False)
+        fr.close()
+    print(f"{w}x{h}, {n} frames, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, LP_NUM_THREADS="
+          f"{os.environ.get('LP_NUM_THREADS', 'unset')}; per frame:")
+    for name, (cpu, wall) in rows.items():
+        print(f"  {name + ':':62s} {cpu:7.2f} ms CPU {wall:8.2f} ms wall")
+    return 0
+
+
+def _writer_with_preset(path, width, height, preset):
+    """An H264Writer whose encoder uses ``preset`` (for comparison only)."""
+    import av
+
+    writer = H264Writer(path, width, height, 30.0)
+    encoder = av.CodecContext.create("libx264", "w")
+    encoder.width, encoder.height, encoder.pix_fmt = width, height, "yuv420p"
+    encoder.time_base, encoder.framerate = writer.time_base, writer._encoder.framerate
+    encoder.gop_size, encoder.max_b_frames = 30, 0
+    encoder.options = {"preset": preset, "tune": "zerolatency", "crf": "23", "threads": "1"}
+    encoder.open()
+    writer._encoder = encoder
+    return writer
+
+
+if __name__ == "__main__":
+    sys.exit(main())
