@@ -7,8 +7,8 @@ software renderer llvmpipe's rasteriser threads are in it) and wall milliseconds
 * render + read-back: ``mjr_readPixels`` RGB, ``glReadPixels`` RGBA, RGBA through a pixel-buffer object
   with the next frame's scene built while the read completes;
 * the floor reflection on and off;
-* the trail: 1000 line geoms rebuilt every frame (before issue 15) against kept in their slots
-  (:class:`~sawyer_trace.record.video.FrameRenderer`), the Python side alone;
+* the trail: 1000 MuJoCo line geoms added every frame (before issue 15) against one OpenGL line strip
+  drawn after ``mjr_render`` (:class:`~sawyer_trace.record.video.FrameRenderer`), render included;
 * RGBA -> yuv420p conversion, and H.264 encoding (libx264 veryfast, one thread) against ultrafast.
 
     python scripts/bench_video_costs.py [--frames 60] [--width 640 --height 480]
@@ -28,7 +28,8 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.record.video import (TRAIL, FrameRenderer, H264Writer, RenderSettings, gl_backend, to_yuv420p)
+from sawyer_trace.record.video import (TRAIL, FrameRenderer, H264Writer, OffscreenRenderer, RenderSettings, gl_backend,
+                                       to_yuv420p)
 
 
 def timed(function, frames: int) -> tuple[float, float]:
@@ -102,14 +103,27 @@ def main() -> int:
         rows[f"render + glReadPixels RGBA, {label}"] = timed(rgba, n)
         rows[f"render + RGBA through a PBO, {label}"] = timed(with_pbo, n)
         if not reflections:
-            def rebuilt(i):
-                r.update(data)
+            legacy = OffscreenRenderer(model, w, h, "front", reflections=False)  # room for 10000 geoms
+
+            def geoms(i):
+                data.qpos[:] = q[i]
+                mujoco.mj_kinematics(model, data)
+                mujoco.mj_camlight(model, data)
+                legacy.update(data)
                 points = trail[: 1000 + i: 1 + i // 1000]
                 for a, b in zip(points[:-1], points[1:]):
-                    r.add_line(a, b, TRAIL.rgba)
+                    assert legacy.add_line(a, b, TRAIL.rgba)
+                legacy.render_rgba()
 
-            rows["trail rebuilt every frame (1000 line geoms, Python side)"] = timed(rebuilt, n)
-            rows["trail kept in its slots (FrameRenderer.draw, Python side)"] = timed(draw, n)
+            def no_trail(i):
+                fr.draw(q[i], tips[i], None, {}, {})
+                fr.frame_rgba()
+
+            rows["trail as 1000 line geoms (scene + render + read-back)"] = timed(geoms, n)
+            rows["trail as one line strip (FrameRenderer: scene + render + read-back)"] = timed(
+                lambda i: (draw(i), fr.frame_rgba()), n)
+            rows["no trail (scene + render + read-back)"] = timed(no_trail, n)
+            legacy.close()
             frame = r.render_rgba().copy()
             rows["RGBA -> yuv420p"] = timed(lambda i: to_yuv420p(frame), n)
             planes = to_yuv420p(frame)

@@ -1,5 +1,5 @@
 """video.mp4 rendered in worker processes: the same bytes for 1 and 2 workers, a killed worker fails the
-video, the overlay-slot cache draws what a fresh renderer draws, and the ghost changes only the pixels that
+video, the overlay strips cover what MuJoCo's own line geoms cover, and the ghost changes only the pixels that
 the arm at the reference configuration covers.
 
 The recorder is fed the planned circle (record_support.py). Skips where no offscreen OpenGL context exists.
@@ -82,34 +82,45 @@ def test_a_killed_worker_fails_the_video_and_leaves_no_file(run, tmp_path):
 def renderers(gl):
     model = load_sawyer().model
     settings = RenderSettings(WIDTH, HEIGHT, "front", overlays=SHORT_TRAIL)
-    made = [FrameRenderer(model, settings), FrameRenderer(model, settings),
-            FrameRenderer(model, dataclasses.replace(settings, ghost=True))]
+    made = [FrameRenderer(model, settings), FrameRenderer(model, dataclasses.replace(settings, ghost=True))]
     yield model, made
     for renderer in made:
         renderer.close()
 
 
-def test_cached_overlay_slots_draw_what_a_fresh_renderer_draws(renderers):
-    model, (used, _fresh, _ghost) = renderers
-    rng = np.random.default_rng(3)
-    q = load_sawyer().neutral_q
-    points = np.array([0.6, 0.0, 0.3]) + np.cumsum(rng.normal(0, 0.004, (60, 3)), axis=0)
-    points[25] = np.nan  # a pen-up break
-    used.extend({"trail": points})
-    counts = [2, 5, 9, 13, 14, 20, 26, 33, 47, 60, 60]  # crosses several stride changes (12 segments at most)
-    for count in counts:  # the history this renderer's slots carry
-        used.draw(q, None, None, {"trail": count}, {"trail": points[0] + 0.01})
-        used.frame_rgba()
-    for count in (14, 47, 60):
-        used.draw(q, None, None, {"trail": count}, {"trail": points[0] + 0.01})
-        cached = used.frame_rgba().copy()
-        fresh = FrameRenderer(model, used.settings)
-        try:
-            fresh.extend({"trail": points})
-            fresh.draw(q, None, None, {"trail": count}, {"trail": points[0] + 0.01})
-            assert np.array_equal(cached, fresh.frame_rgba())
-        finally:
-            fresh.close()
+def test_overlay_strips_cover_what_mujocos_own_line_geoms_cover(renderers, gl):
+    """The overlays are drawn as OpenGL line strips after mjr_render; the reference here draws the same
+    polyline as one MuJoCo mjGEOM_LINE geom per segment (OffscreenRenderer.add_line): the same pixels."""
+    from sawyer_trace.record.video import OffscreenRenderer
+
+    model, _ = renderers
+    robot = load_sawyer()
+    q = robot.neutral_q
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    tool = data.site_xpos[model.site(robot.ee_site).id].copy()
+    angle = np.linspace(0, 6 * np.pi, 301)
+    points = tool + np.stack([0.12 * np.cos(angle), 0.12 * np.sin(angle), -0.1 + 0.02 * np.sin(5 * angle)], axis=1)
+    points[150] = np.nan  # a pen-up break: the segments on either side are not drawn
+    strips = FrameRenderer(model, RenderSettings(WIDTH, HEIGHT, "front", overlays=(Overlay("trail", TRAIL_RGBA),)))
+    reference = OffscreenRenderer(model, WIDTH, HEIGHT, "front", reflections=False)
+    try:
+        strips.extend({"trail": points})
+        strips.draw(q, None, None, {"trail": len(points)}, {})
+        drawn = strips.frame_rgba()[::-1, :, :3].copy()
+        reference.update(data)
+        for a, b in zip(points[:-1], points[1:]):
+            if np.isfinite(a).all() and np.isfinite(b).all():
+                assert reference.add_line(a, b, TRAIL_RGBA)
+        expected = reference.render()
+        magenta = (expected[..., 0].astype(int) - expected[..., 1] > 60) & (expected[..., 2].astype(int) - expected[..., 1] > 60)
+        assert magenta.sum() > 100  # the trail is in view
+        assert np.array_equal(drawn, expected)
+    finally:
+        strips.close()
+        reference.close()
 
 
 def _coverage(renderer: FrameRenderer, keep: range) -> np.ndarray:
@@ -128,7 +139,7 @@ def _coverage(renderer: FrameRenderer, keep: range) -> np.ndarray:
 
 
 def test_ghost_changes_pixels_only_where_the_reference_arm_is(renderers):
-    model, (plain, _fresh, ghosted) = renderers
+    model, (plain, ghosted) = renderers
     robot = load_sawyer()
     q = robot.neutral_q.copy()
     q_ref = q.copy()

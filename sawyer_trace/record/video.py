@@ -209,12 +209,15 @@ class OffscreenRenderer:
         mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
         return self._pixels[::-1]
 
-    def render_rgba(self) -> np.ndarray:
+    def render_rgba(self, overlay: Callable[[], None] | None = None) -> np.ndarray:
         """Render the scene; returns ``(height, width, 4)`` RGBA, row 0 at the *bottom* (a buffer reused by
-        the next call). RGBA is the format ``glReadPixels`` copies without repacking (RGB, what
-        ``mjr_readPixels`` reads, is repacked pixel by pixel on a software renderer)."""
+        the next call). ``overlay()`` is called after ``mjr_render``, with MuJoCo's camera matrices and depth
+        buffer still in place, to draw more with OpenGL. RGBA is the format ``glReadPixels`` copies without
+        repacking (the RGB that ``mjr_readPixels`` reads costs the same here)."""
         self._current()
         mujoco.mjr_render(self._rect, self.scene, self._context)
+        if overlay is not None:
+            overlay()
         if self._multisamples:  # resolved into the second framebuffer by MuJoCo's own read-back
             mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
             self._rgba[..., :3] = self._pixels
@@ -380,27 +383,13 @@ class FrameBatch:
 
 
 class _Polyline:
-    """One overlay's point buffer and the scene slots its segments occupy (see :meth:`FrameRenderer.draw`).
-
-    Segment ``j`` joins sampled points ``j·stride`` and ``(j+1)·stride`` (the last one may end at the
-    final point); it lives in slot ``base + j``. A segment whose end is a buffered stride multiple is
-    the same in every later frame with the same stride, so it is written once and kept.
-    """
+    """One overlay's point buffer (append-only) and the cumulative count of its non-finite rows (breaks)."""
 
     def __init__(self, overlay: Overlay):
         self.overlay = overlay
-        self.rgba = np.asarray(overlay.rgba, dtype=np.float32)
         self.points = np.empty((0, 3))
         self.size = 0
         self.breaks = np.zeros(1, dtype=np.int64)  # breaks[i]: non-finite rows among the first i
-        self.base = -1
-        self.stride = 0
-        self.kept = 0  # segments 0..kept-1 are in place
-        self.used = 0  # slots holding a segment this frame
-
-    @property
-    def capacity(self) -> int:
-        return self.overlay.max_segments + 1
 
     def extend(self, points: np.ndarray) -> None:
         points = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -416,23 +405,55 @@ class _Polyline:
         self.breaks = np.concatenate([self.breaks, bad])
         self.size = need
 
+    def strips(self, count: int, tail: np.ndarray | None) -> tuple[np.ndarray, list[tuple[int, int]]]:
+        """The points drawn for a frame showing ``count`` buffered points and the live ``tail`` point:
+        every ``stride``-th point (at most ``max_segments`` segments, the last point always), and the runs
+        ``(first, count)`` of them joined by segments (a segment over a break is left out)."""
+        count = min(int(count), self.size)
+        has_tail = tail is not None and bool(np.isfinite(tail).all())
+        n = count + int(has_tail)
+        if n < 2:
+            return np.zeros((0, 3)), []
+        stride = max(1, math.ceil((n - 1) / self.overlay.max_segments))
+        index = np.arange(0, n, stride)
+        if (n - 1) % stride:
+            index = np.append(index, n - 1)
+        points = np.empty((len(index), 3))
+        inside = index < count
+        points[inside] = self.points[index[inside]]
+        if has_tail:
+            points[~inside] = tail
+        # segment j joins index[j] and index[j + 1]: broken when a non-finite row lies in between (ends included)
+        ends = np.minimum(index, count - 1)
+        broken = self.breaks[ends[1:] + 1] - self.breaks[index[:-1]] > 0
+        runs, start = [], 0
+        for j in np.flatnonzero(broken).tolist() + [len(index) - 1]:
+            if j + 1 - start >= 2:  # at least one segment from start to j
+                runs.append((start, j + 1 - start))
+            start = j + 1
+        return points, runs
+
 
 class FrameRenderer:
-    """Renders frames of a run from recorded states (one offscreen context; one per worker process)."""
+    """Renders frames of a run from recorded states (one offscreen context; one per worker process).
+
+    The overlay polylines are drawn with OpenGL right after ``mjr_render``, one line strip per unbroken
+    run, with MuJoCo's camera matrices and depth buffer (the pixels MuJoCo's own ``mjGEOM_LINE`` geoms of
+    the same width and colour cover, at a fraction of the cost: one draw call instead of one per segment).
+    They are not mirrored in the floor (``reflections``).
+    """
 
     def __init__(self, model: mujoco.MjModel, settings: RenderSettings):
         self.model = model
         self.settings = settings
         self.lines = [_Polyline(o) for o in settings.overlays]
-        extra = sum(line.capacity for line in self.lines)
-        max_geom = 2 * (model.ngeom + 64) + 1 + extra
         self.renderer = OffscreenRenderer(model, settings.width, settings.height, settings.camera,
                                           shadows=settings.shadows, multisamples=settings.multisamples,
-                                          reflections=settings.reflections, max_geom=max_geom)
+                                          reflections=settings.reflections, max_geom=2 * (model.ngeom + 64) + 1)
         self.data = mujoco.MjData(model)
         self.reference = mujoco.MjData(model) if settings.ghost else None
         self._ghost_rgba = np.asarray(GHOST_RGBA, dtype=np.float32)
-        self._base = -1
+        self._strips: list[tuple[np.ndarray, Overlay, list[tuple[int, int]]]] = []
 
     def extend(self, points: dict[str, np.ndarray]) -> None:
         """Append points to the overlays' buffers (by overlay name)."""
@@ -463,70 +484,34 @@ class FrameRenderer:
                 geom.castshadow = 0
         if target is not None:
             self.renderer.add_sphere(target, TARGET_RADIUS, TARGET_RGBA)
-        base = scene.ngeom
-        if base != self._base:  # first frame (or the model's own geoms changed): lay out the overlay slots
-            self._base = base
-            slot = base
-            for line in self.lines:
-                line.base, line.stride, line.kept, line.used = slot, 0, 0, line.capacity
-                self._clear(line, 0)
-                slot += line.capacity
-        end = base
+        self._strips = []
         for line in self.lines:
-            tail = tails.get(line.overlay.name)
-            used = self._draw_line(line, int(counts.get(line.overlay.name, 0)), tail)
-            if used:
-                end = line.base + used
-        scene.ngeom = end
+            name = line.overlay.name
+            points, runs = line.strips(counts.get(name, 0), tails.get(name))
+            if runs:
+                self._strips.append((np.ascontiguousarray(points), line.overlay, runs))
 
-    def _clear(self, line: _Polyline, start: int) -> None:
-        """Empty the slots ``start..used-1`` of ``line`` (mjGEOM_NONE draws nothing)."""
-        geoms = self.renderer.scene.geoms
-        for j in range(start, line.used):
-            mujoco.mjv_initGeom(geoms[line.base + j], mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3, _IDENTITY9,
-                                line.rgba)
-            _own_geom(geoms[line.base + j])
-        line.used = min(line.used, start)
+    def _draw_overlays(self) -> None:
+        if not self._strips:
+            return
+        from OpenGL import GL
 
-    def _draw_line(self, line: _Polyline, count: int, tail: np.ndarray | None) -> int:
-        count = min(count, line.size)
-        has_tail = tail is not None and bool(np.isfinite(tail).all())
-        n = count + int(has_tail)
-        if n < 2:
-            self._clear(line, 0)
-            line.kept = 0
-            return 0
-        stride = max(1, math.ceil((n - 1) / line.overlay.max_segments))
-        if stride != line.stride:
-            line.stride, line.kept = stride, 0
-        index = list(range(0, n, stride))
-        if (n - 1) % stride:
-            index.append(n - 1)
-        segments = len(index) - 1
-        stable = (count - 1) // stride  # segments ending on a buffered stride multiple
-        geoms = self.renderer.scene.geoms
-        width = line.overlay.width
-        start = min(line.kept, stable)
-        for j in range(start, segments):
-            a, b = index[j], index[j + 1]
-            geom = geoms[line.base + j]
-            p = line.points[a]
-            q = line.points[b] if b < count else tail
-            broken = line.breaks[min(b, count - 1) + 1] - line.breaks[a] > 0 or (b >= count and not has_tail)
-            if broken:
-                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3, _IDENTITY9, line.rgba)
-                _own_geom(geom)
-                continue
-            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, _ZERO3, _ZERO3, _IDENTITY9, line.rgba)
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, p, q)
-            geom.emission = 1.0  # its own colour, whatever the lighting
-            geom.specular = 0.0
-            _own_geom(geom)
-        line.kept = max(start, stable)
-        if segments < line.used:
-            self._clear(line, segments)
-        line.used = segments
-        return segments
+        GL.glPushAttrib(GL.GL_ENABLE_BIT | GL.GL_CURRENT_BIT | GL.GL_LINE_BIT)
+        try:
+            GL.glDisable(GL.GL_LIGHTING)
+            GL.glDisable(GL.GL_TEXTURE_2D)
+            GL.glDisable(GL.GL_BLEND)
+            GL.glEnable(GL.GL_DEPTH_TEST)
+            GL.glEnableClientState(GL.GL_VERTEX_ARRAY)
+            for points, overlay, runs in self._strips:
+                GL.glColor4f(*(float(c) for c in overlay.rgba))
+                GL.glLineWidth(float(overlay.width))
+                GL.glVertexPointer(3, GL.GL_DOUBLE, 0, points)
+                for first, count in runs:
+                    GL.glDrawArrays(GL.GL_LINE_STRIP, first, count)
+            GL.glDisableClientState(GL.GL_VERTEX_ARRAY)
+        finally:
+            GL.glPopAttrib()
 
     def render_batch(self, batch: FrameBatch):
         """Render every frame of ``batch``; yields ``(frame index, yuv420p planes)`` in order."""
@@ -540,11 +525,11 @@ class FrameRenderer:
             yield batch.first + k, self.frame_yuv()
 
     def frame_rgba(self) -> np.ndarray:
-        """Render the filled scene: RGBA, row 0 at the bottom."""
-        return self.renderer.render_rgba()
+        """Render the filled scene and the overlays: RGBA, row 0 at the bottom."""
+        return self.renderer.render_rgba(self._draw_overlays)
 
     def frame_yuv(self) -> np.ndarray:
-        return to_yuv420p(self.renderer.render_rgba())
+        return to_yuv420p(self.frame_rgba())
 
     def close(self) -> None:
         self.renderer.close()
