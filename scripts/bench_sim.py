@@ -8,8 +8,11 @@ surface, control actuators and sensors) are built once. Then, interleaved over s
 * bare: a Python loop of ``mujoco.mj_step`` on the same plant model for the same number of steps, holding
   the first configuration with constant controls.
 
-Printed: the median steps/s of each, their ratio (target >= 0.8), and the real-time factor of the
-closed loop (simulated seconds per wall-clock second).
+Printed: the median steps/s of each, their ratio (target >= 0.9), the real-time factor of the
+closed loop (simulated seconds per wall-clock second), and the CPU seconds of the loop's two threads:
+the main thread (prepares the next chunk's controls, feeds the subscribers) and the one that runs
+``mujoco.rollout``. The loop keeps up with MuJoCo while the main thread needs less than the rollout
+thread; on a loaded machine these CPU times are steadier than the wall-clock rates.
 
     python scripts/bench_sim.py [SCENARIO] [--trials 5] [--set KEY=VALUE ...]
 """
@@ -26,7 +29,7 @@ import mujoco
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.sim import simulate
+from sawyer_trace.sim import Simulation, simulate
 
 
 def main() -> int:
@@ -40,12 +43,28 @@ def main() -> int:
     setup = prepare_run(loaded)
     robot, plan, plant, context = setup.robot, setup.plan, setup.plant, setup.context
 
+    rollout_cpu = [0.0]
+    execute = Simulation.execute
+
+    def timed_execute(self, chunk_plan, initial):
+        start = time.thread_time()
+        try:
+            return execute(self, chunk_plan, initial)
+        finally:
+            rollout_cpu[0] += time.thread_time() - start
+
+    Simulation.execute = timed_execute
+    main_cpu, thread_cpu = [], []
+
     def closed_loop() -> tuple[float, int, float]:
         metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
-        start = time.perf_counter()
+        rollout_cpu[0] = 0.0
+        start, cpu = time.perf_counter(), time.thread_time()
         outcome = simulate(plant, plan, scenario.control, scenario.sim, context, [metrics])
         metrics.summary(0.0)
         wall = time.perf_counter() - start
+        main_cpu.append(time.thread_time() - cpu)
+        thread_cpu.append(rollout_cpu[0])
         assert outcome.ok, outcome.reason
         return outcome.steps / wall, outcome.steps, outcome.time / wall
 
@@ -70,6 +89,8 @@ def main() -> int:
     print(f"bare mj_step, same model:           {base:9.0f} steps/s")
     print(f"ratio closed loop / bare:           {loop / base:.2f}")
     print(f"real-time factor of the closed loop: {statistics.median(rtf):.0f}x")
+    print(f"CPU of the loop's threads: main {statistics.median(main_cpu):.3f} s, rollout "
+          f"{statistics.median(thread_cpu):.3f} s (main / rollout {statistics.median(main_cpu) / statistics.median(thread_cpu):.2f})")
     return 0
 
 

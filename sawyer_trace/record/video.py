@@ -63,6 +63,7 @@ _ZERO3 = np.zeros(3)
 _TRAIL = np.array(TRAIL_RGBA, dtype=np.float32)
 _IDENTITY9 = np.eye(3).ravel()
 GHOST_RGBA = (0.30, 0.60, 1.00, 0.35)  # the reference arm: translucent blue
+GHOST_INFLATE = 1.01  # its primitive geoms' sizes, scaled (where it coincides with the arm it tints it)
 #: Frames per job handed to a worker (consecutive frames share most of their overlay geometry).
 BATCH_FRAMES = 8
 #: Most worker processes (environment variable SAWYER_TRACE_VIDEO_WORKERS overrides, up to 64).
@@ -478,6 +479,8 @@ class FrameRenderer:
                                 mujoco.mjtCatBit.mjCAT_DYNAMIC, scene)
             for i in range(first, scene.ngeom):
                 geom = scene.geoms[i]
+                if geom.type != mujoco.mjtGeom.mjGEOM_MESH:  # a hair larger: no depth fight where the arms coincide
+                    geom.size = np.asarray(geom.size) * GHOST_INFLATE
                 geom.rgba = self._ghost_rgba
                 geom.texid = -1
                 geom.matid = -1
