@@ -124,11 +124,11 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
         handle.write(f"# {scenario.name}: the scenario as run (from {loaded.source})\n")
         handle.write(dumps_toml(scenario_to_dict(scenario)))
     files.append(out_dir / "scenario.toml")
-    failures = []
+    failures: list[BaseException] = []
     for recorder in recorders:  # every recorder finishes (or removes) its file, even when one fails
         try:
-            files.extend(recorder.close(summary))
-        except Exception as error:  # noqa: BLE001 - re-raised below, after the others closed
+            files.extend(recorder.close(None if failures and not isinstance(failures[0], Exception) else summary))
+        except BaseException as error:  # noqa: BLE001 - re-raised below, after the others closed
             failures.append(error)
     if failures:
         raise failures[0]

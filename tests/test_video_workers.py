@@ -19,6 +19,7 @@ from record_support import circle_plan, planned_run
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.model import load_sawyer
+from sawyer_trace.record import video as video_module
 from sawyer_trace.record.video import (TRAIL_RGBA, FrameRenderer, Overlay, RenderSettings, VideoRecorder,
                                        VideoWorkerError, probe_gl)
 
@@ -47,17 +48,22 @@ def run(gl):
 def _record(run, output, path, workers, kill=False):
     recorder = VideoRecorder(path, output, progress=False, workers=workers, overlays=SHORT_TRAIL)
     units = []
-    recorder.add_listener(lambda t, data: units.append((t, data)))
+    fed = [0]  # chunks handed to the recorder when each unit arrived
+    recorder.add_listener(lambda t, data: units.append((fed[0], t, data)))
     recorder.on_start(run.context)
     for chunk in run.chunks:
         recorder.on_chunk(chunk)
+        fed[0] += 1
     if kill:
         os.kill(recorder.worker_pids[0], signal.SIGKILL)
     recorder.on_finish(run.outcome)
     return recorder.close({}), units
 
 
-def test_one_and_two_workers_write_the_same_bytes(run, tmp_path):
+def test_one_and_two_workers_write_the_same_bytes(run, tmp_path, monkeypatch):
+    """... and hand the listeners the same units at the same points of the run (a short lag here, so that
+    most arrive while the chunks are still coming)."""
+    monkeypatch.setattr(video_module, "LAG_FRAMES", 4)
     planned, output = run
     one, units_one = _record(planned, output, tmp_path / "one.mp4", 1)
     two, units_two = _record(planned, output, tmp_path / "two.mp4", 2)
@@ -65,7 +71,9 @@ def test_one_and_two_workers_write_the_same_bytes(run, tmp_path):
     assert (tmp_path / "one.mp4").read_bytes() == (tmp_path / "two.mp4").read_bytes()
     assert units_one == units_two
     frames = round(DURATION * FPS)
-    assert [t for t, _ in units_two] == pytest.approx(np.arange(frames) / FPS, abs=1e-9)  # in frame order
+    assert [t for _, t, _ in units_two] == pytest.approx(np.arange(frames) / FPS, abs=1e-9)  # in frame order
+    during = [i for i, (fed, _, _) in enumerate(units_two) if fed < len(planned.chunks)]
+    assert during == list(range(frames - 4))  # all but the last LAG_FRAMES while the chunks came
     with av.open(str(tmp_path / "two.mp4")) as container:
         packets = [bytes(p) for p in container.demux(video=0) if p.size]
     assert len(packets) == frames  # every frame there, none lost between the workers

@@ -27,8 +27,11 @@ Encoding: libx264 through PyAV, yuv420p, constant rate factor ``output.crf``,
 ``preset=veryfast``, ``tune=zerolatency``, no B-frames, a keyframe every
 second with SPS/PPS repeated on it, one thread (the same bytes on every
 machine). Every encoded access unit (Annex B) goes into the MP4 (moov atom in
-front: ``movflags=+faststart``) and, in frame order when the video is closed,
-to the listeners, e.g. the MCAP recorder's ``/camera/NAME`` channel.
+front: ``movflags=+faststart``) and, in frame order, to the listeners, e.g. the
+MCAP recorder's ``/camera/NAME`` channel: a frame once it is ``LAG_FRAMES``
+behind the newest frame taken (the simulation waits for the workers if need
+be), the rest when the video is closed, so where they fall among the other
+messages does not depend on the workers.
 """
 
 from __future__ import annotations
@@ -69,6 +72,9 @@ BATCH_FRAMES = 8
 #: Most worker processes (environment variable SAWYER_TRACE_VIDEO_WORKERS overrides, up to 64).
 MAX_WORKERS = 16
 WORKERS_ENV = "SAWYER_TRACE_VIDEO_WORKERS"
+#: Frames the listeners (the MCAP's camera channel) lag behind the simulation: older frames are handed on
+#: during the run, in order, waiting for the workers if need be; enough to keep many workers busy.
+LAG_FRAMES = 256
 
 
 def _own_geom(geom) -> None:
@@ -668,8 +674,9 @@ VIDEO_FILE = "video.mp4"
 class VideoRecorder(SimSubscriber):
     """A simulation subscriber that renders and encodes ``video.mp4`` (see the module docstring).
 
-    ``listeners`` get ``(time_s, access_unit_bytes)`` for every encoded frame, in frame order, when the
-    video is closed. ``workers`` render processes (default :func:`default_workers`); ``overlays`` the
+    ``listeners`` get ``(time_s, access_unit_bytes)`` for every encoded frame, in frame order: during the
+    run once a frame is ``LAG_FRAMES`` behind the newest one taken (the simulation waits for it if need be),
+    the rest when the video is closed. ``workers`` render processes (default :func:`default_workers`); ``overlays`` the
     polylines drawn (their points come from :meth:`overlay_points`; the trail is built in).
     """
 
@@ -730,7 +737,8 @@ class VideoRecorder(SimSubscriber):
         self._times: list[float] = []
         self._ready: dict[int, np.ndarray] = {}
         self._encoded = 0
-        self._units: list[tuple[float, bytes]] = []
+        self._units: list[tuple[int, float, bytes]] = []  # (frame, time, access unit) not yet handed on
+        self._emitted = 0
         settle = float(context.scenario.sim.settle_time)
         expected = math.ceil((float(context.plan.trajectory.duration) + settle) * out.fps)  # trajectory mode
         self._progress = Progress(expected, "video", unit="frames", enabled=self.progress_enabled)
@@ -776,6 +784,30 @@ class VideoRecorder(SimSubscriber):
         if self._ink is not None:
             self._ink.feed(chunk, cursor_ink, len(chunk))
         self._collect(timeout=0.0)
+        # hand the listeners every frame older than LAG_FRAMES, waiting for it if need be: where the camera
+        # messages fall among the others in run.mcap then depends on the run alone, not on the workers
+        due = len(self._times) - LAG_FRAMES
+        if due > self._emitted:
+            if due > len(self._times) - len(self._pending):
+                self._dispatch()
+            while self._encoded < due:
+                self._collect(None)
+                if not self._pool.open and self._encoded < due:
+                    raise VideoWorkerError(f"video render workers stopped after {self._encoded} frames; "
+                                           f"{VIDEO_FILE} not written")
+            self._emit_until(due)
+
+    def _emit_until(self, frames: int) -> None:
+        """Hand the access units of the frames before ``frames`` (in order) to the listeners."""
+        units = self._units
+        cut = 0
+        while cut < len(units) and units[cut][0] < frames:
+            cut += 1
+        for _, time, unit in units[:cut]:
+            for listener in self.listeners:
+                listener(time, unit)
+        del units[:cut]
+        self._emitted = max(self._emitted, frames)
 
     def _ink_points(self) -> np.ndarray:
         """Hand the ink laid since the last frame to the ink overlay (strokes end with a NaN row, pen up);
@@ -827,7 +859,7 @@ class VideoRecorder(SimSubscriber):
         while self._encoded in self._ready:
             planes = self._ready.pop(self._encoded)
             time = self._times[self._encoded]
-            self._units.extend((time, unit) for unit in writer.write_yuv(planes))
+            self._units.extend((self._encoded, time, unit) for unit in writer.write_yuv(planes))
             self._encoded += 1
             if self._progress is not None:
                 self._progress.update()
@@ -861,10 +893,8 @@ class VideoRecorder(SimSubscriber):
             rest = writer.close(keep=keep)
             if keep:
                 for unit in rest:  # zerolatency emits every frame at once; nothing is expected here
-                    self._units.append((self._times[-1], unit))
-                for time, unit in self._units:
-                    for listener in self.listeners:
-                        listener(time, unit)
+                    self._units.append((len(self._times) - 1, self._times[-1], unit))
+                self._emit_until(len(self._times) + 1)
             return [self.path] if keep else []
         except BaseException:
             keep = False
