@@ -777,7 +777,8 @@ class ArmChain:
             previous = frame
         if sorted(adrs) != sorted(int(model.jnt_qposadr[j]) for j in joints):
             raise ValueError("the chain to the site does not move exactly the arm joints")
-        self.columns = [list(int(model.jnt_qposadr[j]) for j in joints).index(a) for a in adrs]
+        order = [int(model.jnt_qposadr[j]) for j in joints]
+        self.columns = [order.index(a) for a in adrs]
         self.site_offset = previous.T @ model.site_pos[site_id]
         self.site_rotation = previous.T @ _quat_matrix(model.site_quat[site_id])
 

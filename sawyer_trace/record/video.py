@@ -63,7 +63,6 @@ MAX_TRAIL_SEGMENTS = 1000
 TARGET_RGBA = (0.10, 0.80, 0.30, 0.6)
 TARGET_RADIUS = 0.008  # m
 _ZERO3 = np.zeros(3)
-_TRAIL = np.array(TRAIL_RGBA, dtype=np.float32)
 _IDENTITY9 = np.eye(3).ravel()
 GHOST_RGBA = (0.30, 0.60, 1.00, 0.35)  # the reference arm: translucent blue
 GHOST_INFLATE = 1.01  # its primitive geoms' sizes, scaled (where it coincides with the arm it tints it)
@@ -558,7 +557,7 @@ def _worker_main(model: mujoco.MjModel, settings: RenderSettings, backend: str, 
             for index, planes in renderer.render_batch(batch):
                 results.send(("frame", index, planes))
         results.send(("done", -1, None))
-    except BaseException as error:  # report it; the main process turns it into a VideoWorkerError
+    except BaseException as error:  # noqa: BLE001 - reported; the main process raises a VideoWorkerError
         with contextlib.suppress(Exception):
             results.send(("error", -1, f"{type(error).__name__}: {' '.join(str(error).split())[:300]}"))
     finally:
@@ -609,7 +608,6 @@ class _Pool:
             self.results.append(receive)
         self.open = list(range(workers))  # workers whose result pipe is still open
         self.finished: set[int] = set()
-        self.sent = 0
 
     @property
     def pids(self) -> list[int]:
