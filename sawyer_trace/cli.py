@@ -79,14 +79,41 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _add_keys(sub) -> argparse.ArgumentParser:
-    return sub.add_parser("keys", help="list every scenario key with its type, default and meaning",
-                          description="List every scenario key with its type, default and meaning.")
+    p = sub.add_parser("keys", help="list every scenario key with its type, default and meaning",
+                       description="List every scenario key with its type, default and meaning.")
+    p.add_argument("--markdown", action="store_true",
+                   help="print the list as the Markdown page docs/keys.md (one table per scenario table)")
+    return p
+
+
+KEYS_MARKDOWN_COMMAND = "sawyer-trace keys --markdown > docs/keys.md"
+
+
+def keys_markdown(rows: Sequence[tuple[str, str, str, str]]) -> str:
+    """``describe_schema()`` rows as the page docs/keys.md: one table per scenario table, in schema order."""
+    tables: dict[str, list[str]] = {}
+    for dotted, type_name, default, doc in rows:
+        cells = [f"`{dotted}`", f"`{default}`", type_name, doc]
+        tables.setdefault(dotted.rpartition(".")[0], []).append("| " + " | ".join(
+            c.replace("|", "\\|") for c in cells) + " |")
+    lines = ["# Scenario keys", "",
+             "Every key of a scenario file, with its default, type and meaning, generated from the schema in "
+             f"`sawyer_trace/scenario.py` by `{KEYS_MARKDOWN_COMMAND}` (do not edit by hand; "
+             "`tests/test_docs.py` fails when this page and the schema disagree). Override any key with "
+             "`--set KEY=VALUE`, e.g. `--set trajectory.trace_speed=0.02`."]
+    for table, body in tables.items():
+        lines += ["", f"## `[{table}]`" if table else "## Top level", "", "| key | default | type | meaning |",
+                  "|---|---|---|---|", *body]
+    return "\n".join(lines) + "\n"
 
 
 def _cmd_keys(args: argparse.Namespace) -> int:
     from sawyer_trace.scenario import describe_schema
 
     rows = describe_schema()
+    if args.markdown:
+        sys.stdout.write(keys_markdown(rows))
+        return 0
     width = max(len(r[0]) for r in rows)
     for dotted, type_name, default, doc in rows:
         print(f"{dotted:<{width}}  {default:<14} {doc}  [{type_name}]")

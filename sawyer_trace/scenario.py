@@ -509,11 +509,43 @@ def _paths_from_cwd(overrides: typing.Iterable[str]) -> list[str]:
     return out
 
 
-def load_scenario(name_or_path: str | Path | None = None, overrides: typing.Iterable[str] = (),
+def override_texts(overrides: typing.Iterable[str] | typing.Mapping[str, Any]) -> list[str]:
+    """``--set`` texts from a list of them (``["ik.head_pan=0.1"]``) or from a mapping of dotted keys to
+    Python values (``{"ik.head_pan": 0.1, "source.shape.centre": (0.5, 0, 0.2)}``; nested tables such as
+    ``{"ik": {"head_pan": 0.1}}`` too). ``None`` as a value stands for the key's ``none``."""
+    if isinstance(overrides, str):
+        return [overrides]
+    if not isinstance(overrides, typing.Mapping):
+        return list(overrides)
+
+    def plain(value: Any) -> Any:
+        if hasattr(value, "tolist"):  # numpy arrays and scalars
+            value = value.tolist()
+        if isinstance(value, (list, tuple)):
+            return [plain(v) for v in value]
+        return str(value) if isinstance(value, Path) else value
+
+    texts = []
+    for key, value in overrides.items():
+        if isinstance(value, typing.Mapping):
+            texts += [f"{key}.{text}" for text in override_texts(value)]
+        else:
+            try:
+                texts.append(f"{key}=" + ("none" if value is None else _toml_value(plain(value))))
+            except TypeError:
+                raise UserError(f"override {key!r}: cannot use {value!r} as a scenario value") from None
+    return texts
+
+
+def load_scenario(name_or_path: str | Path | None = None,
+                  overrides: typing.Iterable[str] | typing.Mapping[str, Any] = (),
                   default: str = "coins") -> LoadedScenario:
-    """Load, override and validate a scenario file (or an embedded one by name)."""
+    """Load, override and validate a scenario file (or an embedded one by name).
+
+    ``overrides`` are ``--set`` texts (``["ik.head_pan=0.1"]``) or a mapping (``{"ik.head_pan": 0.1}``),
+    see :func:`override_texts`."""
     path = locate_scenario(None if name_or_path is None else str(name_or_path), default)
-    data = apply_overrides(read_toml(path), _paths_from_cwd(overrides))
+    data = apply_overrides(read_toml(path), _paths_from_cwd(override_texts(overrides)))
     validator = _Validator(str(path), path.resolve().parent)
     scenario = validator.build(Scenario, data, "")
     return LoadedScenario(scenario=scenario, source=str(path), base_dir=path.resolve().parent)
@@ -522,7 +554,7 @@ def load_scenario(name_or_path: str | Path | None = None, overrides: typing.Iter
 def scenario_from_dict(data: dict, overrides: typing.Iterable[str] = (), *, file: str = "<scenario>",
                        base_dir: Path | None = None) -> Scenario:
     """Validate a scenario given as a dict (same rules as a file)."""
-    data = apply_overrides(data, overrides)
+    data = apply_overrides(data, override_texts(overrides))
     return _Validator(file, base_dir or Path.cwd()).build(Scenario, data, "")
 
 
