@@ -21,7 +21,7 @@ waypoint before it in the plan are trace waypoints of the same boundary
 :class:`RunMetrics` is a simulation subscriber: it reduces each chunk as it
 arrives (nothing is kept per step except the traced points for Hausdorff)
 and :meth:`RunMetrics.summary` returns the nested dict written to
-``summary.json`` (every key is documented in the README).
+``summary.json`` (every key is documented in docs/control.md).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@
 Runs the coins scenario (video at a low frame rate, no MCAP) in a temporary folder, then writes
 ``run_frame.png``, the video's last frame (the arm over the photo, the traced trail drawn in), and
 ``path_xy.png``, the run's X-Y plot (the coin boundaries against the traced path), both scaled down
-for the README. About a minute on 2 cores.
+for the README. About 10 s on 2 cores.
 """
 
 from __future__ import annotations
