@@ -12,7 +12,7 @@ From Python, the whole run in two calls::
     result = st.run_scenario(loaded, "runs/circle")
     result.summary["tracking"]["rms_mm"]
 
-or stage by stage: :func:`build_task_path`, :func:`load_sawyer`, :func:`plan_path`,
+or stage by stage: :func:`build_task_path`, :func:`load_robot`, :func:`plan_path`,
 :func:`prepare_run`, :func:`simulate` (see ``docs/api.md``).
 
 Conventions: SI units (m, rad, s, N*m); quaternions in MuJoCo order (w, x, y, z);
@@ -39,19 +39,23 @@ _EXPORTS: dict[str, str] = {
     "Scenario": "sawyer_trace.scenario",
     # task-space path
     "build_task_path": "sawyer_trace.paths",
-    "TaskPath": "sawyer_trace.paths",
-    "Kind": "sawyer_trace.paths",
+    "TaskPath": "sawyer_trace.pathtypes",
+    "Kind": "sawyer_trace.pathtypes",
     # robot model
+    "load_robot": "sawyer_trace.model",
     "load_sawyer": "sawyer_trace.model",
     "convert_urdf": "sawyer_trace.model",
+    "load_mjcf": "sawyer_trace.model",
     "write_scene": "sawyer_trace.model",
     "ConvertOptions": "sawyer_trace.model",
     "Robot": "sawyer_trace.model",
+    "RobotProfile": "sawyer_trace.model",
     # planning: IK and trajectory
     "plan_path": "sawyer_trace.plan",
     "plan_scenario": "sawyer_trace.plan",
     "write_plan": "sawyer_trace.plan",
     "Plan": "sawyer_trace.plan",
+    "Waypoints": "sawyer_trace.plan",
     "PathIK": "sawyer_trace.ik",
     "IKResult": "sawyer_trace.ik",
     "JointTrajectory": "sawyer_trace.trajectory",
@@ -125,9 +129,19 @@ if TYPE_CHECKING:  # static checkers and IDEs see the real objects
     from sawyer_trace.errors import RunFailed, UserError
     from sawyer_trace.ik import IKResult, PathIK
     from sawyer_trace.metrics import RunMetrics
-    from sawyer_trace.model import ConvertOptions, Robot, convert_urdf, load_sawyer, write_scene
-    from sawyer_trace.paths import Kind, TaskPath, build_task_path
-    from sawyer_trace.plan import Plan, plan_path, plan_scenario, write_plan
+    from sawyer_trace.model import (
+        ConvertOptions,
+        Robot,
+        RobotProfile,
+        convert_urdf,
+        load_mjcf,
+        load_robot,
+        load_sawyer,
+        write_scene,
+    )
+    from sawyer_trace.paths import build_task_path
+    from sawyer_trace.pathtypes import Kind, TaskPath
+    from sawyer_trace.plan import Plan, Waypoints, plan_path, plan_scenario, write_plan
     from sawyer_trace.record import make_recorders
     from sawyer_trace.record.reader import Recording, load_recording
     from sawyer_trace.runner import RunResult, RunSetup, format_summary, prepare_run, run_scenario

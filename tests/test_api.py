@@ -62,7 +62,7 @@ def test_the_exports_are_the_pipeline_objects():
     from sawyer_trace.paths import TaskPath
     from sawyer_trace.plan import plan_path
 
-    assert st.TaskPath is TaskPath and st.plan_path is plan_path
+    assert st.TaskPath is TaskPath and st.plan_path is plan_path  # the paths package re-exports the same class
     assert issubclass(st.UserError, Exception)
 
 
@@ -128,6 +128,14 @@ def _example_code() -> str:
     return re.findall(r"```python\n(.*?)```", section, re.S)[0]
 
 
+def _subscriber_code() -> str:
+    """The page's st.simulate snippet (it continues the worked example), and a line printing what it measured."""
+    section = API_PAGE.read_text(encoding="utf-8").split("## Subscribers", 1)[1]
+    code = re.findall(r"```python\n(.*?)```", section, re.S)[0]
+    return code + ('print(f"direct: {outcome.ok} {outcome.steps} {summary[\'tracking\'][\'rms_mm\']:.6f} "\n'
+                   '      f"{result.summary[\'tracking\'][\'rms_mm\']:.6f}")\n')
+
+
 def _documented_output() -> str:
     section = API_PAGE.read_text(encoding="utf-8").split("## Worked example", 1)[1].split("\n## ", 1)[0]
     return section.split("It prints", 1)[1].split("```\n", 2)[1]
@@ -148,11 +156,15 @@ def _documented_summary_keys(page: str) -> set[str]:
 def example(tmp_path_factory) -> tuple[str, Path]:
     folder = tmp_path_factory.mktemp("api_example")
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}  # video is off: no OpenGL needed
-    return _python(_example_code(), cwd=folder, env=env), folder
+    out = _python(_example_code() + "\n" + _subscriber_code(), cwd=folder, env=env)
+    lines = out.splitlines()
+    direct = [line for line in lines if line.startswith("direct: ")]
+    assert len(direct) == 1
+    return "\n".join(line for line in lines if not line.startswith("direct: ")) + "\n", folder, direct[0]
 
 
 def test_worked_example_counts_match_the_circle_geometry(example):
-    out, _ = example
+    out = example[0]
     toml = tomllib.loads((REPO / "scenes" / "circle.toml").read_text(encoding="utf-8"))
     radius, spacing = toml["source"]["shape"]["radius"], toml["source"]["spacing"]
     pieces = round(2 * math.pi * radius / spacing)
@@ -172,7 +184,7 @@ def test_worked_example_counts_match_the_circle_geometry(example):
 
 
 def test_worked_example_traces_the_circle(example):
-    out, folder = example
+    out, folder = example[:2]
     toml = tomllib.loads((REPO / "scenes" / "circle.toml").read_text(encoding="utf-8"))
     radius_mm, spacing = 1000 * toml["source"]["shape"]["radius"], toml["source"]["spacing"]
     lines = out.splitlines()
@@ -190,7 +202,7 @@ def test_worked_example_traces_the_circle(example):
 
 
 def test_worked_example_prints_what_the_page_says(example):
-    out, _ = example
+    out = example[0]
     got, documented = out.splitlines(), _documented_output().splitlines()
     assert len(got) == len(documented)
     for line, doc in zip(got, documented, strict=True):
@@ -200,7 +212,7 @@ def test_worked_example_prints_what_the_page_says(example):
 
 
 def test_every_summary_key_is_documented(example):
-    _, folder = example
+    folder = example[1]
     summary = json.loads((folder / "runs" / "circle" / "summary.json").read_text(encoding="utf-8"))
     documented = _documented_summary_keys((REPO / "docs" / "control.md").read_text(encoding="utf-8"))
 
@@ -228,3 +240,11 @@ def test_type_checking_imports_match_the_lazy_table():
     from sawyer_trace import _EXPORTS
 
     assert imported == _EXPORTS
+
+
+def test_simulate_directly_gives_the_runs_numbers(example):
+    """The page's st.simulate snippet repeats the run's closed loop: same steps, same tracking error."""
+    out, _, direct = example
+    ok, steps, rms_direct, rms_run = direct.split()[1:]
+    assert ok == "True" and int(steps) == _numbers(out.splitlines()[2])[1]
+    assert rms_direct == rms_run
