@@ -227,6 +227,9 @@ class IKConfig:
     flip_threshold: float = option(
         0.2, "A joint step between consecutive solutions this much larger than the pose change asks for is a branch flip (rad).",
         min=0, exclusive_min=True)
+    batched: bool = option(
+        False, "Solve the path in vectorised passes (faster on long paths; the same branch and tolerances, the "
+               "redundant joint may settle up to a few hundredths of a radian differently) instead of waypoint by waypoint.")
 
 
 @dataclass(frozen=True)
@@ -320,8 +323,10 @@ class OutputConfig:
     shadows: bool = option(False, "Render shadows (slow on a software renderer).")
     multisamples: int = option(0, "Multisample anti-aliasing samples per pixel (0 = off, fast on a software renderer).",
                                min=0, max=16)
-    ghost: bool = option(False, "Draw the arm at its reference configuration (the plan's q_d), translucent, in the "
-                                "video too; run.mcap always carries it as /reference/robot.")
+    reflections: bool = option(False, "Render the floor's reflection of the robot (draws the scene twice: about 2x the "
+                               "render time on a software renderer).")
+    ghost: bool = option(False, "Draw the arm at the reference configuration (the plan's q_ref) translucent in the video "
+                                "too; run.mcap always carries it as /reference/robot.")
     plots: bool = option(True, "Write PNG plots into plots/: X-Y or surface plot of the path, tracking error, joint torques.")
 
     def __post_init__(self) -> None:
@@ -651,11 +656,43 @@ def _paths_from_cwd(overrides: typing.Iterable[str]) -> list[str]:
     return out
 
 
-def load_scenario(name_or_path: str | Path | None = None, overrides: typing.Iterable[str] = (),
+def override_texts(overrides: typing.Iterable[str] | typing.Mapping[str, Any]) -> list[str]:
+    """``--set`` texts from a list of them (``["ik.head_pan=0.1"]``) or from a mapping of dotted keys to
+    Python values (``{"ik.head_pan": 0.1, "source.shape.centre": (0.5, 0, 0.2)}``; nested tables such as
+    ``{"ik": {"head_pan": 0.1}}`` too). ``None`` as a value stands for the key's ``none``."""
+    if isinstance(overrides, str):
+        return [overrides]
+    if not isinstance(overrides, typing.Mapping):
+        return list(overrides)
+
+    def plain(value: Any) -> Any:
+        if hasattr(value, "tolist"):  # numpy arrays and scalars
+            value = value.tolist()
+        if isinstance(value, (list, tuple)):
+            return [plain(v) for v in value]
+        return str(value) if isinstance(value, Path) else value
+
+    texts = []
+    for key, value in overrides.items():
+        if isinstance(value, typing.Mapping):
+            texts += [f"{key}.{text}" for text in override_texts(value)]
+        else:
+            try:
+                texts.append(f"{key}=" + ("none" if value is None else _toml_value(plain(value))))
+            except TypeError:
+                raise UserError(f"override {key!r}: cannot use {value!r} as a scenario value") from None
+    return texts
+
+
+def load_scenario(name_or_path: str | Path | None = None,
+                  overrides: typing.Iterable[str] | typing.Mapping[str, Any] = (),
                   default: str = "coins") -> LoadedScenario:
-    """Load, override and validate a scenario file (or an embedded one by name)."""
+    """Load, override and validate a scenario file (or an embedded one by name).
+
+    ``overrides`` are ``--set`` texts (``["ik.head_pan=0.1"]``) or a mapping (``{"ik.head_pan": 0.1}``),
+    see :func:`override_texts`."""
     path = locate_scenario(None if name_or_path is None else str(name_or_path), default)
-    data = apply_overrides(read_toml(path), _paths_from_cwd(overrides))
+    data = apply_overrides(read_toml(path), _paths_from_cwd(override_texts(overrides)))
     validator = _Validator(str(path), path.resolve().parent)
     scenario = validator.build(Scenario, data, "")
     return LoadedScenario(scenario=scenario, source=str(path), base_dir=path.resolve().parent)
@@ -664,7 +701,7 @@ def load_scenario(name_or_path: str | Path | None = None, overrides: typing.Iter
 def scenario_from_dict(data: dict, overrides: typing.Iterable[str] = (), *, file: str = "<scenario>",
                        base_dir: Path | None = None) -> Scenario:
     """Validate a scenario given as a dict (same rules as a file)."""
-    data = apply_overrides(data, overrides)
+    data = apply_overrides(data, override_texts(overrides))
     return _Validator(file, base_dir or Path.cwd()).build(Scenario, data, "")
 
 

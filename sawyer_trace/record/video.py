@@ -3,30 +3,47 @@
 Frames are taken on the simulation clock: frame ``i`` shows the first state
 with ``t >= i / fps``, so a run of ``T`` s gives ``T x fps`` frames (rounded
 up). Each frame draws the scene from one of the model's named cameras
-(``front``, ``side``, ``top``, ``wrist``) plus the end-effector trail (points
-``output.trace_spacing`` apart along the path) and the current target
-waypoint (a sphere).
+(``front``, ``side``, ``top``, ``wrist``), the current target waypoint (a
+sphere), optionally the arm at the reference configuration (``output.ghost``,
+translucent) and the overlay polylines (:class:`Overlay`): the end-effector
+trail (points ``output.trace_spacing`` apart along the path so far).
+
+A frame depends only on the recorded state of its row and the overlay points
+kept up to it, so frames are rendered out of order, in worker processes
+(:class:`FrameRenderer`, each with its own offscreen OpenGL context), while the
+simulation runs and after it; the main process encodes them in frame order.
+The bytes do not depend on the number of workers (environment variable
+``SAWYER_TRACE_VIDEO_WORKERS``; default one per CPU core, at most 16, with
+``LP_NUM_THREADS`` = cores // workers for Mesa's llvmpipe). A worker that dies
+fails the video (:class:`VideoWorkerError`, no file) rather than cutting it short.
 
 Rendering is offscreen OpenGL: EGL when ``MUJOCO_GL`` is unset and there is no
 display (Mesa's software EGL works without a GPU), else what ``MUJOCO_GL``
-names. Shadows and multisampling are off by default: on a software renderer
-they cost 2-20x.
+names. Shadows, multisampling and the floor reflection are off by default: on a
+software renderer they cost 2-20x. Frames are read back as RGBA (the fast
+format of ``glReadPixels``) and converted to yuv420p in the worker.
 
 Encoding: libx264 through PyAV, yuv420p, constant rate factor ``output.crf``,
 ``preset=veryfast``, ``tune=zerolatency``, no B-frames, a keyframe every
 second with SPS/PPS repeated on it, one thread (the same bytes on every
 machine). Every encoded access unit (Annex B) goes into the MP4 (moov atom in
-front: ``movflags=+faststart``) and to the listeners, e.g. the MCAP recorder's
-``/camera/NAME`` channel.
+front: ``movflags=+faststart``) and, in frame order, to the listeners, e.g. the
+MCAP recorder's ``/camera/NAME`` channel: a frame once it is ``LAG_FRAMES``
+behind the newest frame taken (the simulation waits for the workers if need
+be), the rest when the video is closed, so where they fall among the other
+messages does not depend on the workers.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fractions
 import math
+import multiprocessing
 import os
 import sys
+from multiprocessing.connection import wait as wait_connections
 from pathlib import Path
 from typing import Callable
 
@@ -34,20 +51,39 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.atomic import atomic_path
-from sawyer_trace.errors import UserError
+from sawyer_trace.errors import RunFailed, UserError
 from sawyer_trace.progress import Progress
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
 from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.scenario import OutputConfig
-from sawyer_trace.simtypes import SimContext, SimSubscriber, StateChunk
+from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber, StateChunk
 
 #: Most trail segments drawn per frame (a longer trail is drawn with a stride).
 MAX_TRAIL_SEGMENTS = 1000
 TARGET_RGBA = (0.10, 0.80, 0.30, 0.6)
 TARGET_RADIUS = 0.008  # m
 _ZERO3 = np.zeros(3)
-_TRAIL = np.array(TRAIL_RGBA, dtype=np.float32)
 _IDENTITY9 = np.eye(3).ravel()
+GHOST_RGBA = (0.30, 0.60, 1.00, 0.35)  # the reference arm: translucent blue
+GHOST_INFLATE = 1.01  # its primitive geoms' sizes, scaled (where it coincides with the arm it tints it)
+#: Frames per job handed to a worker (consecutive frames share most of their overlay geometry).
+BATCH_FRAMES = 8
+#: Most worker processes (environment variable SAWYER_TRACE_VIDEO_WORKERS overrides, up to 64).
+MAX_WORKERS = 16
+WORKERS_ENV = "SAWYER_TRACE_VIDEO_WORKERS"
+#: Frames the listeners (the MCAP's camera channel) lag behind the simulation: older frames are handed on
+#: during the run, in order, waiting for the workers if need be; enough to keep many workers busy.
+LAG_FRAMES = 256
+
+
+def _own_geom(geom) -> None:
+    """Set the fields of an added scene geom that ``mjv_initGeom`` leaves as they were (they steer how
+    ``mjr_render`` draws it, and whatever the slot held before would make frames depend on history)."""
+    geom.category = mujoco.mjtCatBit.mjCAT_DECOR
+    geom.objtype = mujoco.mjtObj.mjOBJ_UNKNOWN
+    geom.objid = -1
+    geom.segid = -1
+    geom.camdist = 0.0
 
 
 def gl_backend() -> str:
@@ -88,15 +124,19 @@ def probe_gl() -> None:
     context.free()
 
 
+_CURRENT_RENDERER = None  # the OffscreenRenderer whose context is current in this process
+
+
 class OffscreenRenderer:
     """Renders ``model`` from one of its cameras into ``(height, width, 3)`` uint8 RGB frames.
 
-    ``shadows`` turns MuJoCo's shadow maps on; ``multisamples`` sets
-    ``model.vis.quality.offsamples`` while the render context is made (restored after).
+    ``shadows`` turns MuJoCo's shadow maps on; ``reflections`` the floor's reflection (MuJoCo's
+    default, on here for compatibility); ``multisamples`` sets ``model.vis.quality.offsamples``
+    while the render context is made (restored after).
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str, *,
-                 shadows: bool = False, multisamples: int = 0, max_geom: int = 10000):
+                 shadows: bool = False, multisamples: int = 0, max_geom: int = 10000, reflections: bool = True):
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise UserError(f"{width}x{height} is larger than the model's offscreen buffer "
                             f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}", field="output.width")
@@ -114,8 +154,13 @@ class OffscreenRenderer:
         finally:
             model.vis.quality.offsamples = saved
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        global _CURRENT_RENDERER
+        _CURRENT_RENDERER = self
         self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(shadows)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = int(reflections)
+        self._multisamples = multisamples
+        self._rgba = np.empty((height, width, 4), dtype=np.uint8)
         self._option = mujoco.MjvOption()
         self._perturb = mujoco.MjvPerturb()
         self._camera = mujoco.MjvCamera()
@@ -139,6 +184,7 @@ class OffscreenRenderer:
         mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, start, end)
         geom.emission = 1.0  # its own colour, whatever the lighting
         geom.specular = 0.0
+        _own_geom(geom)
         scene.ngeom += 1
         return True
 
@@ -147,19 +193,51 @@ class OffscreenRenderer:
         scene = self.scene
         if scene.ngeom >= scene.maxgeom:
             return False
-        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
                             np.asarray(centre, dtype=float), _IDENTITY9, np.asarray(rgba, dtype=np.float32))
+        _own_geom(geom)
         scene.ngeom += 1
         return True
 
+    def _current(self) -> None:
+        """Make this renderer's context the current one (several renderers may live in one thread)."""
+        global _CURRENT_RENDERER
+        if _CURRENT_RENDERER is not self:
+            self._gl.make_current()
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+            _CURRENT_RENDERER = self
+
     def render(self) -> np.ndarray:
         """Render the scene; returns the frame, row 0 at the top (a view reused by the next call)."""
+        self._current()
         mujoco.mjr_render(self._rect, self.scene, self._context)
         mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
         return self._pixels[::-1]
 
+    def render_rgba(self, overlay: Callable[[], None] | None = None) -> np.ndarray:
+        """Render the scene; returns ``(height, width, 4)`` RGBA, row 0 at the *bottom* (a buffer reused by
+        the next call). ``overlay()`` is called after ``mjr_render``, with MuJoCo's camera matrices and depth
+        buffer still in place, to draw more with OpenGL. RGBA is the format ``glReadPixels`` copies without
+        repacking (the RGB that ``mjr_readPixels`` reads costs the same here)."""
+        self._current()
+        mujoco.mjr_render(self._rect, self.scene, self._context)
+        if overlay is not None:
+            overlay()
+        if self._multisamples:  # resolved into the second framebuffer by MuJoCo's own read-back
+            mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
+            self._rgba[..., :3] = self._pixels
+            self._rgba[..., 3] = 255
+            return self._rgba
+        from OpenGL import GL
+
+        GL.glReadPixels(0, 0, self.width, self.height, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, self._rgba)
+        return self._rgba
+
     def close(self) -> None:
+        global _CURRENT_RENDERER
         if self._gl is not None:
+            _CURRENT_RENDERER = None
             self._gl.make_current()
             self._context.free()
             self._gl.free()
@@ -199,6 +277,13 @@ class H264Writer:
     def write(self, rgb: np.ndarray) -> list[bytes]:
         """Encode one frame ``(height, width, 3)`` uint8 RGB; returns the access units it produced."""
         frame = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24").reformat(format="yuv420p")
+        return self._encode(frame)
+
+    def write_yuv(self, planes: np.ndarray) -> list[bytes]:
+        """Encode one yuv420p frame, its planes stacked as ``(height * 3 / 2, width)`` uint8 (see :func:`to_yuv420p`)."""
+        return self._encode(self._av.VideoFrame.from_ndarray(planes, format="yuv420p"))
+
+    def _encode(self, frame) -> list[bytes]:
         frame.pts = self.frames
         frame.time_base = self.time_base
         self.frames += 1
@@ -233,21 +318,383 @@ class H264Writer:
         return rest
 
 
+def to_yuv420p(rgba_bottom_up: np.ndarray) -> np.ndarray:
+    """yuv420p planes ``(height * 3 / 2, width)`` of an RGBA read-back whose row 0 is the bottom one."""
+    import av
+
+    top_down = np.ascontiguousarray(rgba_bottom_up[::-1])
+    return av.VideoFrame.from_ndarray(top_down, format="rgba").reformat(format="yuv420p").to_ndarray()
+
+
+class VideoWorkerError(RunFailed):
+    """A render worker died or failed: the video is not written (never a short one)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Overlay:
+    """A polyline drawn over the scene, its points growing with the run (the trail, ink strokes).
+
+    Each frame shows the first ``count`` points of the overlay's point buffer plus, optionally, a
+    live tail point (the trail ends at the tool). A non-finite row breaks the line (pen up). Beyond
+    ``max_segments`` segments every ``stride``-th point is drawn.
+    """
+
+    name: str
+    rgba: tuple[float, float, float, float]
+    width: float = 3.0  # pixels
+    max_segments: int = MAX_TRAIL_SEGMENTS
+
+
+TRAIL = Overlay("trail", TRAIL_RGBA)
+#: The pen's ink (issue 12), drawn when the scenario's tool is a pen (colour from sawyer_trace.record.ink).
+INK = Overlay("ink", (0.08, 0.16, 0.55, 1.0), width=2.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderSettings:
+    """What a frame looks like: size, camera, render flags, the ghost, the overlays (drawn in this order)."""
+
+    width: int
+    height: int
+    camera: str
+    shadows: bool = False
+    multisamples: int = 0
+    reflections: bool = False
+    ghost: bool = False
+    overlays: tuple[Overlay, ...] = (TRAIL,)
+
+    @classmethod
+    def from_output(cls, output: OutputConfig, overlays: tuple[Overlay, ...] = (TRAIL,)) -> RenderSettings:
+        return cls(width=output.width, height=output.height, camera=output.camera, shadows=output.shadows,
+                   multisamples=output.multisamples, reflections=bool(getattr(output, "reflections", False)),
+                   ghost=bool(getattr(output, "ghost", False)), overlays=overlays)
+
+
+@dataclasses.dataclass
+class FrameBatch:
+    """Consecutive frames ``first, first + 1, ...`` for a worker.
+
+    ``qpos`` (B, nq) the measured state; ``target`` (B, 3) m the target sphere; ``ghost`` (B, nq) the
+    reference (or None); per overlay name: ``points`` (M, 3) appended to its buffer before these
+    frames, ``counts`` (B,) buffer points shown, ``tails`` (B, 3) the live end point (NaN: none).
+    """
+
+    first: int
+    qpos: np.ndarray
+    target: np.ndarray
+    ghost: np.ndarray | None
+    points: dict[str, np.ndarray]
+    counts: dict[str, np.ndarray]
+    tails: dict[str, np.ndarray]
+
+
+class _Polyline:
+    """One overlay's point buffer (append-only) and the cumulative count of its non-finite rows (breaks)."""
+
+    def __init__(self, overlay: Overlay):
+        self.overlay = overlay
+        self.points = np.empty((0, 3))
+        self.size = 0
+        self.breaks = np.zeros(1, dtype=np.int64)  # breaks[i]: non-finite rows among the first i
+
+    def extend(self, points: np.ndarray) -> None:
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        if not len(points):
+            return
+        need = self.size + len(points)
+        if need > len(self.points):
+            grown = np.empty((max(need, 2 * len(self.points), 256), 3))
+            grown[:self.size] = self.points[:self.size]
+            self.points = grown
+        self.points[self.size:need] = points
+        bad = np.cumsum(~np.isfinite(points).all(axis=1)) + self.breaks[-1]
+        self.breaks = np.concatenate([self.breaks, bad])
+        self.size = need
+
+    def strips(self, count: int, tail: np.ndarray | None) -> tuple[np.ndarray, list[tuple[int, int]]]:
+        """The points drawn for a frame showing ``count`` buffered points and the live ``tail`` point:
+        every ``stride``-th point (at most ``max_segments`` segments, the last point always), and the runs
+        ``(first, count)`` of them joined by segments (a segment over a break is left out)."""
+        count = min(int(count), self.size)
+        has_tail = tail is not None and bool(np.isfinite(tail).all())
+        n = count + int(has_tail)
+        if n < 2:
+            return np.zeros((0, 3)), []
+        stride = max(1, math.ceil((n - 1) / self.overlay.max_segments))
+        index = np.arange(0, n, stride)
+        if (n - 1) % stride:
+            index = np.append(index, n - 1)
+        points = np.empty((len(index), 3))
+        inside = index < count
+        points[inside] = self.points[index[inside]]
+        if has_tail:
+            points[~inside] = tail
+        # segment j joins index[j] and index[j + 1]: broken when a non-finite row lies in between (ends included)
+        ends = np.minimum(index, count - 1)
+        broken = self.breaks[ends[1:] + 1] - self.breaks[index[:-1]] > 0
+        runs, start = [], 0
+        for j in np.flatnonzero(broken).tolist() + [len(index) - 1]:
+            if j + 1 - start >= 2:  # at least one segment from start to j
+                runs.append((start, j + 1 - start))
+            start = j + 1
+        return points, runs
+
+
+class FrameRenderer:
+    """Renders frames of a run from recorded states (one offscreen context; one per worker process).
+
+    The overlay polylines are drawn with OpenGL right after ``mjr_render``, one line strip per unbroken
+    run, with MuJoCo's camera matrices and depth buffer (the pixels MuJoCo's own ``mjGEOM_LINE`` geoms of
+    the same width and colour cover, at a fraction of the cost: one draw call instead of one per segment).
+    They are not mirrored in the floor (``reflections``).
+    """
+
+    def __init__(self, model: mujoco.MjModel, settings: RenderSettings):
+        self.model = model
+        self.settings = settings
+        self.lines = [_Polyline(o) for o in settings.overlays]
+        self.renderer = OffscreenRenderer(model, settings.width, settings.height, settings.camera,
+                                          shadows=settings.shadows, multisamples=settings.multisamples,
+                                          reflections=settings.reflections, max_geom=2 * (model.ngeom + 64) + 1)
+        self.data = mujoco.MjData(model)
+        self.reference = mujoco.MjData(model) if settings.ghost else None
+        self._ghost_rgba = np.asarray(GHOST_RGBA, dtype=np.float32)
+        self._strips: list[tuple[np.ndarray, Overlay, list[tuple[int, int]]]] = []
+
+    def extend(self, points: dict[str, np.ndarray]) -> None:
+        """Append points to the overlays' buffers (by overlay name)."""
+        for line in self.lines:
+            if line.overlay.name in points:
+                line.extend(points[line.overlay.name])
+
+    def draw(self, qpos: np.ndarray, target: np.ndarray | None, ghost: np.ndarray | None,
+             counts: dict[str, int], tails: dict[str, np.ndarray | None]) -> None:
+        """Fill the scene for one frame: the model at ``qpos``, the ghost at ``ghost``, the target sphere,
+        then each overlay's first ``counts[name]`` buffered points and its tail point."""
+        model, data, scene = self.model, self.data, self.renderer.scene
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        self.renderer.update(data)
+        if self.reference is not None and ghost is not None:
+            first = scene.ngeom
+            self.reference.qpos[:] = ghost
+            mujoco.mj_kinematics(model, self.reference)
+            mujoco.mjv_addGeoms(model, self.reference, self.renderer._option, self.renderer._perturb,
+                                mujoco.mjtCatBit.mjCAT_DYNAMIC, scene)
+            for i in range(first, scene.ngeom):
+                geom = scene.geoms[i]
+                if geom.type != mujoco.mjtGeom.mjGEOM_MESH:  # a hair larger: no depth fight where the arms coincide
+                    geom.size = np.asarray(geom.size) * GHOST_INFLATE
+                geom.rgba = self._ghost_rgba
+                geom.texid = -1
+                geom.matid = -1
+                geom.castshadow = 0
+        if target is not None:
+            self.renderer.add_sphere(target, TARGET_RADIUS, TARGET_RGBA)
+        self._strips = []
+        for line in self.lines:
+            name = line.overlay.name
+            points, runs = line.strips(counts.get(name, 0), tails.get(name))
+            if runs:
+                self._strips.append((np.ascontiguousarray(points), line.overlay, runs))
+
+    def _draw_overlays(self) -> None:
+        if not self._strips:
+            return
+        from OpenGL import GL
+
+        GL.glPushAttrib(GL.GL_ENABLE_BIT | GL.GL_CURRENT_BIT | GL.GL_LINE_BIT)
+        try:
+            GL.glDisable(GL.GL_LIGHTING)
+            GL.glDisable(GL.GL_TEXTURE_2D)
+            GL.glDisable(GL.GL_BLEND)
+            GL.glEnable(GL.GL_DEPTH_TEST)
+            GL.glEnableClientState(GL.GL_VERTEX_ARRAY)
+            for points, overlay, runs in self._strips:
+                GL.glColor4f(*(float(c) for c in overlay.rgba))
+                GL.glLineWidth(float(overlay.width))
+                GL.glVertexPointer(3, GL.GL_DOUBLE, 0, points)
+                for first, count in runs:
+                    GL.glDrawArrays(GL.GL_LINE_STRIP, first, count)
+            GL.glDisableClientState(GL.GL_VERTEX_ARRAY)
+        finally:
+            GL.glPopAttrib()
+
+    def render_batch(self, batch: FrameBatch):
+        """Render every frame of ``batch``; yields ``(frame index, yuv420p planes)`` in order."""
+        self.extend(batch.points)
+        names = [line.overlay.name for line in self.lines]
+        for k in range(len(batch.qpos)):
+            counts = {name: int(batch.counts[name][k]) for name in names if name in batch.counts}
+            tails = {name: batch.tails[name][k] for name in names if name in batch.tails}
+            ghost = batch.ghost[k] if batch.ghost is not None else None
+            self.draw(batch.qpos[k], batch.target[k], ghost, counts, tails)
+            yield batch.first + k, self.frame_yuv()
+
+    def frame_rgba(self) -> np.ndarray:
+        """Render the filled scene and the overlays: RGBA, row 0 at the bottom."""
+        return self.renderer.render_rgba(self._draw_overlays)
+
+    def frame_yuv(self) -> np.ndarray:
+        return to_yuv420p(self.frame_rgba())
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def _worker_main(model: mujoco.MjModel, settings: RenderSettings, backend: str, lp_threads: int, jobs, results) -> None:
+    """A render worker: frame batches in (``jobs``), ``("frame", index, planes)`` out (``results``)."""
+    os.environ["MUJOCO_GL"] = backend
+    os.environ["LP_NUM_THREADS"] = str(lp_threads)  # read by Mesa when the context is made
+    renderer = None
+    try:
+        renderer = FrameRenderer(model, settings)
+        while True:
+            batch = jobs.get()
+            if batch is None:
+                break
+            for index, planes in renderer.render_batch(batch):
+                results.send(("frame", index, planes))
+        results.send(("done", -1, None))
+    except BaseException as error:  # noqa: BLE001 - reported; the main process raises a VideoWorkerError
+        with contextlib.suppress(Exception):
+            results.send(("error", -1, f"{type(error).__name__}: {' '.join(str(error).split())[:300]}"))
+    finally:
+        if renderer is not None:
+            renderer.close()
+        results.close()
+
+
+def available_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def default_workers() -> int:
+    """Render workers: ``SAWYER_TRACE_VIDEO_WORKERS`` when set (1-64), else one per core (at most 16)."""
+    text = os.environ.get(WORKERS_ENV, "").strip()
+    if text:
+        try:
+            value = int(text)
+        except ValueError:
+            value = 0
+        if not 1 <= value <= 64:
+            raise UserError(f"{WORKERS_ENV}={text!r}: expected a whole number of render workers from 1 to 64")
+        return value
+    return min(MAX_WORKERS, available_cores())
+
+
+class _Pool:
+    """The render workers: batches round-robin in, frames back in any order."""
+
+    def __init__(self, model: mujoco.MjModel, settings: RenderSettings, workers: int):
+        context = multiprocessing.get_context("spawn")  # a fresh process: no inherited GL or threads
+        lp_threads = max(1, available_cores() // workers)
+        backend = gl_backend()
+        self.processes, self.jobs, self.results = [], [], []
+        for _ in range(workers):
+            jobs = context.Queue()
+            jobs.cancel_join_thread()  # a dead worker must not hang the main process at exit
+            receive, send = context.Pipe(duplex=False)
+            process = context.Process(target=_worker_main, args=(model, settings, backend, lp_threads, jobs, send),
+                                      daemon=True, name="sawyer-trace-video")
+            process.start()
+            send.close()
+            self.processes.append(process)
+            self.jobs.append(jobs)
+            self.results.append(receive)
+        self.open = list(range(workers))  # workers whose result pipe is still open
+        self.finished: set[int] = set()
+
+    @property
+    def pids(self) -> list[int]:
+        return [p.pid for p in self.processes]
+
+    def submit(self, batch: FrameBatch, worker: int) -> None:
+        self.jobs[worker].put(batch)
+
+    def stop(self) -> None:
+        for jobs in self.jobs:
+            with contextlib.suppress(Exception):
+                jobs.put(None)
+
+    def receive(self, timeout: float | None):
+        """``(index, planes)`` of frames that arrived within ``timeout`` s (None: until one does or all are done).
+
+        Raises :class:`VideoWorkerError` when a worker reports an error or dies before saying it is done.
+        """
+        frames = []
+        if not self.open:
+            return frames
+        ready = wait_connections([self.results[w] for w in self.open], timeout)
+        for connection in ready:
+            worker = self.results.index(connection)
+            while True:
+                try:
+                    kind, index, payload = connection.recv()
+                except (EOFError, OSError):
+                    self.open.remove(worker)
+                    if worker not in self.finished:
+                        process = self.processes[worker]
+                        process.join(5)
+                        raise VideoWorkerError(f"video render worker {worker} (pid {process.pid}) died "
+                                               f"(exit code {process.exitcode}); {VIDEO_FILE} not written")
+                    break
+                if kind == "error":
+                    raise VideoWorkerError(f"video render worker {worker} failed: {payload}; {VIDEO_FILE} not written")
+                if kind == "done":
+                    self.finished.add(worker)
+                else:
+                    frames.append((index, payload))
+                if not connection.poll():
+                    break
+        return frames
+
+    def close(self) -> None:
+        for process in self.processes:
+            if process.is_alive():
+                process.join(2)
+            if process.is_alive():
+                process.terminate()
+                process.join(2)
+        for connection in self.results:
+            connection.close()
+        for jobs in self.jobs:
+            jobs.close()
+
+
+VIDEO_FILE = "video.mp4"
+
+
 class VideoRecorder(SimSubscriber):
     """A simulation subscriber that renders and encodes ``video.mp4`` (see the module docstring).
 
-    ``listeners`` get ``(time_s, access_unit_bytes)`` for every encoded frame.
+    ``listeners`` get ``(time_s, access_unit_bytes)`` for every encoded frame, in frame order: during the
+    run once a frame is ``LAG_FRAMES`` behind the newest one taken (the simulation waits for it if need be),
+    the rest when the video is closed. ``workers`` render processes (default :func:`default_workers`); ``overlays`` the
+    polylines drawn (their points come from :meth:`overlay_points`; the trail is built in).
     """
 
-    def __init__(self, path: str | Path, output: OutputConfig, *, progress: bool = True):
+    def __init__(self, path: str | Path, output: OutputConfig, *, progress: bool = True, workers: int | None = None,
+                 overlays: tuple[Overlay, ...] = (TRAIL,)):
         self.path = Path(path)
         self.output = output
         self.progress_enabled = progress
         self.listeners: list[Callable[[float, bytes], None]] = []
-        self._renderer: OffscreenRenderer | None = None
+        self.workers = default_workers() if workers is None else int(workers)
+        if self.workers < 1:
+            raise ValueError("workers must be >= 1")
+        self.settings = RenderSettings.from_output(output, overlays)
+        self._pool: _Pool | None = None
         self._writer: H264Writer | None = None
         self._progress: Progress | None = None
-        self._frame_times: list[float] = []
+
+    @property
+    def worker_pids(self) -> list[int]:
+        return self._pool.pids if self._pool is not None else []
 
     def add_listener(self, listener: Callable[[float, bytes], None]) -> None:
         self.listeners.append(listener)
@@ -255,69 +702,206 @@ class VideoRecorder(SimSubscriber):
     def on_start(self, context: SimContext) -> None:
         out = self.output
         model = context.model
-        self._model = model
-        self._data = mujoco.MjData(model)
-        self._renderer = OffscreenRenderer(model, out.width, out.height, out.camera, shadows=out.shadows,
-                                           multisamples=out.multisamples)
+        if out.width > model.vis.global_.offwidth or out.height > model.vis.global_.offheight:
+            raise UserError(f"{out.width}x{out.height} is larger than the model's offscreen buffer "
+                            f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}", field="output.width")
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, out.camera) < 0:
+            names = [model.camera(i).name for i in range(model.ncam)]
+            raise UserError(f"the model has no camera {out.camera!r}; cameras: {', '.join(names)}", field="output.camera")
+        self._ink = None  # the pen's ink strokes (the contact-drawing tool), drawn on the surface
+        tool = getattr(context.scenario, "tool", None)
+        if getattr(tool, "kind", "none") == "pen":
+            from sawyer_trace.record.ink import INK_VIDEO_RGBA, InkTrace
+
+            self._ink = InkTrace(tool.ink_threshold, spacing=out.trace_spacing / 2)
+            self._ink_seen = [0, 0]  # strokes finished, points of the current stroke, handed to the overlay
+            if INK.name not in [o.name for o in self.settings.overlays]:
+                ink = Overlay(INK.name, tuple(float(c) for c in INK_VIDEO_RGBA), INK.width, INK.max_segments)
+                self.settings = dataclasses.replace(self.settings, overlays=(ink, *self.settings.overlays))
+        # the robot's joints in the model's qpos (the model may have more: a pen's slide), for the ghost
+        names = list(getattr(context.robot, "joint_names", ()))
+        self._ref_index = (np.array([model.jnt_qposadr[model.joint(n).id] for n in names])
+                           if names and model.njnt >= len(names) else None)
         self._writer = H264Writer(self.path, out.width, out.height, out.fps, out.crf)
+        self._pool = _Pool(model, self.settings, self.workers)
         self._frames = RateSelector(out.fps)
         self._trail_keep = ArcSelector(out.trace_spacing)
-        self._trail: list[np.ndarray] = []
+        self._names = [o.name for o in self.settings.overlays]
+        self._points = {name: [] for name in self._names}  # kept overlay points, in arrays
+        self._point_count = dict.fromkeys(self._names, 0)
+        self._sent = [dict.fromkeys(self._names, 0) for _ in range(self.workers)]
+        self._pending: list[tuple] = []  # frames not yet handed to a worker
+        self._batches = 0
+        self._times: list[float] = []
+        self._ready: dict[int, np.ndarray] = {}
+        self._encoded = 0
+        self._units: list[tuple[int, float, bytes]] = []  # (frame, time, access unit) not yet handed on
+        self._emitted = 0
         settle = float(context.scenario.sim.settle_time)
         expected = math.ceil((float(context.plan.trajectory.duration) + settle) * out.fps)  # trajectory mode
         self._progress = Progress(expected, "video", unit="frames", enabled=self.progress_enabled)
+        self._finished = False
+
+    def overlay_points(self, name: str, points: np.ndarray) -> None:
+        """Append points to overlay ``name``: the frames taken from now on show them."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        if len(points):
+            self._points[name].append(points)
+            self._point_count[name] += len(points)
 
     def on_chunk(self, chunk: StateChunk) -> None:
         if self._writer is None or not len(chunk):
             return
         kept = self._trail_keep.select(chunk.ee_pos)
         cursor = 0
+        ghost = self.settings.ghost
+        full_qpos = getattr(chunk, "full_qpos", chunk.qpos)  # the whole model's configuration
+        cursor_ink = 0
         for k in self._frames.select(chunk.time).tolist():
             upto = int(np.searchsorted(kept, k, side="right"))
-            self._trail.extend(chunk.ee_pos[kept[cursor:upto]])
+            self.overlay_points(TRAIL.name, chunk.ee_pos[kept[cursor:upto]])
             cursor = upto
-            self._frame(chunk, k)
-        self._trail.extend(chunk.ee_pos[kept[cursor:]])
+            tails = {TRAIL.name: chunk.ee_pos[k].copy()} if TRAIL.name in self._points else {}
+            if self._ink is not None:
+                self._ink.feed(chunk, cursor_ink, k + 1)
+                cursor_ink = k + 1
+                tails[INK.name] = self._ink_points()
+            counts = dict(self._point_count)
+            reference = None
+            if ghost:
+                reference = full_qpos[k].copy()
+                if self._ref_index is not None and len(chunk.q_ref[k]) == len(self._ref_index):
+                    reference[self._ref_index] = chunk.q_ref[k]
+                else:
+                    reference[:len(chunk.q_ref[k])] = chunk.q_ref[k]
+            self._pending.append((full_qpos[k].copy(), chunk.target_pos[k].copy(), reference, counts, tails))
+            self._times.append(float(chunk.time[k]))
+            if len(self._pending) == BATCH_FRAMES:
+                self._dispatch()
+        self.overlay_points(TRAIL.name, chunk.ee_pos[kept[cursor:]])
+        if self._ink is not None:
+            self._ink.feed(chunk, cursor_ink, len(chunk))
+        self._collect(timeout=0.0)
+        # hand the listeners every frame older than LAG_FRAMES, waiting for it if need be: where the camera
+        # messages fall among the others in run.mcap then depends on the run alone, not on the workers
+        due = len(self._times) - LAG_FRAMES
+        if due > self._emitted:
+            if due > len(self._times) - len(self._pending):
+                self._dispatch()
+            while self._encoded < due:
+                self._collect(None)
+                if not self._pool.open and self._encoded < due:
+                    raise VideoWorkerError(f"video render workers stopped after {self._encoded} frames; "
+                                           f"{VIDEO_FILE} not written")
+            self._emit_until(due)
 
-    def _frame(self, chunk: StateChunk, k: int) -> None:
-        model, data, renderer = self._model, self._data, self._renderer
-        data.qpos[:] = chunk.qpos[k]
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_camlight(model, data)
-        renderer.update(data)
-        trail = self._trail + [chunk.ee_pos[k]]
-        stride = max(1, math.ceil((len(trail) - 1) / MAX_TRAIL_SEGMENTS))
-        points = trail[::stride] + ([trail[-1]] if (len(trail) - 1) % stride else [])
-        for a, b in zip(points[:-1], points[1:]):
-            if not renderer.add_line(a, b, _TRAIL):
-                break
-        renderer.add_sphere(chunk.target_pos[k], TARGET_RADIUS, TARGET_RGBA)
-        time = float(chunk.time[k])
-        for unit in self._writer.write(renderer.render()):
-            self._emit(time, unit)
-        self._frame_times.append(time)
-        if self._progress is not None:
-            self._progress.update()
+    def _emit_until(self, frames: int) -> None:
+        """Hand the access units of the frames before ``frames`` (in order) to the listeners."""
+        units = self._units
+        cut = 0
+        while cut < len(units) and units[cut][0] < frames:
+            cut += 1
+        for _, time, unit in units[:cut]:
+            for listener in self.listeners:
+                listener(time, unit)
+        del units[:cut]
+        self._emitted = max(self._emitted, frames)
 
-    def _emit(self, time: float, unit: bytes) -> None:
-        for listener in self.listeners:
-            listener(time, unit)
+    def _ink_points(self) -> np.ndarray:
+        """Hand the ink laid since the last frame to the ink overlay (strokes end with a NaN row, pen up);
+        returns the stroke's live end point (not yet kept by the ink trace) or NaN."""
+        ink, seen = self._ink, self._ink_seen
+        for stroke in ink.strokes[seen[0]:]:  # strokes finished since: their rest, then pen up
+            self.overlay_points(INK.name, np.vstack([stroke[seen[1]:], np.full((1, 3), np.nan)]))
+            seen[0] += 1
+            seen[1] = 0
+        current = getattr(ink, "_current", [])
+        if len(current) > seen[1]:
+            self.overlay_points(INK.name, np.array(current[seen[1]:]))
+            seen[1] = len(current)
+        pending = getattr(ink, "_pending", None)
+        return np.full(3, np.nan) if pending is None else np.asarray(pending, dtype=float).copy()
+
+    def _dispatch(self, pool: _Pool | None = None) -> None:
+        pool = pool or self._pool
+        if not self._pending:
+            return
+        worker = self._batches % self.workers
+        sent = self._sent[worker]
+        frames, self._pending = self._pending, []
+        first = len(self._times) - len(frames)
+        need = {name: max(f[3].get(name, 0) for f in frames) for name in self._names}
+        points = {}
+        for name in self._names:
+            if need[name] > sent[name]:
+                points[name] = np.concatenate(self._points[name])[sent[name]:need[name]]
+                sent[name] = need[name]
+        nan3 = np.full(3, np.nan)
+        batch = FrameBatch(
+            first=first, qpos=np.array([f[0] for f in frames]), target=np.array([f[1] for f in frames]),
+            ghost=np.array([f[2] for f in frames]) if self.settings.ghost else None, points=points,
+            counts={name: np.array([f[3].get(name, 0) for f in frames]) for name in self._names},
+            tails={name: np.array([f[4].get(name, nan3) for f in frames]) for name in self._names})
+        pool.submit(batch, worker)
+        self._batches += 1
+        for name in self._names:  # keep the kept points as one array (cheap to slice next time)
+            if len(self._points[name]) > 1:
+                self._points[name] = [np.concatenate(self._points[name])]
+
+    def _collect(self, timeout: float | None, pool: _Pool | None = None, writer: H264Writer | None = None) -> None:
+        """Take the frames the workers finished; encode those next in order."""
+        pool = pool or self._pool
+        writer = writer or self._writer
+        for index, planes in pool.receive(timeout):
+            self._ready[index] = planes
+        while self._encoded in self._ready:
+            planes = self._ready.pop(self._encoded)
+            time = self._times[self._encoded]
+            self._units.extend((self._encoded, time, unit) for unit in writer.write_yuv(planes))
+            self._encoded += 1
+            if self._progress is not None:
+                self._progress.update()
+
+    def on_finish(self, outcome: SimOutcome) -> None:
+        self._finished = outcome.reason != "interrupted"
 
     def close(self, summary: dict | None) -> list[Path]:
-        """Finish ``video.mp4`` (``[]`` and no file when not a single frame was rendered)."""
+        """Render and encode the frames still due, finish ``video.mp4`` and hand every access unit to the
+        listeners. ``[]`` and no file when not a single frame was taken, or the simulation did not get to
+        its end (interrupted, or a bug: no ``on_finish``); a run that failed (diverged, timed out) keeps
+        the video of what was simulated.
+
+        Raises :class:`VideoWorkerError` (and writes nothing) when a render worker died or failed.
+        """
         writer, self._writer = self._writer, None
-        if self._progress is not None:
-            self._progress.close(None if summary is not None else "run did not finish")
-            self._progress = None
+        pool, self._pool = self._pool, None
+        keep = False
         try:
             if writer is None:
                 return []
-            keep = writer.frames > 0
+            if self._finished and self._times:
+                self._dispatch(pool)
+                pool.stop()
+                while self._encoded < len(self._times):
+                    self._collect(None, pool, writer)
+                    if not pool.open and self._encoded < len(self._times):
+                        raise VideoWorkerError(f"video render workers stopped after {self._encoded} of "
+                                               f"{len(self._times)} frames; {VIDEO_FILE} not written")
+                keep = True
             rest = writer.close(keep=keep)
-            for unit in rest:  # zerolatency emits every frame at once; nothing is expected here
-                self._emit(self._frame_times[-1], unit)
+            if keep:
+                for unit in rest:  # zerolatency emits every frame at once; nothing is expected here
+                    self._units.append((len(self._times) - 1, self._times[-1], unit))
+                self._emit_until(len(self._times) + 1)
             return [self.path] if keep else []
+        except BaseException:
+            keep = False
+            writer.close(keep=False)
+            raise
         finally:
-            if self._renderer is not None:
-                self._renderer.close()
-                self._renderer = None
+            if pool is not None:
+                pool.stop()
+                pool.close()
+            if self._progress is not None:
+                self._progress.close(None if keep else "video not written")
+                self._progress = None
