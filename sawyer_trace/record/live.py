@@ -10,7 +10,8 @@ messages in log-time order, paced so that simulation time runs ``speed`` times
 wall time (0: as fast as possible). The file is therefore written exactly as
 without ``--live``, byte for byte.
 
-What the recorder logs once (``/robot_description``, ``/scene``,
+The first messages wait half a second after the run's channels appear (a viewer that connected
+during planning subscribes meanwhile). What the recorder logs once (``/robot_description``, ``/scene``,
 ``/source/image``) or every second is sent again to the live view when a client
 subscribes to it, so a viewer that connects mid-run still sees the robot and
 the surface. The server also broadcasts the simulation time (the viewer's
@@ -40,6 +41,9 @@ class LiveOptions:
 
 #: Seconds after a subscription before its latched message is sent again.
 RESEND_AFTER = 0.05
+#: Seconds the first flush waits after the run's channels appeared, so that a viewer connected while the
+#: path was planned can subscribe to them before the run's first messages go out.
+START_GRACE = 0.5
 #: Seconds the last flush waits for the server to deliver what it queued.
 DELIVERY_GRACE = 0.5
 #: Every so many wall-clock seconds every latched message is sent again (a subscription the server
@@ -107,6 +111,8 @@ class LiveServer:
         sleeping so that simulation time keeps pace with ``speed`` times the wall clock."""
         if self._stopped:
             return
+        if self._wall_start is None and self._queue:  # the first flush of the run
+            _time.sleep(START_GRACE)
         if until is None:  # the last flush: let recent subscriptions settle and get their latched messages
             _time.sleep(RESEND_AFTER)
         self._resend_latched(every=until is None or _time.perf_counter() - self._last_resend >= RESEND_PERIOD)
