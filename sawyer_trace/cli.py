@@ -1,6 +1,6 @@
 """The ``sawyer-trace`` command line: parses, calls the pipeline stages, reports.
 
-Exit status: 0 success, 1 a run that failed (diverged, supervisor timeout),
+Exit status: 0 success, 1 a run that failed (diverged, supervisor timeout, a write that failed),
 2 bad input (one line on stderr naming the file, the field and what is valid),
 130 interrupted.
 
@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from sawyer_trace import __version__
-from sawyer_trace.errors import RunFailed, UserError
+from sawyer_trace.errors import RunFailed, UserError, WriteFailed
 
 
 class _Parser(argparse.ArgumentParser):
@@ -242,6 +242,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UserError as error:
         print(f"sawyer-trace: error: {error}", file=sys.stderr)
         return 2
+    except WriteFailed as error:  # a full disk or an I/O error: FILE: CAUSE, exit status 1
+        print(f"sawyer-trace: error: {error}", file=sys.stderr)
+        return 1
     except RunFailed as error:
         print(f"sawyer-trace: run failed: {error}", file=sys.stderr)
         return 1

@@ -6,6 +6,7 @@ the field (when there is one) and what would be valid.
 
 from __future__ import annotations
 
+import errno as _errno
 from os import PathLike
 from pathlib import Path
 
@@ -27,6 +28,48 @@ class UserError(Exception):
 
 class RunFailed(Exception):
     """A run that started but could not finish (diverged, supervisor timeout). Exit status 1."""
+
+
+class WriteFailed(RunFailed):
+    """An output file could not be written (disk full, I/O error, quota). Exit status 1.
+
+    ``str(error)`` is one line, ``FILE: CAUSE`` (``run.mcap: no space left on device``);
+    ``errno`` is the operating system's error number when there is one.
+    """
+
+    def __init__(self, file: str | PathLike, cause: str, *, errno: int | None = None):
+        self.file = str(file)
+        self.cause = " ".join(str(cause).split())
+        self.errno = errno
+        super().__init__(f"{self.file}: {self.cause}")
+
+    @classmethod
+    def from_os_error(cls, file: str | PathLike, error: OSError) -> "WriteFailed":
+        """From an :class:`OSError`: its message (``strerror``, lower case) as the cause."""
+        return cls(file, describe_os_error(error), errno=error.errno)
+
+
+def describe_os_error(error: OSError) -> str:
+    """``No space left on device`` -> ``no space left on device``; the text of an OSError without its
+    errno number and file name, first letter lower case."""
+    text = error.strerror or str(error) or type(error).__name__
+    text = " ".join(str(text).split())
+    return text[:1].lower() + text[1:]
+
+
+#: errno values that mean the destination itself is wrong (bad --out), not that writing it failed.
+_PLACE_ERRNOS = frozenset(getattr(_errno, name) for name in ("EACCES", "EPERM", "EROFS", "ENOTDIR", "EISDIR",
+                                                           "ENAMETOOLONG", "ELOOP", "EEXIST")
+                          if hasattr(_errno, name))
+
+
+def output_error(file: str | PathLike, error: OSError) -> Exception:
+    """The error to raise for ``error`` while creating or writing ``file``: a :class:`UserError`
+    (exit 2) when the place cannot be written at all (no permission, read-only, a file in the
+    way), else a :class:`WriteFailed` (exit 1: disk full, I/O error, quota)."""
+    if error.errno in _PLACE_ERRNOS:
+        return UserError(f"cannot write here: {describe_os_error(error)}", file=file)
+    return WriteFailed.from_os_error(file, error)
 
 
 def read_input(path: str | PathLike, kind: str, *, field: str | None = None, text: bool = True) -> str | bytes:

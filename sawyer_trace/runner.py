@@ -15,14 +15,17 @@ before anything is written.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-from sawyer_trace.atomic import atomic_open, prepare_folder
+from sawyer_trace.atomic import atomic_open, prepare_folder, remove_stale_temporaries
+from sawyer_trace.errors import UserError
 from sawyer_trace.control import build_plant
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.model import ConvertOptions, load_sawyer
@@ -102,35 +105,70 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
 
 def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool = True, record: bool = True,
                  extra_subscribers: Sequence[SimSubscriber] = ()) -> RunResult:
-    """Plan and simulate ``loaded.scenario``; write the summary, resolved scenario and recordings to ``out_dir``."""
+    """Plan and simulate ``loaded.scenario``; write the summary, resolved scenario and recordings to ``out_dir``.
+
+    Everything from opening the recorders to the last file is one guarded region: whatever fails
+    there (a full disk, an interrupt, a bug) closes every recorder, leaves complete files or none
+    and no temporary files, and propagates (a failed write as :class:`~sawyer_trace.errors.WriteFailed`).
+    ``summary.json`` is written last, so a folder holding one holds the whole run.
+    """
     scenario = loaded.scenario
     out_dir = Path(out_dir)
     setup = prepare_run(loaded, progress=progress)
+    check_planned_duration(setup.plan, scenario, loaded.source)
     robot, plan, plant, context = setup.robot, setup.plan, setup.plant, setup.context
+    prepare_folder(out_dir)
+    report_stale_temporaries(out_dir)
     metrics = RunMetrics(ee_site=robot.ee_site, joint_names=robot.joint_names, effort_limits=robot.effort_limits)
     recorders = list(make_recorders(scenario, out_dir, progress=progress)) if record else []
     bar = _SimProgress(plan.trajectory.duration + scenario.sim.settle_time, progress)
     subscribers = [metrics, *recorders, *extra_subscribers, bar]
     files: list[Path] = []
     started = time.perf_counter()
+    pending = list(recorders)
     try:
         outcome = simulate(plant, plan, scenario.control, scenario.sim, context, subscribers)
-    except BaseException:  # interrupted, or a bug: leave complete recordings or none, never temp files
-        for recorder in recorders:
-            recorder.close(None)
+        wall = time.perf_counter() - started
+        summary = metrics.summary(wall)
+        summary["scenario"] = scenario.name
+        while pending:
+            files.extend(pending.pop(0).close(summary))
+        with atomic_open(out_dir / "scenario.toml", "w", encoding="utf-8") as handle:
+            handle.write(f"# {scenario.name}: the scenario as run (from {loaded.source})\n")
+            handle.write(dumps_toml(scenario_to_dict(scenario)))
+        files[:0] = [out_dir / "summary.json", out_dir / "scenario.toml"]
+        write_json(out_dir / "summary.json", summary)
+    except BaseException:  # a full disk, an interrupt, a bug: complete recordings or none, never temp files
+        bar.bar.close(note="stopped")
+        for recorder in pending:
+            with contextlib.suppress(Exception):  # the first error is the one reported
+                recorder.close(None)
         raise
-    wall = time.perf_counter() - started
-    summary = metrics.summary(wall)
-    summary["scenario"] = scenario.name
-    prepare_folder(out_dir)
-    files.append(write_json(out_dir / "summary.json", summary))
-    with atomic_open(out_dir / "scenario.toml", "w", encoding="utf-8") as handle:
-        handle.write(f"# {scenario.name}: the scenario as run (from {loaded.source})\n")
-        handle.write(dumps_toml(scenario_to_dict(scenario)))
-    files.append(out_dir / "scenario.toml")
-    for recorder in recorders:
-        files.extend(recorder.close(summary))
     return RunResult(summary=summary, outcome=outcome, out_dir=out_dir, files=files, plan=plan)
+
+
+def check_planned_duration(plan, scenario, source: str) -> None:
+    """A plan longer than ``sim.max_time`` (with ``sim.settle_time``) is bad input, found before anything
+    is simulated (trajectory mode; the supervisor's duration is only known as it runs)."""
+    if scenario.control.mode != "trajectory":
+        return
+    duration = float(plan.trajectory.duration) + scenario.sim.settle_time
+    if not duration <= scenario.sim.max_time:
+        raise UserError(f"the planned run takes {duration:.6g} s of simulated time (trajectory "
+                        f"{float(plan.trajectory.duration):.6g} s + settle_time {scenario.sim.settle_time:g} s), "
+                        f"more than sim.max_time = {scenario.sim.max_time:g} s; raise sim.max_time or shorten "
+                        "the run (fewer waypoints, higher trajectory speeds, a shorter sim.settle_time)",
+                        file=source, field="sim.max_time")
+
+
+def report_stale_temporaries(out_dir: Path) -> list[Path]:
+    """Remove the temporary files that killed runs left in ``out_dir``; say so in one line on stderr."""
+    removed = remove_stale_temporaries(out_dir)
+    if removed:
+        names = ", ".join(p.name for p in removed[:3]) + (", ..." if len(removed) > 3 else "")
+        print(f"sawyer-trace: removed {len(removed)} temporary file{'s' if len(removed) > 1 else ''} left in "
+              f"{out_dir} by an earlier run that did not finish ({names})", file=sys.stderr)
+    return removed
 
 
 def format_summary(summary: dict) -> str:

@@ -65,6 +65,7 @@ from foxglove.messages import (
 from sawyer_trace import __version__
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.record import scene, wire
+from sawyer_trace.record.mcapio import CheckedMcap
 from sawyer_trace.record.frames import WORLD_FRAME, LinkFrames, mat_to_quat, quat_multiply
 from sawyer_trace.record.sampling import ArcSelector, RateSelector, to_ns
 from sawyer_trace.scenario import OutputConfig, dumps_toml, scenario_to_dict
@@ -197,8 +198,9 @@ class McapRecorder:
         tmp = stack.enter_context(atomic_path(self.path))
         self._ctx = foxglove.Context()
         options = MCAPWriteOptions(compression_threads=0, profile="")  # one zstd thread: the same bytes anywhere
-        try:
-            self._writer = foxglove.open_mcap(tmp, allow_overwrite=True, context=self._ctx, writer_options=options)
+        try:  # through a file object of ours: a failed write stops the run (see mcapio)
+            self._io = CheckedMcap(tmp, self.path, context=self._ctx, writer_options=options)
+            self._writer = self._io.writer
         except BaseException:
             stack.__exit__(*sys.exc_info())
             raise
@@ -289,6 +291,7 @@ class McapRecorder:
         self._log_tf(chunk, self._tf_rows.select(time))
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
+        self._io.check()
 
     def _log_tf(self, chunk: StateChunk, rows: np.ndarray) -> None:
         if not len(rows):
@@ -375,8 +378,10 @@ class McapRecorder:
                                                   "time": repr(float(o.time)), "reason": o.reason})
             if summary:
                 writer.write_metadata("summary", flatten_summary(summary))
-            writer.close()
+            self._io.close()
         except BaseException:
+            with contextlib.suppress(Exception):
+                self._io.close()  # the SDK's writer is never left open (see mcapio)
             stack.__exit__(*sys.exc_info())  # removes the unfinished file
             raise
         stack.close()

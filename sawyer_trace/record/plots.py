@@ -146,9 +146,11 @@ def plot_joint_torques(time: np.ndarray, torque: np.ndarray, names, limits, titl
 
 def save_figure(fig, path: Path) -> Path:
     """Write ``fig`` as PNG atomically and release it."""
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -236,4 +238,9 @@ class PlotRecorder:
         """Write the PNGs into the plots folder (none when the run never produced a sample)."""
         if not self._started or not sum(len(t) for t in self._series.time):
             return []
-        return [save_figure(fig, self.out_dir / file) for file, fig in self.figures().items()]
+        figures = self.figures()
+        try:
+            return [save_figure(fig, self.out_dir / file) for file, fig in figures.items()]
+        finally:  # a failed write leaves no figure open
+            for fig in figures.values():
+                plt.close(fig)

@@ -33,8 +33,8 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from sawyer_trace.atomic import atomic_path
-from sawyer_trace.errors import UserError
+from sawyer_trace.atomic import atomic_path, is_write_error
+from sawyer_trace.errors import UserError, WriteFailed
 from sawyer_trace.progress import Progress
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
 from sawyer_trace.scenario import OutputConfig
@@ -187,6 +187,8 @@ class H264Writer:
                            "x264-params": f"repeat-headers=1:bframes=0:scenecut=0:keyint={keyint}:min-keyint={keyint}"}
         encoder.open()
         self._encoder = encoder
+        self.path = Path(path)
+        self.failed = False  # a write failed: close() discards the file
         self._stack = contextlib.ExitStack()
         tmp = self._stack.enter_context(atomic_path(path))
         self._container = av.open(str(tmp), "w", format="mp4", options={"movflags": "+faststart"})
@@ -209,7 +211,13 @@ class H264Writer:
         for packet in packets:
             out.append(bytes(packet))
             packet.stream = self._stream
-            self._container.mux(packet)
+            try:
+                self._container.mux(packet)
+            except OSError as error:  # a full disk: one line naming video.mp4, and no half-written file
+                if not is_write_error(error):
+                    raise
+                self.failed = True
+                raise WriteFailed.from_os_error(self.path, error) from None
         return out
 
     def close(self, keep: bool = True) -> list[bytes]:
@@ -218,7 +226,7 @@ class H264Writer:
         if self._stack is None:
             return []
         stack, self._stack = self._stack, None
-        if not keep:
+        if not keep or self.failed:
             with contextlib.suppress(Exception):
                 self._container.close()
             stack.__exit__(RuntimeError, RuntimeError("discarded"), None)  # removes the unfinished file
