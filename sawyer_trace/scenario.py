@@ -75,6 +75,9 @@ class SegmentationConfig:
     close_radius: int = option(1, "Radius (pixels) of the morphological closing that fills small gaps; 0 = none.", min=0)
     fill_holes: bool = option(True, "Fill holes in objects and trace outer boundaries only; false also traces each hole.")
     min_area: float = option(50.0, "Drop objects (and holes) with a smaller area (pixels squared).", min=0)
+    hysteresis: Literal["auto", "on", "off"] = option(
+        "auto", "Grow the Otsu objects into connected pixels clearly above the local background (a dim face inside "
+                "a bright rim, a shaded rim); auto: only when an Otsu object looks split or implausible.")
     subpixel: bool = option(True, "Move boundary points to the half-way level between object and background (sub-pixel).")
 
 

@@ -16,6 +16,7 @@ then adds the approach and hover points (:mod:`~sawyer_trace.paths.compose`).
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ import numpy as np
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths import csvfile, parametric
 from sawyer_trace.paths.compose import approach_start, compose_path, order_loops
-from sawyer_trace.paths.image import find_boundaries
+from sawyer_trace.paths.image import find_boundaries, plausibility_warning
 from sawyer_trace.paths.mapping import pixels_to_world, plane_normal, tool_quaternion
 from sawyer_trace.paths.membrane import membrane_segments
 from sawyer_trace.paths.reference import PolylineReference
@@ -37,7 +38,11 @@ def image_loops(scenario: Scenario, base_dir: str | Path | None = None) -> tuple
     """World boundaries of the image source: ``(trace loops, reference loops)``, oriented and
     resampled but not yet ordered (metres)."""
     source, mapping = scenario.source, scenario.mapping
-    found = find_boundaries(resolve_data_path(source.image, base_dir), source.segmentation)
+    image = resolve_data_path(source.image, base_dir)
+    found = find_boundaries(image, source.segmentation)
+    warning = plausibility_warning(found, image)
+    if warning:  # one line on stderr, for the waypoints, plan and run commands alike
+        print(warning, file=sys.stderr)
     normal = plane_normal(mapping)
     traces, references = [], []
     for outline in found.outlines:
