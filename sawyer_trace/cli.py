@@ -166,7 +166,7 @@ def _add_run(sub) -> argparse.ArgumentParser:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from sawyer_trace.record import MCAP_NAME, open_hint
-    from sawyer_trace.runner import format_summary, run_scenario
+    from sawyer_trace.runner import failure_hint, format_summary, run_scenario
     from sawyer_trace.scenario import load_scenario
 
     loaded = load_scenario(args.scenario, args.overrides)
@@ -181,7 +181,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if mcap in result.files:
         print(open_hint(mcap))
     if not result.outcome.ok:
-        raise RunFailed(f"{result.outcome.reason} (what was simulated until then is in {out})")
+        hint = failure_hint(loaded.scenario, result.outcome.reason)
+        raise RunFailed(f"{result.outcome.reason}{hint} (what was simulated until then is in {out})")
     return 0
 
 

@@ -11,6 +11,17 @@ from os import PathLike
 from pathlib import Path
 
 
+_MAX_PROBLEM = 400  # characters: a message quoting a 5000-character value stays one readable line
+
+
+def _shorten(text: str, limit: int) -> str:
+    """``text`` cut in the middle to at most ``limit`` characters (``...`` marks the cut)."""
+    if len(text) <= limit:
+        return text
+    keep = (limit - 5) // 2
+    return f"{text[:keep]} ... {text[-keep:]}"
+
+
 class UserError(Exception):
     """Bad input: a missing or malformed file, an invalid scenario value, an unreachable target.
 
@@ -19,9 +30,9 @@ class UserError(Exception):
     """
 
     def __init__(self, message: str, *, file: str | PathLike | None = None, field: str | None = None):
-        self.file = None if file is None else str(file)
+        self.file = None if file is None else _shorten(str(file), 240)
         self.field = field
-        self.problem = " ".join(str(message).split())
+        self.problem = _shorten(" ".join(str(message).split()), _MAX_PROBLEM)
         parts = [p for p in (self.file, self.field, self.problem) if p]
         super().__init__(": ".join(parts))
 

@@ -161,6 +161,16 @@ def check_planned_duration(plan, scenario, source: str) -> None:
                         file=source, field="sim.max_time")
 
 
+def failure_hint(scenario, reason: str) -> str:
+    """For a run that became unstable, which keys to change (empty for other failures)."""
+    text = reason.lower()
+    if not any(word in text for word in ("unstable", "non-finite", "diverged", "badqacc")):
+        return ""
+    omega, dt = scenario.control.natural_frequency, scenario.sim.timestep
+    return (f"; unstable with control.natural_frequency = {omega:g} rad/s at sim.timestep = {dt:g} s "
+            f"(w*dt = {omega * dt:.3g}): lower either, or check control.law and the joint gains")
+
+
 def report_stale_temporaries(out_dir: Path) -> list[Path]:
     """Remove the temporary files that killed runs left in ``out_dir``; say so in one line on stderr."""
     removed = remove_stale_temporaries(out_dir)

@@ -406,7 +406,12 @@ class _Validator:
             if not isinstance(value, str):
                 self.fail(dotted, f"expected a string, got {value!r}")
             if meta.get("path"):
-                return str(self.resolve_path(value))
+                if "\x00" in value:
+                    self.fail(dotted, "a file name cannot contain a NUL character")
+                try:
+                    return str(self.resolve_path(value))
+                except (OSError, ValueError) as error:  # a name too long for the file system, ...
+                    self.fail(dotted, f"not a usable file name ({getattr(error, 'strerror', None) or error})")
             return value
         raise TypeError(f"scenario schema: unsupported type {tp!r} for {dotted}")  # a bug, not user input
 
@@ -498,6 +503,14 @@ def _path_keys(cls: type = Scenario, prefix: str = "") -> set[str]:
     return keys
 
 
+def _exists(path: Path) -> bool:
+    """``path.exists()``, False for a name the file system cannot hold (too long, a NUL in it)."""
+    try:
+        return path.exists()
+    except (OSError, ValueError):
+        return False
+
+
 def _paths_from_cwd(overrides: typing.Iterable[str]) -> list[str]:
     """A relative file path given with ``--set`` names a file in the working folder when one is there."""
     out = []
@@ -506,7 +519,7 @@ def _paths_from_cwd(overrides: typing.Iterable[str]) -> list[str]:
         keys, value = parse_override(text)
         dotted = ".".join(keys)
         if dotted in path_keys and isinstance(value, str) and not Path(value).is_absolute() \
-                and (Path.cwd() / value).exists():
+                and _exists(Path.cwd() / value):
             text = f"{dotted}={_toml_value(str((Path.cwd() / value).resolve()))}"
         out.append(text)
     return out

@@ -44,6 +44,8 @@ def image_loops(scenario: Scenario, base_dir: str | Path | None = None) -> tuple
     if warning:  # one line on stderr, for the waypoints, plan and run commands alike
         print(warning, file=sys.stderr)
     normal = plane_normal(mapping)
+    perimeter = sum(float(np.linalg.norm(np.diff(o, axis=0, append=o[:1]), axis=1).sum()) for o in found.outlines)
+    _check_sizes(scenario, perimeter * mapping.scale)
     traces, references = [], []
     for outline in found.outlines:
         world = orient(pixels_to_world(outline, mapping), normal, source.direction)
@@ -70,9 +72,51 @@ def _from_csv(scenario: Scenario, base_dir: str | Path | None) -> TaskPath:
                         tool_quaternion(scenario.mapping), reference, quats=quats)
 
 
+#: The most points a path may have (a 10-minute drawing at 2 mm spacing has about 15 000).
+MAX_WAYPOINTS = 1_000_000
+
+
+def _check_count(count: float, field: str, what: str) -> None:
+    """Refuse a path of more than :data:`MAX_WAYPOINTS` points before any array is made."""
+    if not count <= MAX_WAYPOINTS:  # also inf and nan
+        shown = f"{count:.3g}" if isinstance(count, float) else str(count)
+        raise UserError(f"{what} gives {shown} points, more than {MAX_WAYPOINTS:,}", field=field)
+
+
+def _check_sizes(scenario: Scenario, perimeter_m: float | None = None) -> None:
+    source = scenario.source
+    _check_count(scenario.mapping.approach_points, "mapping.approach_points", "the approach")
+    shape = source.shape
+    length = {"circle": 2 * np.pi * shape.radius, "rectangle": 2 * (shape.width + shape.height),
+              "spiral": 2 * np.pi * shape.turns * 0.5 * (shape.inner_radius + shape.radius)}.get(source.kind, perimeter_m)
+    if length is not None:
+        _check_count(float(length) / source.spacing, "source.spacing", f"a {length:.3g} m shape at this spacing")
+
+
+#: Waypoints farther than this along a world axis (m) are a mistake (the Sawyer reaches about 1.3 m).
+MAX_DISTANCE = 100.0
+_PLACING_KEYS = {"image": "mapping.origin, mapping.scale", "membrane": "source.membrane.box_min, box_max",
+                 "csv": "the x, y, z of source.csv"}
+
+
 def build_task_path(scenario: Scenario, base_dir: str | Path | None = None) -> TaskPath:
     """The task-space path of a scenario. ``base_dir`` resolves relative file names (the scenario's
-    folder; default the working directory), with the package's ``assets/`` as fallback."""
+    folder; default the working directory), with the package's ``assets/`` as fallback. A path
+    of more than :data:`MAX_WAYPOINTS` points, or one reaching farther than :data:`MAX_DISTANCE`,
+    is a UserError naming the keys that place it."""
+    _check_sizes(scenario)
+    path = _build_task_path(scenario, base_dir)
+    far = float(np.max(np.abs(path.position), initial=0.0))  # largest coordinate: no overflow on the way
+    if not far <= MAX_DISTANCE:  # also inf and nan
+        keys = _PLACING_KEYS.get(scenario.source.kind, "source.shape.centre, source.shape size")
+        keys += ", mapping.approach_height, mapping.hover_height"
+        raise UserError(f"the path reaches {far:.3g} m along a world axis (more than {MAX_DISTANCE:g} m; the "
+                        f"Sawyer reaches about 1.3 m): check {keys}", field="mapping" if scenario.source.kind == "image"
+                        else "source")
+    return path
+
+
+def _build_task_path(scenario: Scenario, base_dir: str | Path | None = None) -> TaskPath:
     source, mapping = scenario.source, scenario.mapping
     quat = tool_quaternion(mapping)
     if source.kind == "image":
