@@ -27,6 +27,10 @@ def polyline_segments(polyline: np.ndarray, closed: bool) -> tuple[np.ndarray, n
     return starts, ends - starts
 
 
+#: Points per nearest-point query batch (a million-point query would otherwise hold GBs of temporaries).
+QUERY_BATCH = 8192
+
+
 class PolylineIndex:
     """Nearest-point queries against fixed polylines: the segments and a k-d tree over their midpoints.
 
@@ -64,8 +68,14 @@ class PolylineIndex:
         return np.linalg.norm(points[:, None, :] - (a + t[..., None] * d), axis=-1).min(axis=1)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
-        """Distance from each of ``points`` ``(K, D)`` to the nearest point on any of the polylines."""
+        """Distance from each of ``points`` ``(K, D)`` to the nearest point on any of the polylines
+        (in batches of :data:`QUERY_BATCH` points: the same result in bounded memory)."""
         points = np.atleast_2d(np.asarray(points, dtype=float))
+        if len(points) <= QUERY_BATCH:
+            return self._distance(points)
+        return np.concatenate([self._distance(points[i:i + QUERY_BATCH]) for i in range(0, len(points), QUERY_BATCH)])
+
+    def _distance(self, points: np.ndarray) -> np.ndarray:
         out = np.empty(len(points))
         todo = np.arange(len(points))
         n = len(self.a)
