@@ -25,7 +25,8 @@ topic                          schema                       content
                                                             its norm, joint error, distance to the waypoint
 ``/events``                    JSON ``sawyer_trace/...``    waypoint reached, segment start/end, saturation ...
 ``/trace``                     foxglove.SceneUpdate         the end-effector path so far, one line strip
-                                                            (points ``output.trace_spacing`` apart)
+                                                            (points ``output.trace_spacing`` apart; at
+                                                            most 5 000, thinned evenly beyond that)
 ``/camera/NAME``               foxglove.CompressedVideo     H.264 Annex B, one frame a message (video on)
 ``/camera/NAME/calibration``   foxglove.CameraCalibration   pinhole model of that camera (every second)
 ``/source/image``              foxglove.CompressedImage     the input image with the boundaries found (PNG)
@@ -66,6 +67,7 @@ from sawyer_trace import __version__
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.record import scene, wire
 from sawyer_trace.record.mcapio import CheckedMcap
+from sawyer_trace.record.tracestrip import DecimatedStrip
 from sawyer_trace.record.frames import WORLD_FRAME, LinkFrames, mat_to_quat, quat_multiply
 from sawyer_trace.record.sampling import ArcSelector, RateSelector, to_ns
 from sawyer_trace.scenario import OutputConfig, dumps_toml, scenario_to_dict
@@ -229,7 +231,7 @@ class McapRecorder:
         self._trace_rows = RateSelector(self.output.trace_rate)
         self._second_rows = RateSelector(1.0)
         self._trace_keep = ArcSelector(self.output.trace_spacing)
-        self._trace_points = bytearray()  # the kept path so far, encoded (wire.line_points)
+        self._trace_strip = DecimatedStrip()  # the kept path so far, encoded, bounded in size
         self._trace_encoder = wire.LineStripUpdate("trace", WORLD_FRAME, 0.003, TRACE_COLOUR)
         self._static = self._static_transforms()
         self._robot = scene.RobotDrawing(model, self._link_of_body)
@@ -329,16 +331,17 @@ class McapRecorder:
             log_tracking(text.encode(), t, None)
 
     def _log_trace(self, chunk: StateChunk) -> None:
-        kept = self._trace_keep.select(chunk.ee_pos)
+        strip = self._trace_strip
+        kept = strip.thin(self._trace_keep.select(chunk.ee_pos))
         cursor = 0
         for k in self._trace_rows.select(chunk.time).tolist():  # every kept point up to row k, then row k
             upto = int(np.searchsorted(kept, k, side="right"))
-            self._trace_points += wire.line_points(chunk.ee_pos[kept[cursor:upto]])
+            strip.extend(chunk.ee_pos[kept[cursor:upto]])
             cursor = upto
             ns = to_ns(chunk.time[k])
-            data = self._trace_encoder.encode(ns, bytes(self._trace_points) + wire.line_points(chunk.ee_pos[k]))
+            data = self._trace_encoder.encode(ns, bytes(strip.encoded) + wire.line_points(chunk.ee_pos[k]))
             self._ch_trace.base.log(data, ns, None)
-        self._trace_points += wire.line_points(chunk.ee_pos[kept[cursor:]])
+        strip.extend(chunk.ee_pos[kept[cursor:]])
 
     # ------------------------------------------------------------------ events, video, end
 

@@ -293,9 +293,8 @@ class VideoRecorder:
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
         renderer.update(data)
-        trail = self._trail + [chunk.ee_pos[k]]
-        stride = max(1, math.ceil((len(trail) - 1) / MAX_TRAIL_SEGMENTS))
-        points = trail[::stride] + ([trail[-1]] if (len(trail) - 1) % stride else [])
+        stride = max(1, math.ceil(len(self._trail) / MAX_TRAIL_SEGMENTS))
+        points = self._trail[::stride] + [chunk.ee_pos[k]]  # no copy of the whole trail per frame
         for a, b in zip(points[:-1], points[1:]):
             if not renderer.add_line(a, b, _TRAIL):
                 break
