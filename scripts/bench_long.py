@@ -11,7 +11,8 @@ time). Printed:
   speed, i.e. ``first / second >= 0.9``);
 * the same two halves of a baseline run in the same process with nothing recorded, and the
   recording's cost as a ratio against it;
-* peak resident memory of the process (``getrusage``), which must stay under 1.5 GB;
+* resident memory at the start, middle and end of the simulation, and the peak of the recorded
+  run (``getrusage``; it runs first, in a fresh process), which must stay under 1.5 GB;
 * the size of ``run.mcap``.
 
 Usage: ``python scripts/bench_long.py [--turns 40] [--duration 600] [--video] [--no-baseline] [--keep DIR]``.
@@ -66,7 +67,7 @@ class HalfTimer:
 
 
 def spiral_overrides(turns: float, speed: float, max_time: float, video: bool, record: bool) -> list[str]:
-    sets = [f"source.kind=\"spiral\"", f"source.shape.turns={turns}", "source.shape.radius=0.1",
+    sets = ["source.kind=\"spiral\"", f"source.shape.turns={turns}", "source.shape.radius=0.1",
             "source.shape.inner_radius=0.01", "source.shape.centre=[0.6, 0.0, 0.2]", f"trajectory.trace_speed={speed}",
             f"sim.max_time={max_time}", "name=\"long-spiral\""]
     sets.append(f"output.video={'true' if video and record else 'false'}")
@@ -122,6 +123,8 @@ def main() -> int:
                 spiral_overrides(args.turns, speed, max_time, args.video, record), out, record)
             first, second = timer.halves()
             rows.append((label, first, second))
+            if record:
+                recorded_peak = peak_rss_mb()  # the process's peak after the recorded run (it runs first)
             print(f"{label}: {duration:.1f} s simulated ({length:.2f} m traced at {speed * 1000:.1f} mm/s, "
                   f"{result.summary['sim']['steps']} steps, ok={result.outcome.ok}); wall: first half {first:.2f} s, "
                   f"second half {second:.2f} s, speed ratio first/second {first / second:.3f}; whole run with planning "
@@ -138,9 +141,9 @@ def main() -> int:
             (_, a1, a2), (_, b1, b2) = rows
             print(f"recording cost: {(a1 + a2) / (b1 + b2):.2f}x the baseline's wall time "
                   f"(first half {a1 / b1:.2f}x, second half {a2 / b2:.2f}x)")
-        peak = peak_rss_mb()
+        peak = recorded_peak
         ratio = rows[0][1] / rows[0][2]
-        print(f"peak RSS {peak:.0f} MB (limit 1536 MB: {'ok' if peak <= 1536 else 'OVER'}); "
+        print(f"peak RSS of the recorded run {peak:.0f} MB (limit 1536 MB: {'ok' if peak <= 1536 else 'OVER'}); "
               f"recorded speed ratio first/second half {ratio:.3f} (>= 0.9: {'ok' if ratio >= 0.9 else 'NO'})")
     finally:
         if args.keep is None:
