@@ -1,8 +1,8 @@
 """Write faults end a run cleanly: one line naming the file and the cause, exit 1, no temporary files.
 
 * a real, nearly full file system (a small tmpfs, where this machine lets us mount one);
-* a full disk injected under each writer in turn (run.mcap, video.mp4, plots, scenario.toml,
-  summary.json): ``OSError(ENOSPC)`` from the layer below our code (the file object under the
+* a full disk injected under each writer in turn (run.mcap, video.mp4, plots, plan.npz,
+  scenario.toml, summary.json): ``OSError(ENOSPC)`` from the layer below our code (the file object under the
   MCAP writer, PyAV's muxer, matplotlib's output file, the atomic writer's file);
 * ``kill -9`` in the middle of a run, then a run into the same folder: it removes the stale
   temporary files (one line saying so) and ends with one complete set of outputs.
@@ -28,6 +28,7 @@ from mcap.reader import make_reader
 
 from conftest import REPO, run_cli
 from sawyer_trace import atomic, cli
+from sawyer_trace import plan as plan_module
 from sawyer_trace.record import mcapio, video
 
 SHORT = ["--quiet", "--set", "source.shape.radius=0.02", "--set", "mapping.approach_height=0.03", "--set",
@@ -138,6 +139,8 @@ def _inject(monkeypatch, where: str, disk: Disk) -> None:
                 handle.write(buffer.getvalue())
 
         monkeypatch.setattr(plt.Figure, "savefig", savefig)
+    elif where == "plan.npz":
+        monkeypatch.setattr(plan_module, "open", disk.open, raising=False)
     else:  # scenario.toml, summary.json: the atomic writer's own file
         disk.only = where
         monkeypatch.setattr(atomic, "open", disk.open, raising=False)
@@ -149,7 +152,7 @@ def _leftovers(folder: Path) -> list[str]:
 
 
 @pytest.mark.parametrize("where, free", [("run.mcap", 40_000), ("video.mp4", 5_000), ("plots", 20_000),
-                                         ("scenario.toml", 100), ("summary.json", 100)])
+                                         ("plan.npz", 2_000), ("scenario.toml", 100), ("summary.json", 100)])
 def test_a_full_disk_under_each_writer_is_one_line_and_exit_1(where, free, tmp_path, monkeypatch, capsys):
     extra = NO_VIDEO
     if where == "video.mp4":
