@@ -49,21 +49,27 @@ class HalfTimer:
         self.rss = [rss_mb()]  # resident memory at the start, the middle and the end of the simulation
         self.peak_before = peak_rss_mb()  # the peak of the planning
         self.start = time.perf_counter()
+        self.cpu = [time.process_time()]  # CPU time of this process: less moved by other jobs on the machine
 
     def on_chunk(self, chunk) -> None:
         if self.split is None and float(chunk.time[-1]) >= self.middle:
             self.split = time.perf_counter()
+            self.cpu.append(time.process_time())
             self.rss.append(rss_mb())
 
     def on_event(self, event) -> None: ...
 
     def on_finish(self, outcome) -> None:
         self.end = time.perf_counter()
+        self.cpu.append(time.process_time())
         self.rss.append(rss_mb())
         self.peak_during = peak_rss_mb()
 
     def halves(self) -> tuple[float, float]:
         return self.split - self.start, self.end - self.split
+
+    def cpu_halves(self) -> tuple[float, float]:
+        return self.cpu[1] - self.cpu[0], self.cpu[2] - self.cpu[1]
 
 
 def spiral_overrides(turns: float, speed: float, max_time: float, video: bool, record: bool) -> list[str]:
@@ -122,12 +128,14 @@ def main() -> int:
             result, timer, duration, length, total = run(
                 spiral_overrides(args.turns, speed, max_time, args.video, record), out, record)
             first, second = timer.halves()
-            rows.append((label, first, second))
+            cpu1, cpu2 = timer.cpu_halves()
+            rows.append((label, first, second, cpu1, cpu2))
             if record:
                 recorded_peak = peak_rss_mb()  # the process's peak after the recorded run (it runs first)
             print(f"{label}: {duration:.1f} s simulated ({length:.2f} m traced at {speed * 1000:.1f} mm/s, "
                   f"{result.summary['sim']['steps']} steps, ok={result.outcome.ok}); wall: first half {first:.2f} s, "
-                  f"second half {second:.2f} s, speed ratio first/second {first / second:.3f}; whole run with planning "
+                  f"second half {second:.2f} s, speed ratio first/second {first / second:.3f} (CPU {cpu1:.2f} s / "
+                  f"{cpu2:.2f} s: {cpu1 / cpu2:.3f}); whole run with planning "
                   f"and closing {total:.1f} s; RSS at start/middle/end of the simulation "
                   f"{'/'.join(f'{m:.0f}' for m in timer.rss)} MB; peak RSS by the start of the simulation "
                   f"{timer.peak_before:.0f} MB, by its end {timer.peak_during:.0f} MB; "
@@ -138,9 +146,10 @@ def main() -> int:
                     print(f"  run.mcap {mcap.stat().st_size / 1e6:.1f} MB; files: "
                           + ", ".join(str(p.relative_to(out)) for p in result.files))
         if len(rows) == 2:
-            (_, a1, a2), (_, b1, b2) = rows
+            (_, a1, a2, c1, c2), (_, b1, b2, d1, d2) = rows
             print(f"recording cost: {(a1 + a2) / (b1 + b2):.2f}x the baseline's wall time "
-                  f"(first half {a1 / b1:.2f}x, second half {a2 / b2:.2f}x)")
+                  f"(first half {a1 / b1:.2f}x, second half {a2 / b2:.2f}x); CPU time {(c1 + c2) / (d1 + d2):.2f}x "
+                  f"(first half {c1 / d1:.2f}x, second half {c2 / d2:.2f}x)")
         peak = recorded_peak
         ratio = rows[0][1] / rows[0][2]
         print(f"peak RSS of the recorded run {peak:.0f} MB (limit 1536 MB: {'ok' if peak <= 1536 else 'OVER'}); "
