@@ -19,10 +19,10 @@ Pipeline (every step configured by :class:`~sawyer_trace.scenario.SegmentationCo
    outside the objects, so a light gradient does not matter), less a 2 px band at the edge, and
    joined with the Otsu objects. A dim object part (a face barely above the threshold, the shaded
    side of a rim) then stays with the object it touches instead of splitting it into a fragment and
-   specks. ``auto`` uses the grown objects only when the Otsu objects look wrong: one is implausible
-   (solidity < 0.8 or an area under a quarter of the median), two lie in one grown object, or one
-   covers less than 85 % of its grown object; pictures with clean, well-lit objects (the demo coins)
-   keep the plain Otsu objects.
+   specks. ``auto`` uses the joined objects only when the Otsu objects look wrong: one is implausible
+   (solidity < 0.8 or an area under a quarter of the median), two lie in one joined object, or one
+   covers less than 98 % of its joined object; pictures with clean, well-lit objects (the demo coins,
+   where every Otsu object covers all of its joined object) keep the plain Otsu objects.
 7. **Boundaries**: outer contours of the objects (holes filled), or also the holes'
    contours (``fill_holes = false``); those enclosing less than ``min_area`` px² are dropped.
 8. **Sub-pixel refinement** (``subpixel``): each contour pixel moves along the boundary
@@ -68,7 +68,7 @@ _RIM_REACH = 3.0  # px: how far inside the edge a bright rim is looked for
 _RIM_SIGMA = 0.5  # px: the smoothing of the image a rim's level is read from (at most blur_sigma)
 _RIM_ONSET = 0.2  # rim strength (peak - object mean) / (object mean - background) where the level starts to move
 _EDGE_BAND = 2  # px taken off the grown objects before they join the Otsu objects
-_MIN_COVER = 0.85  # an Otsu object covering less of its grown object than this calls for hysteresis
+_MIN_COVER = 0.98  # an Otsu object covering less of its joined object than this calls for hysteresis
 #: A boundary is implausible with a solidity (area / convex hull area) under this ...
 MIN_SOLIDITY = 0.8
 #: ... or an area under this fraction of the median boundary area.
@@ -211,7 +211,8 @@ def _grown_objects(work: np.ndarray, seeds: np.ndarray, config: SegmentationConf
     still starts within a pixel of the edge for the sub-pixel refinement; and the grown objects
     themselves (both after the morphology of step 5)."""
     grown = _hysteresis(work, seeds, _otsu_level(work))
-    inner = cv2.erode(grown, _disc(_EDGE_BAND), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    filled = _fill(grown) if config.fill_holes else grown  # a textured face dipping to the background stays whole
+    inner = cv2.erode(filled, _disc(_EDGE_BAND), borderType=cv2.BORDER_CONSTANT, borderValue=0)
     return _morphology(np.maximum(seeds, inner), config), _morphology(grown, config)
 
 
@@ -235,8 +236,9 @@ def implausible(areas: np.ndarray, solidities: np.ndarray, min_area: float = 0.0
 
 
 def _needs_hysteresis(plain: np.ndarray, grown: np.ndarray, min_area: float) -> bool:
-    """The Otsu objects are not to be trusted: one looks implausible, two of them belong to one grown
-    object, or an object covers markedly less than the grown object around it."""
+    """The Otsu objects are not to be trusted: one looks implausible, two of them belong to one joined
+    object (``grown``: see :func:`_grown_objects`), or one covers less than :data:`_MIN_COVER` of it
+    (on a clean picture, the demo coins, every Otsu object covers all of its joined object)."""
     areas, solidities = _components(plain)
     if implausible(areas, solidities, min_area).any():
         return True
@@ -274,8 +276,8 @@ def segment(grey: np.ndarray, config: SegmentationConfig, file: str | Path = "<i
     seeds = _otsu(work)
     mask = _morphology(seeds, config)
     if config.hysteresis != "off":
-        joined, grown = _grown_objects(work, seeds, config)
-        if config.hysteresis == "on" or _needs_hysteresis(mask, grown, config.min_area):
+        joined, _ = _grown_objects(work, seeds, config)
+        if config.hysteresis == "on" or _needs_hysteresis(mask, joined, config.min_area):
             mask = joined
     return mask, work.astype(np.float32), bright
 
