@@ -17,6 +17,7 @@ before anything is written.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import sys
@@ -143,9 +144,19 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
     return RunResult(summary=summary, outcome=outcome, out_dir=out_dir, files=files, plan=plan)
 
 
+#: Most samples of the plan written to plan.npz (a 10-minute run at 1 kHz has 600 000).
+MAX_PLAN_SAMPLES = 1e7
+
+
 def check_planned_duration(plan, scenario, source: str) -> None:
-    """A plan longer than ``sim.max_time`` (with ``sim.settle_time``) is bad input, found before anything
-    is simulated (trajectory mode; the supervisor's duration is only known as it runs)."""
+    """A plan longer than ``sim.max_time`` (with ``sim.settle_time``; trajectory mode: the supervisor's
+    duration is only known as it runs), or one whose plan.npz would hold more than
+    :data:`MAX_PLAN_SAMPLES` samples, is bad input, found before anything is simulated."""
+    samples = float(plan.trajectory.duration) * scenario.trajectory.sample_rate  # plan.npz in the run folder
+    if not samples <= MAX_PLAN_SAMPLES:
+        raise UserError(f"plan.npz would hold {samples:.3g} samples of the {float(plan.trajectory.duration):.6g} s "
+                        f"plan, more than {MAX_PLAN_SAMPLES:.0e}; lower trajectory.sample_rate",
+                        file=source, field="trajectory.sample_rate")
     if scenario.control.mode != "trajectory":
         return
     duration = float(plan.trajectory.duration) + scenario.sim.settle_time
@@ -157,14 +168,28 @@ def check_planned_duration(plan, scenario, source: str) -> None:
                         file=source, field="sim.max_time")
 
 
+#: Keys that decide whether the closed loop is stable, as (section, field).
+_STABILITY_KEYS = (("control", "natural_frequency"), ("control", "damping_ratio"), ("control", "law"),
+                   ("sim", "timestep"), ("sim", "armature"), ("sim", "joint_damping"))
+
+
 def failure_hint(scenario, reason: str) -> str:
-    """For a run that became unstable, which keys to change (empty for other failures)."""
+    """For a run that became unstable, the keys to look at: those of :data:`_STABILITY_KEYS` set away
+    from their defaults (else natural frequency and timestep); empty for other failures."""
     text = reason.lower()
     if not any(word in text for word in ("unstable", "non-finite", "diverged", "badqacc")):
         return ""
-    omega, dt = scenario.control.natural_frequency, scenario.sim.timestep
-    return (f"; unstable with control.natural_frequency = {omega:g} rad/s at sim.timestep = {dt:g} s "
-            f"(w*dt = {omega * dt:.3g}): lower either, or check control.law and the joint gains")
+    changed = []
+    for section, name in _STABILITY_KEYS:
+        config = getattr(scenario, section)
+        default = {f.name: f.default for f in dataclasses.fields(config)}[name]
+        if getattr(config, name) != default:
+            changed.append(f"{section}.{name} = {getattr(config, name)!r}")
+    if not changed:
+        changed = [f"control.natural_frequency = {scenario.control.natural_frequency:g}",
+                   f"sim.timestep = {scenario.sim.timestep:g}"]
+    omega_dt = scenario.control.natural_frequency * scenario.sim.timestep
+    return f"; the closed loop is unstable with {', '.join(changed)} (w*dt = {omega_dt:.3g}): change these"
 
 
 def report_stale_temporaries(out_dir: Path) -> list[Path]:

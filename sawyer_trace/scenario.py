@@ -221,9 +221,10 @@ class IKConfig:
         0.01, "... and within this orientation residual (degrees): angle to the target frame, or to the target "
               "axis in axis mode.", min=0, exclusive_min=True)
     max_iterations: int = option(100, "Iteration cap per waypoint; a waypoint not converged by then is unreachable.", min=1)
-    lm_damping: float = option(1e-3, "Levenberg-Marquardt damping of the frame task (mink's lm_damping).", min=0)
-    posture_cost: float = option(1e-3, "Cost of the posture task pulling towards each waypoint's warm start.", min=0)
-    head_pan: float = option(0.0, "head_pan angle (rad), held fixed; not part of the arm tasks.")
+    lm_damping: float = option(1e-3, "Levenberg-Marquardt damping of the frame task (mink's lm_damping).", min=0, max=1e6)
+    posture_cost: float = option(1e-3, "Cost of the posture task pulling towards each waypoint's warm start.", min=0, max=1e6)
+    head_pan: float = option(0.0, "head_pan angle (rad), held fixed; not part of the arm tasks.", min=-2 * math.pi,
+                             max=2 * math.pi)
     on_unreachable: Literal["error", "skip"] = option(
         "error", "An unreachable waypoint (not converged, or in collision) is an error, or is reported and left out.")
     check_collisions: bool = option(True, "Treat a solution in which the robot touches itself or the scene as unreachable.")
@@ -240,13 +241,15 @@ class TrajectoryConfig:
         "quintic", "quintic: minimum-jerk spline through every waypoint; cubic: C2 cubic spline through every "
                    "waypoint; bspline: waypoints as B-spline control points (MATLAB's Polynomial Trajectory block).")
     bspline_degree: int = option(3, "Degree of the B-spline for kind = bspline.", min=2, max=7)
-    trace_speed: float = option(0.05, "Tool speed on trace segments (m/s).", min=0, exclusive_min=True)
-    travel_speed: float = option(0.15, "Tool speed on approach and travel segments (m/s).", min=0, exclusive_min=True)
+    trace_speed: float = option(0.05, "Tool speed on trace segments (m/s).", min=1e-6, max=100)
+    travel_speed: float = option(0.15, "Tool speed on approach and travel segments (m/s).", min=1e-6,
+                                 max=100)
     velocity_fraction: float = option(1.0, "Fraction of each joint's URDF velocity limit the trajectory may use.",
-                                      min=0, exclusive_min=True, max=1)
-    acceleration_limit: float = option(4.0, "Joint acceleration limit (rad/s^2), every arm joint.", min=0, exclusive_min=True)
+                                      min=1e-6, max=1)
+    acceleration_limit: float = option(4.0, "Joint acceleration limit (rad/s^2), every arm joint.", min=1e-6,
+                                       max=1e6)
     sample_rate: float = option(1000.0, "Rate plan.npz (sawyer-trace plan) is sampled at (Hz); a run steps at "
-                                        "1 / sim.timestep whatever this is.", min=0, exclusive_min=True)
+                                        "1 / sim.timestep whatever this is.", min=0, exclusive_min=True, max=1e5)
 
 
 @dataclass(frozen=True)
@@ -277,8 +280,8 @@ class ControlConfig:
     feedforward: bool = option(True, "Apply the inverse-dynamics feed-forward (feedforward_pd only).")
     natural_frequency: float = option(20.0, "Closed-loop natural frequency of every joint (rad/s): Kp = w^2, "
                                             "Kd = 2 zeta w, scaled by the joint's inertia for feedforward_pd.",
-                                      min=0, exclusive_min=True)
-    damping_ratio: float = option(1.0, "Damping ratio zeta of every joint loop.", min=0)
+                                      min=0, exclusive_min=True, max=1e5)
+    damping_ratio: float = option(1.0, "Damping ratio zeta of every joint loop.", min=0, max=1e3)
     feedforward_interval: float = option(
         0.005, "Inverse dynamics of the plan is evaluated at this spacing (s) and interpolated linearly in between; "
                "the timestep evaluates it at every step.", min=0, exclusive_min=True)
@@ -293,8 +296,8 @@ class SimConfig:
     settle_time: float = option(0.5, "Seconds simulated after the plan ends, holding its last configuration.", min=0)
     chunk_steps: int = option(1000, "Steps simulated per call into MuJoCo between progress and event updates.",
                               min=1)
-    joint_damping: float = option(0.0, "Viscous damping added to every joint (N*m*s/rad).", min=0)
-    armature: float = option(0.0, "Rotor inertia added to every joint (kg*m^2).", min=0)
+    joint_damping: float = option(0.0, "Viscous damping added to every joint (N*m*s/rad).", min=0, max=1e6)
+    armature: float = option(0.0, "Rotor inertia added to every joint (kg*m^2).", min=0, max=1e3)
     max_time: float = option(600.0, "A run longer than this (simulated s) is stopped as failed.", min=0,
                              exclusive_min=True)
 

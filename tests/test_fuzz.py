@@ -106,6 +106,10 @@ def _run(tmp_path, *settings_: str) -> subprocess.CompletedProcess:
 @given(key=st.sampled_from([k for k in KEYS if not k.startswith("output.")]), value=scalars)
 @example(key="source.shape.centre", value=[1e308, 0.0, 0.0])  # a 1e308 m centre: bad input, not an overflow
 @example(key="sim.chunk_steps", value=2 ** 31 - 1)
+@example(key="ik.lm_damping", value=1e308)  # these four once ended in tracebacks from the IK or the timing
+@example(key="trajectory.trace_speed", value=5e-324)
+@example(key="trajectory.sample_rate", value=1e9)
+@example(key="control.damping_ratio", value=1e308)
 def test_run_with_any_value_exits_0_1_or_2_with_a_short_message(tmp_path_factory, key, value):
     result = _run(tmp_path_factory.mktemp("fuzz"), f"{key}={toml_text(value)}")
     if result.returncode == 2:
