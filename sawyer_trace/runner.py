@@ -152,7 +152,7 @@ def check_planned_duration(plan, scenario, source: str) -> None:
     """A plan longer than ``sim.max_time`` (with ``sim.settle_time``; trajectory mode: the supervisor's
     duration is only known as it runs), or one whose plan.npz would hold more than
     :data:`MAX_PLAN_SAMPLES` samples, is bad input, found before anything is simulated."""
-    samples = float(plan.trajectory.duration) * scenario.trajectory.sample_rate  # plan.npz in the run folder
+    samples = float(plan.trajectory.duration) * float(plan.sample_rate)  # plan.npz in the run folder
     if not samples <= MAX_PLAN_SAMPLES:
         raise UserError(f"plan.npz would hold {samples:.3g} samples of the {float(plan.trajectory.duration):.6g} s "
                         f"plan, more than {MAX_PLAN_SAMPLES:.0e}; lower trajectory.sample_rate",

@@ -248,8 +248,9 @@ class TrajectoryConfig:
                                       min=1e-6, max=1)
     acceleration_limit: float = option(4.0, "Joint acceleration limit (rad/s^2), every arm joint.", min=1e-6,
                                        max=1e6)
-    sample_rate: float = option(1000.0, "Rate plan.npz (sawyer-trace plan) is sampled at (Hz); a run steps at "
-                                        "1 / sim.timestep whatever this is.", min=0, exclusive_min=True, max=1e5)
+    sample_rate: Optional[float] = option(
+        None, "Rate plan.npz (sawyer-trace plan) is sampled at (Hz); default: the simulation rate, 1 / sim.timestep.",
+        min=0, exclusive_min=True, max=1e5)
 
 
 @dataclass(frozen=True)
