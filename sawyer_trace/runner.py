@@ -127,8 +127,15 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
         wall = time.perf_counter() - started
         summary = metrics.summary(wall)
         summary["scenario"] = scenario.name
-        while pending:
-            files.extend(pending.pop(0).close(summary))
+        failures: list[BaseException] = []
+        while pending:  # every recorder finishes (or removes) its file, even when one fails
+            recorder = pending.pop(0)
+            try:
+                files.extend(recorder.close(None if failures and not isinstance(failures[0], Exception) else summary))
+            except BaseException as error:  # noqa: BLE001 - re-raised below, after the others closed
+                failures.append(error)
+        if failures:
+            raise failures[0]
         write_plan(plan, out_dir / "plan.npz")  # for `sawyer-trace export`
         with atomic_open(out_dir / "scenario.toml", "w", encoding="utf-8") as handle:
             handle.write(f"# {scenario.name}: the scenario as run (from {loaded.source})\n")
