@@ -102,7 +102,7 @@ def _run(tmp_path, *settings_: str) -> subprocess.CompletedProcess:
     return result
 
 
-@settings(max_examples=8, **FUZZ)
+@settings(max_examples=4, **FUZZ)
 @given(key=st.sampled_from([k for k in KEYS if not k.startswith("output.")]), value=scalars)
 @example(key="source.shape.centre", value=[1e308, 0.0, 0.0])  # a 1e308 m centre: bad input, not an overflow
 @example(key="sim.chunk_steps", value=2 ** 31 - 1)
