@@ -1,6 +1,6 @@
 """The ``sawyer-trace`` command line: parses, calls the pipeline stages, reports.
 
-Exit status: 0 success, 1 a run that failed (diverged, supervisor timeout),
+Exit status: 0 success, 1 a run that failed (diverged, supervisor timeout, a write that failed),
 2 bad input (one line on stderr naming the file, the field and what is valid),
 130 interrupted.
 
@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from sawyer_trace import __version__
-from sawyer_trace.errors import RunFailed, UserError
+from sawyer_trace.errors import RunFailed, UserError, WriteFailed
 
 
 class _Parser(argparse.ArgumentParser):
@@ -224,7 +224,7 @@ def _start_live(args: argparse.Namespace, loaded):
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from sawyer_trace.record import MCAP_NAME, open_hint
-    from sawyer_trace.runner import format_summary, run_scenario
+    from sawyer_trace.runner import failure_hint, format_summary, run_scenario
     from sawyer_trace.scenario import load_scenario
 
     loaded = load_scenario(args.scenario, args.overrides)
@@ -244,7 +244,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if mcap in result.files:
         print(open_hint(mcap))
     if not result.outcome.ok:
-        raise RunFailed(f"{result.outcome.reason} (what was simulated until then is in {out})")
+        hint = failure_hint(loaded.scenario, result.outcome.reason)
+        raise RunFailed(f"{result.outcome.reason}{hint} (what was simulated until then is in {out})")
     return 0
 
 
@@ -417,6 +418,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UserError as error:
         print(f"sawyer-trace: error: {error}", file=sys.stderr)
         return 2
+    except WriteFailed as error:  # a full disk or an I/O error: FILE: CAUSE, exit status 1
+        print(f"sawyer-trace: error: {error}", file=sys.stderr)
+        return 1
     except RunFailed as error:
         print(f"sawyer-trace: run failed: {error}", file=sys.stderr)
         return 1

@@ -16,15 +16,19 @@ before anything is written.
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import json
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-from sawyer_trace.atomic import atomic_open, prepare_folder
+from sawyer_trace.atomic import atomic_open, prepare_folder, remove_stale_temporaries
 from sawyer_trace.control import Plant, build_plant
+from sawyer_trace.errors import UserError
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.model import Robot, load_robot
 from sawyer_trace.paths import build_task_path
@@ -98,42 +102,112 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
 def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool = True, record: bool = True,
                  extra_subscribers: Sequence[SimSubscriber] = (), live=None) -> RunResult:
     """Plan and simulate ``loaded.scenario``; write the summary, resolved scenario and recordings to ``out_dir``.
-    ``live``: a :class:`~sawyer_trace.record.live.LiveServer` that serves the recording's channels meanwhile."""
+
+    Everything from opening the recorders to the last file is one guarded region: whatever fails
+    there (a full disk, an interrupt, a bug) closes every recorder, leaves complete files or none
+    and no temporary files, and propagates (a failed write as :class:`~sawyer_trace.errors.WriteFailed`).
+    ``summary.json`` is written last, so a folder holding one holds the whole run. ``live``: a
+    :class:`~sawyer_trace.record.live.LiveServer` that serves the recording's channels meanwhile.
+    """
     scenario = loaded.scenario
     out_dir = Path(out_dir)
     setup = prepare_run(loaded, progress=progress)
+    check_planned_duration(setup.plan, scenario, loaded.source)
     robot, plan, plant, context = setup.robot, setup.plan, setup.plant, setup.context
+    prepare_folder(out_dir)
+    report_stale_temporaries(out_dir)
     metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
     recorders = list(make_recorders(scenario, out_dir, progress=progress, live=live)) if record else []
     bar = _SimProgress(plan.trajectory.duration + scenario.sim.settle_time, progress)
     subscribers = [metrics, *recorders, *extra_subscribers, bar]
     files: list[Path] = []
     started = time.perf_counter()
+    pending = list(recorders)
     try:
         outcome = simulate(plant, plan, scenario.control, scenario.sim, context, subscribers)
-    except BaseException:  # interrupted, or a bug: leave complete recordings or none, never temp files
-        for recorder in recorders:
-            recorder.close(None)
+        wall = time.perf_counter() - started
+        summary = metrics.summary(wall)
+        summary["scenario"] = scenario.name
+        failures: list[BaseException] = []
+        while pending:  # every recorder finishes (or removes) its file, even when one fails
+            recorder = pending.pop(0)
+            try:
+                files.extend(recorder.close(None if failures and not isinstance(failures[0], Exception) else summary))
+            except BaseException as error:  # noqa: BLE001 - re-raised below, after the others closed
+                failures.append(error)
+        if failures:
+            raise failures[0]
+        write_plan(plan, out_dir / "plan.npz")  # for `sawyer-trace export`
+        with atomic_open(out_dir / "scenario.toml", "w", encoding="utf-8") as handle:
+            handle.write(f"# {scenario.name}: the scenario as run (from {loaded.source})\n")
+            handle.write(dumps_toml(scenario_to_dict(scenario)))
+        files[:0] = [out_dir / "plan.npz", out_dir / "summary.json", out_dir / "scenario.toml"]
+        write_json(out_dir / "summary.json", summary)
+    except BaseException:  # a full disk, an interrupt, a bug: complete recordings or none, never temp files
+        bar.bar.close(note="stopped")
+        for recorder in pending:
+            with contextlib.suppress(Exception):  # the first error is the one reported
+                recorder.close(None)
         raise
-    wall = time.perf_counter() - started
-    summary = metrics.summary(wall)
-    summary["scenario"] = scenario.name
-    prepare_folder(out_dir)
-    files.append(write_plan(plan, out_dir / "plan.npz"))  # for `sawyer-trace export`
-    files.append(write_json(out_dir / "summary.json", summary))
-    with atomic_open(out_dir / "scenario.toml", "w", encoding="utf-8") as handle:
-        handle.write(f"# {scenario.name}: the scenario as run (from {loaded.source})\n")
-        handle.write(dumps_toml(scenario_to_dict(scenario)))
-    files.append(out_dir / "scenario.toml")
-    failures: list[BaseException] = []
-    for recorder in recorders:  # every recorder finishes (or removes) its file, even when one fails
-        try:
-            files.extend(recorder.close(None if failures and not isinstance(failures[0], Exception) else summary))
-        except BaseException as error:  # noqa: BLE001 - re-raised below, after the others closed
-            failures.append(error)
-    if failures:
-        raise failures[0]
     return RunResult(summary=summary, outcome=outcome, out_dir=out_dir, files=files, plan=plan)
+
+
+#: Most samples of the plan written to plan.npz (a 10-minute run at 1 kHz has 600 000).
+MAX_PLAN_SAMPLES = 1e7
+
+
+def check_planned_duration(plan, scenario, source: str) -> None:
+    """A plan longer than ``sim.max_time`` (with ``sim.settle_time``; trajectory mode: the supervisor's
+    duration is only known as it runs), or one whose plan.npz would hold more than
+    :data:`MAX_PLAN_SAMPLES` samples, is bad input, found before anything is simulated."""
+    samples = float(plan.trajectory.duration) * float(plan.sample_rate)  # plan.npz in the run folder
+    if not samples <= MAX_PLAN_SAMPLES:
+        raise UserError(f"plan.npz would hold {samples:.3g} samples of the {float(plan.trajectory.duration):.6g} s "
+                        f"plan, more than {MAX_PLAN_SAMPLES:.0e}; lower trajectory.sample_rate",
+                        file=source, field="trajectory.sample_rate")
+    if scenario.control.mode != "trajectory":
+        return
+    duration = float(plan.trajectory.duration) + scenario.sim.settle_time
+    if not duration <= scenario.sim.max_time:
+        raise UserError(f"the planned run takes {duration:.6g} s of simulated time (trajectory "
+                        f"{float(plan.trajectory.duration):.6g} s + settle_time {scenario.sim.settle_time:g} s), "
+                        f"more than sim.max_time = {scenario.sim.max_time:g} s; raise sim.max_time or shorten "
+                        "the run (fewer waypoints, higher trajectory speeds, a shorter sim.settle_time)",
+                        file=source, field="sim.max_time")
+
+
+#: Keys that decide whether the closed loop is stable, as (section, field).
+_STABILITY_KEYS = (("control", "natural_frequency"), ("control", "damping_ratio"), ("control", "law"),
+                   ("sim", "timestep"), ("sim", "armature"), ("sim", "joint_damping"))
+
+
+def failure_hint(scenario, reason: str) -> str:
+    """For a run that became unstable, the keys to look at: those of :data:`_STABILITY_KEYS` set away
+    from their defaults (else natural frequency and timestep); empty for other failures."""
+    text = reason.lower()
+    if not any(word in text for word in ("unstable", "non-finite", "diverged", "badqacc")):
+        return ""
+    changed = []
+    for section, name in _STABILITY_KEYS:
+        config = getattr(scenario, section)
+        default = {f.name: f.default for f in dataclasses.fields(config)}[name]
+        if getattr(config, name) != default:
+            changed.append(f"{section}.{name} = {getattr(config, name)!r}")
+    if not changed:
+        changed = [f"control.natural_frequency = {scenario.control.natural_frequency:g}",
+                   f"sim.timestep = {scenario.sim.timestep:g}"]
+    omega_dt = scenario.control.natural_frequency * scenario.sim.timestep
+    return f"; the closed loop is unstable with {', '.join(changed)} (w*dt = {omega_dt:.3g}): change these"
+
+
+def report_stale_temporaries(out_dir: Path) -> list[Path]:
+    """Remove the temporary files that killed runs left in ``out_dir``; say so in one line on stderr."""
+    removed = remove_stale_temporaries(out_dir)
+    if removed:
+        names = ", ".join(p.name for p in removed[:3]) + (", ..." if len(removed) > 3 else "")
+        print(f"sawyer-trace: removed {len(removed)} temporary file{'s' if len(removed) > 1 else ''} left in "
+              f"{out_dir} by an earlier run that did not finish ({names})", file=sys.stderr)
+    return removed
 
 
 def format_summary(summary: dict) -> str:

@@ -23,6 +23,7 @@ closed: each is pen-down at its first point and pen-up at its last.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,7 @@ import numpy as np
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths import csvfile, parametric
 from sawyer_trace.paths.compose import approach_start, compose_path, order_loops
-from sawyer_trace.paths.image import find_boundaries
+from sawyer_trace.paths.image import find_boundaries, plausibility_warning
 from sawyer_trace.paths.mapping import pixels_to_world, plane_normal, tool_quaternion
 from sawyer_trace.paths.membrane import membrane_segments
 from sawyer_trace.paths.order import (
@@ -50,8 +51,14 @@ def image_loops(scenario: Scenario, base_dir: str | Path | None = None) -> tuple
     """World boundaries of the image source: ``(trace loops, reference loops)``, oriented and
     resampled but not yet ordered (metres)."""
     source, mapping = scenario.source, scenario.mapping
-    found = find_boundaries(resolve_data_path(source.image, base_dir), source.segmentation)
+    image = resolve_data_path(source.image, base_dir)
+    found = find_boundaries(image, source.segmentation)
+    warning = plausibility_warning(found, image)
+    if warning:  # one line on stderr, for the waypoints, plan and run commands alike
+        print(warning, file=sys.stderr)
     normal = plane_normal(mapping)
+    perimeter = sum(float(np.linalg.norm(np.diff(o, axis=0, append=o[:1]), axis=1).sum()) for o in found.outlines)
+    _check_sizes(scenario, perimeter * mapping.scale)
     traces, references = [], []
     for outline in found.outlines:
         world = orient(pixels_to_world(outline, mapping), normal, source.direction)
@@ -116,7 +123,21 @@ def _drawing_path(strokes, scenario: Scenario) -> tuple[TaskPath, StrokeOrder]:
 
 def build_task_path_ordered(scenario: Scenario, base_dir: str | Path | None = None) -> tuple[TaskPath, StrokeOrder | None]:
     """:func:`build_task_path` and the stroke order it used (None where the kind has no strokes to order:
-    a CSV with a kind column)."""
+    a CSV with a kind column). A path of more than :data:`MAX_WAYPOINTS` points, or one reaching
+    farther than :data:`MAX_DISTANCE`, is a UserError naming the keys that place it."""
+    _check_sizes(scenario)
+    path, order = _build_ordered(scenario, base_dir)
+    far = float(np.max(np.abs(path.position), initial=0.0))  # largest coordinate: no overflow on the way
+    if not far <= MAX_DISTANCE:  # also inf and nan
+        keys = _PLACING_KEYS.get(scenario.source.kind, "source.shape.centre, source.shape size")
+        keys += ", mapping.approach_height, mapping.hover_height"
+        raise UserError(f"the path reaches {far:.3g} m along a world axis (more than {MAX_DISTANCE:g} m; the "
+                        f"Sawyer reaches about 1.3 m): check {keys}", field="mapping" if scenario.source.kind == "image"
+                        else "source")
+    return path, order
+
+
+def _build_ordered(scenario: Scenario, base_dir: str | Path | None = None) -> tuple[TaskPath, StrokeOrder | None]:
     source, mapping = scenario.source, scenario.mapping
     quat = tool_quaternion(mapping)
     if source.kind == "svg":
@@ -156,6 +177,41 @@ def build_task_path_ordered(scenario: Scenario, base_dir: str | Path | None = No
     reference = PolylineReference((shape.reference,), (shape.closed,))
     return compose_path(order.apply([shape.trace]), [shape.closed], mapping, plane_normal(mapping), quat,
                         reference), order
+
+
+#: The most points a path may have (a 10-minute drawing at 2 mm spacing has about 15 000).
+MAX_WAYPOINTS = 1_000_000
+
+
+def _check_count(count: float, field: str, what: str) -> None:
+    """Refuse a path of more than :data:`MAX_WAYPOINTS` points before any array is made."""
+    if not count <= MAX_WAYPOINTS:  # also inf and nan
+        shown = f"{count:.3g}" if isinstance(count, float) else str(count)
+        raise UserError(f"{what} gives {shown} points, more than {MAX_WAYPOINTS:,}", field=field)
+
+
+def _check_sizes(scenario: Scenario, perimeter_m: float | None = None) -> None:
+    source = scenario.source
+    _check_count(scenario.mapping.approach_points, "mapping.approach_points", "the approach")
+    shape = source.shape
+    length = {"circle": 2 * np.pi * shape.radius, "rectangle": 2 * (shape.width + shape.height),
+              "spiral": 2 * np.pi * shape.turns * 0.5 * (shape.inner_radius + shape.radius)}.get(source.kind, perimeter_m)
+    if source.kind == "membrane":  # num_samples segments, none longer than the box's diagonal three times over
+        membrane = source.membrane
+        _check_count(membrane.num_samples ** 2, "source.membrane.num_samples", "the membrane's segments")
+        _check_count((2 * membrane.grid + 1) ** 2, "source.membrane.grid", "the membrane's surface grid")
+        if getattr(membrane, "follow_surface", False):
+            diagonal = float(np.linalg.norm(np.subtract(membrane.box_max, membrane.box_min)))
+            length = 3 * membrane.num_samples * diagonal
+    if length is not None:
+        _check_count(float(length) / source.spacing, "source.spacing", f"a {length:.3g} m shape at this spacing")
+
+
+#: Waypoints farther than this along a world axis (m) are a mistake (the Sawyer reaches about 1.3 m).
+MAX_DISTANCE = 100.0
+_PLACING_KEYS = {"image": "mapping.origin, mapping.scale", "membrane": "source.membrane.box_min, box_max",
+                 "csv": "the x, y, z of source.csv", "svg": "mapping.origin, mapping.scale",
+                 "text": "mapping.origin, mapping.scale"}
 
 
 def build_task_path(scenario: Scenario, base_dir: str | Path | None = None) -> TaskPath:

@@ -30,7 +30,8 @@ topic                          schema                       content
                                                             its norm, joint error, distance to the waypoint
 ``/events``                    JSON ``sawyer_trace/...``    waypoint reached, segment start/end, saturation ...
 ``/trace``                     foxglove.SceneUpdate         the end-effector path so far, one line strip
-                                                            (points ``output.trace_spacing`` apart)
+                                                            (points ``output.trace_spacing`` apart; at
+                                                            most 5 000, thinned evenly beyond that)
 ``/camera/NAME``               foxglove.CompressedVideo     H.264 Annex B, one frame a message (video on)
 ``/camera/NAME/calibration``   foxglove.CameraCalibration   pinhole model of that camera (every second)
 ``/source/image``              foxglove.CompressedImage     the input image with the boundaries found (PNG)
@@ -70,6 +71,8 @@ from foxglove.messages import (
 from sawyer_trace import __version__
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.record import scene, wire
+from sawyer_trace.record.mcapio import CheckedMcap
+from sawyer_trace.record.tracestrip import DecimatedStrip
 from sawyer_trace.record.frames import WORLD_FRAME, LinkFrames, mat_to_quat, quat_multiply
 from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.record.sampling import NS_PER_S, ArcSelector, RateSelector, to_ns
@@ -365,8 +368,9 @@ class McapRecorder(SimSubscriber):
         tmp = stack.enter_context(atomic_path(self.path))
         self._ctx = foxglove.Context()
         options = MCAPWriteOptions(compression_threads=0, profile="")  # one zstd thread: the same bytes anywhere
-        try:
-            self._writer = foxglove.open_mcap(tmp, allow_overwrite=True, context=self._ctx, writer_options=options)
+        try:  # through a file object of ours: a failed write stops the run (see mcapio)
+            self._io = CheckedMcap(tmp, self.path, context=self._ctx, writer_options=options)
+            self._writer = self._io.writer
         except BaseException:
             stack.__exit__(*sys.exc_info())
             raise
@@ -382,7 +386,7 @@ class McapRecorder(SimSubscriber):
         self._trace_rows = RateSelector(self.output.trace_rate)
         self._second_rows = RateSelector(1.0)
         self._trace_keep = ArcSelector(self.output.trace_spacing)
-        self._trace_points = bytearray()  # the kept path so far, encoded (wire.line_points)
+        self._trace_strip = DecimatedStrip()  # the kept path so far, encoded, bounded in size
         self._trace_encoder = wire.LineStripUpdate("trace", WORLD_FRAME, 0.003, TRACE_COLOUR)
         self._static = self._static_transforms()
         self._robot = scene.RobotDrawing(model, self._link_of_body)
@@ -470,6 +474,7 @@ class McapRecorder(SimSubscriber):
             self._ch_ghost_tf.log_many(self._ghost_tf_encoder.encode(ns, values[len(ns):]), ns.tolist())
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
+        self._io.check()
 
     def _flush_live(self, until: int | None) -> None:
         if self.live is not None:
@@ -510,17 +515,18 @@ class McapRecorder(SimSubscriber):
             topic.mirror(data, times)
 
     def _log_trace(self, chunk: StateChunk) -> None:
-        kept = self._trace_keep.select(chunk.ee_pos)
+        strip = self._trace_strip
+        kept = strip.thin(self._trace_keep.select(chunk.ee_pos))
         cursor = 0
         for k in self._trace_rows.select(chunk.time).tolist():  # every kept point up to row k, then row k
             upto = int(np.searchsorted(kept, k, side="right"))
-            self._trace_points += wire.line_points(chunk.ee_pos[kept[cursor:upto]])
+            strip.extend(chunk.ee_pos[kept[cursor:upto]])
             cursor = upto
             ns = to_ns(chunk.time[k])
-            with memoryview(self._trace_points) as so_far:  # released before the path grows again
+            with memoryview(strip.encoded) as so_far:  # released before the path grows again
                 data = self._trace_encoder.encode(ns, so_far, wire.line_points(chunk.ee_pos[k]))
             self._ch_trace.log(data, ns)
-        self._trace_points += wire.line_points(chunk.ee_pos[kept[cursor:]])
+        strip.extend(chunk.ee_pos[kept[cursor:]])
 
     # ------------------------------------------------------------------ events, video, end
 
@@ -570,8 +576,10 @@ class McapRecorder(SimSubscriber):
                                                   "time": repr(float(o.time)), "reason": o.reason})
             if summary:
                 writer.write_metadata("summary", flatten_summary(summary))
-            writer.close()
+            self._io.close()
         except BaseException:
+            with contextlib.suppress(Exception):
+                self._io.close()  # the SDK's writer is never left open (see mcapio)
             stack.__exit__(*sys.exc_info())  # removes the unfinished file
             raise
         stack.close()

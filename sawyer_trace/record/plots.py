@@ -156,7 +156,7 @@ def plot_joint_torques(time: np.ndarray, torque: np.ndarray, names, limits, titl
 
 
 def save_figure(fig, path: Path) -> Path:
-    """Write ``fig`` as PNG atomically."""
+    """Write ``fig`` as PNG atomically (the figure is not registered with pyplot: nothing to release)."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
     return path
@@ -242,4 +242,5 @@ class PlotRecorder(SimSubscriber):
         """Write the PNGs into the plots folder (none when the run never produced a sample)."""
         if not self._started or not sum(len(t) for t in self._series.time):
             return []
-        return [save_figure(fig, self.out_dir / file) for file, fig in self.figures().items()]
+        figures = self.figures()  # plain Figures, not registered with pyplot: nothing stays open
+        return [save_figure(fig, self.out_dir / file) for file, fig in figures.items()]
