@@ -22,6 +22,13 @@ Two control laws, both with the same closed-loop error dynamics
     τ = M(q)(q̈_d + ω² e + 2ζω ė) + c(q, q̇), evaluated every step by
     ``mj_inverse`` on the measured state (a Python call per step: slower).
 
+With a pen (``tool.kind = "pen"``, :mod:`sawyer_trace.tool`) the model has one
+more joint, the pen's passive slide in its holder: it gets no actuator and no
+gains; the control, the reference and every per-joint array stay on the robot's
+own joints (``Plant.qpos_index`` / ``Plant.dof_index`` locate them in the
+model), and the inverse-dynamics feed-forward carries the expected contact
+wrench ``−Jᵀ f`` of the planned press (:class:`sawyer_trace.tool.ContactFeedforward`).
+
 The total actuator torque at each joint is clamped by MuJoCo to the URDF
 effort limit (the joint's ``actuatorfrcrange``); a step in which any joint is
 at its limit counts as saturated.
@@ -85,6 +92,16 @@ class Plant:
     torque: slice
     ee_pos: slice
     ee_quat: slice
+    qpos_index: np.ndarray | None = None  # qpos addresses of the controlled joints (None: all of qpos)
+    dof_index: np.ndarray | None = None  # their dof addresses
+    contact: object = None  # a sawyer_trace.tool.ContactFeedforward when the pen is on
+    reference_pose: object = None  # q_ref (K, n) -> traced point (K, 3), (K, 4); None: FK of ee_site
+
+    def __post_init__(self) -> None:
+        if self.qpos_index is None:
+            object.__setattr__(self, "qpos_index", np.arange(self.model.nq))
+        if self.dof_index is None:
+            object.__setattr__(self, "dof_index", np.arange(self.model.nv))
 
     @property
     def timestep(self) -> float:
@@ -93,8 +110,9 @@ class Plant:
     def state(self, q: np.ndarray, qd: np.ndarray | None = None, time: float = 0.0) -> np.ndarray:
         """A full physics state vector (mjSTATE_FULLPHYSICS) at configuration ``q`` and velocity ``qd``."""
         data = mujoco.MjData(self.model)
-        data.qpos[:] = q
-        data.qvel[:] = 0.0 if qd is None else qd
+        data.qpos[self.qpos_index] = q
+        if qd is not None:
+            data.qvel[self.dof_index] = qd
         data.time = time
         out = np.zeros(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
         mujoco.mj_getState(self.model, data, out, mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -102,19 +120,26 @@ class Plant:
 
 
 def build_plant(spec: mujoco.MjSpec, ee_site: str, effort_limits: np.ndarray, q0: np.ndarray,
-                config: ControlConfig) -> Plant:
+                config: ControlConfig, *, contact=None, reference_pose=None) -> Plant:
     """Add the control actuators and sensors to a copy of ``spec`` (the robot scene) and compile it.
 
-    ``spec`` must carry one torque actuator per joint named after it (as
-    :func:`sawyer_trace.model.convert_urdf` makes). Gains are scaled by the
-    joint inertias at ``q0``.
+    ``spec`` must carry one torque actuator per controlled joint named after
+    it (as :func:`sawyer_trace.model.convert_urdf` makes); other joints (the
+    pen's slide) stay passive. Gains are scaled by the joint inertias at
+    ``q0``. ``contact`` and ``reference_pose``: see :class:`Plant` (the pen).
     """
     spec = spec.copy()
-    joint_names = [j.name for j in spec.joints]
+    actuated = {a.name for a in spec.actuators}
+    joint_names = [j.name for j in spec.joints if j.name in actuated]
     for actuator in spec.actuators:  # the joint's actuatorfrcrange clamps the total torque instead
         actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
     base_model = spec.compile()
-    gains = mass_scaled_gains(base_model, q0, config.natural_frequency, config.damping_ratio)
+    qpos_index = np.array([base_model.jnt_qposadr[base_model.joint(n).id] for n in joint_names])
+    dof_index = np.array([base_model.jnt_dofadr[base_model.joint(n).id] for n in joint_names])
+    full_q0 = mujoco.MjData(base_model).qpos.copy()
+    full_q0[qpos_index] = q0
+    full_gains = mass_scaled_gains(base_model, full_q0, config.natural_frequency, config.damping_ratio)
+    gains = Gains(kp=full_gains.kp[dof_index], kd=full_gains.kd[dof_index])
     law = config.law if config.enabled else "off"  # off: the torque actuators stay at zero, no servos
     if law == "feedforward_pd":
         for name, kp, kd in zip(joint_names, gains.kp, gains.kd):
@@ -134,11 +159,23 @@ def build_plant(spec: mujoco.MjSpec, ee_site: str, effort_limits: np.ndarray, q0
     dynamics = spec.compile()
     dynamics.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     n = len(joint_names)
+    first = sensor_slice(model, f"torque:{joint_names[0]}").start  # the torques are consecutive
     motor = np.array([model.actuator(name).id for name in joint_names])
     servo = np.array([model.actuator(SERVO_PREFIX + name).id for name in joint_names]) if law == "feedforward_pd" \
         else np.zeros(0, dtype=int)
     return Plant(model=model, dynamics=dynamics, law=law, gains=gains, effort_limits=np.asarray(effort_limits, float),
-                 motor=motor, servo=servo, torque=slice(0, n), ee_pos=slice(n, n + 3), ee_quat=slice(n + 3, n + 7))
+                 motor=motor, servo=servo, torque=slice(first, first + n), ee_pos=sensor_slice(model, "ee:pos"),
+                 ee_quat=sensor_slice(model, "ee:quat"),
+                 qpos_index=qpos_index, dof_index=dof_index, contact=contact, reference_pose=reference_pose)
+
+
+def sensor_slice(model: mujoco.MjModel, name: str) -> slice | None:
+    """Where sensor ``name`` lies in ``sensordata``, or None when the model has no such sensor."""
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+    if sid < 0:
+        return None
+    adr = int(model.sensor_adr[sid])
+    return slice(adr, adr + int(model.sensor_dim[sid]))
 
 
 class InverseDynamics:
@@ -147,16 +184,26 @@ class InverseDynamics:
     def __init__(self, plant: Plant):
         self._model = plant.dynamics
         self._data = mujoco.MjData(self._model)
+        self._qpos = plant.qpos_index
+        self._dof = plant.dof_index
+        self._contact = plant.contact
+        if plant.contact is not None:
+            from sawyer_trace.tool import SLIDE_JOINT
+
+            self._slide = int(self._model.jnt_qposadr[self._model.joint(SLIDE_JOINT).id])
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         out = np.empty_like(np.atleast_2d(q))
         data = self._data
         for k, (qk, vk, ak) in enumerate(zip(np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd))):
-            data.qpos[:] = qk
-            data.qvel[:] = vk
-            data.qacc[:] = ak
+            data.qpos[self._qpos] = qk
+            data.qvel[self._dof] = vk
+            data.qacc[self._dof] = ak
+            wrench = 0.0
+            if self._contact is not None:  # the pen at its planned compression, its contact force on the arm
+                data.qpos[self._slide], wrench = self._contact.state(qk, vk)
             mujoco.mj_inverse(self._model, data)
-            out[k] = data.qfrc_inverse
+            out[k] = data.qfrc_inverse[self._dof] + wrench
         return out
 
 
@@ -170,7 +217,7 @@ def feedforward_controls(plant: Plant, q_ref: np.ndarray, qd_ref: np.ndarray, qd
     """
     controls = np.zeros((len(q_ref), plant.model.nu))
     kd = plant.gains.kd
-    implicit = kd + plant.model.dof_damping
+    implicit = kd + plant.model.dof_damping[plant.dof_index]
     controls[:, plant.motor] = tau_ff + kd * qd_ref + plant.timestep * implicit * qdd_ref
     controls[:, plant.servo] = q_ref
     return controls

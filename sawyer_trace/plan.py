@@ -105,6 +105,18 @@ def trace_steps(plan: "Plan", waypoint: np.ndarray) -> np.ndarray:
     return along[np.asarray(waypoint, dtype=np.int64)]
 
 
+def _contact_timing(task_path, index: np.ndarray) -> dict:
+    """The pen's force ramps (a :class:`sawyer_trace.tool.ContactPath`): segment minimum durations and rests,
+    over the reachable waypoints ``index``."""
+    min_time = getattr(task_path, "min_time", None)
+    if min_time is None:
+        return {}
+    # a segment between reachable waypoints spans the path's segments in between: the longest minimum counts
+    spans = np.maximum.reduceat(np.r_[np.asarray(min_time, dtype=float), 0.0], index)[:-1] if len(index) > 1 \
+        else np.zeros(0)
+    return {"min_durations": spans, "rests": np.asarray(task_path.rest)[index]}
+
+
 def path_ik(robot: Robot, config: IKConfig) -> PathIK:
     """The IK solver a scenario's ``[ik]`` section describes."""
     return PathIK(robot, weights=config.weights, orientation=config.orientation,
@@ -144,7 +156,8 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
                            trace_segments(task_path.kind[index], task_path.segment[index]),
                            kind=trajectory_config.kind, degree=trajectory_config.bspline_degree,
                            trace_speed=trajectory_config.trace_speed, travel_speed=trajectory_config.travel_speed,
-                           velocity_limits=vmax, acceleration_limits=amax)
+                           velocity_limits=vmax, acceleration_limits=amax,
+                           **_contact_timing(task_path, index))
     return Plan(task_path=task_path, ik=result, trajectory=trajectory, joint_names=tuple(robot.joint_names),
                 velocity_limits=vmax, acceleration_limits=amax, sample_rate=trajectory_config.sample_rate)
 

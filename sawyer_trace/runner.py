@@ -35,6 +35,7 @@ from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
 from sawyer_trace.scene import add_tracing_surface
 from sawyer_trace.sim import simulate
 from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber
+from sawyer_trace.tool import TIP_SITE, add_pen, setup_pen
 
 
 @dataclass
@@ -90,11 +91,20 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
     robot = load_sawyer(ConvertOptions(damping=scenario.sim.joint_damping, armature=scenario.sim.armature,
                                        timestep=scenario.sim.timestep))
     task_path = build_task_path(scenario, loaded.base_dir)
+    pen = setup_pen(scenario, robot, task_path)  # the pen: its tip is the end effector, the path presses
+    hand = robot.ee_site
+    if pen is not None:
+        robot, task_path = pen.robot, pen.task_path
     plan = plan_path(robot, task_path, scenario.ik, scenario.trajectory, progress=progress, source=loaded.source)
     spec = robot.spec.copy()
     image = resolve_data_path(scenario.source.image, loaded.base_dir) if scenario.source.kind == "image" else None
     add_tracing_surface(spec, scenario, task_path, image)
-    plant = build_plant(spec, robot.ee_site, robot.effort_limits, plan.waypoint_q[0], scenario.control)
+    if pen is None:
+        plant = build_plant(spec, robot.ee_site, robot.effort_limits, plan.waypoint_q[0], scenario.control)
+    else:
+        add_pen(spec, hand, scenario.tool)
+        plant = build_plant(spec, TIP_SITE, robot.effort_limits, plan.waypoint_q[0], scenario.control,
+                            contact=pen.feedforward(), reference_pose=pen.reference_pose)
     context = SimContext(robot=robot, model=plant.model, plan=plan, scenario=scenario, timestep=plant.timestep,
                          mode=scenario.control.mode)
     return RunSetup(robot=robot, plan=plan, plant=plant, context=context)

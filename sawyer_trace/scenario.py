@@ -235,6 +235,61 @@ class ControlConfig:
         0.005, "Inverse dynamics of the plan is evaluated at this spacing (s) and interpolated linearly in between; "
                "the timestep evaluates it at every step.", min=0, exclusive_min=True)
     supervisor: SupervisorConfig = section(SupervisorConfig, "The waypoint supervisor.")
+    contact_force: float = option(
+        2.0, "Normal force the pen presses with while drawing (N, along the surface normal at the contact; "
+             "tool.kind = pen only); 0 = touch without pressing.", min=0)
+
+
+@dataclass(frozen=True)
+class ToolConfig:
+    """The tool at the right_hand frame: none (the bare flange traces in the air) or a spring-loaded felt-tip pen
+    that touches the surface (see docs/drawing.md)."""
+
+    kind: Literal["none", "pen"] = option(
+        "none", "none: the right_hand frame is the traced point and the surface is visual only; pen: a felt-tip "
+                "pen in a spring-loaded holder draws on a collision surface.")
+    length: float = option(0.15, "Distance from the right_hand frame to the pen tip with the spring at its stop (m).",
+                           min=0.03, max=0.5)
+    holder_radius: float = option(0.015, "Radius of the pen holder, a cylinder at the right_hand frame (m).",
+                                  min=0.002, max=0.05)
+    holder_length: float = option(0.06, "Length of the pen holder along the tool axis (m).", min=0.005, max=0.2)
+    holder_mass: float = option(0.12, "Mass of the holder, rigid with the last link (kg).", min=0, max=2)
+    pen_radius: float = option(0.005, "Radius of the pen barrel, a capsule (m).", min=0.001, max=0.02)
+    pen_mass: float = option(0.015, "Mass of the pen, the part that slides in the holder (kg).", min=0.001, max=0.5)
+    tip_radius: float = option(0.0005, "Radius of the felt tip, a sphere (m).", min=0.0001, max=0.005)
+    travel: float = option(0.008, "Spring travel of the holder: how far the pen can be pushed in (m).",
+                           min=0.001, max=0.05)
+    stiffness: float = option(300.0, "Spring stiffness of the holder (N/m).", min=1, max=1e5)
+    damping: float = option(3.0, "Viscous damping of the pen's slide in the holder (N*s/m).", min=0, max=1e3)
+    preload: float = option(0.5, "Spring force with the pen at its stop (N): the force needed to start pushing it in.",
+                            min=0, max=50)
+    friction: float = option(0.3, "Sliding friction coefficient of the tip on the surface (felt on paper); 0 = "
+                                  "frictionless.", min=0, max=2)
+    solref: tuple[float, ...] = option(
+        (0.01, 0.7), "MuJoCo solref of the tip contact [time constant (s), damping ratio]: how soft the felt is.",
+        min=0, length=2)
+    solimp: tuple[float, ...] = option(
+        (0.9, 0.9, 0.001, 0.5, 2.0), "MuJoCo solimp of the tip contact [dmin, dmax, width (m), midpoint, power].",
+        min=0, length=5)
+    ink_threshold: float = option(0.2, "The tip lays ink where it presses with at least this normal force (N).",
+                                  min=0, exclusive_min=True)
+    max_force: float = option(5.0, "Steps with a normal force above this count as over the limit (N).",
+                              min=0, exclusive_min=True)
+    ramp_time: float = option(0.15, "Duration of the touch-down and lift-off force ramps (s).", min=0.005, max=5)
+    standoff: float = option(0.0, "Plan the tip this far off the surface along its normal (m; > 0 above it: a dry "
+                                  "run that must lay no ink).", min=-0.005, max=0.05)
+    ink_width: float = option(0.0008, "Width of the ink line in ink.png and the video (m).", min=0,
+                              exclusive_min=True, max=0.01)
+    ink_pixel: float = option(0.0002, "Pixel size of ink.png for sources without an image: membrane and shapes (m).",
+                              min=1e-5, max=0.01)
+
+    def __post_init__(self) -> None:
+        if self.holder_length >= self.length:
+            raise ValueError(f"holder_length {self.holder_length} must be shorter than length {self.length}")
+        if self.solref[0] <= 0:
+            raise ValueError(f"solref {list(self.solref)}: the time constant must be > 0")
+        if not (0 < self.solimp[0] <= self.solimp[1] < 1):
+            raise ValueError(f"solimp {list(self.solimp)}: need 0 < dmin <= dmax < 1")
 
 
 @dataclass(frozen=True)
@@ -291,6 +346,7 @@ class Scenario:
     trajectory: TrajectoryConfig = section(TrajectoryConfig, "Timing and interpolation of the joint trajectory.")
     output: OutputConfig = section(OutputConfig, "What a run records: run.mcap, video.mp4, plots.")
     control: ControlConfig = section(ControlConfig, "The joint controller and how it is driven.")
+    tool: ToolConfig = section(ToolConfig, "The tool at right_hand: none, or a spring-loaded pen that draws.")
     sim: SimConfig = section(SimConfig, "The physics simulation.")
 
 

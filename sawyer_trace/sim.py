@@ -82,6 +82,30 @@ class Waypoints:
         return bounds
 
 
+class _ContactSensors:
+    """The pen's sensors in ``sensordata``: normal force (touch), the strongest contact's point and normal,
+    the spring compression (see :mod:`sawyer_trace.tool`)."""
+
+    def __init__(self, model: mujoco.MjModel):
+        from sawyer_trace.control import sensor_slice
+        from sawyer_trace.tool import CONTACT_SENSOR, SLIDE_SENSOR, TOUCH_SENSOR
+
+        self.force = sensor_slice(model, TOUCH_SENSOR)
+        contact = sensor_slice(model, CONTACT_SENSOR)  # found, pos (3), normal (3)
+        self.found = contact.start
+        self.pos = slice(contact.start + 1, contact.start + 4)
+        self.normal = slice(contact.start + 4, contact.start + 7)
+        self.slide = sensor_slice(model, SLIDE_SENSOR)
+
+    def fields(self, sensors: np.ndarray, model_qpos: np.ndarray) -> dict:
+        found = sensors[:, self.found] > 0
+        pos = np.where(found[:, None], sensors[:, self.pos], np.nan)
+        return {"contact_force": sensors[:, self.force.start].copy(), "contact_pos": pos,
+                "model_qpos": model_qpos,
+                "contact_normal": np.where(found[:, None], -sensors[:, self.normal], np.nan),
+                "compression": sensors[:, self.slide.start].copy()}
+
+
 class _Feedforward:
     """τ_ff of a reference on a global knot grid (every ``interval`` s), interpolated linearly to any time."""
 
@@ -170,7 +194,7 @@ class Simulation:
         self.subscribers = list(subscribers)
         self.ee_site = self.model.site(self.model.sensor_objid[self.model.sensor("ee:pos").id]).name
         self.messages: list[str] = []  # MuJoCo's warning texts, collected by simulate()
-        self.nq = self.model.nq
+        self.nq = len(plant.qpos_index)  # the controlled joints (the pen's slide is not one)
         self.h = plant.timestep
         self.data = mujoco.MjData(self.model)
         self.feedforward = _Feedforward(plant, control.feedforward_interval,
@@ -179,8 +203,9 @@ class Simulation:
         self.state = plant.state(waypoints.q[0])
         self.step = 0
         self._was_saturated = False
-        self._qpos_slice = slice(1, 1 + self.nq)
-        self._qvel_slice = slice(1 + self.nq, 1 + self.nq + self.model.nv)
+        self._qpos_slice = 1 + plant.qpos_index
+        self._qvel_slice = 1 + self.model.nq + plant.dof_index
+        self._contact = _ContactSensors(self.model) if plant.contact is not None else None
 
     # ------------------------------------------------------------------ events and subscribers
 
@@ -206,31 +231,37 @@ class Simulation:
                 controls = np.zeros((count, self.model.nu))
                 controls[:, self.plant.motor] = self.plant.gains.kd * qd_ref
                 controls[:, self.plant.servo] = q_ref
-        ref_pos, ref_quat = site_pose_quats(self.model, q_ref, self.ee_site)
+        if self.plant.reference_pose is not None:
+            ref_pos, ref_quat = self.plant.reference_pose(q_ref)
+        else:
+            ref_pos, ref_quat = site_pose_quats(self.model, q_ref, self.ee_site)
         return _ChunkPlan(t=t, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, controls=controls, target=target,
                           ref_ee_pos=ref_pos, ref_ee_quat=ref_quat)
 
     def execute(self, plan: _ChunkPlan, initial: np.ndarray) -> tuple:
         """Simulate a prepared chunk from the state ``initial``: (qpos, qvel, sensordata, final state,
-        MuJoCo's warning counters and the warning texts it printed during the chunk).
+        MuJoCo's warning counters, the warning texts it printed during the chunk and the whole model's qpos
+        of each row).
 
         Rows are the states *before* each step, so they pair with the sensors of that step.
         """
         heard = len(self.messages)
         if plan.controls is None:
-            qpos, qvel, sensors, final = self._step_computed_torque(initial, plan.q_ref, plan.qd_ref, plan.qdd_ref)
+            qpos, qvel, sensors, final, model_qpos = self._step_computed_torque(initial, plan.q_ref, plan.qd_ref,
+                                                                                plan.qdd_ref)
         else:
             states, sensors = rollout.rollout(self.model, self.data, initial, plan.controls[None])
             states, sensors = states[0], sensors[0]
             before = np.vstack([initial[None], states[:-1]])
             qpos, qvel, final = before[:, self._qpos_slice], before[:, self._qvel_slice], states[-1].copy()
+            model_qpos = before[:, 1:1 + self.model.nq]
         # read here, on the thread that stepped, before the next chunk reuses self.data
         warnings = [(mujoco.mjtWarning(i).name, int(w.number)) for i, w in enumerate(self.data.warning) if w.number]
-        return qpos, qvel, sensors, final, warnings, self.messages[heard:]
+        return qpos, qvel, sensors, final, warnings, self.messages[heard:], model_qpos
 
     def finish(self, plan: _ChunkPlan, result) -> StateChunk:
         """Hand a simulated chunk to the subscribers, emit its saturation events, check its health."""
-        qpos, qvel, sensors, final, warnings, messages = result
+        qpos, qvel, sensors, final, warnings, messages, model_qpos = result
         self.state = final
         torque = sensors[:, self.plant.torque]
         saturated = np.any(np.abs(torque) >= self.plant.effort_limits * (1 - 1e-9), axis=1)
@@ -240,7 +271,8 @@ class Simulation:
             ee_pos=sensors[:, self.plant.ee_pos], ee_quat=sensors[:, self.plant.ee_quat],
             target_pos=self.waypoints.position[target], target_quat=self.waypoints.quat[target],
             waypoint=self.waypoints.index[target], saturated=saturated,
-            ref_ee_pos=plan.ref_ee_pos, ref_ee_quat=plan.ref_ee_quat)
+            ref_ee_pos=plan.ref_ee_pos, ref_ee_quat=plan.ref_ee_quat,
+            **(self._contact.fields(sensors, model_qpos) if self._contact is not None else {}))
         self._saturation_events(chunk)
         self.step += len(plan.t)
         self._check_health(chunk, warnings, messages)
@@ -258,19 +290,21 @@ class Simulation:
         mujoco.mj_setState(self.model, data, initial, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         count = len(q_ref)
         qpos = np.empty((count, self.nq))
-        qvel = np.empty((count, self.model.nv))
+        qvel = np.empty((count, self.nq))
         sensors = np.empty((count, self.model.nsensordata))
+        model_qpos = np.empty((count, self.model.nq))
         for k in range(count):
-            qpos[k] = data.qpos
-            qvel[k] = data.qvel
+            model_qpos[k] = data.qpos
+            qpos[k] = data.qpos[self.plant.qpos_index]
+            qvel[k] = data.qvel[self.plant.dof_index]
             data.ctrl[self.plant.motor] = computed_torque(
-                self.inverse, data.qpos, data.qvel, q_ref[k], qd_ref[k], qdd_ref[k],
+                self.inverse, qpos[k], qvel[k], q_ref[k], qd_ref[k], qdd_ref[k],
                 self.control.natural_frequency, self.control.damping_ratio)
             mujoco.mj_step(self.model, data)
             sensors[k] = data.sensordata  # computed before the integration: the state in row k
         final = np.zeros_like(initial)
         mujoco.mj_getState(self.model, data, final, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        return qpos, qvel, sensors, final
+        return qpos, qvel, sensors, final, model_qpos
 
     def _saturation_events(self, chunk: StateChunk) -> None:
         starts = np.flatnonzero(chunk.saturated & ~np.concatenate([[self._was_saturated], chunk.saturated[:-1]]))

@@ -36,6 +36,12 @@ class StateChunk:
     a joint torque at its limit in that step; ``ref_ee_pos`` (K, 3) m and
     ``ref_ee_quat`` (K, 4) w, x, y, z: the end-effector site at ``q_ref``
     (forward kinematics of the reference, against which tracking is measured).
+
+    With the pen (``tool.kind = "pen"``): ``contact_force`` (K,) N, the
+    tip's normal contact force (0 off the surface); ``contact_pos`` (K, 3) m
+    and ``contact_normal`` (K, 3) (out of the surface) of its strongest contact,
+    NaN without one; ``compression`` (K,) m of the holder's spring. None
+    without the pen.
     """
 
     time: np.ndarray
@@ -52,6 +58,16 @@ class StateChunk:
     saturated: np.ndarray
     ref_ee_pos: np.ndarray
     ref_ee_quat: np.ndarray
+    contact_force: np.ndarray | None = None
+    contact_pos: np.ndarray | None = None
+    contact_normal: np.ndarray | None = None
+    compression: np.ndarray | None = None
+    model_qpos: np.ndarray | None = None
+
+    @property
+    def full_qpos(self) -> np.ndarray:
+        """(K, model nq): the whole model's configuration (the pen's slide included), for posing the model."""
+        return self.qpos if self.model_qpos is None else self.model_qpos
 
     def __len__(self) -> int:
         return len(self.time)

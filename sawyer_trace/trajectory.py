@@ -307,7 +307,8 @@ def fit_trajectory(waypoint_q: np.ndarray, durations: np.ndarray, stops: np.ndar
 
 def time_path(waypoint_q: np.ndarray, positions: np.ndarray, trace_segment: np.ndarray, *, kind: str,
               degree: int, trace_speed: float, travel_speed: float, velocity_limits: np.ndarray,
-              acceleration_limits: np.ndarray | float) -> JointTrajectory:
+              acceleration_limits: np.ndarray | float, min_durations: np.ndarray | None = None,
+              rests: np.ndarray | None = None) -> JointTrajectory:
     """Joint waypoints along a task-space path → a timed trajectory (see the module docstring).
 
     ``waypoint_q`` (N, n) rad, qpos order; ``positions`` (N, 3) m, the task-space
@@ -315,7 +316,9 @@ def time_path(waypoint_q: np.ndarray, positions: np.ndarray, trace_segment: np.n
     is traced; speeds in m/s; limits in rad/s and rad/s² per joint.
 
     A waypoint repeating the previous one exactly (same q) is reached at the same
-    time as it and is no knot of the spline.
+    time as it and is no knot of the spline. ``min_durations`` (N-1,) s, optional:
+    the shortest duration of each segment (the pen's force ramps); ``rests`` (N,)
+    bool, optional: more waypoints to come to rest at (touch-down, lift-off).
     """
     waypoint_q = np.asarray(waypoint_q, dtype=float)
     positions = np.asarray(positions, dtype=float)
@@ -327,7 +330,12 @@ def time_path(waypoint_q: np.ndarray, positions: np.ndarray, trace_segment: np.n
     if len(kept) < len(waypoint_q):
         trace_segment = np.logical_and.reduceat(trace_segment, kept[:-1]) if len(kept) > 1 else trace_segment[:0]
     durations = segment_durations(positions[kept], waypoint_q[kept], trace_segment, trace_speed, travel_speed, vmax)
-    fitted = fit_trajectory(waypoint_q[kept], durations, rest_points(trace_segment), kind=kind, degree=degree,
+    stops = rest_points(trace_segment)
+    if min_durations is not None and len(kept) > 1:
+        durations = np.maximum(durations, np.maximum.reduceat(np.asarray(min_durations, dtype=float), kept[:-1]))
+    if rests is not None:
+        stops = np.union1d(stops, np.cumsum(distinct)[np.flatnonzero(rests)] - 1)
+    fitted = fit_trajectory(waypoint_q[kept], durations, stops, kind=kind, degree=degree,
                             velocity_limits=vmax, acceleration_limits=amax)
     if len(kept) == len(waypoint_q):
         return fitted

@@ -56,6 +56,10 @@ def make_recorders(scenario, out_dir: str | Path, *, progress: bool = True) -> l
         if video is not None:
             video.add_listener(mcap.log_video_frame)
         recorders.append(mcap)
+    if getattr(scenario, "tool", None) is not None and scenario.tool.kind == "pen":  # the drawing: ink.png
+        from sawyer_trace.record.ink import INK_NAME, InkRecorder
+
+        recorders.append(InkRecorder(out_dir / INK_NAME, scenario))
     if output.plots:
         from sawyer_trace.record.plots import PlotRecorder
 

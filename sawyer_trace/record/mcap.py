@@ -293,7 +293,7 @@ class McapRecorder:
     def _log_tf(self, chunk: StateChunk, rows: np.ndarray) -> None:
         if not len(rows):
             return
-        translation, quat = self._frames.moving_transforms(chunk.qpos[rows])
+        translation, quat = self._frames.moving_transforms(chunk.full_qpos[rows])
         values = np.concatenate([translation, quat[..., [1, 2, 3, 0]]], axis=2).reshape(len(rows), -1)
         ns = _ns(chunk.time[rows])
         log = self._ch_tf.base.log

@@ -281,7 +281,7 @@ class VideoRecorder:
 
     def _frame(self, chunk: StateChunk, k: int) -> None:
         model, data, renderer = self._model, self._data, self._renderer
-        data.qpos[:] = chunk.qpos[k]
+        data.qpos[:] = chunk.full_qpos[k]
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
         renderer.update(data)

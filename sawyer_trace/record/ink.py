@@ -1,0 +1,210 @@
+"""Ink: where the pen's tip presses on the surface with at least ``tool.ink_threshold`` newtons.
+
+:class:`InkTrace` (a simulation subscriber) follows the tip's contact step by
+step: every step whose normal contact force reaches the threshold lays ink at
+the contact point MuJoCo reports (the middle of the tip's penetration into the
+surface). Consecutive inked steps form one *stroke*; a stroke keeps a point
+every :data:`INK_SPACING` m of its length and its last point, so a stroke is a
+polyline as dense as the contact is smooth. The strokes are what
+``contact.coverage``, ``contact.gaps`` and ``contact.spill`` judge
+(:mod:`sawyer_trace.metrics`), what the video and ``run.mcap`` show, and what
+:class:`InkRecorder` rasterises into ``ink.png``.
+
+``ink.png`` is the drawing itself, dark blue ink on a transparent background
+(RGBA, lines ``tool.ink_width`` wide, at least one pixel, drawn without
+anti-aliasing so that the same run gives the same bytes):
+
+* image sources: in the source image's pixel frame (same width and height,
+  pixel ``(u, v)`` where the mapping puts pixel ``(u, v)`` of the photo), so it
+  lies over the input photo as is;
+* every other source: in surface coordinates, ``tool.ink_pixel`` metres a
+  pixel: world x, y for the membrane (column along +x, row along −y, the top-left
+  pixel at the largest y), the mapping plane's ``u_axis``, ``v_axis`` for
+  shapes on a board (the board's extent).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from sawyer_trace.atomic import atomic_open
+
+#: File name of the drawing in the run folder.
+INK_NAME = "ink.png"
+#: Points of a stroke are kept this far apart along it (m).
+INK_SPACING = 0.0001
+INK_RGBA = (20, 40, 140, 255)  # dark blue felt-tip ink
+_SHIFT = 4  # fractional bits of cv2's sub-pixel line positions
+
+
+class InkTrace:
+    """The ink strokes of a run (a :class:`~sawyer_trace.simtypes.SimSubscriber`).
+
+    ``strokes``: list of (M, 3) world polylines (m) in the order they were drawn; ``touchdowns`` and
+    ``liftoffs``: how many strokes started and ended; ``inked_steps``: steps that laid ink.
+    """
+
+    def __init__(self, threshold: float, spacing: float = INK_SPACING):
+        self.threshold = float(threshold)
+        self.spacing = float(spacing)
+        self.strokes: list[np.ndarray] = []
+        self._current: list[np.ndarray] = []
+        self._last: np.ndarray | None = None
+        self._pending: np.ndarray | None = None
+        self.touchdowns = 0
+        self.liftoffs = 0
+        self.inked_steps = 0
+
+    def on_start(self, context) -> None: ...
+
+    def on_event(self, event) -> None: ...
+
+    def on_chunk(self, chunk) -> None:
+        if chunk.contact_force is None:
+            return
+        inked = (chunk.contact_force >= self.threshold) & np.isfinite(chunk.contact_pos).all(axis=1)
+        self.inked_steps += int(inked.sum())
+        for k in range(len(inked)):
+            if inked[k]:
+                self._lay(chunk.contact_pos[k])
+            elif self._last is not None:
+                self._end()
+
+    def _lay(self, point: np.ndarray) -> None:
+        if self._last is None:
+            self.touchdowns += 1
+            self._current = [point.copy()]
+            self._last = point.copy()
+            self._pending = None
+            return
+        if np.linalg.norm(point - self._last) >= self.spacing:
+            self._current.append(point.copy())
+            self._last = point.copy()
+            self._pending = None
+        else:
+            self._pending = point.copy()
+
+    def _end(self) -> None:
+        if self._pending is not None:
+            self._current.append(self._pending)
+        self.strokes.append(np.array(self._current))
+        self.liftoffs += 1
+        self._current, self._last, self._pending = [], None, None
+
+    def on_finish(self, outcome) -> None:
+        if self._last is not None:  # the run ended with the pen down: the stroke ends there (no lift-off)
+            if self._pending is not None:
+                self._current.append(self._pending)
+            self.strokes.append(np.array(self._current))
+            self._current, self._last, self._pending = [], None, None
+
+    def current(self) -> list[np.ndarray]:
+        """The strokes so far, the one being drawn included (for the video and the MCAP)."""
+        if self._last is None:
+            return self.strokes
+        return self.strokes + [np.array(self._current + ([self._pending] if self._pending is not None else []))]
+
+    @property
+    def length(self) -> float:
+        """Total ink length (m)."""
+        return float(sum(np.linalg.norm(np.diff(s, axis=0), axis=1).sum() for s in self.strokes if len(s) > 1))
+
+
+# ------------------------------------------------------------------------------- ink.png
+
+
+def ink_frame(scenario, task_path, image_size: tuple[int, int] | None):
+    """How world points map to ink.png pixels: ``(to_pixels, (width, height))``, ``to_pixels`` taking
+    (M, 3) m to (M, 2) pixel coordinates (column, row), pixel centres at integers (module docstring)."""
+    kind = scenario.source.kind
+    mapping = scenario.mapping
+    if kind == "image" and image_size is not None:
+        origin = np.asarray(mapping.origin, dtype=float)
+        axes = np.array([mapping.u_axis, mapping.v_axis], dtype=float)
+
+        def to_pixels(points: np.ndarray) -> np.ndarray:
+            return (np.asarray(points) - origin) @ axes.T / mapping.scale
+
+        return to_pixels, image_size
+    pixel = scenario.tool.ink_pixel
+    reference = getattr(task_path, "reference", None)
+    if kind == "membrane" and reference is not None and hasattr(reference, "grid_x"):
+        x0, x1 = float(reference.grid_x.min()), float(reference.grid_x.max())
+        y0, y1 = float(reference.grid_y.min()), float(reference.grid_y.max())
+        size = (int(round((x1 - x0) / pixel)) + 1, int(round((y1 - y0) / pixel)) + 1)
+
+        def to_pixels(points: np.ndarray) -> np.ndarray:
+            p = np.asarray(points)
+            return np.column_stack([(p[:, 0] - x0) / pixel, (y1 - p[:, 1]) / pixel])
+
+        return to_pixels, size
+    u = np.asarray(mapping.u_axis, dtype=float)
+    v = np.asarray(mapping.v_axis, dtype=float)
+    trace = np.asarray(task_path.position)[np.asarray(task_path.kind) == 2]
+    local = trace @ np.array([u, v]).T
+    lo, hi = local.min(axis=0) - 0.02, local.max(axis=0) + 0.02  # the board's extent (scene.py)
+    size = (int(round((hi[0] - lo[0]) / pixel)) + 1, int(round((hi[1] - lo[1]) / pixel)) + 1)
+
+    def to_pixels(points: np.ndarray) -> np.ndarray:
+        return (np.asarray(points) @ np.array([u, v]).T - lo) / pixel
+
+    return to_pixels, size
+
+
+def rasterise(strokes: list[np.ndarray], to_pixels, size: tuple[int, int], width_px: float) -> np.ndarray:
+    """The strokes drawn into an (H, W, 4) RGBA image: ink colour where drawn, transparent elsewhere."""
+    width, height = size
+    mask = np.zeros((height, width), dtype=np.uint8)
+    thickness = max(1, int(round(width_px)))
+    scale = 1 << _SHIFT
+    for stroke in strokes:
+        pixels = np.round(to_pixels(stroke) * scale).astype(np.int32)
+        if len(pixels) == 1:
+            pixels = np.vstack([pixels, pixels])
+        cv2.polylines(mask, [pixels.reshape(-1, 1, 2)], isClosed=False, color=255, thickness=thickness,
+                      lineType=cv2.LINE_8, shift=_SHIFT)
+    image = np.zeros((height, width, 4), dtype=np.uint8)
+    image[mask > 0] = INK_RGBA
+    return image
+
+
+def write_png(path: Path, rgba: np.ndarray) -> Path:
+    """Write an RGBA image as PNG (fixed compression level: the same pixels give the same bytes), atomically."""
+    bgra = cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA)
+    ok, png = cv2.imencode(".png", bgra, [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    if not ok:  # pragma: no cover - OpenCV always encodes a uint8 image
+        raise RuntimeError("PNG encoding failed")
+    with atomic_open(path, "wb") as handle:
+        handle.write(png.tobytes())
+    return path
+
+
+class InkRecorder(InkTrace):
+    """Follows the ink and writes ``ink.png`` into the run folder on close (see the module docstring)."""
+
+    def __init__(self, path: str | Path, scenario):
+        super().__init__(scenario.tool.ink_threshold)
+        self.path = Path(path)
+        self.scenario = scenario
+        self._frame = None
+        self._width_px = 1.0
+
+    def on_start(self, context) -> None:
+        scenario = self.scenario
+        size = None
+        if scenario.source.kind == "image":
+            image = cv2.imread(str(scenario.source.image), cv2.IMREAD_UNCHANGED)
+            if image is not None:
+                size = (image.shape[1], image.shape[0])
+        self._frame = ink_frame(scenario, context.plan.task_path, size)
+        pixel = scenario.mapping.scale if (scenario.source.kind == "image" and size) else scenario.tool.ink_pixel
+        self._width_px = scenario.tool.ink_width / pixel
+
+    def close(self, summary: dict | None) -> list[Path]:
+        if self._frame is None:
+            return []
+        to_pixels, size = self._frame
+        return [write_png(self.path, rasterise(self.strokes, to_pixels, size, self._width_px))]

@@ -1,0 +1,410 @@
+"""The pen: a felt-tip pen in a spring-loaded holder at the ``right_hand`` frame, and how it is planned and fed forward.
+
+Geometry (tool frame = the ``right_hand`` site frame, z along the tool axis, pointing from the flange to the tip):
+
+* the **holder**, a cylinder rigid with the last link (``right_l6``) from the flange to ``holder_length``;
+* the **pen**, a body on a slide joint ``pen:slide`` along the tool axis (positive = pushed into the holder),
+  range ``[0, travel]``; a capsule barrel (visual) and the **tip**, a sphere of ``tip_radius`` whose lowest
+  point (the site ``pen:tip``) is ``length`` from the flange with the spring at its stop. The tip is the only
+  part that collides, and only with the drawing surface (contact bit 2, :data:`CONTACT_BIT`);
+* the **spring**: force ``preload + stiffness * c`` at compression ``c`` (a joint spring with its reference
+  at ``-preload / stiffness``), viscous ``damping``; the stop at ``c = 0`` is the joint limit.
+
+``pen:tip_rest`` is the tip's lowest point with the spring at its stop, rigid with ``right_l6``: the frame the
+IK and the trajectory plan, so the arm joints stay the only planned joints.
+
+Planning a press (:func:`contact_path`): for a contact point ``p`` with surface normal ``n`` and the pen axis
+``a`` (unit, from the tip into the holder), the tip sphere touches ``p`` when its centre is at ``p + r n``, i.e.
+its lowest point at ``p + r (n − a)``. A normal force ``N`` with sliding friction ``μ`` against the motion
+direction ``v̂`` needs the axial force ``S = N (n·a − μ v̂·a)``; the spring gives it at the compression
+``c = (S − preload − m g a_z) / k`` (the pen's weight ``m g`` helps when it points down). The rest tip is
+planned ``c`` past the contact along ``−a``; touch-down and lift-off are rest-to-rest moves of
+``ramp_time`` from ``c = 0`` (just touching) to ``c``, so the force ramps smoothly (no impact).
+
+Feed-forward (:class:`ContactFeedforward`): at every feed-forward knot the rest tip of the reference
+configuration gives the planned compression (its depth past the surface), hence the expected contact force
+``f = N n − μ N v̂``; the arm torques get ``−Jᵀ f`` (J the Jacobian of the tip point) on top of the inverse
+dynamics, which runs with the pen at that compression.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from sawyer_trace.paths.waypoints import Kind, TaskPath
+from sawyer_trace.scenario import ControlConfig, ToolConfig
+
+#: Names of the pen's elements in the model.
+SLIDE_JOINT = "pen:slide"
+PEN_BODY = "pen"
+TIP_GEOM = "pen:tip"
+TIP_SITE = "pen:tip"
+REST_SITE = "pen:tip_rest"
+TOUCH_SITE = "pen:touch"
+TOUCH_SENSOR = "pen:force"
+CONTACT_SENSOR = "pen:contact"
+SLIDE_SENSOR = "pen:compression"
+#: The collision bit the tip and the drawing surface share (the robot's geoms use bit 1).
+CONTACT_BIT = 2
+GRAVITY = 9.81
+GEOM_GROUP_TOOL = 1
+
+
+def _quat_mat(quat) -> np.ndarray:
+    out = np.zeros(9)
+    mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
+    return out.reshape(3, 3)
+
+
+@dataclass(frozen=True)
+class Pen:
+    """The pen's parameters (a :class:`~sawyer_trace.scenario.ToolConfig`) and the force ↔ compression law."""
+
+    config: ToolConfig
+
+    def spring_force(self, compression) -> np.ndarray:
+        """Spring force (N) at a compression (m)."""
+        return self.config.preload + self.config.stiffness * np.asarray(compression, dtype=float)
+
+    def compression_for(self, axial, axis_z) -> np.ndarray:
+        """Compression (m) at which the spring balances the axial contact force ``axial`` (N), the pen's weight
+        helping by ``m g a_z`` (``axis_z``: world z of the axis from the tip into the holder); 0 where the force
+        is below what the stop already holds, at most ``travel``."""
+        cfg = self.config
+        c = (np.asarray(axial, dtype=float) - cfg.preload - cfg.pen_mass * GRAVITY * np.asarray(axis_z)) / cfg.stiffness
+        return np.clip(c, 0.0, cfg.travel)
+
+    def axial_for(self, normal_force, n_dot_a, v_dot_a) -> np.ndarray:
+        """Axial force (N) that gives the normal force ``normal_force`` with friction sliding along v̂."""
+        return np.asarray(normal_force) * (np.asarray(n_dot_a) - self.config.friction * np.asarray(v_dot_a))
+
+    def normal_for_compression(self, compression, axis_z, n_dot_a, v_dot_a) -> np.ndarray:
+        """Inverse of the plan: normal force (N) of a contact at this compression (m); 0 where not compressed."""
+        cfg = self.config
+        c = np.asarray(compression, dtype=float)
+        axial = cfg.preload + cfg.stiffness * c + cfg.pen_mass * GRAVITY * np.asarray(axis_z)
+        denom = np.maximum(np.asarray(n_dot_a) - cfg.friction * np.asarray(v_dot_a), 1e-3)
+        return np.where(c > 0, axial / denom, 0.0)
+
+
+# ------------------------------------------------------------------------------- the model
+
+
+def _ee_frame(spec: mujoco.MjSpec, ee_site: str):
+    site = spec.site(ee_site)
+    if site is None:
+        raise ValueError(f"the robot has no site {ee_site!r} to hold the pen")
+    return site, site.parent
+
+
+def add_rest_site(spec: mujoco.MjSpec, ee_site: str, config: ToolConfig) -> None:
+    """Add ``pen:tip_rest`` (the tip with the spring at its stop) on the end-effector's body."""
+    site, body = _ee_frame(spec, ee_site)
+    rot = _quat_mat(site.quat)
+    pos = np.asarray(site.pos, dtype=float) + rot @ np.array([0.0, 0.0, config.length])
+    body.add_site(name=REST_SITE, pos=pos.tolist(), quat=list(site.quat), group=4)
+
+
+def add_pen(spec: mujoco.MjSpec, ee_site: str, config: ToolConfig) -> None:
+    """Add the holder, the sliding pen, its spring and its tip to ``spec`` (see the module docstring)."""
+    site, body = _ee_frame(spec, ee_site)
+    # elliptic friction cones: the normal force's softness does not depend on the friction coefficient (a
+    # pyramidal cone's facets scale its regularisation by mu^2, which makes a frictionless contact rigid)
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    import os
+    if os.environ.get("CONE") == "pyr":
+        spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    spec.option.impratio = float(os.environ.get("IMPRATIO", "1"))
+    spec.option.noslip_iterations = int(os.environ.get("NOSLIP", "0"))
+    if spec.site(REST_SITE) is None:
+        add_rest_site(spec, ee_site, config)
+    quat = list(site.quat)
+    rot = _quat_mat(site.quat)
+    origin = np.asarray(site.pos, dtype=float)
+
+    def at(z: float) -> list[float]:
+        return (origin + rot @ np.array([0.0, 0.0, z])).tolist()
+
+    no_contact = dict(contype=0, conaffinity=0, group=GEOM_GROUP_TOOL)
+    holder = body.add_geom(name="pen:holder", type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=at(config.holder_length / 2),
+                           quat=quat, size=[config.holder_radius, config.holder_length / 2, 0],
+                           rgba=[0.25, 0.27, 0.3, 1.0], **no_contact)
+    holder.mass = config.holder_mass
+    r = config.tip_radius
+    pen = body.add_body(name=PEN_BODY, pos=origin.tolist(), quat=quat)
+    spring_ref = -config.preload / config.stiffness
+    pen.add_joint(name=SLIDE_JOINT, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, -1], range=[0, config.travel],
+                  limited=mujoco.mjtLimited.mjLIMITED_TRUE, stiffness=[config.stiffness, 0, 0], springref=spring_ref,
+                  damping=[config.damping, 0, 0], solref_limit=[0.002, 1.0], armature=0.0)
+    barrel_from = config.holder_length * 0.3
+    barrel_to = config.length - 2 * r - 0.004
+    barrel = pen.add_geom(name="pen:barrel", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                          fromto=[0, 0, barrel_from, 0, 0, barrel_to], size=[config.pen_radius, 0, 0],
+                          rgba=[0.1, 0.2, 0.75, 1.0], **no_contact)
+    barrel.mass = config.pen_mass * 0.95
+    cone = pen.add_geom(name="pen:cone", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                        fromto=[0, 0, barrel_to, 0, 0, config.length - r], size=[max(r, 0.0008), 0, 0],
+                        rgba=[0.05, 0.05, 0.1, 1.0], **no_contact)
+    cone.mass = config.pen_mass * 0.04
+    tip = pen.add_geom(name=TIP_GEOM, type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[0, 0, config.length - r],
+                       size=[r, 0, 0], rgba=[0.05, 0.05, 0.1, 1.0], contype=CONTACT_BIT, conaffinity=CONTACT_BIT,
+                       condim=3 if config.friction > 0 else 1, group=GEOM_GROUP_TOOL, priority=1,
+                       friction=[config.friction, 0.005, 0.0001], solref=list(config.solref),
+                       solimp=list(config.solimp))
+    tip.mass = config.pen_mass * 0.01
+    pen.add_site(name=TIP_SITE, pos=[0, 0, config.length], group=4)
+    pen.add_site(name=TOUCH_SITE, type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[0, 0, config.length - r],
+                 size=[2.5 * r + 0.0005, 0, 0], group=4)
+    spec.add_sensor(name=TOUCH_SENSOR, type=mujoco.mjtSensor.mjSENS_TOUCH, objname=TOUCH_SITE,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE)
+    fields = (1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND)) | (1 << int(mujoco.mjtConDataField.mjCONDATA_POS)) \
+        | (1 << int(mujoco.mjtConDataField.mjCONDATA_NORMAL))
+    contact = spec.add_sensor(name=CONTACT_SENSOR, type=mujoco.mjtSensor.mjSENS_CONTACT, objname=TIP_GEOM,
+                              objtype=mujoco.mjtObj.mjOBJ_GEOM)
+    contact.intprm[0] = fields
+    contact.intprm[1] = 2  # reduce: the contact with the largest force
+    contact.intprm[2] = 1
+    spec.add_sensor(name=SLIDE_SENSOR, type=mujoco.mjtSensor.mjSENS_JOINTPOS, objname=SLIDE_JOINT,
+                    objtype=mujoco.mjtObj.mjOBJ_JOINT)
+
+
+def ik_robot(robot, config: ToolConfig):
+    """The robot the IK and the trajectory plan with: the same joints, ``pen:tip_rest`` as its end effector."""
+    spec = robot.spec.copy()
+    add_rest_site(spec, robot.ee_site, config)
+    model = spec.compile()
+    return dataclasses.replace(robot, model=model, spec=spec, ee_site=REST_SITE)
+
+
+# ------------------------------------------------------------------------------- surfaces
+
+
+@dataclass(frozen=True)
+class PlaneSurface:
+    """A flat board: the plane through ``point`` with unit ``normal`` (m, world)."""
+
+    point: np.ndarray
+    normal: np.ndarray
+
+    def normals(self, points: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.normal, np.shape(points)).copy()
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) of each point above the plane (negative below)."""
+        return (np.asarray(points, dtype=float) - self.point) @ self.normal
+
+
+@dataclass(frozen=True)
+class HeightSurface:
+    """A surface ``z = height(x, y)`` (the membrane); normals from central differences of ``height``."""
+
+    height: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    step: float = 1e-6
+
+    def gradient(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        h = self.step
+        gx = (self.height(x + h, y) - self.height(x - h, y)) / (2 * h)
+        gy = (self.height(x, y + h) - self.height(x, y - h)) / (2 * h)
+        return gx, gy
+
+    def normals(self, points: np.ndarray) -> np.ndarray:
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        gx, gy = self.gradient(p[:, 0], p[:, 1])
+        n = np.column_stack([-gx, -gy, np.ones(len(p))])
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) above the surface, to first order: the height above it times the normal's z."""
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        return (p[:, 2] - self.height(p[:, 0], p[:, 1])) * self.normals(p)[:, 2]
+
+
+def sphere_compression(surface, pole: np.ndarray, axis: np.ndarray, radius: float) -> np.ndarray:
+    """How far (m) a tip sphere whose lowest point would be at ``pole`` (K, 3), on the axis ``axis`` (K, 3)
+    (from the tip into the holder), must slide back along ``axis`` to rest on the surface; ≤ 0 when it is clear."""
+    centre = pole + radius * axis
+    c = np.zeros(len(pole))
+    for _ in range(3):  # Newton steps on d(centre + c a) - r = 0 (exact in one for a plane)
+        at = centre + c[:, None] * axis
+        gap = surface.signed_distance(at) - radius
+        slope = np.einsum("ij,ij->i", surface.normals(at), axis)
+        c = c - gap / np.maximum(slope, 1e-3)
+    return c
+
+
+# ------------------------------------------------------------------------------- the path
+
+
+@dataclass(frozen=True, eq=False)
+class ContactPath(TaskPath):
+    """A :class:`TaskPath` for the pen's rest tip, with what the plan of the press needs.
+
+    ``min_time`` (N-1,) s: shortest duration of each segment (the force ramps); ``rest`` (N,) bool: waypoints
+    the trajectory comes to rest at (touch-down and lift-off points); ``compression`` (N,) m: planned spring
+    compression; ``contact`` (N, 3) m: the surface point the tip touches (NaN off the surface);
+    ``setpoint`` N: the normal force on trace waypoints.
+    """
+
+    min_time: np.ndarray | None = None
+    rest: np.ndarray | None = None
+    compression: np.ndarray | None = None
+    contact: np.ndarray | None = None
+    setpoint: float = 0.0
+
+
+def _motion_directions(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Unit tangential direction of travel at each point of a polyline (central differences)."""
+    if len(points) < 2:
+        return np.zeros_like(points)
+    d = np.gradient(points, axis=0)
+    d = d - np.einsum("ij,ij->i", d, normals)[:, None] * normals
+    norm = np.linalg.norm(d, axis=1, keepdims=True)
+    return np.where(norm > 0, d / np.where(norm > 0, norm, 1.0), 0.0)
+
+
+def contact_path(path: TaskPath, surface, pen: Pen, control: ControlConfig, speed: float) -> ContactPath:
+    """The rest-tip path that draws ``path``'s trace points on ``surface`` with the pen (module docstring).
+
+    Each boundary becomes: its hover point, a touch-down point (the tip just touching the first trace point,
+    at rest), the trace points pressed, a lift-off point (just touching the last one, at rest), its hover
+    point. ``speed`` is the trace speed (m/s), for nothing but the friction direction's sign convention.
+    """
+    cfg = pen.config
+    r = cfg.tip_radius
+    rows_pos, rows_quat, rows_kind, rows_seg, rows_c, rows_contact, rows_rest, rows_min = [], [], [], [], [], [], [], []
+    kind, seg = np.asarray(path.kind), np.asarray(path.segment)
+
+    def push(pos, quat, k, s, c, contact, rest, min_time):
+        rows_pos.append(pos)
+        rows_quat.append(quat)
+        rows_kind.append(k)
+        rows_seg.append(s)
+        rows_c.append(c)
+        rows_contact.append(contact)
+        rows_rest.append(rest)
+        rows_min.append(min_time)
+
+    nan3 = np.full(3, np.nan)
+    i, n = 0, len(path.position)
+    while i < n:
+        if kind[i] != Kind.TRACE:
+            push(path.position[i], path.quat[i], kind[i], seg[i], 0.0, nan3, False, 0.0)
+            i += 1
+            continue
+        j = i
+        while j < n and kind[j] == Kind.TRACE and seg[j] == seg[i]:
+            j += 1
+        points = np.asarray(path.position[i:j], dtype=float)
+        quats = np.asarray(path.quat[i:j], dtype=float)
+        axes = -np.array([_quat_mat(q)[:, 2] for q in quats])  # tip -> holder
+        normals = surface.normals(points)
+        n_dot_a = np.einsum("ij,ij->i", normals, axes)
+        motion = _motion_directions(points, normals)
+        v_dot_a = np.einsum("ij,ij->i", motion, axes)
+        axial = pen.axial_for(control.contact_force, n_dot_a, v_dot_a)
+        comp = pen.compression_for(axial, axes[:, 2]) if control.contact_force > 0 else np.zeros(len(points))
+        pole = points + r * (normals - axes) + cfg.standoff * normals
+        pressed = pole - comp[:, None] * axes
+        b = int(seg[i])
+        push(pole[0], quats[0], Kind.TRAVEL, b, 0.0, points[0], True, 0.0)
+        for k in range(len(points)):
+            push(pressed[k], quats[k], Kind.TRACE, b, comp[k], points[k], False, cfg.ramp_time if k == 0 else 0.0)
+        push(pole[-1], quats[-1], Kind.TRAVEL, b, 0.0, points[-1], True, cfg.ramp_time)
+        i = j
+    min_time = np.asarray(rows_min[1:], dtype=float)
+    return ContactPath(position=np.vstack(rows_pos), quat=np.vstack(rows_quat), kind=np.asarray(rows_kind),
+                       segment=np.asarray(rows_seg), reference=path.reference, min_time=min_time,
+                       rest=np.asarray(rows_rest, dtype=bool), compression=np.asarray(rows_c, dtype=float),
+                       contact=np.vstack(rows_contact), setpoint=float(control.contact_force))
+
+
+# ------------------------------------------------------------------------------- feed-forward
+
+
+class ContactFeedforward:
+    """The planned pen state and the expected contact wrench of reference configurations.
+
+    ``kinematics``: a model with ``pen:tip_rest`` and the arm's joints (the IK robot's); ``robot_dofs``: the
+    dof addresses of the robot joints in the plant, in the reference's column order.
+    """
+
+    def __init__(self, pen: Pen, surface, kinematics: mujoco.MjModel):
+        self.pen = pen
+        self.surface = surface
+        self.model = kinematics
+        self.data = mujoco.MjData(kinematics)
+        self.site = kinematics.site(REST_SITE).id
+        self.body = int(kinematics.site_bodyid[self.site])
+        self._jacp = np.zeros((3, kinematics.nv))
+
+    def state(self, q: np.ndarray, qd: np.ndarray) -> tuple[float, np.ndarray]:
+        """Planned compression (m) and the joint torque (nv of the kinematics model) the expected contact force
+        needs from the arm (−Jᵀ f), at one reference state."""
+        cfg = self.pen.config
+        data = self.data
+        data.qpos[:] = q
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_comPos(self.model, data)
+        pole = data.site_xpos[self.site].copy()
+        rot = data.site_xmat[self.site].reshape(3, 3)
+        axis = -rot[:, 2]
+        c = float(sphere_compression(self.surface, pole[None], axis[None], cfg.tip_radius)[0])
+        if c <= 0:
+            return 0.0, np.zeros(self.model.nv)
+        c = min(c, cfg.travel)
+        tip = pole + c * axis
+        mujoco.mj_jac(self.model, data, self._jacp, None, tip, self.body)
+        velocity = self._jacp @ qd
+        normal = self.surface.normals(tip[None])[0]
+        tangential = velocity - (velocity @ normal) * normal
+        speed = np.linalg.norm(tangential)
+        direction = tangential / speed if speed > 1e-6 else np.zeros(3)
+        force = float(self.pen.normal_for_compression(c, axis[2], normal @ axis, direction @ axis))
+        f = force * normal - cfg.friction * force * direction
+        return c, -(self._jacp.T @ f)
+
+
+# ------------------------------------------------------------------------------- a run's pen
+
+
+@dataclass(frozen=True)
+class PenSetup:
+    """What a run with the pen plans and simulates with: ``robot`` for the IK (end effector ``pen:tip_rest``),
+    the drawing ``task_path`` (a :class:`ContactPath`), the ``pen`` and the ``surface`` geometry."""
+
+    robot: object
+    task_path: ContactPath
+    pen: Pen
+    surface: object
+
+    def reference_pose(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where the tip should be at each reference configuration: the rest tip, pushed back along the pen's
+        axis onto the surface by the planned compression (K, 3) m, and its orientation (K, 4) w, x, y, z."""
+        from sawyer_trace.kinematics import site_poses, matrices_to_quats
+
+        pos, rot = site_poses(self.robot.model, q_ref, REST_SITE)
+        axis = -rot[:, :, 2]
+        c = np.clip(sphere_compression(self.surface, pos, axis, self.pen.config.tip_radius), 0.0,
+                    self.pen.config.travel)
+        return pos + c[:, None] * axis, matrices_to_quats(rot)
+
+    def feedforward(self) -> ContactFeedforward:
+        return ContactFeedforward(self.pen, self.surface, self.robot.model)
+
+
+def setup_pen(scenario, robot, task_path: TaskPath) -> PenSetup | None:
+    """The pen of ``scenario`` (None for ``tool.kind = "none"``): the IK robot and the drawing path."""
+    if scenario.tool.kind != "pen":
+        return None
+    from sawyer_trace.scene import contact_surface
+
+    surface = contact_surface(scenario, task_path)
+    pen = Pen(scenario.tool)
+    path = contact_path(task_path, surface, pen, scenario.control, scenario.trajectory.trace_speed)
+    return PenSetup(robot=ik_robot(robot, scenario.tool), task_path=path, pen=pen, surface=surface)
