@@ -271,8 +271,9 @@ class ToolConfig:
     solimp: tuple[float, ...] = option(
         (0.9, 0.9, 0.001, 0.5, 2.0), "MuJoCo solimp of the tip contact [dmin, dmax, width (m), midpoint, power].",
         min=0, length=5)
-    ink_threshold: float = option(0.2, "The tip lays ink where it presses with at least this normal force (N).",
-                                  min=0, exclusive_min=True)
+    ink_threshold: float = option(
+        1.0, "The tip lays ink where it presses with at least this normal force (N); above the force the stop "
+             "holds (preload + pen weight), so only a press the spring carries inks.", min=0, exclusive_min=True)
     max_force: float = option(5.0, "Steps with a normal force above this count as over the limit (N).",
                               min=0, exclusive_min=True)
     ramp_time: float = option(0.15, "Duration of the touch-down and lift-off force ramps (s).", min=0.005, max=5)

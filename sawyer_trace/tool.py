@@ -53,6 +53,9 @@ SLIDE_SENSOR = "pen:compression"
 #: The collision bit the tip and the drawing surface share (the robot's geoms use bit 1).
 CONTACT_BIT = 2
 GRAVITY = 9.81
+#: The touch-down and lift-off ramps start and end with the tip this far clear of the surface (m): the pen's
+#: preload (a step from 0 to preload + weight the instant the pen leaves its stop) is crossed mid-ramp.
+CLEARANCE = 0.0005
 GEOM_GROUP_TOOL = 1
 
 
@@ -312,10 +315,11 @@ def contact_path(path: TaskPath, surface, pen: Pen, control: ControlConfig, spee
         pole = points + r * (normals - axes) + cfg.standoff * normals
         pressed = pole - comp[:, None] * axes
         b = int(seg[i])
-        push(pole[0], quats[0], Kind.TRAVEL, b, 0.0, points[0], True, 0.0)
+        clear = CLEARANCE * normals  # touch-down and lift-off points: just clear of the surface
+        push(pole[0] + clear[0], quats[0], Kind.TRAVEL, b, 0.0, points[0], True, 0.0)
         for k in range(len(points)):
             push(pressed[k], quats[k], Kind.TRACE, b, comp[k], points[k], False, cfg.ramp_time if k == 0 else 0.0)
-        push(pole[-1], quats[-1], Kind.TRAVEL, b, 0.0, points[-1], True, cfg.ramp_time)
+        push(pole[-1] + clear[-1], quats[-1], Kind.TRAVEL, b, 0.0, points[-1], True, cfg.ramp_time)
         i = j
     min_time = np.asarray(rows_min[1:], dtype=float)
     return ContactPath(position=np.vstack(rows_pos), quat=np.vstack(rows_quat), kind=np.asarray(rows_kind),

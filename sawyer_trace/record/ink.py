@@ -37,6 +37,7 @@ INK_NAME = "ink.png"
 #: Points of a stroke are kept this far apart along it (m).
 INK_SPACING = 0.0001
 INK_RGBA = (20, 40, 140, 255)  # dark blue felt-tip ink
+INK_VIDEO_RGBA = np.array([20 / 255, 40 / 255, 140 / 255, 1.0], dtype=np.float32)
 _SHIFT = 4  # fractional bits of cv2's sub-pixel line positions
 
 
@@ -63,13 +64,18 @@ class InkTrace:
     def on_event(self, event) -> None: ...
 
     def on_chunk(self, chunk) -> None:
-        if chunk.contact_force is None:
+        self.feed(chunk, 0, len(chunk))
+
+    def feed(self, chunk, start: int, stop: int) -> None:
+        """Follow rows ``start`` to ``stop`` (exclusive) of a chunk (a recorder drawing frames in between)."""
+        if chunk.contact_force is None or stop <= start:
             return
-        inked = (chunk.contact_force >= self.threshold) & np.isfinite(chunk.contact_pos).all(axis=1)
+        force, pos = chunk.contact_force[start:stop], chunk.contact_pos[start:stop]
+        inked = (force >= self.threshold) & np.isfinite(pos).all(axis=1)
         self.inked_steps += int(inked.sum())
         for k in range(len(inked)):
             if inked[k]:
-                self._lay(chunk.contact_pos[k])
+                self._lay(pos[k])
             elif self._last is not None:
                 self._end()
 
@@ -111,6 +117,101 @@ class InkTrace:
     def length(self) -> float:
         """Total ink length (m)."""
         return float(sum(np.linalg.norm(np.diff(s, axis=0), axis=1).sum() for s in self.strokes if len(s) > 1))
+
+
+def display_strokes(strokes: list[np.ndarray], max_points: int) -> list[np.ndarray]:
+    """The strokes thinned by one common stride to at most about ``max_points`` points in all (every stroke keeps
+    its ends), for drawing them in a video frame or a 3-D panel."""
+    total = sum(len(s) for s in strokes)
+    stride = max(1, -(-total // max(max_points, 1)))
+    out = []
+    for stroke in strokes:
+        if len(stroke) == 0:
+            continue
+        keep = stroke[::stride]
+        if (len(stroke) - 1) % stride:
+            keep = np.vstack([keep, stroke[-1:]])
+        out.append(keep)
+    return out
+
+
+class ContactChannels:
+    """The pen's channels in ``run.mcap`` (used by :class:`~sawyer_trace.record.mcap.McapRecorder`):
+
+    * ``/ink`` (foxglove.SceneUpdate): one line-strip entity ``ink/N`` per stroke, sent as it grows (at
+      ``output.trace_rate``) and once more when it ends; entities stay, so the panel shows the whole drawing;
+    * ``/contact/force`` (JSON ``sawyer_trace/ContactForce``, at ``output.state_rate``): the normal force (N),
+      the setpoint on trace steps (0 elsewhere), the spring compression (m) and whether the tip inks.
+    """
+
+    SCHEMA = {
+        "type": "object", "title": "sawyer_trace/ContactForce",
+        "properties": {
+            "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+            "force": {"type": "number", "description": "normal contact force of the pen tip (N)"},
+            "setpoint": {"type": "number", "description": "control.contact_force on trace steps, else 0 (N)"},
+            "compression": {"type": "number", "description": "the holder's spring compression (m)"},
+            "inking": {"type": "boolean", "description": "force >= tool.ink_threshold"},
+        },
+    }
+    _JSON = '{"timestamp": {"sec": %d, "nsec": %d}, "force": %r, "setpoint": %r, "compression": %r, "inking": %s}'
+
+    def __init__(self, context, output, foxglove_context, frame_id: str):
+        import foxglove
+        from foxglove.channels import SceneUpdateChannel
+
+        from sawyer_trace.record.sampling import RateSelector
+
+        scenario = context.scenario
+        self.plan = context.plan
+        self.frame_id = frame_id
+        self.setpoint = float(scenario.control.contact_force)
+        self.ink = InkTrace(scenario.tool.ink_threshold, spacing=output.trace_spacing)
+        self.width = max(scenario.tool.ink_width, 0.0005)
+        self._force = foxglove.Channel("/contact/force", schema=self.SCHEMA, context=foxglove_context)
+        self._ink = SceneUpdateChannel("/ink", context=foxglove_context)
+        self._force_rows = RateSelector(output.state_rate)
+        self._ink_rows = RateSelector(output.trace_rate)
+        self._sent = 0  # strokes sent in their final form
+
+    def _stroke_update(self, ns: int, index: int, stroke: np.ndarray):
+        from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity, SceneUpdate, \
+            Timestamp
+
+        line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=self.width, scale_invariant=False,
+                             points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in stroke],
+                             color=Color(r=INK_RGBA[0] / 255, g=INK_RGBA[1] / 255, b=INK_RGBA[2] / 255, a=1.0))
+        stamp = Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+        return SceneUpdate(entities=[SceneEntity(timestamp=stamp, frame_id=self.frame_id, id=f"ink/{index}",
+                                                 lines=[line])])
+
+    def log(self, chunk) -> None:
+        from sawyer_trace.plan import trace_steps
+        from sawyer_trace.record.sampling import to_ns
+
+        if chunk.contact_force is None:
+            return
+        on_trace = trace_steps(self.plan, chunk.waypoint)
+        for k in self._force_rows.select(chunk.time).tolist():
+            ns = to_ns(chunk.time[k])
+            force = float(chunk.contact_force[k])
+            text = self._JSON % (ns // 1_000_000_000, ns % 1_000_000_000, force,
+                                 self.setpoint if on_trace[k] else 0.0, float(chunk.compression[k]),
+                                 "true" if force >= self.ink.threshold else "false")
+            self._force.log(text.encode(), log_time=ns)
+        cursor = 0
+        for k in self._ink_rows.select(chunk.time).tolist():
+            self.ink.feed(chunk, cursor, k + 1)
+            cursor = k + 1
+            self._send(to_ns(chunk.time[k]))
+        self.ink.feed(chunk, cursor, len(chunk))
+
+    def _send(self, ns: int) -> None:
+        strokes = self.ink.current()
+        for index in range(self._sent, len(strokes)):
+            if len(strokes[index]):
+                self._ink.log(self._stroke_update(ns, index, strokes[index]), log_time=ns)
+        self._sent = len(self.ink.strokes)  # finished strokes are final; the current one is sent again
 
 
 # ------------------------------------------------------------------------------- ink.png

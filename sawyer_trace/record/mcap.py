@@ -29,6 +29,8 @@ topic                          schema                       content
 ``/camera/NAME``               foxglove.CompressedVideo     H.264 Annex B, one frame a message (video on)
 ``/camera/NAME/calibration``   foxglove.CameraCalibration   pinhole model of that camera (every second)
 ``/source/image``              foxglove.CompressedImage     the input image with the boundaries found (PNG)
+``/ink``                       foxglove.SceneUpdate         the pen's ink strokes, one entity each (pen only)
+``/contact/force``             JSON ``sawyer_trace/...``    pen tip normal force, setpoint, spring compression
 =============================  ===========================  ====================================================
 
 Metadata records: ``scenario`` (the resolved scenario as TOML), ``versions``,
@@ -221,6 +223,11 @@ class McapRecorder:
             self._ch_calibration = CameraCalibrationChannel(f"/camera/{self.camera}/calibration", context=ctx)
         if self.source_image is not None:
             self._ch_image = CompressedImageChannel("/source/image", context=ctx)
+        self._contact = None  # the pen's /ink and /contact/force (sawyer_trace.record.ink)
+        if getattr(getattr(context.scenario, "tool", None), "kind", "none") == "pen":
+            from sawyer_trace.record.ink import ContactChannels
+
+            self._contact = ContactChannels(context, self.output, ctx, WORLD_FRAME)
 
         self._tf_rows = RateSelector(self.output.tf_rate)
         self._state_rows = RateSelector(self.output.state_rate)
@@ -289,6 +296,8 @@ class McapRecorder:
         self._log_tf(chunk, self._tf_rows.select(time))
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
+        if self._contact is not None:
+            self._contact.log(chunk)
 
     def _log_tf(self, chunk: StateChunk, rows: np.ndarray) -> None:
         if not len(rows):

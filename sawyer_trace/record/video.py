@@ -263,6 +263,11 @@ class VideoRecorder:
         self._frames = RateSelector(out.fps)
         self._trail_keep = ArcSelector(out.trace_spacing)
         self._trail: list[np.ndarray] = []
+        self._ink = None  # the pen's ink strokes, drawn on the surface (sawyer_trace.record.ink)
+        if getattr(getattr(context.scenario, "tool", None), "kind", "none") == "pen":
+            from sawyer_trace.record.ink import InkTrace
+
+            self._ink = InkTrace(context.scenario.tool.ink_threshold, spacing=out.trace_spacing / 2)
         settle = float(getattr(getattr(context.scenario, "sim", None), "settle_time", 0.0))
         expected = math.ceil((float(context.plan.trajectory.duration) + settle) * out.fps)  # trajectory mode
         self._progress = Progress(expected, "video", unit="frames", enabled=self.progress_enabled)
@@ -271,13 +276,18 @@ class VideoRecorder:
         if self._writer is None or not len(chunk):
             return
         kept = self._trail_keep.select(chunk.ee_pos)
-        cursor = 0
+        cursor = cursor_ink = 0
         for k in self._frames.select(chunk.time).tolist():
             upto = int(np.searchsorted(kept, k, side="right"))
             self._trail.extend(chunk.ee_pos[kept[cursor:upto]])
+            if self._ink is not None:
+                self._ink.feed(chunk, cursor_ink, k + 1)
+                cursor_ink = k + 1
             cursor = upto
             self._frame(chunk, k)
         self._trail.extend(chunk.ee_pos[kept[cursor:]])
+        if self._ink is not None:
+            self._ink.feed(chunk, cursor_ink, len(chunk))
 
     def _frame(self, chunk: StateChunk, k: int) -> None:
         model, data, renderer = self._model, self._data, self._renderer
@@ -291,6 +301,12 @@ class VideoRecorder:
         for a, b in zip(points[:-1], points[1:]):
             if not renderer.add_line(a, b, _TRAIL):
                 break
+        if self._ink is not None:  # ink that stays, under the trail
+            from sawyer_trace.record.ink import INK_VIDEO_RGBA, display_strokes
+
+            for stroke in display_strokes(self._ink.current(), MAX_TRAIL_SEGMENTS):
+                for a, b in zip(stroke[:-1], stroke[1:]):
+                    renderer.add_line(a, b, INK_VIDEO_RGBA, 2.0)
         renderer.add_sphere(chunk.target_pos[k], TARGET_RADIUS, TARGET_RGBA)
         time = float(chunk.time[k])
         for unit in self._writer.write(renderer.render()):
