@@ -96,6 +96,7 @@ class Plant:
     dof_index: np.ndarray | None = None  # their dof addresses
     contact: object = None  # a sawyer_trace.tool.ContactFeedforward when the pen is on
     reference_pose: object = None  # q_ref (K, n) -> traced point (K, 3), (K, 4); None: FK of ee_site
+    patch_pose: object = None  # q_ref (K, n) -> pose of the mocap contact patch (K, 3), (K, 4); None: no patch
 
     def __post_init__(self) -> None:
         if self.qpos_index is None:
@@ -120,7 +121,7 @@ class Plant:
 
 
 def build_plant(spec: mujoco.MjSpec, ee_site: str, effort_limits: np.ndarray, q0: np.ndarray,
-                config: ControlConfig, *, contact=None, reference_pose=None) -> Plant:
+                config: ControlConfig, *, contact=None, reference_pose=None, patch_pose=None) -> Plant:
     """Add the control actuators and sensors to a copy of ``spec`` (the robot scene) and compile it.
 
     ``spec`` must carry one torque actuator per controlled joint named after
@@ -166,7 +167,8 @@ def build_plant(spec: mujoco.MjSpec, ee_site: str, effort_limits: np.ndarray, q0
     return Plant(model=model, dynamics=dynamics, law=law, gains=gains, effort_limits=np.asarray(effort_limits, float),
                  motor=motor, servo=servo, torque=slice(first, first + n), ee_pos=sensor_slice(model, "ee:pos"),
                  ee_quat=sensor_slice(model, "ee:quat"),
-                 qpos_index=qpos_index, dof_index=dof_index, contact=contact, reference_pose=reference_pose)
+                 qpos_index=qpos_index, dof_index=dof_index, contact=contact, reference_pose=reference_pose,
+                 patch_pose=patch_pose if model.nmocap else None)
 
 
 def sensor_slice(model: mujoco.MjModel, name: str) -> slice | None:

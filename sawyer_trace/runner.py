@@ -104,7 +104,7 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
     else:
         add_pen(spec, hand, scenario.tool)
         plant = build_plant(spec, TIP_SITE, robot.effort_limits, plan.waypoint_q[0], scenario.control,
-                            contact=pen.feedforward(), reference_pose=pen.reference_pose)
+                            contact=pen.feedforward(), reference_pose=pen.reference_pose, patch_pose=pen.patch_pose)
     context = SimContext(robot=robot, model=plant.model, plan=plan, scenario=scenario, timestep=plant.timestep,
                          mode=scenario.control.mode)
     return RunSetup(robot=robot, plan=plan, plant=plant, context=context)

@@ -118,6 +118,21 @@ def surface_height(reference: SurfaceReference):
     return height
 
 
+#: Name of the membrane's contact patch (a mocap body and its box).
+PATCH = "surface:patch"
+PATCH_HALF = (0.01, 0.01, 0.001)  # m: half sizes of the patch box
+
+
+def add_contact_patch(spec: mujoco.MjSpec) -> None:
+    """The membrane as the tip feels it: a thin box on a mocap body whose top face the run keeps tangent to the
+    analytic surface at the planned contact point, every step (:meth:`sawyer_trace.tool.PenSetup.patch_pose`).
+    Hidden (group 3); the height field shows the surface."""
+    body = spec.worldbody.add_body(name=PATCH, mocap=True)
+    box = body.add_geom(name=PATCH, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(PATCH_HALF),
+                        pos=[0.0, 0.0, -PATCH_HALF[2]], rgba=[0.85, 0.45, 0.15, 0.0], group=3)
+    _collide(box)
+
+
 def contact_surface(scenario: Scenario, task_path):
     """The surface the pen draws on, as geometry for the planner (matches :func:`add_tracing_surface`)."""
     kind = scenario.source.kind
@@ -156,7 +171,10 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path, imag
         centre = ((gx.min() + gx.max()) / 2, (gy.min() + gy.max()) / 2)
         size = (gx.max() - gx.min(), gy.max() - gy.min())
         add_height_field(spec, gz, centre, size, (float(gz.min()), float(gz.max())))
-        _collide(spec.geom("surface"))
+        if scenario.tool.surface_contact == "hfield":
+            _collide(spec.geom("surface"))
+        else:
+            add_contact_patch(spec)
         return "surface"
     if kind == "membrane" and isinstance(reference, SurfaceReference):
         gx, gy = reference.grid_x, reference.grid_y

@@ -206,6 +206,9 @@ class Simulation:
         self._qpos_slice = 1 + plant.qpos_index
         self._qvel_slice = 1 + self.model.nq + plant.dof_index
         self._contact = _ContactSensors(self.model) if plant.contact is not None else None
+        self._control_spec = int(mujoco.mjtState.mjSTATE_CTRL)
+        if plant.patch_pose is not None:  # controls carry the mocap contact patch's pose after the actuators
+            self._control_spec |= int(mujoco.mjtState.mjSTATE_MOCAP_POS) | int(mujoco.mjtState.mjSTATE_MOCAP_QUAT)
 
     # ------------------------------------------------------------------ events and subscribers
 
@@ -235,6 +238,8 @@ class Simulation:
             ref_pos, ref_quat = self.plant.reference_pose(q_ref)
         else:
             ref_pos, ref_quat = site_pose_quats(self.model, q_ref, self.ee_site)
+        if self.plant.patch_pose is not None and controls is not None:  # the pen's contact patch, every step
+            controls = np.hstack([controls, *self.plant.patch_pose(q_ref)])
         return _ChunkPlan(t=t, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, controls=controls, target=target,
                           ref_ee_pos=ref_pos, ref_ee_quat=ref_quat)
 
@@ -250,7 +255,8 @@ class Simulation:
             qpos, qvel, sensors, final, model_qpos = self._step_computed_torque(initial, plan.q_ref, plan.qd_ref,
                                                                                 plan.qdd_ref)
         else:
-            states, sensors = rollout.rollout(self.model, self.data, initial, plan.controls[None])
+            states, sensors = rollout.rollout(self.model, self.data, initial, plan.controls[None],
+                                              control_spec=self._control_spec)
             states, sensors = states[0], sensors[0]
             before = np.vstack([initial[None], states[:-1]])
             qpos, qvel, final = before[:, self._qpos_slice], before[:, self._qvel_slice], states[-1].copy()
@@ -293,8 +299,11 @@ class Simulation:
         qvel = np.empty((count, self.nq))
         sensors = np.empty((count, self.model.nsensordata))
         model_qpos = np.empty((count, self.model.nq))
+        patch = self.plant.patch_pose(q_ref) if self.plant.patch_pose is not None else None
         for k in range(count):
             model_qpos[k] = data.qpos
+            if patch is not None:
+                data.mocap_pos[0], data.mocap_quat[0] = patch[0][k], patch[1][k]
             qpos[k] = data.qpos[self.plant.qpos_index]
             qvel[k] = data.qvel[self.plant.dof_index]
             data.ctrl[self.plant.motor] = computed_torque(

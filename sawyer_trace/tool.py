@@ -56,6 +56,8 @@ GRAVITY = 9.81
 #: The touch-down and lift-off ramps start and end with the tip this far clear of the surface (m): the pen's
 #: preload (a step from 0 to preload + weight the instant the pen leaves its stop) is crossed mid-ramp.
 CLEARANCE = 0.0005
+#: The expected friction force of the feed-forward grows linearly from 0 at rest to mu N at this tip speed (m/s).
+FRICTION_TAPER = 0.01
 GEOM_GROUP_TOOL = 1
 
 
@@ -120,11 +122,6 @@ def add_pen(spec: mujoco.MjSpec, ee_site: str, config: ToolConfig) -> None:
     # elliptic friction cones: the normal force's softness does not depend on the friction coefficient (a
     # pyramidal cone's facets scale its regularisation by mu^2, which makes a frictionless contact rigid)
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    import os
-    if os.environ.get("CONE") == "pyr":
-        spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
-    spec.option.impratio = float(os.environ.get("IMPRATIO", "1"))
-    spec.option.noslip_iterations = int(os.environ.get("NOSLIP", "0"))
     if spec.site(REST_SITE) is None:
         add_rest_site(spec, ee_site, config)
     quat = list(site.quat)
@@ -368,7 +365,9 @@ class ContactFeedforward:
         normal = self.surface.normals(tip[None])[0]
         tangential = velocity - (velocity @ normal) * normal
         speed = np.linalg.norm(tangential)
-        direction = tangential / speed if speed > 1e-6 else np.zeros(3)
+        # sliding friction against the motion, tapered to 0 at rest (a soft contact's friction grows with the slip
+        # velocity up to mu N; at rest the arm should push nothing sideways)
+        direction = tangential / speed * min(1.0, speed / FRICTION_TAPER) if speed > 1e-9 else np.zeros(3)
         force = float(self.pen.normal_for_compression(c, axis[2], normal @ axis, direction @ axis))
         f = force * normal - cfg.friction * force * direction
         return c, -(self._jacp.T @ f)
@@ -397,6 +396,32 @@ class PenSetup:
         c = np.clip(sphere_compression(self.surface, pos, axis, self.pen.config.tip_radius), 0.0,
                     self.pen.config.travel)
         return pos + c[:, None] * axis, matrices_to_quats(rot)
+
+    def contact_points(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where the tip meets the surface when it is pushed onto it along the pen's axis from the rest tip of
+        each reference configuration: contact points (K, 3) m and the surface normals there (K, 3)."""
+        from sawyer_trace.kinematics import site_poses
+
+        pos, rot = site_poses(self.robot.model, q_ref, REST_SITE)
+        axis = -rot[:, :, 2]
+        r = self.pen.config.tip_radius
+        centre = pos + (r + sphere_compression(self.surface, pos, axis, r))[:, None] * axis
+        normal = self.surface.normals(centre)
+        for _ in range(2):
+            normal = self.surface.normals(centre - r * normal)
+        return centre - r * normal, normal
+
+    def patch_pose(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pose of the membrane's contact patch at each reference configuration: its top face's centre at the
+        planned contact point, its z along the surface normal there: positions (K, 3), quaternions (K, 4)."""
+        from sawyer_trace.kinematics import matrices_to_quats
+
+        point, normal = self.contact_points(q_ref)
+        helper = np.broadcast_to([1.0, 0.0, 0.0], normal.shape)
+        x = helper - np.einsum("ij,ij->i", helper, normal)[:, None] * normal
+        x /= np.linalg.norm(x, axis=1, keepdims=True)
+        rot = np.stack([x, np.cross(normal, x), normal], axis=2)
+        return point, matrices_to_quats(rot)
 
     def feedforward(self) -> ContactFeedforward:
         return ContactFeedforward(self.pen, self.surface, self.robot.model)
