@@ -1,0 +1,194 @@
+"""Drawing with the pen (issue 12): force, ink, contact events against independently derived numbers.
+
+One full run of draw-circle and draw-coins (the issue's bounds); the property tests use a 2 cm circle
+(a couple of seconds of simulated drawing).
+"""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import mujoco
+import numpy as np
+import pytest
+
+from sawyer_trace.errors import UserError
+from sawyer_trace.paths.image import find_boundaries
+from sawyer_trace.paths.reference import point_polyline_distance
+from sawyer_trace.plan import trace_steps
+from sawyer_trace.runner import prepare_run, run_scenario
+from sawyer_trace.scenario import load_scenario
+from sawyer_trace.tool import GRAVITY, SLIDE_JOINT, TIP_GEOM, Pen
+
+QUIET = ["output.mcap=false", "output.video=false", "output.plots=false"]
+SMALL_CIRCLE = ["source.shape.radius=0.02"]
+
+
+class Collect:
+    """Keeps every chunk of a run."""
+
+    def __init__(self):
+        self.chunks = []
+
+    def on_start(self, context):
+        self.context = context
+
+    def on_chunk(self, chunk):
+        self.chunks.append(chunk)
+
+    def on_event(self, event): ...
+
+    def on_finish(self, outcome): ...
+
+    def cat(self, name):
+        return np.concatenate([getattr(c, name) for c in self.chunks])
+
+
+def run(tmp_path, name, *overrides, collect=False):
+    loaded = load_scenario(name, [*QUIET, *overrides])
+    collector = Collect() if collect else None
+    result = run_scenario(loaded, tmp_path, progress=False, extra_subscribers=[collector] if collect else [])
+    assert result.outcome.ok, result.outcome.reason
+    return (result, collector) if collect else result
+
+
+def assert_draws_within_the_issue_bounds(contact: dict) -> None:
+    setpoint = contact["setpoint_n"]
+    assert contact["force_samples"] > 1000
+    assert contact["force_rms_error_n"] <= 0.10 * setpoint
+    assert contact["force_max_error_n"] <= 0.50 * setpoint
+    assert contact["coverage"] >= 0.99
+    assert contact["longest_gap_mm"] <= 1.0
+    assert contact["spill"] <= 0.01
+    assert contact["tangential_rms_mm"] <= 0.1
+    assert contact["over_limit_steps"] == 0
+    assert contact["touchdowns"] == contact["liftoffs"] == contact["planned_touchdowns"]
+
+
+@pytest.fixture(scope="module")
+def small_circle(tmp_path_factory):
+    return run(tmp_path_factory.mktemp("small"), "draw-circle", *SMALL_CIRCLE, collect=True)
+
+
+def test_draw_circle_within_the_issue_bounds(tmp_path):
+    summary = run(tmp_path, "draw-circle").summary
+    assert_draws_within_the_issue_bounds(summary["contact"])
+    assert summary["contact"]["planned_touchdowns"] == 1
+    # the ink is the circle: its length is the circumference (2 pi r) within the ink tolerance
+    assert summary["contact"]["ink_length_mm"] == pytest.approx(2 * np.pi * 50, abs=2.0)
+
+
+def test_draw_coins_within_the_issue_bounds_and_ink_png_over_the_photo(tmp_path):
+    result = run(tmp_path, "draw-coins")
+    contact = result.summary["contact"]
+    assert_draws_within_the_issue_bounds(contact)
+    assert contact["planned_touchdowns"] == len(result.plan.task_path.reference.boundaries) == 10
+    scenario = load_scenario("draw-coins").scenario
+    photo = cv2.imread(scenario.source.image, cv2.IMREAD_UNCHANGED)
+    ink = cv2.imread(str(tmp_path / "ink.png"), cv2.IMREAD_UNCHANGED)
+    assert ink.shape[:2] == photo.shape[:2] and ink.shape[2] == 4
+    rows, cols = np.nonzero(ink[:, :, 3])
+    assert len(rows) > 1000
+    # every ink pixel lies within 1 px of a boundary segmented from the photo itself (pixel frame)
+    outlines = find_boundaries(scenario.source.image, scenario.source.segmentation).outlines
+    distance = point_polyline_distance(np.column_stack([cols, rows]).astype(float), list(outlines),
+                                       [True] * len(outlines))
+    assert distance.max() <= 1.0
+
+
+def test_force_matches_the_spring_law_of_the_measured_compression(small_circle):
+    """On trace steps the normal force the contact sensor reports equals the holder's spring force at the
+    compression the slide joint reports (preload + k c + m g + damping c'), a second, independent reading."""
+    result, collect = small_circle
+    tool = collect.context.scenario.tool
+    on_trace = trace_steps(result.plan, collect.cat("waypoint"))
+    force, c = collect.cat("contact_force")[on_trace], collect.cat("compression")[on_trace]
+    rate = np.gradient(collect.cat("compression"), collect.context.timestep)[on_trace]
+    spring = tool.preload + tool.stiffness * c + tool.pen_mass * GRAVITY + tool.damping * rate
+    assert np.sqrt(np.mean((force - spring) ** 2)) < 0.02 * result.summary["contact"]["setpoint_n"]
+
+
+def test_touch_down_and_lift_off_are_ramps_without_impact(small_circle):
+    result, collect = small_circle
+    force = collect.cat("contact_force")
+    setpoint = result.summary["contact"]["setpoint_n"]
+    assert force.max() <= 1.1 * setpoint  # no spike anywhere, ramps included
+    # from first contact to the setpoint takes about tool.ramp_time, not a step
+    first = int(np.flatnonzero(force > 0)[0])
+    reached = int(np.flatnonzero(force > 0.9 * setpoint)[0])
+    ramp = collect.context.scenario.tool.ramp_time
+    assert (reached - first) * collect.context.timestep > 0.3 * ramp
+    assert result.summary["contact"]["touchdowns"] == result.summary["contact"]["liftoffs"] == 1
+
+
+def test_no_force_setpoint_lays_no_ink(tmp_path):
+    contact = run(tmp_path, "draw-circle", *SMALL_CIRCLE, "control.contact_force=0").summary["contact"]
+    assert contact["touchdowns"] == 0 and contact["ink_length_mm"] == 0.0 and contact["coverage"] == 0.0
+    ink = cv2.imread(str(tmp_path / "ink.png"), cv2.IMREAD_UNCHANGED)
+    assert not ink[:, :, 3].any()
+
+
+def test_pen_5_mm_above_the_board_touches_nothing(tmp_path):
+    result, collect = run(tmp_path, "draw-circle", *SMALL_CIRCLE, "tool.standoff=0.005", collect=True)
+    assert result.summary["contact"]["touchdowns"] == 0
+    assert np.all(collect.cat("contact_force") == 0.0)
+    assert not np.isfinite(collect.cat("contact_pos")).any()
+
+
+def test_friction_changes_the_tangential_tracking_measurably(small_circle, tmp_path):
+    with_friction = small_circle[0].summary["contact"]
+    without = run(tmp_path, "draw-circle", *SMALL_CIRCLE, "tool.friction=0").summary["contact"]
+    difference = abs(with_friction["tangential_rms_mm"] - without["tangential_rms_mm"])
+    assert difference > 0.2 * without["tangential_rms_mm"] and difference > 0.005
+    assert with_friction["coverage"] >= 0.99 and without["coverage"] >= 0.99
+
+
+def test_two_runs_give_the_same_numbers_and_the_same_ink_png(small_circle, tmp_path):
+    first = small_circle[0]
+    again = run(tmp_path, "draw-circle", *SMALL_CIRCLE)
+
+    def numbers(summary):
+        summary = json.loads(json.dumps(summary))
+        summary["sim"].pop("wall_s")
+        summary["sim"].pop("real_time_factor")
+        return summary
+
+    assert numbers(first.summary) == numbers(again.summary)
+    assert (first.out_dir / "ink.png").read_bytes() == (tmp_path / "ink.png").read_bytes()
+
+
+def test_the_pen_model_spring_and_contact_parameters():
+    setup = prepare_run(load_scenario("draw-circle", SMALL_CIRCLE))
+    model, tool = setup.plant.model, load_scenario("draw-circle").scenario.tool
+    slide = model.joint(SLIDE_JOINT)
+    assert model.nq == model.nu // 2 + 1  # one passive joint beside the actuated ones
+    assert model.jnt_stiffness[slide.id] == tool.stiffness
+    # spring force at the stop is the preload: k (0 - springref)
+    assert tool.stiffness * (0 - model.qpos_spring[slide.qposadr[0]]) == pytest.approx(tool.preload)
+    tip = model.geom(TIP_GEOM).id
+    assert model.geom_size[tip][0] == tool.tip_radius
+    assert list(model.geom_solref[tip]) == list(tool.solref) and model.geom_friction[tip][0] == tool.friction
+    # the pen's compression law inverts: the normal force a planned compression gives is the one asked for
+    pen = Pen(tool)
+    for force, n_dot_a, v_dot_a in [(2.0, 1.0, 0.0), (3.0, 0.9, 0.2), (2.0, 0.8, -0.3)]:
+        axial = pen.axial_for(force, n_dot_a, v_dot_a)
+        c = pen.compression_for(axial, 1.0)
+        assert pen.normal_for_compression(c, 1.0, n_dot_a, v_dot_a) == pytest.approx(force)
+
+
+def test_board_is_a_collision_surface_only_with_the_pen():
+    with_pen = prepare_run(load_scenario("draw-circle", SMALL_CIRCLE)).plant.model
+    without = prepare_run(load_scenario("draw-circle", [*SMALL_CIRCLE, "tool.kind=none"])).plant.model
+    board = with_pen.geom("board").id
+    assert with_pen.geom_contype[board] and with_pen.geom_conaffinity[board]
+    assert mujoco.mj_name2id(without, mujoco.mjtObj.mjOBJ_GEOM, "board") == -1
+    assert without.nq == 8 and mujoco.mj_name2id(without, mujoco.mjtObj.mjOBJ_JOINT, SLIDE_JOINT) == -1
+
+
+def test_a_bad_tool_key_is_one_line_naming_the_field():
+    with pytest.raises(UserError) as error:
+        load_scenario("draw-circle", ["tool.solimp=[0.9, 0.8, 0.001, 0.5, 2]"])
+    assert "tool" in str(error.value) and "\n" not in str(error.value)
+    with pytest.raises(UserError, match="tool.kind"):
+        load_scenario("draw-circle", ["tool.kind=brush"])
