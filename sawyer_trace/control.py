@@ -41,10 +41,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from sawyer_trace.names import EE_POS_SENSOR, EE_QUAT_SENSOR, SERVO_PREFIX, TORQUE_SENSOR_PREFIX
 from sawyer_trace.scenario import ControlConfig
-
-#: Prefix of the position (PD) actuators added next to each joint's torque actuator.
-SERVO_PREFIX = "pd:"
 
 
 @dataclass(frozen=True)
@@ -150,23 +148,23 @@ def build_plant(spec: mujoco.MjSpec, ee_site: str, effort_limits: np.ndarray, q0
             servo.gainprm[0] = kp
             servo.biasprm[:3] = [0.0, -kp, -kd]
     for name in joint_names:
-        spec.add_sensor(name=f"torque:{name}", type=mujoco.mjtSensor.mjSENS_JOINTACTFRC, objname=name,
+        spec.add_sensor(name=f"{TORQUE_SENSOR_PREFIX}{name}", type=mujoco.mjtSensor.mjSENS_JOINTACTFRC, objname=name,
                         objtype=mujoco.mjtObj.mjOBJ_JOINT)
-    spec.add_sensor(name="ee:pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS, objname=ee_site,
+    spec.add_sensor(name=EE_POS_SENSOR, type=mujoco.mjtSensor.mjSENS_FRAMEPOS, objname=ee_site,
                     objtype=mujoco.mjtObj.mjOBJ_SITE)
-    spec.add_sensor(name="ee:quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT, objname=ee_site,
+    spec.add_sensor(name=EE_QUAT_SENSOR, type=mujoco.mjtSensor.mjSENS_FRAMEQUAT, objname=ee_site,
                     objtype=mujoco.mjtObj.mjOBJ_SITE)
     model = spec.compile()
     dynamics = spec.compile()
     dynamics.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     n = len(joint_names)
-    first = sensor_slice(model, f"torque:{joint_names[0]}").start  # the torques are consecutive
+    first = sensor_slice(model, f"{TORQUE_SENSOR_PREFIX}{joint_names[0]}").start  # the torques are consecutive
     motor = np.array([model.actuator(name).id for name in joint_names])
     servo = np.array([model.actuator(SERVO_PREFIX + name).id for name in joint_names]) if law == "feedforward_pd" \
         else np.zeros(0, dtype=int)
     return Plant(model=model, dynamics=dynamics, law=law, gains=gains, effort_limits=np.asarray(effort_limits, float),
-                 motor=motor, servo=servo, torque=slice(first, first + n), ee_pos=sensor_slice(model, "ee:pos"),
-                 ee_quat=sensor_slice(model, "ee:quat"),
+                 motor=motor, servo=servo, torque=slice(first, first + n), ee_pos=sensor_slice(model, EE_POS_SENSOR),
+                 ee_quat=sensor_slice(model, EE_QUAT_SENSOR),
                  qpos_index=qpos_index, dof_index=dof_index, contact=contact, reference_pose=reference_pose,
                  patch_pose=patch_pose if model.nmocap else None)
 

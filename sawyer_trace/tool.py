@@ -37,7 +37,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from sawyer_trace.paths.waypoints import Kind, TaskPath
+from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.scenario import ControlConfig, ToolConfig
 
 #: Names of the pen's elements in the model.
@@ -179,7 +179,8 @@ def ik_robot(robot, config: ToolConfig):
     spec = robot.spec.copy()
     add_rest_site(spec, robot.ee_site, config)
     model = spec.compile()
-    return dataclasses.replace(robot, model=model, spec=spec, ee_site=REST_SITE)
+    profile = dataclasses.replace(robot.profile, ee_site=REST_SITE)
+    return dataclasses.replace(robot, model=model, spec=spec, profile=profile)
 
 
 # ------------------------------------------------------------------------------- surfaces
