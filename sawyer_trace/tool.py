@@ -203,15 +203,23 @@ class PlaneSurface:
 
 @dataclass(frozen=True)
 class HeightSurface:
-    """A surface ``z = height(x, y)`` (the membrane); normals from central differences of ``height``."""
+    """A surface ``z = height(x, y)`` (the membrane); normals from one-sided differences of ``height``."""
 
     height: Callable[[np.ndarray, np.ndarray], np.ndarray]
-    step: float = 1e-6
+    step: float = 0.0005  # m: about the tip's radius, the scale the tip feels the surface at
 
     def gradient(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The surface slope: of the one-sided differences along each axis, the smaller in size. Where the
+        surface is smooth they agree (to ``step`` times its curvature); on a crease (the membrane's boundary,
+        where it meets the flat) this is the flatter side, the face a tip coming down from above rests on."""
         h = self.step
-        gx = (self.height(x + h, y) - self.height(x - h, y)) / (2 * h)
-        gy = (self.height(x, y + h) - self.height(x, y - h)) / (2 * h)
+        z = self.height(x, y)
+
+        def smaller(ahead, behind):
+            return np.where(np.abs(ahead) <= np.abs(behind), ahead, behind)
+
+        gx = smaller((self.height(x + h, y) - z) / h, (z - self.height(x - h, y)) / h)
+        gy = smaller((self.height(x, y + h) - z) / h, (z - self.height(x, y - h)) / h)
         return gx, gy
 
     def normals(self, points: np.ndarray) -> np.ndarray:
@@ -369,7 +377,9 @@ class ContactFeedforward:
         # sliding friction against the motion, tapered to 0 at rest (a soft contact's friction grows with the slip
         # velocity up to mu N; at rest the arm should push nothing sideways)
         direction = tangential / speed * min(1.0, speed / FRICTION_TAPER) if speed > 1e-9 else np.zeros(3)
-        force = float(self.pen.normal_for_compression(c, axis[2], normal @ axis, direction @ axis))
+        # where the surface is too steep for the spring (n.a small), the pen bottoms out: no more than max_force
+        force = min(float(self.pen.normal_for_compression(c, axis[2], normal @ axis, direction @ axis)),
+                    cfg.max_force)
         f = force * normal - cfg.friction * force * direction
         return c, -(self._jacp.T @ f)
 
