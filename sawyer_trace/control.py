@@ -193,17 +193,21 @@ class InverseDynamics:
             self._slide = int(self._model.jnt_qposadr[self._model.joint(SLIDE_JOINT).id])
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        out = np.empty_like(np.atleast_2d(q))
+        q, qd, qdd = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd)
+        out = np.empty_like(q)
         data = self._data
-        for k, (qk, vk, ak) in enumerate(zip(np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd))):
+        if self._contact is not None:  # the pen at its planned compression, its contact force on the arm
+            compression, wrench = self._contact.states(q, qd)
+        for k, (qk, vk, ak) in enumerate(zip(q, qd, qdd)):
             data.qpos[self._qpos] = qk
             data.qvel[self._dof] = vk
             data.qacc[self._dof] = ak
-            wrench = 0.0
-            if self._contact is not None:  # the pen at its planned compression, its contact force on the arm
-                data.qpos[self._slide], wrench = self._contact.state(qk, vk)
+            if self._contact is not None:
+                data.qpos[self._slide] = compression[k]
             mujoco.mj_inverse(self._model, data)
-            out[k] = data.qfrc_inverse[self._dof] + wrench
+            out[k] = data.qfrc_inverse[self._dof]
+            if self._contact is not None:
+                out[k] += wrench[k]
         return out
 
 

@@ -353,35 +353,49 @@ class ContactFeedforward:
         self.body = int(kinematics.site_bodyid[self.site])
         self._jacp = np.zeros((3, kinematics.nv))
 
-    def state(self, q: np.ndarray, qd: np.ndarray) -> tuple[float, np.ndarray]:
-        """Planned compression (m) and the joint torque (nv of the kinematics model) the expected contact force
-        needs from the arm (−Jᵀ f), at one reference state."""
+    def states(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Planned compression (K,) m and the joint torque (K, nv of the kinematics model) the expected contact
+        force needs from the arm (−Jᵀ f), at reference states ``q``, ``qd`` (K, nv)."""
         cfg = self.pen.config
-        data = self.data
-        data.qpos[:] = q
-        mujoco.mj_kinematics(self.model, data)
-        mujoco.mj_comPos(self.model, data)
-        pole = data.site_xpos[self.site].copy()
-        rot = data.site_xmat[self.site].reshape(3, 3)
-        axis = -rot[:, 2]
-        c = float(sphere_compression(self.surface, pole[None], axis[None], cfg.tip_radius)[0])
-        if c <= 0:
-            return 0.0, np.zeros(self.model.nv)
-        c = min(c, cfg.travel)
-        tip = pole + c * axis
-        mujoco.mj_jac(self.model, data, self._jacp, None, tip, self.body)
-        velocity = self._jacp @ qd
-        normal = self.surface.normals(tip[None])[0]
-        tangential = velocity - (velocity @ normal) * normal
-        speed = np.linalg.norm(tangential)
+        data, model = self.data, self.model
+        q, qd = np.atleast_2d(q), np.atleast_2d(qd)
+        count = len(q)
+        pole, axis = np.empty((count, 3)), np.empty((count, 3))
+        for k in range(count):
+            data.qpos[:] = q[k]
+            mujoco.mj_kinematics(model, data)
+            pole[k] = data.site_xpos[self.site]
+            axis[k] = -data.site_xmat[self.site].reshape(3, 3)[:, 2]
+        c = sphere_compression(self.surface, pole, axis, cfg.tip_radius)
+        torque = np.zeros((count, model.nv))
+        pressed = np.flatnonzero(c > 0)
+        if not len(pressed):
+            return np.maximum(c, 0.0), torque
+        c = np.clip(c, 0.0, cfg.travel)
+        tip = pole[pressed] + c[pressed, None] * axis[pressed]
+        normal = self.surface.normals(tip)
+        jacobians = np.empty((len(pressed), 3, model.nv))
+        for row, k in enumerate(pressed):
+            data.qpos[:] = q[k]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
+            mujoco.mj_jac(model, data, self._jacp, None, tip[row], self.body)
+            jacobians[row] = self._jacp
+        velocity = np.einsum("kij,kj->ki", jacobians, qd[pressed])
+        tangential = velocity - np.einsum("ki,ki->k", velocity, normal)[:, None] * normal
+        speed = np.linalg.norm(tangential, axis=1)
         # sliding friction against the motion, tapered to 0 at rest (a soft contact's friction grows with the slip
         # velocity up to mu N; at rest the arm should push nothing sideways)
-        direction = tangential / speed * min(1.0, speed / FRICTION_TAPER) if speed > 1e-9 else np.zeros(3)
+        scale = np.where(speed > 1e-9, np.minimum(1.0, speed / FRICTION_TAPER) / np.maximum(speed, 1e-9), 0.0)
+        direction = tangential * scale[:, None]
+        a = axis[pressed]
+        force = self.pen.normal_for_compression(c[pressed], a[:, 2], np.einsum("ki,ki->k", normal, a),
+                                                np.einsum("ki,ki->k", direction, a))
         # where the surface is too steep for the spring (n.a small), the pen bottoms out: no more than max_force
-        force = min(float(self.pen.normal_for_compression(c, axis[2], normal @ axis, direction @ axis)),
-                    cfg.max_force)
-        f = force * normal - cfg.friction * force * direction
-        return c, -(self._jacp.T @ f)
+        force = np.minimum(force, cfg.max_force)
+        f = force[:, None] * normal - cfg.friction * force[:, None] * direction
+        torque[pressed] = -np.einsum("kij,ki->kj", jacobians, f)
+        return c, torque
 
 
 # ------------------------------------------------------------------------------- a run's pen
@@ -397,26 +411,35 @@ class PenSetup:
     pen: Pen
     surface: object
 
+    def _rest_tips(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rest tip positions (K, 3), rotations (K, 3, 3) and how far each must slide back onto the surface (K,)
+        (≤ 0 clear of it), for reference configurations; the last call's answer is kept (the simulation asks
+        for the reference pose and the contact patch of the same chunk)."""
+        from sawyer_trace.kinematics import site_poses
+
+        cache = self.__dict__.get("_last")
+        if cache is not None and cache[0] is q_ref:
+            return cache[1]
+        pos, rot = site_poses(self.robot.model, q_ref, REST_SITE)
+        slide = sphere_compression(self.surface, pos, -rot[:, :, 2], self.pen.config.tip_radius)
+        object.__setattr__(self, "_last", (q_ref, (pos, rot, slide)))
+        return pos, rot, slide
+
     def reference_pose(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Where the tip should be at each reference configuration: the rest tip, pushed back along the pen's
         axis onto the surface by the planned compression (K, 3) m, and its orientation (K, 4) w, x, y, z."""
-        from sawyer_trace.kinematics import site_poses, matrices_to_quats
+        from sawyer_trace.kinematics import matrices_to_quats
 
-        pos, rot = site_poses(self.robot.model, q_ref, REST_SITE)
-        axis = -rot[:, :, 2]
-        c = np.clip(sphere_compression(self.surface, pos, axis, self.pen.config.tip_radius), 0.0,
-                    self.pen.config.travel)
-        return pos + c[:, None] * axis, matrices_to_quats(rot)
+        pos, rot, slide = self._rest_tips(q_ref)
+        c = np.clip(slide, 0.0, self.pen.config.travel)
+        return pos - c[:, None] * rot[:, :, 2], matrices_to_quats(rot)
 
     def contact_points(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Where the tip meets the surface when it is pushed onto it along the pen's axis from the rest tip of
         each reference configuration: contact points (K, 3) m and the surface normals there (K, 3)."""
-        from sawyer_trace.kinematics import site_poses
-
-        pos, rot = site_poses(self.robot.model, q_ref, REST_SITE)
-        axis = -rot[:, :, 2]
+        pos, rot, slide = self._rest_tips(q_ref)
         r = self.pen.config.tip_radius
-        centre = pos + (r + sphere_compression(self.surface, pos, axis, r))[:, None] * axis
+        centre = pos - (r + slide)[:, None] * rot[:, :, 2]
         normal = self.surface.normals(centre)
         for _ in range(2):
             normal = self.surface.normals(centre - r * normal)

@@ -192,3 +192,50 @@ def test_a_bad_tool_key_is_one_line_naming_the_field():
     assert "tool" in str(error.value) and "\n" not in str(error.value)
     with pytest.raises(UserError, match="tool.kind"):
         load_scenario("draw-circle", ["tool.kind=brush"])
+
+
+# ------------------------------------------------------------------------------- the membrane
+
+SMALL_MEMBRANE = ["source.membrane.box_min=[0.55, -0.05, 0.2]", "source.membrane.box_max=[0.65, 0.05, 0.212]",
+                  "source.membrane.num_samples=4"]  # draw-membrane scaled to 10 cm (the same slopes), 4 segments
+
+
+@pytest.fixture(scope="module")
+def small_membrane(tmp_path_factory):
+    return run(tmp_path_factory.mktemp("membrane"), "draw-membrane", *SMALL_MEMBRANE, collect=True)
+
+
+def test_draw_membrane_within_the_issue_bounds(small_membrane):
+    result, _ = small_membrane
+    assert_draws_within_the_issue_bounds(result.summary["contact"])
+    assert result.summary["contact"]["planned_touchdowns"] == 4
+
+
+def test_membrane_contact_patch_lies_on_the_analytic_surface_where_the_tip_is(small_membrane):
+    """The plane the tip presses on (the mocap patch, tangent at the planned contact point) against the analytic
+    membrane at the tip's actual x, y on every trace step: second-order close (curvature x tracking error^2)
+    where the surface is smooth."""
+    from sawyer_trace.rotations import quat_to_mat
+    from sawyer_trace.scene import surface_height
+
+    result, collect = small_membrane
+    setup = prepare_run(load_scenario("draw-membrane", SMALL_MEMBRANE))
+    on_trace = trace_steps(result.plan, collect.cat("waypoint"))
+    q_ref, tip = collect.cat("q_ref")[on_trace], collect.cat("ee_pos")[on_trace]
+    point, quat = setup.plant.patch_pose(q_ref)
+    normal = np.array([quat_to_mat(q)[:, 2] for q in quat])
+    plane_z = point[:, 2] - (normal[:, 0] * (tip[:, 0] - point[:, 0]) + normal[:, 1] * (tip[:, 1] - point[:, 1])) \
+        / normal[:, 2]
+    gap = plane_z - surface_height(result.plan.task_path.reference)(tip[:, 0], tip[:, 1])
+    print("PATCHGAP", np.sqrt(np.mean(gap ** 2)), np.abs(gap).max(), np.percentile(np.abs(gap), 99), tip[np.argmax(np.abs(gap))])
+    assert np.abs(gap).max() < 5e-6
+
+
+def test_membrane_height_field_matches_the_analytic_surface():
+    """MuJoCo's own ray casts onto the compiled height field against the analytic surface (docs/drawing.md)."""
+    from sawyer_trace.scene import hfield_gap
+
+    setup = prepare_run(load_scenario("draw-membrane", SMALL_MEMBRANE))
+    worst, rms = hfield_gap(setup.plant.model, setup.plan.task_path.reference, spacing=0.001)
+    assert rms < 5e-6
+    assert worst < 4e-4  # at the L's re-entrant corner, where the surface has a cusp (r^(2/3))
