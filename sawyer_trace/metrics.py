@@ -214,7 +214,7 @@ class RunMetrics(SimSubscriber):
 #: Ink within this distance of the reference covers it; farther, it is spill (m).
 INK_TOLERANCE = 0.0005
 #: The reference and the ink are judged at points this far apart along them (m).
-JUDGE_SPACING = 0.00005
+JUDGE_SPACING = 0.0001
 
 
 def densify(polyline: np.ndarray, closed: bool, spacing: float = JUDGE_SPACING) -> tuple[np.ndarray, np.ndarray]:
@@ -225,11 +225,11 @@ def densify(polyline: np.ndarray, closed: bool, spacing: float = JUDGE_SPACING) 
         line = np.vstack([line, line[:1]])
     if len(line) < 2:
         return line, np.zeros(len(line))
-    pieces = []
-    for a, b in zip(line[:-1], line[1:]):
-        n = max(1, int(math.ceil(np.linalg.norm(b - a) / spacing)))
-        pieces.append(a + (b - a) * (np.arange(n) / n)[:, None])
-    points = np.vstack(pieces + [line[-1:]])
+    lengths = np.linalg.norm(np.diff(line, axis=0), axis=1)
+    counts = np.maximum(1, np.ceil(lengths / spacing).astype(np.int64))  # pieces per segment
+    segment = np.repeat(np.arange(len(counts)), counts)
+    fraction = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) / counts[segment]
+    points = np.vstack([line[segment] + (line[segment + 1] - line[segment]) * fraction[:, None], line[-1:]])
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
     weights = np.r_[steps, 0.0] / 2 + np.r_[0.0, steps] / 2
     if closed:  # the last point is the first again

@@ -207,8 +207,13 @@ def plan_scenario(scenario: Scenario, base_dir: str | Path | None = None, *, sou
     from sawyer_trace.model import load_robot
     from sawyer_trace.paths import build_task_path
 
+    from sawyer_trace.tool import setup_pen
+
     task_path = build_task_path(scenario, base_dir)
     robot = load_robot(scenario.robot, scenario.sim, source=source)
+    pen = setup_pen(scenario, robot, task_path, source)  # with the pen: its rest tip is planned, pressing
+    if pen is not None:
+        robot, task_path = pen.robot, pen.task_path
     return plan_path(robot, task_path, scenario.ik, scenario.trajectory, progress=progress, source=source)
 
 

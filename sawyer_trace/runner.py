@@ -87,7 +87,7 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
     scenario = loaded.scenario
     robot = load_robot(scenario.robot, scenario.sim, source=loaded.source)
     task_path = build_task_path(scenario)
-    pen = setup_pen(scenario, robot, task_path)  # the pen: its tip is the end effector, the path presses
+    pen = setup_pen(scenario, robot, task_path, loaded.source)  # the pen: its tip is the end effector, the path presses
     hand = robot.ee_site
     if pen is not None:
         robot, task_path = pen.robot, pen.task_path

@@ -182,10 +182,10 @@ def _plane_frame(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 def _add_board(spec: mujoco.MjSpec, scenario: Scenario, task_path) -> str:
     """A white board in the mapping plane under the shape, 2 cm beyond the trace points on every side."""
     rotation, quat = _plane_frame(scenario)
-    local = (np.asarray(task_path.position)[np.asarray(task_path.kind) == 2] - scenario.source.shape.centre) @ rotation
+    anchor = contact_surface(scenario, task_path).point  # a point of the board's top face
+    local = (np.asarray(task_path.position)[np.asarray(task_path.kind) == 2] - anchor) @ rotation
     lo, hi = local.min(axis=0)[:2] - 0.02, local.max(axis=0)[:2] + 0.02
-    centre_local = np.r_[(lo + hi) / 2, -BOARD_THICKNESS / 2]
-    centre = np.asarray(scenario.source.shape.centre, dtype=float) + rotation @ centre_local
+    centre = anchor + rotation @ np.r_[(lo + hi) / 2, -BOARD_THICKNESS / 2]
     board = spec.worldbody.add_geom(name="board", type=mujoco.mjtGeom.mjGEOM_BOX,
                                     size=[(hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, BOARD_THICKNESS / 2],
                                     pos=centre.tolist(), quat=quat.tolist(), rgba=[0.96, 0.96, 0.93, 1.0], group=2)
@@ -239,8 +239,11 @@ def contact_surface(scenario: Scenario, task_path):
     if kind == "membrane" and isinstance(reference, SurfaceReference):
         return HeightSurface(surface_height(reference))
     rotation, _ = _plane_frame(scenario)
-    point = np.asarray(scenario.mapping.origin if kind == "image" else scenario.source.shape.centre, dtype=float)
-    if kind == "csv":  # the board lies under the path's first trace point
+    if kind == "image":
+        point = np.asarray(scenario.mapping.origin, dtype=float)
+    elif kind in ("circle", "rectangle", "spiral"):
+        point = np.asarray(scenario.source.shape.centre, dtype=float)
+    else:  # CSV, SVG, text: the board lies under the path's first trace point, in the mapping plane
         point = np.asarray(task_path.position)[np.asarray(task_path.kind) == 2][0]
     return PlaneSurface(point=point, normal=rotation[:, 2].copy())
 

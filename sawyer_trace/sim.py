@@ -23,6 +23,7 @@ the chunk to every subscriber (see :mod:`sawyer_trace.simtypes`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -174,6 +175,8 @@ class Simulation:
                  subscribers: Sequence[SimSubscriber] = (), *, ee_site: str):
         self.plant = plant
         self.model = plant.model
+        if plant.reference_pose is not None:  # the pen: a waypoint is where its tip should be (on the surface)
+            waypoints = dataclasses.replace(waypoints, position=plant.reference_pose(waypoints.q)[0])
         self.waypoints = waypoints
         self.control = control
         self.sim = sim

@@ -351,7 +351,6 @@ class ContactFeedforward:
         self.data = mujoco.MjData(kinematics)
         self.site = kinematics.site(REST_SITE).id
         self.body = int(kinematics.site_bodyid[self.site])
-        self._jacp = np.zeros((3, kinematics.nv))
 
     def states(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Planned compression (K,) m and the joint torque (K, nv of the kinematics model) the expected contact
@@ -361,26 +360,25 @@ class ContactFeedforward:
         q, qd = np.atleast_2d(q), np.atleast_2d(qd)
         count = len(q)
         pole, axis = np.empty((count, 3)), np.empty((count, 3))
-        for k in range(count):
+        jacp, jacr = np.empty((count, 3, model.nv)), np.empty((count, 3, model.nv))
+        for k in range(count):  # one pass of kinematics: the rest tip's pose and Jacobians
             data.qpos[:] = q[k]
             mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
             pole[k] = data.site_xpos[self.site]
             axis[k] = -data.site_xmat[self.site].reshape(3, 3)[:, 2]
+            mujoco.mj_jacSite(model, data, jacp[k], jacr[k], self.site)
         c = sphere_compression(self.surface, pole, axis, cfg.tip_radius)
         torque = np.zeros((count, model.nv))
         pressed = np.flatnonzero(c > 0)
         if not len(pressed):
             return np.maximum(c, 0.0), torque
         c = np.clip(c, 0.0, cfg.travel)
-        tip = pole[pressed] + c[pressed, None] * axis[pressed]
+        offset = c[pressed, None] * axis[pressed]
+        tip = pole[pressed] + offset
         normal = self.surface.normals(tip)
-        jacobians = np.empty((len(pressed), 3, model.nv))
-        for row, k in enumerate(pressed):
-            data.qpos[:] = q[k]
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_comPos(model, data)
-            mujoco.mj_jac(model, data, self._jacp, None, tip[row], self.body)
-            jacobians[row] = self._jacp
+        # the tip is on the same body, offset from the rest tip: v_tip = v_rest + w x offset
+        jacobians = jacp[pressed] + np.cross(jacr[pressed], offset[:, :, None], axisa=1, axisb=1, axisc=1)
         velocity = np.einsum("kij,kj->ki", jacobians, qd[pressed])
         tangential = velocity - np.einsum("ki,ki->k", velocity, normal)[:, None] * normal
         speed = np.linalg.norm(tangential, axis=1)
@@ -461,10 +459,17 @@ class PenSetup:
         return ContactFeedforward(self.pen, self.surface, self.robot.model)
 
 
-def setup_pen(scenario, robot, task_path: TaskPath) -> PenSetup | None:
-    """The pen of ``scenario`` (None for ``tool.kind = "none"``): the IK robot and the drawing path."""
+def setup_pen(scenario, robot, task_path: TaskPath, source: str | None = None) -> PenSetup | None:
+    """The pen of ``scenario`` (None for ``tool.kind = "none"``): the IK robot and the drawing path; ``source``
+    names the scenario file in errors."""
     if scenario.tool.kind != "pen":
         return None
+    if scenario.control.mode == "supervisor":
+        from sawyer_trace.errors import UserError
+
+        raise UserError("the pen draws in trajectory mode only: the supervisor's tolerance would be measured at a "
+                        "tip that rests in the felt, deeper than the tolerance; use control.mode = \"trajectory\"",
+                        file=source, field="control.mode")
     from sawyer_trace.scene import contact_surface
 
     surface = contact_surface(scenario, task_path)

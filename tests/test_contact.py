@@ -192,6 +192,8 @@ def test_a_bad_tool_key_is_one_line_naming_the_field():
     assert "tool" in str(error.value) and "\n" not in str(error.value)
     with pytest.raises(UserError, match="tool.kind"):
         load_scenario("draw-circle", ["tool.kind=brush"])
+    with pytest.raises(UserError, match="control.mode"):  # the supervisor's tolerance is not a pen's
+        prepare_run(load_scenario("draw-circle", ["control.mode=supervisor"]))
 
 
 # ------------------------------------------------------------------------------- the membrane

@@ -53,8 +53,9 @@ class InkTrace:
         self.spacing = float(spacing)
         self.strokes: list[np.ndarray] = []
         self._current: list[np.ndarray] = []
-        self._last: np.ndarray | None = None
-        self._pending: np.ndarray | None = None
+        self._last: np.ndarray | None = None  # the last contact point of the stroke being drawn (None: pen up)
+        self._pending: np.ndarray | None = None  # that point when it is not kept (yet)
+        self._arc = 0.0  # arc length of the stroke being drawn so far (m)
         self.touchdowns = 0
         self.liftoffs = 0
         self.inked_steps = 0
@@ -73,39 +74,47 @@ class InkTrace:
         force, pos = chunk.contact_force[start:stop], chunk.contact_pos[start:stop]
         inked = (force >= self.threshold) & np.isfinite(pos).all(axis=1)
         self.inked_steps += int(inked.sum())
-        for k in range(len(inked)):
-            if inked[k]:
-                self._lay(pos[k])
-            elif self._last is not None:
+        edges = np.flatnonzero(np.diff(np.r_[0, inked.astype(np.int8), 0]))  # run starts and ends, alternating
+        if self._last is not None and (not len(edges) or edges[0] != 0):
+            self._end()  # the stroke being drawn ended on this call's first row
+        for run_start, run_end in zip(edges[::2], edges[1::2]):
+            self._lay_run(pos[run_start:run_end])
+            if run_end < len(inked):
                 self._end()
 
-    def _lay(self, point: np.ndarray) -> None:
-        if self._last is None:
+    def _lay_run(self, points: np.ndarray) -> None:
+        """Add consecutive inked contact points (M, 3): the first of a stroke, then a point each time the arc
+        length along them crosses a multiple of ``spacing`` (the last one is added when the stroke ends)."""
+        if self._last is None:  # touch-down
             self.touchdowns += 1
-            self._current = [point.copy()]
-            self._last = point.copy()
+            self._current = [points[0].copy()]
+            self._last = points[0].copy()
+            self._arc = 0.0
             self._pending = None
-            return
-        if np.linalg.norm(point - self._last) >= self.spacing:
-            self._current.append(point.copy())
-            self._last = point.copy()
-            self._pending = None
-        else:
-            self._pending = point.copy()
+            points = points[1:]
+            if not len(points):
+                return
+        steps = np.linalg.norm(np.diff(np.vstack([self._last[None], points]), axis=0), axis=1)
+        arc = self._arc + np.cumsum(steps)
+        slot = np.floor(arc / self.spacing)
+        keep = np.flatnonzero(slot > np.r_[np.floor(self._arc / self.spacing), slot[:-1]])
+        self._current.extend(points[keep])
+        self._arc, self._last = float(arc[-1]), points[-1].copy()
+        self._pending = None if len(keep) and keep[-1] == len(points) - 1 else points[-1].copy()
 
     def _end(self) -> None:
         if self._pending is not None:
             self._current.append(self._pending)
         self.strokes.append(np.array(self._current))
         self.liftoffs += 1
-        self._current, self._last, self._pending = [], None, None
+        self._current, self._last, self._pending, self._arc = [], None, None, 0.0
 
     def on_finish(self, outcome) -> None:
         if self._last is not None:  # the run ended with the pen down: the stroke ends there (no lift-off)
             if self._pending is not None:
                 self._current.append(self._pending)
             self.strokes.append(np.array(self._current))
-            self._current, self._last, self._pending = [], None, None
+            self._current, self._last, self._pending, self._arc = [], None, None, 0.0
 
     def current(self) -> list[np.ndarray]:
         """The strokes so far, the one being drawn included (for the video and the MCAP)."""
