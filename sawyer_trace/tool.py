@@ -30,9 +30,8 @@ dynamics, which runs with the pen at that compression.
 from __future__ import annotations
 
 import dataclasses
-import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import mujoco
 import numpy as np
@@ -131,7 +130,7 @@ def add_pen(spec: mujoco.MjSpec, ee_site: str, config: ToolConfig) -> None:
     def at(z: float) -> list[float]:
         return (origin + rot @ np.array([0.0, 0.0, z])).tolist()
 
-    no_contact = dict(contype=0, conaffinity=0, group=GEOM_GROUP_TOOL)
+    no_contact = {"contype": 0, "conaffinity": 0, "group": GEOM_GROUP_TOOL}
     holder = body.add_geom(name="pen:holder", type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=at(config.holder_length / 2),
                            quat=quat, size=[config.holder_radius, config.holder_length / 2, 0],
                            rgba=[0.25, 0.27, 0.3, 1.0], **no_contact)

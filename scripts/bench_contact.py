@@ -88,7 +88,7 @@ def main() -> int:
     t_mid, qpos_mid = middle.row
     loop = Simulation(plant, wp, scenario.control, scenario.sim, plan.velocity_limits, plan.acceleration_limits,
                       ee_site=robot.ee_site)
-    step = int(round(t_mid / plant.timestep))
+    step = round(t_mid / plant.timestep)
 
     def reference(t):
         sample = plan.trajectory.evaluate(t)

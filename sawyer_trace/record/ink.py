@@ -26,6 +26,7 @@ anti-aliasing so that the same run gives the same bytes):
 from __future__ import annotations
 
 from pathlib import Path
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -153,7 +154,7 @@ class ContactChannels:
       the setpoint on trace steps (0 elsewhere), the spring compression (m) and whether the tip inks.
     """
 
-    SCHEMA = {
+    SCHEMA: ClassVar[dict] = {
         "type": "object", "title": "sawyer_trace/ContactForce",
         "properties": {
             "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
@@ -184,8 +185,15 @@ class ContactChannels:
         self._sent = 0  # strokes sent in their final form
 
     def _stroke_update(self, ns: int, index: int, stroke: np.ndarray):
-        from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity, SceneUpdate, \
-            Timestamp
+        from foxglove.messages import (
+            Color,
+            LinePrimitive,
+            LinePrimitiveLineType,
+            Point3,
+            SceneEntity,
+            SceneUpdate,
+            Timestamp,
+        )
 
         line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=self.width, scale_invariant=False,
                              points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in stroke],
@@ -244,7 +252,7 @@ def ink_frame(scenario, task_path, image_size: tuple[int, int] | None):
     if kind == "membrane" and reference is not None and hasattr(reference, "grid_x"):
         x0, x1 = float(reference.grid_x.min()), float(reference.grid_x.max())
         y0, y1 = float(reference.grid_y.min()), float(reference.grid_y.max())
-        size = (int(round((x1 - x0) / pixel)) + 1, int(round((y1 - y0) / pixel)) + 1)
+        size = (round((x1 - x0) / pixel) + 1, round((y1 - y0) / pixel) + 1)
 
         def to_pixels(points: np.ndarray) -> np.ndarray:
             p = np.asarray(points)
@@ -256,7 +264,7 @@ def ink_frame(scenario, task_path, image_size: tuple[int, int] | None):
     trace = np.asarray(task_path.position)[np.asarray(task_path.kind) == 2]
     local = trace @ np.array([u, v]).T
     lo, hi = local.min(axis=0) - 0.02, local.max(axis=0) + 0.02  # the board's extent (scene.py)
-    size = (int(round((hi[0] - lo[0]) / pixel)) + 1, int(round((hi[1] - lo[1]) / pixel)) + 1)
+    size = (round((hi[0] - lo[0]) / pixel) + 1, round((hi[1] - lo[1]) / pixel) + 1)
 
     def to_pixels(points: np.ndarray) -> np.ndarray:
         return (np.asarray(points) @ np.array([u, v]).T - lo) / pixel
@@ -268,7 +276,7 @@ def rasterise(strokes: list[np.ndarray], to_pixels, size: tuple[int, int], width
     """The strokes drawn into an (H, W, 4) RGBA image: ink colour where drawn, transparent elsewhere."""
     width, height = size
     mask = np.zeros((height, width), dtype=np.uint8)
-    thickness = max(1, int(round(width_px)))
+    thickness = max(1, round(width_px))
     scale = 1 << _SHIFT
     for stroke in strokes:
         pixels = np.round(to_pixels(stroke) * scale).astype(np.int32)
