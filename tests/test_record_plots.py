@@ -138,7 +138,9 @@ def test_nothing_recorded_writes_nothing(tmp_path, rows):
     recorder = PlotRecorder(tmp_path / "plots", scenario)
     assert recorder.close(None) == []
     recorder.on_start(run.context)
-    empty = StateChunk(*[getattr(run.chunks[0], f.name)[:rows] for f in dataclasses.fields(StateChunk)])
+    first = run.chunks[0]
+    empty = StateChunk(*[None if getattr(first, f.name) is None else getattr(first, f.name)[:rows]
+                         for f in dataclasses.fields(StateChunk)])  # the pen's fields are None here
     recorder.on_chunk(empty)
     assert recorder.close(None) == []
     assert not (tmp_path / "plots").exists()
