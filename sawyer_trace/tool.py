@@ -463,6 +463,11 @@ def setup_pen(scenario, robot, task_path: TaskPath, source: str | None = None) -
     names the scenario file in errors."""
     if scenario.tool.kind != "pen":
         return None
+    if scenario.source.kind == "membrane" and not scenario.source.membrane.follow_surface:
+        from sawyer_trace.errors import UserError
+
+        raise UserError("the pen draws on the membrane only along it: MATLAB's chords cut through the surface; "
+                        "set source.membrane.follow_surface = true", file=source, field="source.membrane.follow_surface")
     if scenario.control.mode == "supervisor":
         from sawyer_trace.errors import UserError
 

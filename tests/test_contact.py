@@ -194,6 +194,8 @@ def test_a_bad_tool_key_is_one_line_naming_the_field():
         load_scenario("draw-circle", ["tool.kind=brush"])
     with pytest.raises(UserError, match="control.mode"):  # the supervisor's tolerance is not a pen's
         prepare_run(load_scenario("draw-circle", ["control.mode=supervisor"]))
+    with pytest.raises(UserError, match="follow_surface"):  # chords through the membrane cannot be drawn
+        prepare_run(load_scenario("draw-membrane", ["source.membrane.follow_surface=false"]))
 
 
 # ------------------------------------------------------------------------------- the membrane
