@@ -302,9 +302,10 @@ class VideoRecorder(SimSubscriber):
             if not renderer.add_line(a, b, _TRAIL):
                 break
         if self._ink is not None:  # ink that stays, under the trail
-            from sawyer_trace.record.ink import INK_VIDEO_RGBA, display_strokes
+            from sawyer_trace.record.ink import INK_VIDEO_LIFT, INK_VIDEO_RGBA, display_strokes
 
             for stroke in display_strokes(self._ink.current(), MAX_TRAIL_SEGMENTS):
+                stroke = stroke + INK_VIDEO_LIFT  # contact points lie in the felt's dent: draw them on the paper
                 for a, b in zip(stroke[:-1], stroke[1:]):
                     renderer.add_line(a, b, INK_VIDEO_RGBA, 2.0)
         renderer.add_sphere(chunk.target_pos[k], TARGET_RADIUS, TARGET_RGBA)
