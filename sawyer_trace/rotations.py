@@ -140,11 +140,18 @@ def quat_angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def relative_rotation_vectors(quat: np.ndarray) -> np.ndarray:
-    """(N-1, 3) rotation vectors (rad, world frame) of R_{i+1} R_iᵀ between consecutive unit quaternions (N, 4)."""
-    out = np.zeros((max(len(quat) - 1, 0), 3))
-    relative = np.empty(4)
-    for i in range(len(quat) - 1):
-        inverse = np.array([quat[i][0], -quat[i][1], -quat[i][2], -quat[i][3]])
-        mujoco.mju_mulQuat(relative, quat[i + 1], inverse)
-        mujoco.mju_quat2Vel(out[i], relative, 1.0)
-    return out
+    """(N-1, 3) rotation vectors (rad, world frame) of R_{i+1} R_iᵀ between consecutive unit quaternions (N, 4).
+
+    ``mju_mulQuat(q_{i+1}, conj(q_i))`` then ``mju_quat2Vel``'s axis-angle (angle wrapped to ±π), vectorised.
+    """
+    quat = np.asarray(quat, dtype=float)
+    if len(quat) < 2:
+        return np.zeros((0, 3))
+    w1, v1 = quat[1:, 0], quat[1:, 1:]
+    w0, v0 = quat[:-1, 0], -quat[:-1, 1:]
+    w = w1 * w0 - np.einsum("ij,ij->i", v1, v0)
+    v = w1[:, None] * v0 + w0[:, None] * v1 + np.cross(v1, v0)
+    s = np.linalg.norm(v, axis=1)
+    angle = 2.0 * np.arctan2(s, w)
+    angle = np.where(angle > np.pi, angle - 2.0 * np.pi, angle)
+    return v * np.where(s > 1e-15, angle / np.where(s > 1e-15, s, 1.0), 0.0)[:, None]
