@@ -283,10 +283,10 @@ class ControlConfig:
     feedforward_interval: float = option(
         0.005, "Inverse dynamics of the plan is evaluated at this spacing (s) and interpolated linearly in between; "
                "the timestep evaluates it at every step.", min=0, exclusive_min=True)
-    supervisor: SupervisorConfig = section(SupervisorConfig, "The waypoint supervisor.")
     contact_force: float = option(
         2.0, "Normal force the pen presses with while drawing (N, along the surface normal at the contact; "
              "tool.kind = pen only); 0 = touch without pressing.", min=0)
+    supervisor: SupervisorConfig = section(SupervisorConfig, "The waypoint supervisor.")
 
 
 @dataclass(frozen=True)
