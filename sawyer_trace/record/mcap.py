@@ -30,6 +30,8 @@ topic                          schema                       content
 ``/camera/NAME``               foxglove.CompressedVideo     H.264 Annex B, one frame a message (video on)
 ``/camera/NAME/calibration``   foxglove.CameraCalibration   pinhole model of that camera (every second)
 ``/source/image``              foxglove.CompressedImage     the input image with the boundaries found (PNG)
+``/ink``                       foxglove.SceneUpdate         the pen's ink strokes, one entity each (pen only)
+``/contact/force``             JSON ``sawyer_trace/...``    pen tip normal force, setpoint, spring compression
 =============================  ===========================  ====================================================
 
 Metadata records: ``scenario`` (the resolved scenario as TOML), ``versions``,
@@ -226,6 +228,11 @@ class McapRecorder(SimSubscriber):
             self._ch_calibration = CameraCalibrationChannel(f"/camera/{self.camera}/calibration", context=ctx)
         if self.source_image is not None:
             self._ch_image = CompressedImageChannel("/source/image", context=ctx)
+        self._contact = None  # the pen's /ink and /contact/force (sawyer_trace.record.ink)
+        if getattr(getattr(context.scenario, "tool", None), "kind", "none") == "pen":
+            from sawyer_trace.record.ink import ContactChannels
+
+            self._contact = ContactChannels(context, self.output, ctx, WORLD_FRAME)
 
         self._tf_rows = RateSelector(self.output.tf_rate)
         self._state_rows = RateSelector(self.output.state_rate)
@@ -294,12 +301,14 @@ class McapRecorder(SimSubscriber):
         self._log_tf(chunk, self._tf_rows.select(time))
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
+        if self._contact is not None:
+            self._contact.log(chunk)
         self._io.check()
 
     def _log_tf(self, chunk: StateChunk, rows: np.ndarray) -> None:
         if not len(rows):
             return
-        translation, quat = self._frames.moving_transforms(chunk.qpos[rows])
+        translation, quat = self._frames.moving_transforms(chunk.full_qpos[rows])
         values = np.concatenate([translation, quat[..., [1, 2, 3, 0]]], axis=2).reshape(len(rows), -1)
         ns = _ns(chunk.time[rows])
         log = self._ch_tf.base.log

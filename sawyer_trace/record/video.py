@@ -818,17 +818,19 @@ class VideoRecorder(SimSubscriber):
     def _ink_points(self) -> np.ndarray:
         """Hand the ink laid since the last frame to the ink overlay (strokes end with a NaN row, pen up);
         returns the stroke's live end point (not yet kept by the ink trace) or NaN."""
+        from sawyer_trace.record.ink import INK_VIDEO_LIFT  # contact points lie in the felt's dent: on the paper
+
         ink, seen = self._ink, self._ink_seen
         for stroke in ink.strokes[seen[0]:]:  # strokes finished since: their rest, then pen up
-            self.overlay_points(INK.name, np.vstack([stroke[seen[1]:], np.full((1, 3), np.nan)]))
+            self.overlay_points(INK.name, np.vstack([stroke[seen[1]:] + INK_VIDEO_LIFT, np.full((1, 3), np.nan)]))
             seen[0] += 1
             seen[1] = 0
         current = getattr(ink, "_current", [])
         if len(current) > seen[1]:
-            self.overlay_points(INK.name, np.array(current[seen[1]:]))
+            self.overlay_points(INK.name, np.array(current[seen[1]:]) + INK_VIDEO_LIFT)
             seen[1] = len(current)
         pending = getattr(ink, "_pending", None)
-        return np.full(3, np.nan) if pending is None else np.asarray(pending, dtype=float).copy()
+        return np.full(3, np.nan) if pending is None else np.asarray(pending, dtype=float) + INK_VIDEO_LIFT
 
     def _dispatch(self, pool: _Pool | None = None) -> None:
         pool = pool or self._pool

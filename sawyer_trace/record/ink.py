@@ -1,0 +1,330 @@
+"""Ink: where the pen's tip presses on the surface with at least ``tool.ink_threshold`` newtons.
+
+:class:`InkTrace` (a simulation subscriber) follows the tip's contact step by
+step: every step whose normal contact force reaches the threshold lays ink at
+the contact point MuJoCo reports (the middle of the tip's penetration into the
+surface). Consecutive inked steps form one *stroke*; a stroke keeps a point
+every :data:`INK_SPACING` m of its length and its last point, so a stroke is a
+polyline as dense as the contact is smooth. The strokes are what
+``contact.coverage``, ``contact.gaps`` and ``contact.spill`` judge
+(:mod:`sawyer_trace.metrics`), what the video and ``run.mcap`` show, and what
+:class:`InkRecorder` rasterises into ``ink.png``.
+
+``ink.png`` is the drawing itself, dark blue ink on a transparent background
+(RGBA, lines ``tool.ink_width`` wide, at least one pixel, drawn without
+anti-aliasing so that the same run gives the same bytes):
+
+* image sources: in the source image's pixel frame (same width and height,
+  pixel ``(u, v)`` where the mapping puts pixel ``(u, v)`` of the photo), so it
+  lies over the input photo as is;
+* every other source: in surface coordinates, ``tool.ink_pixel`` metres a
+  pixel: world x, y for the membrane (column along +x, row along −y, the top-left
+  pixel at the largest y), the mapping plane's ``u_axis``, ``v_axis`` for
+  shapes on a board (the board's extent).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import ClassVar
+
+import cv2
+import numpy as np
+
+from sawyer_trace.atomic import atomic_open
+
+#: File name of the drawing in the run folder.
+INK_NAME = "ink.png"
+#: Points of a stroke are kept this far apart along it (m).
+INK_SPACING = 0.0001
+INK_RGBA = (20, 40, 140, 255)  # dark blue felt-tip ink
+INK_VIDEO_RGBA = np.array([20 / 255, 40 / 255, 140 / 255, 1.0], dtype=np.float32)
+#: The video draws the ink this much above the contact points (m, world), so the surface does not hide it.
+INK_VIDEO_LIFT = np.array([0.0, 0.0, 0.0003])
+_SHIFT = 4  # fractional bits of cv2's sub-pixel line positions
+
+
+class InkTrace:
+    """The ink strokes of a run (a :class:`~sawyer_trace.simtypes.SimSubscriber`).
+
+    ``strokes``: list of (M, 3) world polylines (m) in the order they were drawn; ``touchdowns`` and
+    ``liftoffs``: how many strokes started and ended; ``inked_steps``: steps that laid ink.
+    """
+
+    def __init__(self, threshold: float, spacing: float = INK_SPACING):
+        self.threshold = float(threshold)
+        self.spacing = float(spacing)
+        self.strokes: list[np.ndarray] = []
+        self._current: list[np.ndarray] = []
+        self._last: np.ndarray | None = None  # the last contact point of the stroke being drawn (None: pen up)
+        self._pending: np.ndarray | None = None  # that point when it is not kept (yet)
+        self._arc = 0.0  # arc length of the stroke being drawn so far (m)
+        self.touchdowns = 0
+        self.liftoffs = 0
+        self.inked_steps = 0
+
+    def on_start(self, context) -> None: ...
+
+    def on_event(self, event) -> None: ...
+
+    def on_chunk(self, chunk) -> None:
+        self.feed(chunk, 0, len(chunk))
+
+    def feed(self, chunk, start: int, stop: int) -> None:
+        """Follow rows ``start`` to ``stop`` (exclusive) of a chunk (a recorder drawing frames in between)."""
+        if chunk.contact_force is None or stop <= start:
+            return
+        force, pos = chunk.contact_force[start:stop], chunk.contact_pos[start:stop]
+        inked = (force >= self.threshold) & np.isfinite(pos).all(axis=1)
+        self.inked_steps += int(inked.sum())
+        edges = np.flatnonzero(np.diff(np.r_[0, inked.astype(np.int8), 0]))  # run starts and ends, alternating
+        if self._last is not None and (not len(edges) or edges[0] != 0):
+            self._end()  # the stroke being drawn ended on this call's first row
+        for run_start, run_end in zip(edges[::2], edges[1::2]):
+            self._lay_run(pos[run_start:run_end])
+            if run_end < len(inked):
+                self._end()
+
+    def _lay_run(self, points: np.ndarray) -> None:
+        """Add consecutive inked contact points (M, 3): the first of a stroke, then a point each time the arc
+        length along them crosses a multiple of ``spacing`` (the last one is added when the stroke ends)."""
+        if self._last is None:  # touch-down
+            self.touchdowns += 1
+            self._current = [points[0].copy()]
+            self._last = points[0].copy()
+            self._arc = 0.0
+            self._pending = None
+            points = points[1:]
+            if not len(points):
+                return
+        steps = np.linalg.norm(np.diff(np.vstack([self._last[None], points]), axis=0), axis=1)
+        arc = self._arc + np.cumsum(steps)
+        slot = np.floor(arc / self.spacing)
+        keep = np.flatnonzero(slot > np.r_[np.floor(self._arc / self.spacing), slot[:-1]])
+        self._current.extend(points[keep])
+        self._arc, self._last = float(arc[-1]), points[-1].copy()
+        self._pending = None if len(keep) and keep[-1] == len(points) - 1 else points[-1].copy()
+
+    def _end(self) -> None:
+        if self._pending is not None:
+            self._current.append(self._pending)
+        self.strokes.append(np.array(self._current))
+        self.liftoffs += 1
+        self._current, self._last, self._pending, self._arc = [], None, None, 0.0
+
+    def on_finish(self, outcome) -> None:
+        if self._last is not None:  # the run ended with the pen down: the stroke ends there (no lift-off)
+            if self._pending is not None:
+                self._current.append(self._pending)
+            self.strokes.append(np.array(self._current))
+            self._current, self._last, self._pending, self._arc = [], None, None, 0.0
+
+    def current(self) -> list[np.ndarray]:
+        """The strokes so far, the one being drawn included (for the video and the MCAP)."""
+        if self._last is None:
+            return self.strokes
+        return self.strokes + [np.array(self._current + ([self._pending] if self._pending is not None else []))]
+
+    @property
+    def length(self) -> float:
+        """Total ink length (m)."""
+        return float(sum(np.linalg.norm(np.diff(s, axis=0), axis=1).sum() for s in self.strokes if len(s) > 1))
+
+
+def display_strokes(strokes: list[np.ndarray], max_points: int) -> list[np.ndarray]:
+    """The strokes thinned by one common stride to at most about ``max_points`` points in all (every stroke keeps
+    its ends), for drawing them in a video frame or a 3-D panel."""
+    total = sum(len(s) for s in strokes)
+    stride = max(1, -(-total // max(max_points, 1)))
+    out = []
+    for stroke in strokes:
+        if len(stroke) == 0:
+            continue
+        keep = stroke[::stride]
+        if (len(stroke) - 1) % stride:
+            keep = np.vstack([keep, stroke[-1:]])
+        out.append(keep)
+    return out
+
+
+class ContactChannels:
+    """The pen's channels in ``run.mcap`` (used by :class:`~sawyer_trace.record.mcap.McapRecorder`):
+
+    * ``/ink`` (foxglove.SceneUpdate): one line-strip entity ``ink/N`` per stroke, sent as it grows (at
+      ``output.trace_rate``) and once more when it ends; entities stay, so the panel shows the whole drawing;
+    * ``/contact/force`` (JSON ``sawyer_trace/ContactForce``, at ``output.state_rate``): the normal force (N),
+      the setpoint on trace steps (0 elsewhere), the spring compression (m) and whether the tip inks.
+    """
+
+    SCHEMA: ClassVar[dict] = {
+        "type": "object", "title": "sawyer_trace/ContactForce",
+        "properties": {
+            "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+            "force": {"type": "number", "description": "normal contact force of the pen tip (N)"},
+            "setpoint": {"type": "number", "description": "control.contact_force on trace steps, else 0 (N)"},
+            "compression": {"type": "number", "description": "the holder's spring compression (m)"},
+            "inking": {"type": "boolean", "description": "force >= tool.ink_threshold"},
+        },
+    }
+    _JSON = '{"timestamp": {"sec": %d, "nsec": %d}, "force": %r, "setpoint": %r, "compression": %r, "inking": %s}'
+
+    def __init__(self, context, output, foxglove_context, frame_id: str):
+        import foxglove
+        from foxglove.channels import SceneUpdateChannel
+
+        from sawyer_trace.record.sampling import RateSelector
+
+        scenario = context.scenario
+        self.plan = context.plan
+        self.frame_id = frame_id
+        self.setpoint = float(scenario.control.contact_force)
+        self.ink = InkTrace(scenario.tool.ink_threshold, spacing=output.trace_spacing)
+        self.width = max(scenario.tool.ink_width, 0.0005)
+        self._force = foxglove.Channel("/contact/force", schema=self.SCHEMA, context=foxglove_context)
+        self._ink = SceneUpdateChannel("/ink", context=foxglove_context)
+        self._force_rows = RateSelector(output.state_rate)
+        self._ink_rows = RateSelector(output.trace_rate)
+        self._sent = 0  # strokes sent in their final form
+
+    def _stroke_update(self, ns: int, index: int, stroke: np.ndarray):
+        from foxglove.messages import (
+            Color,
+            LinePrimitive,
+            LinePrimitiveLineType,
+            Point3,
+            SceneEntity,
+            SceneUpdate,
+            Timestamp,
+        )
+
+        line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=self.width, scale_invariant=False,
+                             points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in stroke],
+                             color=Color(r=INK_RGBA[0] / 255, g=INK_RGBA[1] / 255, b=INK_RGBA[2] / 255, a=1.0))
+        stamp = Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+        return SceneUpdate(entities=[SceneEntity(timestamp=stamp, frame_id=self.frame_id, id=f"ink/{index}",
+                                                 lines=[line])])
+
+    def log(self, chunk) -> None:
+        from sawyer_trace.plan import trace_steps
+        from sawyer_trace.record.sampling import to_ns
+
+        if chunk.contact_force is None:
+            return
+        on_trace = trace_steps(self.plan, chunk.waypoint)
+        for k in self._force_rows.select(chunk.time).tolist():
+            ns = to_ns(chunk.time[k])
+            force = float(chunk.contact_force[k])
+            text = self._JSON % (ns // 1_000_000_000, ns % 1_000_000_000, force,
+                                 self.setpoint if on_trace[k] else 0.0, float(chunk.compression[k]),
+                                 "true" if force >= self.ink.threshold else "false")
+            self._force.log(text.encode(), log_time=ns)
+        cursor = 0
+        for k in self._ink_rows.select(chunk.time).tolist():
+            self.ink.feed(chunk, cursor, k + 1)
+            cursor = k + 1
+            self._send(to_ns(chunk.time[k]))
+        self.ink.feed(chunk, cursor, len(chunk))
+
+    def _send(self, ns: int) -> None:
+        strokes = self.ink.current()
+        for index in range(self._sent, len(strokes)):
+            if len(strokes[index]):
+                self._ink.log(self._stroke_update(ns, index, strokes[index]), log_time=ns)
+        self._sent = len(self.ink.strokes)  # finished strokes are final; the current one is sent again
+
+
+# ------------------------------------------------------------------------------- ink.png
+
+
+def ink_frame(scenario, task_path, image_size: tuple[int, int] | None):
+    """How world points map to ink.png pixels: ``(to_pixels, (width, height))``, ``to_pixels`` taking
+    (M, 3) m to (M, 2) pixel coordinates (column, row), pixel centres at integers (module docstring)."""
+    kind = scenario.source.kind
+    mapping = scenario.mapping
+    if kind == "image" and image_size is not None:
+        origin = np.asarray(mapping.origin, dtype=float)
+        axes = np.array([mapping.u_axis, mapping.v_axis], dtype=float)
+
+        def to_pixels(points: np.ndarray) -> np.ndarray:
+            return (np.asarray(points) - origin) @ axes.T / mapping.scale
+
+        return to_pixels, image_size
+    pixel = scenario.tool.ink_pixel
+    reference = getattr(task_path, "reference", None)
+    if kind == "membrane" and reference is not None and hasattr(reference, "grid_x"):
+        x0, x1 = float(reference.grid_x.min()), float(reference.grid_x.max())
+        y0, y1 = float(reference.grid_y.min()), float(reference.grid_y.max())
+        size = (round((x1 - x0) / pixel) + 1, round((y1 - y0) / pixel) + 1)
+
+        def to_pixels(points: np.ndarray) -> np.ndarray:
+            p = np.asarray(points)
+            return np.column_stack([(p[:, 0] - x0) / pixel, (y1 - p[:, 1]) / pixel])
+
+        return to_pixels, size
+    u = np.asarray(mapping.u_axis, dtype=float)
+    v = np.asarray(mapping.v_axis, dtype=float)
+    trace = np.asarray(task_path.position)[np.asarray(task_path.kind) == 2]
+    local = trace @ np.array([u, v]).T
+    lo, hi = local.min(axis=0) - 0.02, local.max(axis=0) + 0.02  # the board's extent (scene.py)
+    size = (round((hi[0] - lo[0]) / pixel) + 1, round((hi[1] - lo[1]) / pixel) + 1)
+
+    def to_pixels(points: np.ndarray) -> np.ndarray:
+        return (np.asarray(points) @ np.array([u, v]).T - lo) / pixel
+
+    return to_pixels, size
+
+
+def rasterise(strokes: list[np.ndarray], to_pixels, size: tuple[int, int], width_px: float) -> np.ndarray:
+    """The strokes drawn into an (H, W, 4) RGBA image: ink colour where drawn, transparent elsewhere."""
+    width, height = size
+    mask = np.zeros((height, width), dtype=np.uint8)
+    thickness = max(1, round(width_px))
+    scale = 1 << _SHIFT
+    for stroke in strokes:
+        pixels = np.round(to_pixels(stroke) * scale).astype(np.int32)
+        if len(pixels) == 1:
+            pixels = np.vstack([pixels, pixels])
+        cv2.polylines(mask, [pixels.reshape(-1, 1, 2)], isClosed=False, color=255, thickness=thickness,
+                      lineType=cv2.LINE_8, shift=_SHIFT)
+    image = np.zeros((height, width, 4), dtype=np.uint8)
+    image[mask > 0] = INK_RGBA
+    return image
+
+
+def write_png(path: Path, rgba: np.ndarray) -> Path:
+    """Write an RGBA image as PNG (fixed compression level: the same pixels give the same bytes), atomically."""
+    bgra = cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA)
+    ok, png = cv2.imencode(".png", bgra, [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    if not ok:  # pragma: no cover - OpenCV always encodes a uint8 image
+        raise RuntimeError("PNG encoding failed")
+    with atomic_open(path, "wb") as handle:
+        handle.write(png.tobytes())
+    return path
+
+
+class InkRecorder(InkTrace):
+    """Follows the ink and writes ``ink.png`` into the run folder on close (see the module docstring)."""
+
+    def __init__(self, path: str | Path, scenario):
+        super().__init__(scenario.tool.ink_threshold)
+        self.path = Path(path)
+        self.scenario = scenario
+        self._frame = None
+        self._width_px = 1.0
+
+    def on_start(self, context) -> None:
+        scenario = self.scenario
+        size = None
+        if scenario.source.kind == "image":
+            image = cv2.imread(str(scenario.source.image), cv2.IMREAD_UNCHANGED)
+            if image is not None:
+                size = (image.shape[1], image.shape[0])
+        self._frame = ink_frame(scenario, context.plan.task_path, size)
+        pixel = scenario.mapping.scale if (scenario.source.kind == "image" and size) else scenario.tool.ink_pixel
+        self._width_px = scenario.tool.ink_width / pixel
+
+    def close(self, summary: dict | None) -> list[Path]:
+        if self._frame is None:
+            return []
+        to_pixels, size = self._frame
+        return [write_png(self.path, rasterise(self.strokes, to_pixels, size, self._width_px))]
