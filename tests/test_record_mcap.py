@@ -234,7 +234,7 @@ def test_an_error_on_the_recording_thread_reaches_the_loop(planned, tmp_path):
     recorder.on_start(run.context)
     broken = dataclasses.replace(run.chunks[0], qpos=run.chunks[0].qpos[:, :3])  # too few joints for the FK
     recorder.on_chunk(broken)
-    with pytest.raises(ValueError):
+    with pytest.raises((ValueError, IndexError)):
         for chunk in run.chunks[1:]:
             recorder.on_chunk(chunk)
         recorder.close(None)

@@ -62,6 +62,10 @@ def make_recorders(scenario, out_dir: str | Path, *, progress: bool = True, live
         from sawyer_trace.errors import UserError
 
         raise UserError("--live serves the recording's channels: it needs output.mcap = true", field="output.mcap")
+    if getattr(scenario, "tool", None) is not None and scenario.tool.kind == "pen":  # the drawing: ink.png
+        from sawyer_trace.record.ink import INK_NAME, InkRecorder
+
+        recorders.append(InkRecorder(out_dir / INK_NAME, scenario))
     if output.plots:
         from sawyer_trace.record.plots import PlotRecorder
 

@@ -35,6 +35,8 @@ topic                          schema                       content
 ``/camera/NAME``               foxglove.CompressedVideo     H.264 Annex B, one frame a message (video on)
 ``/camera/NAME/calibration``   foxglove.CameraCalibration   pinhole model of that camera (every second)
 ``/source/image``              foxglove.CompressedImage     the input image with the boundaries found (PNG)
+``/ink``                       foxglove.SceneUpdate         the pen's ink strokes, one entity each (pen only)
+``/contact/force``             JSON ``sawyer_trace/...``    pen tip normal force, setpoint, spring compression
 =============================  ===========================  ====================================================
 
 Metadata records: ``scenario`` (the resolved scenario as TOML), ``versions``,
@@ -380,6 +382,14 @@ class McapRecorder(SimSubscriber):
         if self.source_image is None and getattr(self.scenario.source, "kind", None) == "image":
             self.source_image = annotated_source_image(model, context.plan.task_path, self.scenario.mapping)
         self._declare_channels(self._ctx)
+        self._contact = None  # the pen's /ink and /contact/force (sawyer_trace.record.ink)
+        if getattr(getattr(context.scenario, "tool", None), "kind", "none") == "pen":
+            from sawyer_trace.record.ink import ContactChannels
+
+            self._contact = ContactChannels(context, self.output, self._ctx, WORLD_FRAME)
+        # where the robot's joints sit in the model's qpos (a pen adds its slide): the ghost's configuration
+        self._arm_qpos = np.array([int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)])
+                                   for n in self._joint_names])
 
         self._tf_rows = RateSelector(self.output.tf_rate)
         self._state_rows = RateSelector(self.output.state_rate)
@@ -469,11 +479,17 @@ class McapRecorder(SimSubscriber):
         tf_rows = self._tf_rows.select(time)
         if len(tf_rows):  # the measured arm on /tf, the ghost at q_ref on /reference/tf: one FK pass for both
             ns = _ns(time[tf_rows])
-            values = self._transform_values(np.vstack([chunk.qpos[tf_rows], chunk.q_ref[tf_rows]]))
+            measured = chunk.full_qpos[tf_rows]
+            reference = measured.copy()
+            reference[:, self._arm_qpos] = chunk.q_ref[tf_rows]
+            values = self._transform_values(np.vstack([measured, reference]))
             self._ch_tf.log_many(self._tf_encoder.encode(ns, values[:len(ns)]), ns.tolist())
             self._ch_ghost_tf.log_many(self._ghost_tf_encoder.encode(ns, values[len(ns):]), ns.tolist())
         self._log_state(chunk, self._state_rows.select(time))
         self._log_trace(chunk)
+        if self._contact is not None:  # logs to its own channels: after this chunk's other messages
+            self._file.flush()
+            self._contact.log(chunk)
         self._io.check()
 
     def _flush_live(self, until: int | None) -> None:
