@@ -23,8 +23,9 @@ import errno
 import os
 import re
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO
 
 from sawyer_trace.errors import UserError, WriteFailed, output_error
 

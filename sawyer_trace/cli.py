@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 from sawyer_trace import __version__
 from sawyer_trace.errors import RunFailed, UserError, WriteFailed
@@ -163,7 +163,8 @@ def _add_plan(sub) -> argparse.ArgumentParser:
                     "and write plan.npz (joint_names, waypoint_q, waypoint_t, t, q, qd, qdd at the simulation rate).",
     )
     _add_scenario_args(p)
-    p.add_argument("-o", "--output", metavar="PLAN.npz", default="plan.npz", help="where to write the plan (default: plan.npz)")
+    p.add_argument("-o", "--output", metavar="PLAN.npz", default="plan.npz",
+                   help="where to write the plan (default: plan.npz)")
     return p
 
 
@@ -402,7 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
                      description="Trace shapes with a simulated Rethink Sawyer arm under full rigid-body dynamics.")
     parser.add_argument("--version", action="version", version=f"sawyer-trace {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name, add, cmd in _COMMANDS:
+    for _name, add, cmd in _COMMANDS:
         add(sub).set_defaults(handler=cmd)
     return parser
 

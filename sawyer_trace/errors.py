@@ -10,7 +10,6 @@ import errno as _errno
 from os import PathLike
 from pathlib import Path
 
-
 _MAX_PROBLEM = 400  # characters: a message quoting a 5000-character value stays one readable line
 
 
@@ -55,7 +54,7 @@ class WriteFailed(RunFailed):
         super().__init__(f"{self.file}: {self.cause}")
 
     @classmethod
-    def from_os_error(cls, file: str | PathLike, error: OSError) -> "WriteFailed":
+    def from_os_error(cls, file: str | PathLike, error: OSError) -> WriteFailed:
         """From an :class:`OSError`: its message (``strerror``, lower case) as the cause."""
         return cls(file, describe_os_error(error), errno=error.errno)
 

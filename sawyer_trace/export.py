@@ -383,7 +383,8 @@ def export(source: str | Path, fmt: str, output: str | Path, rate: float = 100.0
         raise UserError(f"--gripper {gripper:g} m is outside the gripper's range [0, {GRIPPER_OPEN}] m")
     plan = read_plan(source)
     rows = select_rows(plan, rate)
-    limit = acceleration_limit if acceleration_limit is not None else (plan.acceleration_limit or DEFAULT_ACCELERATION_LIMIT)
+    limit = (acceleration_limit if acceleration_limit is not None
+             else (plan.acceleration_limit or DEFAULT_ACCELERATION_LIMIT))
     check_trajectory(plan, limit, robot)
     output = Path(output)
     if fmt == "ros2" and output.suffix.lower() == ".mcap":

@@ -45,8 +45,9 @@ Quaternions are w, x, y, z (MuJoCo order).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Literal
+from typing import Literal
 
 import daqp
 import mujoco
@@ -286,8 +287,11 @@ class PathIK:
 
     # ------------------------------------------------------------------ one waypoint
 
-    def solve_pose(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray) -> tuple[np.ndarray, int, float, float]:
-        """Iterate from ``q_start`` (full qpos) to the pose; returns (q, iterations, position err m, orientation err rad).
+    def solve_pose(self, position: np.ndarray, quat: np.ndarray,
+                   q_start: np.ndarray) -> tuple[np.ndarray, int, float, float]:
+        """Iterate from ``q_start`` (full qpos) to the pose.
+
+        Returns (q, iterations, position err m, orientation err rad).
 
         ``quat`` is w, x, y, z.
         """
@@ -333,7 +337,8 @@ class PathIK:
         warm = np.array(q_start, dtype=float)
         targets, target_mats, directions = pose_targets(position, quat)
         for i in range(n):
-            q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i], warm.copy())
+            q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
+                                                                   warm.copy())
             q_all[i] = q
             jacobians[i] = self._jacobian_here()
             converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
@@ -378,7 +383,8 @@ class PathIK:
         w = self._neg_cost * error
         mu = self.lm_damping * np.einsum("ni,ni->n", w, w)
         if self.orientation == "axis":
-            d = np.einsum("nij,j->ni", rot_t, self._axis) if direction is None else np.einsum("nij,nj->ni", rot_t, direction)
+            d = (np.einsum("nij,j->ni", rot_t, self._axis) if direction is None
+                 else np.einsum("nij,nj->ni", rot_t, direction))
             W = np.concatenate([W, self.axis_cost * (-_skew(d) @ body[:, 3:])], axis=1)
             w = np.concatenate([w, -self.axis_cost * (self._axis - d)], axis=1)
         H = np.einsum("nki,nkj->nij", W, W)
@@ -479,7 +485,8 @@ class PathIK:
 
         # 1. the backbone
         steps = pose_steps(position, quat) if n > 1 else np.zeros((0, 6))
-        jump = (np.linalg.norm(steps[:, :3], axis=1) > JUMP_POSITION) | (np.linalg.norm(steps[:, 3:], axis=1) > JUMP_ANGLE)
+        jump = ((np.linalg.norm(steps[:, :3], axis=1) > JUMP_POSITION)
+                | (np.linalg.norm(steps[:, 3:], axis=1) > JUMP_ANGLE))
         backbone = np.zeros(n, dtype=bool)
         backbone[::BATCH_STRIDE] = True
         backbone[-1] = True
@@ -488,7 +495,8 @@ class PathIK:
         warm = np.array(q_start, dtype=float)
         reachable = np.zeros(n, dtype=bool)
         for i in np.flatnonzero(backbone):
-            q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i], warm.copy())
+            q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
+                                                                   warm.copy())
             q_all[i] = q
             converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
             solved[i] = True
@@ -732,7 +740,8 @@ def se3_rminus_jlog(target_rot, target_pos, rot, pos) -> tuple[np.ndarray, np.nd
     p = _skew(-rho_t)
     f = -big
     a = _series(theta, lambda t: (t - np.sin(t)) / t ** 3, (1 / 6, -1 / 120, 1 / 5040))[:, None, None]
-    b = _series(theta, lambda t: (t * t + 2 * np.cos(t) - 2) / (2 * t ** 4), (1 / 24, -1 / 720, 1 / 40320))[:, None, None]
+    b = _series(theta, lambda t: (t * t + 2 * np.cos(t) - 2) / (2 * t ** 4),
+                (1 / 24, -1 / 720, 1 / 40320))[:, None, None]
     c = _series(theta, lambda t: (2 * t - 3 * np.sin(t) + t * np.cos(t)) / (2 * t ** 5),
                 (1 / 120, -1 / 2520, 1 / 120960))[:, None, None]
     fp, pf = f @ p, p @ f
@@ -766,7 +775,8 @@ class ArmChain:
         for b in reversed(chain):
             n = model.body_jntnum[b]
             if n == 0:
-                self.steps.append((previous.T @ _quat_matrix(model.body_quat[b]) @ previous, previous.T @ model.body_pos[b], -1))
+                self.steps.append((previous.T @ _quat_matrix(model.body_quat[b]) @ previous,
+                                   previous.T @ model.body_pos[b], -1))
                 continue
             j = model.body_jntadr[b]
             if n != 1 or model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or model.jnt_pos[j].any():

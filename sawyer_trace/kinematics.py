@@ -124,7 +124,8 @@ class _HingeChain:
         b = model.site_bodyid[model.site(site).id]
         while b != 0:
             j = model.body_jntadr[b]
-            if model.body_jntnum[b] != 1 or int(model.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_HINGE) or model.jnt_pos[j].any():
+            if (model.body_jntnum[b] != 1 or int(model.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_HINGE)
+                    or model.jnt_pos[j].any()):
                 return False
             b = model.body_parentid[b]
         return True

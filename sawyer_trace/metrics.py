@@ -87,7 +87,7 @@ class RunMetrics(SimSubscriber):
     outcome: SimOutcome | None = None
     traced_points: dict[int, list[np.ndarray]] = field(default_factory=dict)
     mode: str = "trajectory"
-    contact: "ContactMetrics | None" = None
+    contact: ContactMetrics | None = None
 
     # ------------------------------------------------------------------ subscriber
     def on_start(self, context: SimContext) -> None:

@@ -24,14 +24,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 from pathlib import Path
-from typing import TYPE_CHECKING, Union
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:
     from sawyer_trace.paths.reference import PolylineReference, SurfaceReference
 
-    Reference = Union[PolylineReference, SurfaceReference]
+    Reference = PolylineReference | SurfaceReference
 
 
 class Kind(IntEnum):
@@ -128,7 +128,7 @@ class TaskPath:
         return write_task_path_csv(self, path)
 
     @classmethod
-    def from_csv(cls, path: str | Path) -> "TaskPath":
+    def from_csv(cls, path: str | Path) -> TaskPath:
         """Read a file written by :meth:`to_csv` (``reference`` is ``None``)."""
         from sawyer_trace.paths.csvfile import read_task_path_csv
 

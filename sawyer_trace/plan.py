@@ -30,8 +30,8 @@ import numpy as np
 
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.errors import UserError
-from sawyer_trace.names import HEAD_PAN
 from sawyer_trace.ik import IKResult, PathIK, UnreachableWaypoints
+from sawyer_trace.names import HEAD_PAN
 from sawyer_trace.pathtypes import Kind, TaskPath, trace_segments
 from sawyer_trace.progress import Progress
 from sawyer_trace.scenario import IKConfig, Scenario, TrajectoryConfig
@@ -59,7 +59,7 @@ class Waypoints:
     time: np.ndarray
 
     @classmethod
-    def from_plan(cls, plan: "Plan") -> "Waypoints":
+    def from_plan(cls, plan: Plan) -> Waypoints:
         """Same as :meth:`Plan.waypoints`."""
         return plan.waypoints()
 
@@ -129,7 +129,7 @@ class Plan:
                 f"{len(traj.stops) - 1} piece(s); peak joint speed {fraction:.1%} of its limit ({joint})")
 
 
-def trace_steps(plan: "Plan", waypoint: np.ndarray) -> np.ndarray:
+def trace_steps(plan: Plan, waypoint: np.ndarray) -> np.ndarray:
     """(K,) bool for simulation steps heading to task-path waypoints ``waypoint`` (K,): True when that waypoint
     and the reachable waypoint before it in the plan lie on one traced boundary (the step runs along it)."""
     path = plan.task_path
@@ -169,7 +169,8 @@ def start_configuration(robot: Robot, ik_config: IKConfig) -> np.ndarray:
     return q
 
 
-def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(), trajectory_config: TrajectoryConfig = TrajectoryConfig(),
+def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(),
+              trajectory_config: TrajectoryConfig = TrajectoryConfig(),
               *, progress: bool = True, source: str | None = None) -> Plan:
     """IK over ``task_path`` (a TaskPath) from the neutral pose, then the timed trajectory.
 
@@ -211,7 +212,6 @@ def plan_scenario(scenario: Scenario, base_dir: str | Path | None = None, *, sou
     ``base_dir`` is accepted for compatibility: a validated scenario's paths are absolute already."""
     from sawyer_trace.model import load_robot
     from sawyer_trace.paths import build_task_path
-
     from sawyer_trace.tool import setup_pen
 
     task_path = build_task_path(scenario, base_dir)

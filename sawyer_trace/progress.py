@@ -42,7 +42,7 @@ class Progress:
         self._shown_percent = -1
         self._closed = False
 
-    def __enter__(self) -> "Progress":
+    def __enter__(self) -> Progress:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

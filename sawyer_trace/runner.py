@@ -22,9 +22,9 @@ import json
 import math
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 from sawyer_trace.atomic import atomic_open, prepare_folder, remove_stale_temporaries
 from sawyer_trace.control import Plant, build_plant

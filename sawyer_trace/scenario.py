@@ -70,30 +70,45 @@ class SegmentationConfig:
     """How objects are separated from the background of an image (``source.kind = "image"``)."""
 
     polarity: Literal["auto", "bright", "dark"] = option(
-        "auto", "Objects brighter or darker than the background; auto: the class covering most of the image border is background.")
-    blur_sigma: float = option(1.0, "Gaussian smoothing before thresholding and edge refinement (pixels); 0 = none.", min=0)
+        "auto",
+        "Objects brighter or darker than the background; auto: the class covering most of the image border is "
+        "background.")
+    blur_sigma: float = option(1.0, "Gaussian smoothing before thresholding and edge refinement (pixels); 0 = none.",
+                               min=0)
     flatten_radius: float = option(
-        0.0, "Radius (pixels) of the top-hat that flattens uneven light, larger than the largest object; 0 = off.", min=0)
-    open_radius: int = option(1, "Radius (pixels) of the morphological opening that removes specks and thin bridges; 0 = none.", min=0)
-    close_radius: int = option(1, "Radius (pixels) of the morphological closing that fills small gaps; 0 = none.", min=0)
-    fill_holes: bool = option(True, "Fill holes in objects and trace outer boundaries only; false also traces each hole.")
+        0.0, "Radius (pixels) of the top-hat that flattens uneven light, larger than the largest object; 0 = off.",
+        min=0)
+    open_radius: int = option(
+        1, "Radius (pixels) of the morphological opening that removes specks and thin bridges; 0 = none.", min=0)
+    close_radius: int = option(1, "Radius (pixels) of the morphological closing that fills small gaps; 0 = none.",
+                               min=0)
+    fill_holes: bool = option(True,
+                              "Fill holes in objects and trace outer boundaries only; false also traces each hole.")
     min_area: float = option(50.0, "Drop objects (and holes) with a smaller area (pixels squared).", min=0)
     hysteresis: Literal["auto", "on", "off"] = option(
         "auto", "Grow the Otsu objects into connected pixels clearly above the local background (a dim face inside "
                 "a bright rim, a shaded rim); auto: only when an Otsu object looks split or implausible.")
-    subpixel: bool = option(True, "Move boundary points to the half-way level between object and background (sub-pixel).")
+    subpixel: bool = option(True,
+                            "Move boundary points to the half-way level between object and background (sub-pixel).")
 
 
 @dataclass(frozen=True)
 class MembraneConfig:
     """MATLAB's ``membrane(1)`` surface and the path segments across it (``source.kind = "membrane"``)."""
 
-    num_samples: int = option(7, "Path segments across the surface, each of this many points (MATLAB's numSamples).", min=2)
-    grid: int = option(15, "Grid points along one edge of one square of the L (MATLAB's m; the surface grid is 2m+1 square).", min=1)
+    num_samples: int = option(7, "Path segments across the surface, each of this many points (MATLAB's numSamples).",
+                              min=2)
+    grid: int = option(
+        15, "Grid points along one edge of one square of the L (MATLAB's m; the surface grid is 2m+1 square).", min=1)
     terms: int = option(9, "Terms of the fractional-order Bessel series of the surface (MATLAB's n).", min=1, max=40)
-    box_min: tuple[float, ...] = option((0.5, -0.125, 0.25), "Lower corner of the task-space box the surface maps into (m, world).", length=3)
-    box_max: tuple[float, ...] = option((0.75, 0.125, 0.5), "Upper corner of the task-space box the surface maps into (m, world).", length=3)
-    serpentine: bool = option(True, "Trace every other segment backwards, so each starts near where the last one ended.")
+    box_min: tuple[float, ...] = option((0.5, -0.125, 0.25),
+                                        "Lower corner of the task-space box the surface maps into (m, world).",
+                                        length=3)
+    box_max: tuple[float, ...] = option((0.75, 0.125, 0.5),
+                                        "Upper corner of the task-space box the surface maps into (m, world).",
+                                        length=3)
+    serpentine: bool = option(True,
+                              "Trace every other segment backwards, so each starts near where the last one ended.")
     follow_surface: bool = option(
         True, "Follow the surface between the samples: trace points every source.spacing along it, each chord within "
               "source.tolerance of it; false: MATLAB's num_samples points per segment joined by chords that cut "
@@ -184,15 +199,21 @@ class MappingConfig:
     fit: Optional[tuple[float, ...]] = option(
         None, "SVG only: scale the drawing uniformly to fit a [width, height] box (m, along u_axis and v_axis), "
               "centred on mapping.origin; overrides mapping.scale.", min=0, exclusive_min=True, length=2)
-    u_axis: tuple[float, ...] = option((0.0, -1.0, 0.0), "World direction of increasing image column (unit vector).", length=3)
-    v_axis: tuple[float, ...] = option((1.0, 0.0, 0.0), "World direction of increasing image row (unit vector).", length=3)
+    u_axis: tuple[float, ...] = option((0.0, -1.0, 0.0), "World direction of increasing image column (unit vector).",
+                                       length=3)
+    v_axis: tuple[float, ...] = option((1.0, 0.0, 0.0), "World direction of increasing image row (unit vector).",
+                                       length=3)
     tool_euler_zyx: tuple[float, ...] = option(
-        (0.0, math.pi, 0.0), "Tool orientation as ZYX Euler angles [z, y, x] (rad); [0, pi, 0] points the tool down.", length=3)
+        (0.0, math.pi, 0.0), "Tool orientation as ZYX Euler angles [z, y, x] (rad); [0, pi, 0] points the tool down.",
+        length=3)
     tool_quat: Optional[tuple[float, ...]] = option(
         None, "Tool orientation as a quaternion [w, x, y, z]; overrides tool_euler_zyx when given.", length=4)
-    hover_height: float = option(0.02, "Lift (hover) points this far above the start and end of each boundary (m); 0 = none.", min=0)
+    hover_height: float = option(
+        0.02, "Lift (hover) points this far above the start and end of each boundary (m); 0 = none.", min=0)
     approach_height: float = option(0.2, "The approach starts this far above its start point (m).", min=0)
-    approach_points: int = option(100, "Interpolated approach waypoints before the first hover point; 0 = no approach.", min=0)
+    approach_points: int = option(100,
+                                  "Interpolated approach waypoints before the first hover point; 0 = no approach.",
+                                  min=0)
     approach_from: Literal["origin", "first"] = option(
         "origin", "Approach from above mapping.origin (as the MATLAB coins example) or above the first trace point.")
 
@@ -203,7 +224,8 @@ class MappingConfig:
                 raise ValueError(f"{name} {list(axis)} must be a unit vector")
         if abs(sum(a * b for a, b in zip(u, v))) > 1e-6:
             raise ValueError(f"u_axis {list(u)} and v_axis {list(v)} must be perpendicular")
-        if self.tool_quat is not None and not math.isclose(math.sqrt(sum(c * c for c in self.tool_quat)), 1.0, abs_tol=1e-6):
+        if self.tool_quat is not None and not math.isclose(math.sqrt(sum(c * c for c in self.tool_quat)), 1.0,
+                                                           abs_tol=1e-6):
             raise ValueError(f"tool_quat {list(self.tool_quat)} must be a unit quaternion [w, x, y, z]")
 
 
@@ -212,28 +234,37 @@ class IKConfig:
     """Inverse kinematics along the path (mink's FrameTask + PostureTask + ConfigurationLimit)."""
 
     weights: tuple[float, ...] = option(
-        (1.0, 1.0, 1.0, 1.0, 1.0, 1.0), "MATLAB inverseKinematics weights [rot_x rot_y rot_z pos_x pos_y pos_z] (tool frame).",
+        (1.0, 1.0, 1.0, 1.0, 1.0, 1.0),
+        "MATLAB inverseKinematics weights [rot_x rot_y rot_z pos_x pos_y pos_z] (tool frame).",
         min=0, length=6)
     orientation: Literal["full", "axis"] = option(
         "full", "full: the whole tool pose (6 DoF); axis: the tool axis along its target direction, roll free (5 DoF).")
-    position_tolerance: float = option(1e-5, "A waypoint converges within this position residual (m).", min=0, exclusive_min=True)
+    position_tolerance: float = option(1e-5, "A waypoint converges within this position residual (m).", min=0,
+                                       exclusive_min=True)
     orientation_tolerance_deg: float = option(
         0.01, "... and within this orientation residual (degrees): angle to the target frame, or to the target "
               "axis in axis mode.", min=0, exclusive_min=True)
-    max_iterations: int = option(100, "Iteration cap per waypoint; a waypoint not converged by then is unreachable.", min=1)
-    lm_damping: float = option(1e-3, "Levenberg-Marquardt damping of the frame task (mink's lm_damping).", min=0, max=1e6)
-    posture_cost: float = option(1e-3, "Cost of the posture task pulling towards each waypoint's warm start.", min=0, max=1e6)
+    max_iterations: int = option(100, "Iteration cap per waypoint; a waypoint not converged by then is unreachable.",
+                                 min=1)
+    lm_damping: float = option(1e-3, "Levenberg-Marquardt damping of the frame task (mink's lm_damping).", min=0,
+                               max=1e6)
+    posture_cost: float = option(1e-3, "Cost of the posture task pulling towards each waypoint's warm start.", min=0,
+                                 max=1e6)
     head_pan: float = option(0.0, "head_pan angle (rad), held fixed; not part of the arm tasks.", min=-2 * math.pi,
                              max=2 * math.pi)
     on_unreachable: Literal["error", "skip"] = option(
         "error", "An unreachable waypoint (not converged, or in collision) is an error, or is reported and left out.")
-    check_collisions: bool = option(True, "Treat a solution in which the robot touches itself or the scene as unreachable.")
+    check_collisions: bool = option(True,
+                                    "Treat a solution in which the robot touches itself or the scene as unreachable.")
     flip_threshold: float = option(
-        0.2, "A joint step between consecutive solutions this much larger than the pose change asks for is a branch flip (rad).",
+        0.2,
+        "A joint step between consecutive solutions this much larger than the pose change asks for is a branch flip "
+        "(rad).",
         min=0, exclusive_min=True)
     batched: bool = option(
         False, "Solve the path in vectorised passes (faster on long paths; the same branch and tolerances, the "
-               "redundant joint may settle up to a few hundredths of a radian differently) instead of waypoint by waypoint.")
+               "redundant joint may settle up to a few hundredths of a radian differently) instead of waypoint by "
+               "waypoint.")
 
 
 @dataclass(frozen=True)
@@ -378,7 +409,9 @@ class OutputConfig:
                                min=0, exclusive_min=True, max=1000)
     trace_rate: float = option(5.0, "Rate of /trace, the end-effector path so far as one line strip (Hz).",
                                min=0, exclusive_min=True, max=100)
-    trace_spacing: float = option(0.001, "Distance between kept points of the end-effector path in /trace and the video trail (m).",
+    trace_spacing: float = option(0.001,
+                                  "Distance between kept points of the end-effector path in /trace and the video "
+                                  "trail (m).",
                                   min=0, exclusive_min=True)
     video: bool = option(True, "Render video.mp4 (H.264, yuv420p) offscreen; also on /camera/<camera> in run.mcap.")
     camera: Literal["front", "side", "top", "wrist"] = option("front", "The scene camera the video is rendered from.")
@@ -391,9 +424,11 @@ class OutputConfig:
                                min=0, max=16)
     reflections: bool = option(False, "Render the floor's reflection of the robot (draws the scene twice: about 2x the "
                                "render time on a software renderer).")
-    ghost: bool = option(False, "Draw the arm at the reference configuration (the plan's q_ref) translucent in the video "
+    ghost: bool = option(False,
+                         "Draw the arm at the reference configuration (the plan's q_ref) translucent in the video "
                                 "too; run.mcap always carries it as /reference/robot.")
-    plots: bool = option(True, "Write PNG plots into plots/: X-Y or surface plot of the path, tracking error, joint torques.")
+    plots: bool = option(True,
+                         "Write PNG plots into plots/: X-Y or surface plot of the path, tracking error, joint torques.")
 
     def __post_init__(self) -> None:
         if self.width % 2 or self.height % 2:
@@ -456,7 +491,8 @@ class Scenario:
 
     name: str = option("scenario", "A short name for the run, used in titles and file metadata.")
     source: SourceConfig = section(SourceConfig, "Where the shape comes from.")
-    mapping: MappingConfig = section(MappingConfig, "Pixel -> world mapping, tool orientation, approach and lift points.")
+    mapping: MappingConfig = section(MappingConfig,
+                                     "Pixel -> world mapping, tool orientation, approach and lift points.")
     ik: IKConfig = section(IKConfig, "Inverse kinematics along the path.")
     trajectory: TrajectoryConfig = section(TrajectoryConfig, "Timing and interpolation of the joint trajectory.")
     output: OutputConfig = section(OutputConfig, "What a run records: run.mcap, video.mp4, plots.")
@@ -591,7 +627,8 @@ class _Validator:
         lo, hi = meta.get("min"), meta.get("max")
         if lo is not None and (value < lo or (meta.get("exclusive_min") and value == lo)):
             relation = ">" if meta.get("exclusive_min") else ">="
-            self.fail(dotted, f"{value!r} is out of range; valid: {relation} {lo}" + (f" and <= {hi}" if hi is not None else ""))
+            upper = f" and <= {hi}" if hi is not None else ""
+            self.fail(dotted, f"{value!r} is out of range; valid: {relation} {lo}" + upper)
         if hi is not None and value > hi:
             self.fail(dotted, f"{value!r} is out of range; valid: <= {hi}")
 

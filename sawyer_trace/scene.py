@@ -34,8 +34,9 @@ forces. With the pen it is a real surface the tip touches (contact bit
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np

@@ -26,9 +26,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, NamedTuple, Sequence
+from typing import TYPE_CHECKING, NamedTuple
 
 import mujoco
 import numpy as np
@@ -168,7 +169,7 @@ class ChunkResult(NamedTuple):
 class _TrajectoryEvents:
     """Waypoint and trace-segment events of trajectory mode: a waypoint is reached at its planned time."""
 
-    def __init__(self, loop: "Simulation", wp: Waypoints):
+    def __init__(self, loop: Simulation, wp: Waypoints):
         self.loop = loop
         self.wp = wp
         self.passed = 0

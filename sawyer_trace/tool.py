@@ -467,7 +467,8 @@ def setup_pen(scenario, robot, task_path: TaskPath, source: str | None = None) -
         from sawyer_trace.errors import UserError
 
         raise UserError("the pen draws on the membrane only along it: MATLAB's chords cut through the surface; "
-                        "set source.membrane.follow_surface = true", file=source, field="source.membrane.follow_surface")
+                        "set source.membrane.follow_surface = true", file=source,
+                        field="source.membrane.follow_surface")
     if scenario.control.mode == "supervisor":
         from sawyer_trace.errors import UserError
 

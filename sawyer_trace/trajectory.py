@@ -45,8 +45,8 @@ accelerations in rad/s².
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline

@@ -122,7 +122,8 @@ def main() -> int:
         bare_rates.append(rate)
     loop_rate, bare_rate = statistics.median(loop_rates), statistics.median(bare_rates)
     summary_rate = statistics.median(summary_rates)
-    on_trace = trace_steps(plan, wp.index[np.minimum(np.searchsorted(wp.time, t_mid, side="right"), len(wp.time) - 1)][None])
+    on_trace = trace_steps(plan, wp.index[np.minimum(np.searchsorted(wp.time, t_mid, side="right"),
+                                                     len(wp.time) - 1)][None])
     print(f"scenario {scenario.name}: {steps} steps, {middle.in_contact / middle.steps:.0%} of them with the pen "
           f"touching; bare loop held at t = {t_mid:.3f} s (a trace step: {bool(on_trace[0])}), "
           f"{contacts} contact(s) on its last step")

@@ -5,8 +5,8 @@ solver starts from the neutral pose and warm-starts each waypoint from the previ
 tolerance (0.01 mm, 0.01 deg); a waypoint counts as converged when MuJoCo's ``mj_kinematics`` at the
 returned configuration puts the site within that tolerance (checked after the timing, the same for all):
 
-* batched: ``sawyer_trace.ik.PathIK.solve_path(batched=True)`` (the vectorised passes; mink's tasks and limits), including
-  the collision check and the path report;
+* batched: ``sawyer_trace.ik.PathIK.solve_path(batched=True)`` (the vectorised passes; mink's tasks and limits),
+  including the collision check and the path report;
 * sequential: ``PathIK.solve_path(batched=False)`` (mink's QP assembled in place, daqp, waypoint by waypoint);
 * DLS: a plain damped-least-squares Newton iteration, Δq = Jᵀ(JJᵀ + λ²I)⁻¹e with MuJoCo's site
   Jacobian and numpy, clipped to the joint range (no report, no collision check);

@@ -90,7 +90,8 @@ def main() -> int:
     print(f"ratio closed loop / bare:           {loop / base:.2f}")
     print(f"real-time factor of the closed loop: {statistics.median(rtf):.0f}x")
     print(f"CPU of the loop's threads: main {statistics.median(main_cpu):.3f} s, rollout "
-          f"{statistics.median(thread_cpu):.3f} s (main / rollout {statistics.median(main_cpu) / statistics.median(thread_cpu):.2f})")
+          f"{statistics.median(thread_cpu):.3f} s "
+          f"(main / rollout {statistics.median(main_cpu) / statistics.median(thread_cpu):.2f})")
     return 0
 
 

@@ -64,7 +64,8 @@ def main() -> int:
         f"gains pool (jobs {cores}), batched": {"grid": gain_grid, "jobs": cores, "batch": "auto"},
     }
     if not args.no_ray:
-        configs[f"speeds ray, cold (local instance, {cores} CPUs)"] = {"grid": speed_grid, "jobs": cores, "engine": "ray"}
+        configs[f"speeds ray, cold (local instance, {cores} CPUs)"] = {"grid": speed_grid, "jobs": cores,
+                                                                       "engine": "ray"}
     times: dict[str, list[float]] = {name: [] for name in configs}
     reference: dict[str, list[dict]] = {}
     for trial in range(args.trials):

@@ -28,8 +28,15 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.record.video import (TRAIL, FrameRenderer, H264Writer, OffscreenRenderer, RenderSettings, gl_backend,
-                                       to_yuv420p)
+from sawyer_trace.record.video import (
+    TRAIL,
+    FrameRenderer,
+    H264Writer,
+    OffscreenRenderer,
+    RenderSettings,
+    gl_backend,
+    to_yuv420p,
+)
 
 
 def timed(function, frames: int) -> tuple[float, float]:
@@ -76,25 +83,27 @@ def main() -> int:
         GL.glBufferData(GL.GL_PIXEL_PACK_BUFFER, w * h * 4, None, GL.GL_STREAM_READ)
         GL.glBindBuffer(GL.GL_PIXEL_PACK_BUFFER, 0)
 
+        # The closures below and the lambdas given to timed() use this iteration's variables; timed() calls them
+        # within the iteration and none is kept, so none sees a later iteration's values (hence the B023 suppressions).
         def draw(i):
-            fr.draw(q[i], tips[i], None, {TRAIL.name: 1000 + i}, {TRAIL.name: tips[i]})
+            fr.draw(q[i], tips[i], None, {TRAIL.name: 1000 + i}, {TRAIL.name: tips[i]})  # noqa: B023
 
         def mjr(i):
             draw(i)
-            mujoco.mjr_render(r._rect, r.scene, r._context)
-            mujoco.mjr_readPixels(rgb, None, r._rect, r._context)
+            mujoco.mjr_render(r._rect, r.scene, r._context)  # noqa: B023
+            mujoco.mjr_readPixels(rgb, None, r._rect, r._context)  # noqa: B023
 
         def rgba(i):
             draw(i)
-            r.render_rgba()
+            r.render_rgba()  # noqa: B023
 
         def with_pbo(i):
-            mujoco.mjr_render(r._rect, r.scene, r._context)
-            GL.glBindBuffer(GL.GL_PIXEL_PACK_BUFFER, pbo)
+            mujoco.mjr_render(r._rect, r.scene, r._context)  # noqa: B023
+            GL.glBindBuffer(GL.GL_PIXEL_PACK_BUFFER, pbo)  # noqa: B023
             GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, ctypes.c_void_p(0))
             draw(i + 1)  # the next frame's scene while the read completes
             pointer = GL.glMapBuffer(GL.GL_PIXEL_PACK_BUFFER, GL.GL_READ_ONLY)
-            ctypes.memmove(out.ctypes.data, pointer, w * h * 4)
+            ctypes.memmove(out.ctypes.data, pointer, w * h * 4)  # noqa: B023
             GL.glUnmapBuffer(GL.GL_PIXEL_PACK_BUFFER)
             GL.glBindBuffer(GL.GL_PIXEL_PACK_BUFFER, 0)
 
@@ -109,23 +118,23 @@ def main() -> int:
                 data.qpos[:] = q[i]
                 mujoco.mj_kinematics(model, data)
                 mujoco.mj_camlight(model, data)
-                legacy.update(data)
+                legacy.update(data)  # noqa: B023
                 points = trail[: 1000 + i: 1 + i // 1000]
                 for a, b in zip(points[:-1], points[1:]):
-                    assert legacy.add_line(a, b, TRAIL.rgba)
-                legacy.render_rgba()
+                    assert legacy.add_line(a, b, TRAIL.rgba)  # noqa: B023
+                legacy.render_rgba()  # noqa: B023
 
             def no_trail(i):
-                fr.draw(q[i], tips[i], None, {}, {})
-                fr.frame_rgba()
+                fr.draw(q[i], tips[i], None, {}, {})  # noqa: B023
+                fr.frame_rgba()  # noqa: B023
 
             rows["trail as 1000 line geoms (scene + render + read-back)"] = timed(geoms, n)
             rows["trail as one line strip (FrameRenderer: scene + render + read-back)"] = timed(
-                lambda i: (draw(i), fr.frame_rgba()), n)
+                lambda i: (draw(i), fr.frame_rgba()), n)  # noqa: B023
             rows["no trail (scene + render + read-back)"] = timed(no_trail, n)
             legacy.close()
             frame = r.render_rgba().copy()
-            rows["RGBA -> yuv420p"] = timed(lambda i: to_yuv420p(frame), n)
+            rows["RGBA -> yuv420p"] = timed(lambda i: to_yuv420p(frame), n)  # noqa: B023
             planes = to_yuv420p(frame)
             tmp = Path(tempfile.mkdtemp(prefix="bench_video_costs_"))
             for preset in ("veryfast", "ultrafast"):
@@ -133,7 +142,7 @@ def main() -> int:
                 if preset != "veryfast":
                     writer.close(keep=False)
                     writer = _writer_with_preset(tmp / f"{preset}.mp4", w, h, preset)
-                rows[f"H.264 encode, {preset}, 1 thread"] = timed(lambda i: writer.write_yuv(planes), n)
+                rows[f"H.264 encode, {preset}, 1 thread"] = timed(lambda i: writer.write_yuv(planes), n)  # noqa: B023
                 writer.close(keep=False)
         fr.close()
     print(f"{w}x{h}, {n} frames, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, LP_NUM_THREADS="

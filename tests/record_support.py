@@ -74,7 +74,8 @@ def planned_run(scenario, plan, robot, duration: float, chunk_steps: int = 250,
                                  qd_ref=sample.qd[s], ee_pos=ee_pos[s], ee_quat=ee_quat[s], target_pos=target_pos[s],
                                  target_quat=target_quat[s], waypoint=waypoint[s], saturated=saturated[s],
                                  ref_ee_pos=ee_pos[s] - np.asarray(reference_offset), ref_ee_quat=ee_quat[s]))
-    reached = [SimEvent(float(t), "waypoint_reached", {"waypoint": int(i)}) for t, i in zip(times, index) if t < duration]
+    reached = [SimEvent(float(t), "waypoint_reached", {"waypoint": int(i)}) for t, i in zip(times,
+                                                                                            index) if t < duration]
     events = [SimEvent(0.0, "run_start", {})] + reached + [SimEvent(steps * dt, "run_end", {})]
     context = SimContext(robot=robot, model=model, plan=plan, scenario=scenario, timestep=dt, mode="trajectory")
     return PlannedRun(context, chunks, events, SimOutcome(ok=True, steps=steps, time=steps * dt))

@@ -13,8 +13,8 @@ import json
 import mujoco
 import numpy as np
 import pytest
-
 from conftest import run_cli
+
 from sawyer_trace.control import build_plant
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import build_task_path
@@ -23,6 +23,7 @@ from sawyer_trace.runner import run_scenario
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.sim import simulate
 from sawyer_trace.simtypes import SimContext
+
 
 class Collect:
     """A subscriber that keeps every chunk and event."""
@@ -286,7 +287,8 @@ def test_run_cli_bad_scenario_key_is_one_line_exit_2(tmp_path):
     result = run_cli("run", "circle", "--out", str(tmp_path / "x"), "--set", "control.gain=3")
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
-    assert "control.gain" in result.stderr and "valid keys here" in result.stderr and "natural_frequency" in result.stderr
+    assert "control.gain" in result.stderr and "valid keys here" in result.stderr
+    assert "natural_frequency" in result.stderr
     assert not (tmp_path / "x").exists()
 
 

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import pytest
+from conftest import REPO, run_cli
 from mcap.reader import make_reader
 
-from conftest import REPO, run_cli
 from sawyer_trace import atomic, cli
 from sawyer_trace import plan as plan_module
 from sawyer_trace.record import mcapio, video
@@ -244,7 +244,8 @@ def _temporaries(folder: Path) -> list[Path]:
 def test_kill_9_mid_run_then_a_rerun_cleans_up_and_completes(tmp_path):
     out = tmp_path / "run"
     args = [sys.executable, "-m", "sawyer_trace.cli", "run", "circle", "--out", str(out), "--quiet",
-            *NO_VIDEO, "--set", "output.plots=false", "--set", "sim.settle_time=500"]  # ~10 s of wall time at 50x real time
+            *NO_VIDEO, "--set", "output.plots=false", "--set",
+            "sim.settle_time=500"]  # ~10 s of wall time at 50x real time
     env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
     try:

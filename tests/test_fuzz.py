@@ -13,10 +13,10 @@ import subprocess
 import sys
 
 import pytest
+from conftest import REPO
 from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
-from conftest import REPO
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths import build_task_path
 from sawyer_trace.scenario import describe_schema, load_scenario

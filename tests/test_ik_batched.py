@@ -65,7 +65,10 @@ def test_batched_kinematics_and_step_equal_mujoco_and_the_sequential_step(robot)
     q[:8, ik.arm[5]] = robot.upper[ik.arm[5]] - 1e-3  # near a limit: the box binds, daqp takes those
     pos, rot, jac = ik._arm_chain().site(q)
     positions = pos + rng.normal(0, 0.05, (n, 3))
-    quats = Rotation.from_matrix(rot @ Rotation.from_rotvec(rng.normal(0, 0.2, (n, 3))).as_matrix()).as_quat()[:, [3, 0, 1, 2]]
+    quats = Rotation.from_matrix(rot @ Rotation.from_rotvec(rng.normal(0, 0.2, (n, 3))).as_matrix()).as_quat()[:, [3,
+                                                                                                                   0,
+                                                                                                                   1,
+                                                                                                                   2]]
     targets, mats, directions = pose_targets(positions, quats)
     posture = q[:, ik.arm] + rng.normal(0, 0.01, (n, len(ik.arm)))
     batch = ik.batch_step(q, pos, rot, jac, targets[:, 4:], mats.reshape(n, 3, 3), directions, posture)

@@ -7,7 +7,6 @@ the converter), from MuJoCo compiling the official description itself, or from g
 from __future__ import annotations
 
 import dataclasses
-
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -15,12 +14,21 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-
 from conftest import OFFICIAL_URDF, run_cli
+
 from sawyer_trace.errors import UserError
-from sawyer_trace.model import (ConvertOptions, MeshWarning, add_height_field, add_image_plane, contact_body_pairs,
-                                convert_urdf, load_sawyer, sample_configurations, velocity_limits_from_model,
-                                write_scene)
+from sawyer_trace.model import (
+    ConvertOptions,
+    MeshWarning,
+    add_height_field,
+    add_image_plane,
+    contact_body_pairs,
+    convert_urdf,
+    load_sawyer,
+    sample_configurations,
+    velocity_limits_from_model,
+    write_scene,
+)
 from sawyer_trace.resources import embedded_urdf_path
 
 JOINTS_QPOS_ORDER = ("right_j0", "head_pan", "right_j1", "right_j2", "right_j3", "right_j4", "right_j5", "right_j6")
@@ -123,7 +131,8 @@ def test_embedded_file_has_no_meshes_and_valid_inertias():
     assert shapes <= {"box", "cylinder", "sphere", "capsule"}
     for inertia in root.findall(".//inertia"):
         v = {k: float(inertia.get(k)) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")}
-        matrix = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]])
+        matrix = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"],
+                                                                                            v["izz"]]])
         assert np.linalg.eigvalsh(matrix).min() > 0
 
 
@@ -140,8 +149,8 @@ def test_embedded_numbers_are_the_official_ones(official_description):
                 for j in root.findall("joint")}
 
     assert joints(ours_root) == joints(official_root)
-    ours_links = {l.get("name"): l for l in ours_root.findall("link")}
-    assert set(ours_links) == {l.get("name") for l in official_root.findall("link")}
+    ours_links = {link.get("name"): link for link in ours_root.findall("link")}
+    assert set(ours_links) == {link.get("name") for link in official_root.findall("link")}
     for link in official_root.findall("link"):
         mine = ours_links[link.get("name")].find("inertial")
         theirs = link.find("inertial")
@@ -183,7 +192,8 @@ def test_hand_site_reproduces_the_unfused_official_frame(official_description):
     text = OFFICIAL_URDF.read_text().replace("package://sawyer_description/", f"{official_description}/")
     text = text.replace(".DAE", ".STL").replace('ixy="1.0E-08" ixz="1.0E-08"', 'ixy="0" ixz="0"')
     text = text.replace('iyz="1.0E-08"', 'iyz="0"').replace(
-        '<robot name="sawyer">', '<robot name="sawyer"><mujoco><compiler fusestatic="false" strippath="false"/></mujoco>')
+        '<robot name="sawyer">',
+        '<robot name="sawyer"><mujoco><compiler fusestatic="false" strippath="false"/></mujoco>')
     raw = mujoco.MjSpec.from_string(text).compile()
     ours = load_sawyer()
     qs = sample_configurations(ours.model, 50, seed=5)
@@ -214,7 +224,7 @@ def test_excluded_pairs_overlap_in_every_configuration(official_description):
     profile_pairs = {tuple(sorted(p)) for p in robot.profile.collision_excludes}
     sampled = [(a, b, why) for a, b, why in robot.report.excludes if tuple(sorted((a, b))) not in profile_pairs]
     assert {tuple(sorted((a, b))) for a, b, _ in robot.report.excludes} >= profile_pairs
-    for a, b, reason in sampled:
+    for _a, _b, reason in sampled:
         assert "in contact in all" in reason
     bare = convert_urdf(OFFICIAL_URDF, ConvertOptions(packages=options.packages, exclude_samples=0),
                         dataclasses.replace(robot.profile, collision_excludes=()))
@@ -335,10 +345,11 @@ def _write_urdf(folder: Path, body: str) -> Path:
     return path
 
 
-_ONE_LINK = """<link name="a"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+_ONE_LINK = ("""<link name="a"><inertial><mass value="1"/>"""
+             """<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
 {geometry}</link>
 <joint name="j" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
-<limit effort="5" lower="-1" upper="1" velocity="2"/></joint>"""
+<limit effort="5" lower="-1" upper="1" velocity="2"/></joint>""")
 
 
 @pytest.mark.parametrize("case", ["missing", "malformed", "missing_mesh", "unknown_package", "not_urdf"])

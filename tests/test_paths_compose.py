@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import run_cli
+
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths import Kind, TaskPath, build_task_path, symmetric_hausdorff
 from sawyer_trace.paths.resample import resample
@@ -120,7 +120,8 @@ def test_circle_scene():
 
 
 def test_rectangle_and_spiral():
-    rect = build_task_path(scenario_from_dict({"source": {"kind": "rectangle", "shape": {"width": 0.1, "height": 0.06}}}))
+    rect = build_task_path(scenario_from_dict({"source": {"kind": "rectangle", "shape": {"width": 0.1,
+                                                                                         "height": 0.06}}}))
     trace = rect.trace(0)
     local = trace - [0.6, 0.0, 0.2]
     # on the outline: |along one side| = half-width or |along the other| = half-height (u = -y, v = +x)

@@ -14,9 +14,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from conftest import REPO, run_cli
 from scipy.spatial import cKDTree
 
-from conftest import REPO, run_cli
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths import build_task_path
 from sawyer_trace.paths.image import find_boundaries, read_grey

@@ -131,7 +131,7 @@ def area_errors(outlines, coins) -> list[float]:
 
 
 def test_the_pictures_are_what_they_claim(photos):
-    for picture, coins, faces, _, threshold in photos.values():
+    for picture, coins, _faces, _, threshold in photos.values():
         yy, xx = np.mgrid[0:H, 0:W]
         for i, (x, y, r) in enumerate(coins):
             if i % 2:

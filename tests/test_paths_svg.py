@@ -53,7 +53,8 @@ CASES = {
               bezier([(10, 10), (30, -20), (60, 40), (80, 10)])),
     "quadratic": ('<path d="M 5 50 Q 40 0 75 50"/>', 'width="100" height="100"', 1e-3,
                   bezier([(5, 50), (40, 0), (75, 50)])),
-    "arc": (f'<path d="M {float(_arc[0, 0])!r} {float(_arc[0, 1])!r} A {ARC_RX} {ARC_RY} {ARC_PHI} 1 1 {float(_arc[1, 0])!r} {float(_arc[1, 1])!r}"/>',
+    "arc": (f'<path d="M {float(_arc[0, 0])!r} {float(_arc[0, 1])!r} '
+            f'A {ARC_RX} {ARC_RY} {ARC_PHI} 1 1 {float(_arc[1, 0])!r} {float(_arc[1, 1])!r}"/>',
             'width="100" height="100"', 1e-3, ellipse(ARC_C, ARC_RX, ARC_RY, ARC_PHI, ARC_A0, ARC_A1)),
     "group": ('<defs><circle id="c" r="10"/></defs>'
               + '<g transform="translate(50 40) rotate(30) scale(2 0.5)"><use xlink:href="#c"/></g>',

@@ -7,8 +7,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
 from conftest import run_cli
+
 from sawyer_trace.ik import UnreachableWaypoints
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import Kind, build_task_path

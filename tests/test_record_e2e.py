@@ -26,11 +26,11 @@ import av
 import mujoco
 import numpy as np
 import pytest
+from conftest import REPO, run_cli
 from matplotlib.image import imread
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from conftest import REPO, run_cli
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.record.reader import JsonDecoderFactory, load_recording
 
@@ -108,7 +108,8 @@ def node_reader():
     node, npm = shutil.which("node"), shutil.which("npm")
     if not node or not npm:
         pytest.skip("node and npm are needed for the independent @mcap/core reader (not found on PATH)")
-    if not (NODE_DIR / "node_modules" / "@mcap" / "core").is_dir() or not (NODE_DIR / "node_modules" / "fzstd").is_dir():
+    modules = NODE_DIR / "node_modules"
+    if not (modules / "@mcap" / "core").is_dir() or not (modules / "fzstd").is_dir():
         NODE_DIR.mkdir(parents=True, exist_ok=True)
         result = subprocess.run([npm, "install", "--no-audit", "--no-fund", "--no-save", "--prefix", str(NODE_DIR),
                                  "@mcap/core@^2", "fzstd@^0.1"], capture_output=True, text=True, timeout=300)
@@ -158,7 +159,8 @@ def test_composed_tf_reproduces_mujoco_body_poses(runs):
     joint_index = {round(t * 1e9): i for i, t in enumerate(rec.joints.time)}
     parents = {c: p for p, c in rec.tf_static.edges}
     parents.update({c: p for p, c in rec.tf.edges})
-    static = {c: (rec.tf_static.translation[-1, e], rec.tf_static.quat[-1, e]) for e, (_p, c) in enumerate(rec.tf_static.edges)}
+    static = {c: (rec.tf_static.translation[-1, e], rec.tf_static.quat[-1, e])
+              for e, (_p, c) in enumerate(rec.tf_static.edges)}
     checked = 0
     for i, t in enumerate(rec.tf.time):
         j = joint_index.get(round(t * 1e9))

@@ -18,15 +18,23 @@ import json
 import cv2
 import numpy as np
 import pytest
+from conftest import run_cli
 from foxglove.messages import (
-    FrameTransform, FrameTransforms, JointState, JointStates, Pose, PoseInFrame, Quaternion, Timestamp, Vector3,
+    FrameTransform,
+    FrameTransforms,
+    JointState,
+    JointStates,
+    Pose,
+    PoseInFrame,
+    Quaternion,
+    Timestamp,
+    Vector3,
 )
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from record_support import circle_plan, feed, planned_run
 
-from conftest import run_cli
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.record import layout_path, make_recorders, wire
 from sawyer_trace.record.mcap import McapRecorder, flatten_summary
@@ -94,7 +102,8 @@ def test_wire_encodings_decode_like_foxglove_sdk(ns):
     sdk_pose = PoseInFrame(timestamp=stamp, frame_id="world", pose=Pose(
         position=Vector3(x=pose[0, 0], y=pose[0, 1], z=pose[0, 2]),
         orientation=Quaternion(x=pose[0, 3], y=pose[0, 4], z=pose[0, 5], w=pose[0, 6])))
-    cases = [(FrameTransforms, sdk, wire.frame_transforms(edges), tf), (JointStates, sdk_js, wire.joint_states(names), js),
+    cases = [(FrameTransforms, sdk, wire.frame_transforms(edges), tf), (JointStates, sdk_js, wire.joint_states(names),
+                                                                        js),
              (PoseInFrame, sdk_pose, wire.pose_in_frame("world"), pose)]
     for cls, reference, encoder, values in cases:
         schema = cls.get_schema()
@@ -285,7 +294,7 @@ def test_inspect_lists_channels_counts_and_metrics(recording):
     text = result.stdout
     counts = {c.topic: c.count for c in load_recording(recording).channels.values()}
     for topic, count in counts.items():
-        line = next(l for l in text.splitlines() if l.startswith(topic + " "))
+        line = next(ln for ln in text.splitlines() if ln.startswith(topic + " "))
         assert EXPECTED[topic] in line and f" {count} " in line
     assert "1.500 s of simulation time" in text  # the run_end event at 1500 steps x 1 ms
     assert "tracking.rms_mm" in text and "wall_s" not in text

@@ -152,7 +152,8 @@ def test_importing_the_plots_leaves_the_backend_alone():
     import sys
 
     code = ("import matplotlib, numpy as np; matplotlib.use('svg'); import sawyer_trace.record.plots as p; "
-            "import matplotlib.pyplot as plt; f = p.plot_tracking_error(np.arange(3.0), np.zeros(3), np.ones(3, bool)); "
+            "import matplotlib.pyplot as plt; "
+            "f = p.plot_tracking_error(np.arange(3.0), np.zeros(3), np.ones(3, bool)); "
             "print(matplotlib.get_backend(), plt.get_fignums(), type(f.canvas).__name__)")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr

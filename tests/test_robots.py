@@ -13,9 +13,9 @@ import xml.etree.ElementTree as ET
 import mujoco
 import numpy as np
 import pytest
+from conftest import OFFICIAL_URDF, run_cli
 from scipy.spatial.transform import Rotation
 
-from conftest import OFFICIAL_URDF, run_cli
 from sawyer_trace.errors import UserError
 from sawyer_trace.model import load_mjcf, load_robot, load_sawyer, write_scene
 from sawyer_trace.names import GEOM_GROUP_VISUAL, HOME_KEYFRAME

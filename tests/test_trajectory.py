@@ -5,8 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sawyer_trace.trajectory import (INTERPOLATING_KINDS, KINDS, fit_trajectory, rest_points, segment_durations,
-                                     time_path)
+from sawyer_trace.trajectory import (
+    INTERPOLATING_KINDS,
+    KINDS,
+    fit_trajectory,
+    rest_points,
+    segment_durations,
+    time_path,
+)
 
 VMAX = np.array([1.0, 0.8, 1.5])
 AMAX = np.array([3.0, 3.0, 3.0])

@@ -20,8 +20,15 @@ from record_support import circle_plan, planned_run
 from sawyer_trace.errors import UserError
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.record import video as video_module
-from sawyer_trace.record.video import (TRAIL_RGBA, FrameRenderer, Overlay, RenderSettings, VideoRecorder,
-                                       VideoWorkerError, probe_gl)
+from sawyer_trace.record.video import (
+    TRAIL_RGBA,
+    FrameRenderer,
+    Overlay,
+    RenderSettings,
+    VideoRecorder,
+    VideoWorkerError,
+    probe_gl,
+)
 
 WIDTH, HEIGHT, FPS, DURATION = 160, 120, 10.0, 3.0
 #: A short segment cap, so that the trail's stride changes within the run (the slot cache is reset then).
@@ -123,7 +130,9 @@ def test_overlay_strips_cover_what_mujocos_own_line_geoms_cover(renderers, gl):
             if np.isfinite(a).all() and np.isfinite(b).all():
                 assert reference.add_line(a, b, TRAIL_RGBA)
         expected = reference.render()
-        magenta = (expected[..., 0].astype(int) - expected[..., 1] > 60) & (expected[..., 2].astype(int) - expected[..., 1] > 60)
+        magenta = (expected[..., 0].astype(int) - expected[..., 1] > 60) & (expected[...,
+                                                                                     2].astype(int) - expected[...,
+                                                                                                               1] > 60)
         assert magenta.sum() > 100  # the trail is in view
         assert np.array_equal(drawn, expected)
     finally:

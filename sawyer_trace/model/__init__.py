@@ -22,8 +22,7 @@ from sawyer_trace.model.mjcf import load_mjcf, load_robot_file, write_scene
 from sawyer_trace.model.profile import CameraPlacement, RobotProfile, WristCamera, load_profile, sawyer_profile
 from sawyer_trace.model.repair import contact_body_pairs, sample_configurations
 from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, velocity_limits_from_model
-from sawyer_trace.model.urdf import (MeshWarning, UrdfJoint, convert_urdf, load_sawyer, parse_package_args,
-                                     urdf_joints)
+from sawyer_trace.model.urdf import MeshWarning, UrdfJoint, convert_urdf, load_sawyer, parse_package_args, urdf_joints
 from sawyer_trace.names import GEOM_GROUP_COLLISION, GEOM_GROUP_SURFACE, GEOM_GROUP_VISUAL
 from sawyer_trace.scene import add_height_field, add_image_plane
 

@@ -36,7 +36,6 @@ from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, ad
 from sawyer_trace.model.urdf import finish_robot
 from sawyer_trace.names import FLOOR, VELOCITY_LIMIT_PREFIX
 
-
 # ------------------------------------------------------------------------------- reading MJCF
 
 
@@ -260,7 +259,8 @@ def _full_precision_mjcf(xml: str, model: mujoco.MjModel) -> str:
                 inertial.set("diaginertia", _numbers(model.body_inertia[i]))
         elif element.tag == "geom":
             pos, quat = model.geom_pos[i], model.geom_quat[i]
-            if int(model.geom_type[i]) == int(mujoco.mjtGeom.mjGEOM_MESH):  # compiled pose includes the mesh's own offset
+            # the compiled pose includes the mesh's own offset
+            if int(model.geom_type[i]) == int(mujoco.mjtGeom.mjGEOM_MESH):
                 mesh = model.geom_dataid[i]
                 inverse, rotated = np.zeros(4), np.zeros(3)
                 mujoco.mju_negQuat(inverse, model.mesh_quat[mesh])

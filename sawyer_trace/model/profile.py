@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -68,7 +68,7 @@ class RobotProfile:
                      tuple(sorted(self.home.items())), tuple(sorted(self.cameras.items())), self.wrist_camera,
                      self.collision_excludes))
 
-    def replace(self, **changes) -> "RobotProfile":
+    def replace(self, **changes) -> RobotProfile:
         """A copy with some entries changed (``None`` values are ignored)."""
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
 

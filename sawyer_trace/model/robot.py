@@ -10,8 +10,8 @@ build it, :class:`ConversionReport` what was changed on the way.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import mujoco
 import numpy as np

@@ -32,9 +32,9 @@ import functools
 import os
 import warnings
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import mujoco
 import numpy as np
@@ -42,7 +42,7 @@ import numpy as np
 from sawyer_trace.errors import UserError, read_input
 from sawyer_trace.model import repair
 from sawyer_trace.model.profile import RobotProfile, sawyer_profile
-from sawyer_trace.model.robot import (ConversionReport, ConvertOptions, Robot, add_torque_actuators, joint_ranges)
+from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, add_torque_actuators, joint_ranges
 from sawyer_trace.names import HOME_KEYFRAME, VELOCITY_LIMIT_PREFIX
 from sawyer_trace.resources import embedded_urdf_path
 

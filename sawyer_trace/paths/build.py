@@ -121,7 +121,8 @@ def _drawing_path(strokes, scenario: Scenario) -> tuple[TaskPath, StrokeOrder]:
     return compose_path(ordered, closed, mapping, normal, tool_quaternion(mapping), reference), order
 
 
-def build_task_path_ordered(scenario: Scenario, base_dir: str | Path | None = None) -> tuple[TaskPath, StrokeOrder | None]:
+def build_task_path_ordered(scenario: Scenario,
+                            base_dir: str | Path | None = None) -> tuple[TaskPath, StrokeOrder | None]:
     """:func:`build_task_path` and the stroke order it used (None where the kind has no strokes to order:
     a CSV with a kind column). A path of more than :data:`MAX_WAYPOINTS` points, or one reaching
     farther than :data:`MAX_DISTANCE`, is a UserError naming the keys that place it."""
@@ -195,7 +196,8 @@ def _check_sizes(scenario: Scenario, perimeter_m: float | None = None) -> None:
     _check_count(scenario.mapping.approach_points, "mapping.approach_points", "the approach")
     shape = source.shape
     length = {"circle": 2 * np.pi * shape.radius, "rectangle": 2 * (shape.width + shape.height),
-              "spiral": 2 * np.pi * shape.turns * 0.5 * (shape.inner_radius + shape.radius)}.get(source.kind, perimeter_m)
+              "spiral": 2 * np.pi * shape.turns * 0.5 * (shape.inner_radius + shape.radius)}.get(
+        source.kind, perimeter_m)
     if source.kind == "membrane":  # num_samples segments, none longer than the box's diagonal three times over
         membrane = source.membrane
         _check_count(membrane.num_samples ** 2, "source.membrane.num_samples", "the membrane's segments")

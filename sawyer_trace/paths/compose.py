@@ -21,7 +21,7 @@ current position, the loop with the nearest vertex is next, rotated to start at 
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

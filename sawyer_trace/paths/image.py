@@ -47,9 +47,9 @@ import contextlib
 import os
 import sys
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
 
 import cv2
 import numpy as np
@@ -263,7 +263,8 @@ def _work_image(grey: np.ndarray, sigma: float, bright: bool, config: Segmentati
     return work
 
 
-def segment(grey: np.ndarray, config: SegmentationConfig, file: str | Path = "<image>") -> tuple[np.ndarray, np.ndarray, bool]:
+def segment(grey: np.ndarray, config: SegmentationConfig,
+            file: str | Path = "<image>") -> tuple[np.ndarray, np.ndarray, bool]:
     """Steps 2-6: ``(mask, F, objects_bright)`` with ``mask`` uint8 {0, 1} of the objects and
     ``F`` the smoothed (and flattened) image in which objects are bright."""
     if float(grey.max() - grey.min()) < 1.0 / 255.0:
@@ -403,7 +404,8 @@ def boundaries_from_grey(grey: np.ndarray, config: SegmentationConfig, file: str
         outlines.append(points)
         holes.append(bool(hierarchy is not None and hierarchy[0, index, 3] >= 0))
     if not outlines:
-        detail = f"; {small} smaller ones were dropped (source.segmentation.min_area = {config.min_area:g} px^2)" if small else ""
+        detail = (f"; {small} smaller ones were dropped (source.segmentation.min_area = {config.min_area:g} px^2)"
+                  if small else "")
         raise UserError(f"nothing to trace: no object found{detail}", file=file, field="source.image")
     return ImageBoundaries(outlines=tuple(outlines), holes=tuple(holes), shape=grey.shape[:2], objects_bright=bright)
 

@@ -38,7 +38,9 @@ from sawyer_trace.scenario import MembraneConfig
 
 EIGENVALUE_TERMS = 24  # basis functions for the eigenvalue itself (exponential convergence)
 _BRACKET = (9.0, 9.7, 10.5)
-KINK_GRADING = 4  # extra points at spacing / 2**k, k = 1..4, on both sides of a kink of the surface path  # σ(9.7) is below σ at both ends; λ₂ ≈ 15.2 is far away
+# extra points at spacing / 2**k, k = 1..4, on both sides of a kink of the surface path
+# (of _BRACKET: σ(9.7) is below σ at both ends; λ₂ ≈ 15.2 is far away)
+KINK_GRADING = 4
 
 
 def orders(terms: int) -> np.ndarray:
@@ -215,7 +217,8 @@ def membrane_segments(config: MembraneConfig, spacing: float = 0.002,
     hi = np.asarray(config.box_max, dtype=float)
 
     def world(x, y, u):
-        return (lo[0] + (x + 1) / 2 * (hi[0] - lo[0]), lo[1] + (y + 1) / 2 * (hi[1] - lo[1]), lo[2] + u * (hi[2] - lo[2]))
+        return (lo[0] + (x + 1) / 2 * (hi[0] - lo[0]), lo[1] + (y + 1) / 2 * (hi[1] - lo[1]),
+                lo[2] + u * (hi[2] - lo[2]))
 
     def height(xw: np.ndarray, yw: np.ndarray) -> np.ndarray:
         x = 2 * (np.asarray(xw, dtype=float) - lo[0]) / (hi[0] - lo[0]) - 1

@@ -281,9 +281,9 @@ def end_configurations(robot, strokes: Sequence[np.ndarray], quat: np.ndarray, i
     """IK of every stroke's first and last point: ``(ends (K, 2, 7), start (7,) or None, arm index)``.
 
     All from one seed (the IK of the centroid of the strokes, itself from the IK of the start position,
-    which starts from the plan's start configuration, the robot's home pose), so that neighbouring points get neighbouring solutions; the
-    tool orientation ``quat`` (w, x, y, z) at every point; unconverged solutions are used as they are
-    (this is an estimate; the path's IK reports unreachable points).
+    which starts from the plan's start configuration, the robot's home pose), so that neighbouring points get
+    neighbouring solutions; the tool orientation ``quat`` (w, x, y, z) at every point; unconverged solutions are used
+    as they are (this is an estimate; the path's IK reports unreachable points).
     """
     from sawyer_trace.ik import PathIK
     from sawyer_trace.plan import start_configuration

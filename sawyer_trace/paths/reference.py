@@ -12,11 +12,10 @@ All lengths are metres in the world frame.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
-
 
 
 def polyline_segments(polyline: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -137,7 +137,8 @@ class LinkFrames:
                 rotation[i] = model.site_quat[index]
         return body, offset, rotation
 
-    def _world_poses(self, names: tuple[str, ...], xpos: np.ndarray, xquat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _world_poses(self, names: tuple[str, ...], xpos: np.ndarray,
+                     xquat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World poses of links from the world poses ``xpos`` ``(N, nbody, 3)``, ``xquat`` of the bodies."""
         if names not in self._located:
             self._located[names] = self._locate(list(names))

@@ -66,18 +66,26 @@ import mujoco
 import numpy as np
 from foxglove.mcap import MCAPWriteOptions
 from foxglove.messages import (
-    CameraCalibration, CompressedImage, CompressedVideo, FrameTransform, FrameTransforms, JointStates, PoseInFrame,
-    Quaternion, SceneUpdate, Vector3,
+    CameraCalibration,
+    CompressedImage,
+    CompressedVideo,
+    FrameTransform,
+    FrameTransforms,
+    JointStates,
+    PoseInFrame,
+    Quaternion,
+    SceneUpdate,
+    Vector3,
 )
 
 from sawyer_trace import __version__
 from sawyer_trace.atomic import atomic_path
-from sawyer_trace.record import scene, wire
-from sawyer_trace.record.mcapio import CheckedMcap
-from sawyer_trace.record.tracestrip import DecimatedStrip
-from sawyer_trace.record.frames import WORLD_FRAME, LinkFrames, mat_to_quat, quat_multiply
 from sawyer_trace.names import TRAIL_RGBA
+from sawyer_trace.record import scene, wire
+from sawyer_trace.record.frames import WORLD_FRAME, LinkFrames, mat_to_quat, quat_multiply
+from sawyer_trace.record.mcapio import CheckedMcap
 from sawyer_trace.record.sampling import NS_PER_S, ArcSelector, RateSelector, to_ns
+from sawyer_trace.record.tracestrip import DecimatedStrip
 from sawyer_trace.scenario import OutputConfig, dumps_toml, scenario_to_dict
 from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
@@ -101,7 +109,8 @@ _TRACKING_SCHEMA = {
                   "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}},
         "error_norm": {"type": "number", "description": "|error| (m)"},
         "joint_error_max": {"type": "number", "description": "max_j |q_j - q_ref_j| (rad)"},
-        "target_distance": {"type": "number", "description": "distance from the end effector to the current waypoint (m)"},
+        "target_distance": {"type": "number",
+                            "description": "distance from the end effector to the current waypoint (m)"},
         "waypoint": {"type": "integer", "description": "index of the current waypoint in the task path"},
         "saturated": {"type": "boolean", "description": "a joint torque at its limit in this step"},
     },

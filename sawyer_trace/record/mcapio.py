@@ -28,7 +28,7 @@ import foxglove
 
 from sawyer_trace.errors import WriteFailed
 
-_OPEN: dict[int, "CheckedMcap"] = {}
+_OPEN: dict[int, CheckedMcap] = {}
 
 
 class CheckedSink:

@@ -212,7 +212,10 @@ class PlotRecorder(SimSubscriber):
         """What was kept: ``path`` (K, 3) m and ``path_traced`` (K,); ``time`` (T,) s, ``error`` (T,) m,
         ``torque`` (T, nu) N·m, ``traced`` (T,)."""
         s = self._series
-        cat = (lambda parts, shape: np.concatenate(parts) if parts else np.zeros(shape))
+
+        def cat(parts, shape):
+            return np.concatenate(parts) if parts else np.zeros(shape)
+
         return {"path": cat(self._path, (0, 3)), "path_traced": cat(self._path_traced, (0,)).astype(bool),
                 "time": cat(s.time, (0,)), "error": cat(s.error, (0,)), "torque": cat(s.torque, (0, len(self._names))),
                 "traced": cat(s.traced, (0,)).astype(bool)}
@@ -231,7 +234,8 @@ class PlotRecorder(SimSubscriber):
                                              axes, title=f"{name}: boundaries and traced path")
         elif isinstance(reference, SurfaceReference):
             figures["surface_3d.png"] = plot_surface(reference.grid_x, reference.grid_y, reference.grid_z, data["path"],
-                                                     data["path_traced"], title=f"{name}: surface and end-effector path")
+                                                     data["path_traced"],
+                                                     title=f"{name}: surface and end-effector path")
         figures["tracking_error.png"] = plot_tracking_error(data["time"], data["error"], data["traced"],
                                                             title=f"{name}: end-effector tracking error")
         figures["joint_torques.png"] = plot_joint_torques(data["time"], data["torque"], self._names, self._limits,

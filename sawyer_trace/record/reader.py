@@ -178,7 +178,8 @@ def read_summary(path: str | Path) -> tuple[dict[str, ChannelInfo], int, float, 
     for cid, channel in sorted(summary.channels.items()):
         schema = summary.schemas.get(channel.schema_id)
         channels[channel.topic] = ChannelInfo(
-            topic=channel.topic, schema=schema.name if schema else "", schema_encoding=schema.encoding if schema else "",
+            topic=channel.topic, schema=schema.name if schema else "",
+            schema_encoding=schema.encoding if schema else "",
             message_encoding=channel.message_encoding, count=int(stats.channel_message_counts.get(cid, 0)))
     return channels, int(stats.message_count), _seconds(stats.message_start_time), _seconds(stats.message_end_time)
 

@@ -28,8 +28,19 @@ import sys
 import mujoco
 import numpy as np
 from foxglove.messages import (
-    Color, CubePrimitive, CylinderPrimitive, LinePrimitive, LinePrimitiveLineType, Point3, Pose, Quaternion,
-    SceneEntity, SpherePrimitive, Timestamp, TriangleListPrimitive, Vector3,
+    Color,
+    CubePrimitive,
+    CylinderPrimitive,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SpherePrimitive,
+    Timestamp,
+    TriangleListPrimitive,
+    Vector3,
 )
 
 from sawyer_trace.names import GEOM_GROUP_VISUAL, IMAGE_PLANE, SURFACE

@@ -43,18 +43,18 @@ import math
 import multiprocessing
 import os
 import sys
+from collections.abc import Callable
 from multiprocessing.connection import wait as wait_connections
 from pathlib import Path
-from typing import Callable
 
 import mujoco
 import numpy as np
 
 from sawyer_trace.atomic import atomic_path, is_write_error
 from sawyer_trace.errors import RunFailed, UserError, WriteFailed
+from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.progress import Progress
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
-from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.scenario import OutputConfig
 from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber, StateChunk
 
@@ -114,7 +114,8 @@ def open_gl_context(width: int, height: int):
     except Exception as error:  # ImportError, RuntimeError, OpenGL errors: the platform lacks it
         raise UserError(f"cannot create an offscreen OpenGL context (MUJOCO_GL={gl_backend()}: "
                         f"{type(error).__name__}: {' '.join(str(error).split())[:200]}); on Debian/Ubuntu install "
-                        "libegl1 libopengl0 libgl1-mesa-dri, or set output.video = false", field="output.video") from None
+                        "libegl1 libopengl0 libgl1-mesa-dri, or set output.video = false",
+                        field="output.video") from None
     return context
 
 
@@ -180,7 +181,8 @@ class OffscreenRenderer:
         if scene.ngeom >= scene.maxgeom:
             return False
         geom = scene.geoms[scene.ngeom]
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, _ZERO3, _ZERO3, _IDENTITY9, np.asarray(rgba, dtype=np.float32))
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, _ZERO3, _ZERO3, _IDENTITY9,
+                            np.asarray(rgba, dtype=np.float32))
         mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, start, end)
         geom.emission = 1.0  # its own colour, whatever the lighting
         geom.specular = 0.0
@@ -282,7 +284,10 @@ class H264Writer:
         return self._encode(frame)
 
     def write_yuv(self, planes: np.ndarray) -> list[bytes]:
-        """Encode one yuv420p frame, its planes stacked as ``(height * 3 / 2, width)`` uint8 (see :func:`to_yuv420p`)."""
+        """Encode one yuv420p frame.
+
+        Its planes are stacked as ``(height * 3 / 2, width)`` uint8 (see :func:`to_yuv420p`).
+        """
         return self._encode(self._av.VideoFrame.from_ndarray(planes, format="yuv420p"))
 
     def _encode(self, frame) -> list[bytes]:
@@ -643,13 +648,13 @@ class _Pool:
             while True:
                 try:
                     kind, index, payload = connection.recv()
-                except (EOFError, OSError):
+                except (EOFError, OSError) as err:
                     self.open.remove(worker)
                     if worker not in self.finished:
                         process = self.processes[worker]
                         process.join(5)
                         raise VideoWorkerError(f"video render worker {worker} (pid {process.pid}) died "
-                                               f"(exit code {process.exitcode}); {VIDEO_FILE} not written")
+                                               f"(exit code {process.exitcode}); {VIDEO_FILE} not written") from err
                     break
                 if kind == "error":
                     raise VideoWorkerError(f"video render worker {worker} failed: {payload}; {VIDEO_FILE} not written")
@@ -715,7 +720,8 @@ class VideoRecorder(SimSubscriber):
                             f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}", field="output.width")
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, out.camera) < 0:
             names = [model.camera(i).name for i in range(model.ncam)]
-            raise UserError(f"the model has no camera {out.camera!r}; cameras: {', '.join(names)}", field="output.camera")
+            raise UserError(f"the model has no camera {out.camera!r}; cameras: {', '.join(names)}",
+                            field="output.camera")
         self._ink = None  # the pen's ink strokes (the contact-drawing tool), drawn on the surface
         tool = getattr(context.scenario, "tool", None)
         if getattr(tool, "kind", "none") == "pen":

@@ -21,9 +21,9 @@ compares against foxglove-sdk's own encoder.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Sequence, Union
 
 import numpy as np
 
@@ -76,7 +76,7 @@ class Column:
     size: int
 
 
-Part = Union[bytes, Column]
+Part = bytes | Column
 
 
 def length(parts: Sequence[Part]) -> int:
@@ -99,7 +99,8 @@ def double(field_number: int, index: int) -> list[Part]:
 
 def timestamp(field_number: int, sec_width: int, nsec_width: int) -> list[Part]:
     """A ``google.protobuf.Timestamp`` field from the varint columns ``-1`` (sec) and ``-2`` (nsec)."""
-    return nested(field_number, [key(1, WIRE_VARINT), Column(-1, sec_width), key(2, WIRE_VARINT), Column(-2, nsec_width)])
+    return nested(field_number, [key(1, WIRE_VARINT), Column(-1, sec_width),
+                                 key(2, WIRE_VARINT), Column(-2, nsec_width)])
 
 
 class Layout:
