@@ -30,7 +30,8 @@ class _Parser(argparse.ArgumentParser):
 def _add_scenario_args(parser: argparse.ArgumentParser, *, required: bool = False) -> None:
     parser.add_argument(
         "scenario", nargs=None if required else "?", metavar="SCENARIO",
-        help="scenario TOML file, or the name of an embedded one (coins, membrane, circle); default: coins",
+        help="scenario TOML file, or the name of an embedded one (coins, membrane, circle, svg-logo, text, "
+             "draw-circle, draw-coins, draw-membrane); default: coins",
     )
     parser.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
