@@ -184,8 +184,8 @@ class InverseDynamics:
     def __init__(self, plant: Plant):
         self._model = plant.dynamics
         self._data = mujoco.MjData(self._model)
-        self._qpos = plant.qpos_index
-        self._dof = plant.dof_index
+        self._qpos = _as_slice(plant.qpos_index)
+        self._dof = _as_slice(plant.dof_index)
         self._contact = plant.contact
         if plant.contact is not None:
             from sawyer_trace.tool import SLIDE_JOINT
@@ -195,20 +195,32 @@ class InverseDynamics:
     def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         q, qd, qdd = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd)
         out = np.empty_like(q)
-        data = self._data
-        if self._contact is not None:  # the pen at its planned compression, its contact force on the arm
-            compression, wrench = self._contact.states(q, qd)
-        for k, (qk, vk, ak) in enumerate(zip(q, qd, qdd)):
-            data.qpos[self._qpos] = qk
-            data.qvel[self._dof] = vk
-            data.qacc[self._dof] = ak
-            if self._contact is not None:
-                data.qpos[self._slide] = compression[k]
-            mujoco.mj_inverse(self._model, data)
-            out[k] = data.qfrc_inverse[self._dof]
-            if self._contact is not None:
-                out[k] += wrench[k]
+        model, data, qpos, dof = self._model, self._data, self._qpos, self._dof
+        if self._contact is None:
+            for k in range(len(q)):
+                data.qpos[qpos] = q[k]
+                data.qvel[dof] = qd[k]
+                data.qacc[dof] = qdd[k]
+                mujoco.mj_inverse(model, data)
+                out[k] = data.qfrc_inverse[dof]
+            return out
+        compression, wrench = self._contact.states(q, qd)  # the pen at its planned compression
+        for k in range(len(q)):
+            data.qpos[qpos] = q[k]
+            data.qvel[dof] = qd[k]
+            data.qacc[dof] = qdd[k]
+            data.qpos[self._slide] = compression[k]
+            mujoco.mj_inverse(model, data)
+            out[k] = data.qfrc_inverse[dof] + wrench[k]  # and its contact force on the arm
         return out
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """A run of consecutive addresses as a slice (cheaper to index MjData with), else the index array."""
+    index = np.asarray(index)
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
 
 
 def feedforward_controls(plant: Plant, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray,

@@ -276,7 +276,8 @@ class Simulation:
             qpos, qvel, final = before[:, self._qpos_slice], before[:, self._qvel_slice], states[-1].copy()
             model_qpos = before[:, 1:1 + self.model.nq]
         # read here, on the thread that stepped, before the next chunk reuses self.data
-        warnings = [(mujoco.mjtWarning(i).name, int(w.number)) for i, w in enumerate(self.data.warning) if w.number]
+        numbers = self.data.warning.number
+        warnings = [(mujoco.mjtWarning(i).name, int(numbers[i])) for i in np.flatnonzero(numbers)]
         return ChunkResult(qpos, qvel, sensors, final, warnings, self.messages[heard:], model_qpos)
 
     def finish(self, plan: _ChunkPlan, result: ChunkResult) -> StateChunk:
