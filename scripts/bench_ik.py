@@ -36,6 +36,7 @@ import numpy as np
 from sawyer_trace.ik import ORIENTATION_TOLERANCE, POSITION_TOLERANCE, PathIK
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import build_task_path
+from sawyer_trace.rotations import frame_with_z
 from sawyer_trace.scenario import load_scenario
 
 
@@ -143,7 +144,7 @@ def rtb_arm(robot):
             elements.append(constant(rotation @ previous, offset))
             continue
         j = model.body_jntadr[b]
-        frame = _frame_with_z(model.jnt_axis[j])
+        frame = frame_with_z(model.jnt_axis[j])
         elements.append(constant(rotation @ frame, offset))
         elements.append(rtb.ET.Rz(jindex=len(columns), qlim=[model.jnt_range[j][0], model.jnt_range[j][1]]))
         columns.append(int(model.jnt_qposadr[j]))
@@ -156,16 +157,6 @@ def _quat_matrix(quat) -> np.ndarray:
     out = np.empty(9)
     mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
     return out.reshape(3, 3)
-
-
-def _frame_with_z(axis) -> np.ndarray:
-    z = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-    if np.allclose(z, [0.0, 0.0, 1.0]):
-        return np.eye(3)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
 
 
 def run_rtb(robot, position, quat, ets_columns, tol: float = 5e-11) -> np.ndarray:
