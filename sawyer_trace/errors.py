@@ -7,6 +7,7 @@ the field (when there is one) and what would be valid.
 from __future__ import annotations
 
 import errno as _errno
+import xml.etree.ElementTree as ET
 from os import PathLike
 from pathlib import Path
 
@@ -103,3 +104,21 @@ def read_input(path: str | PathLike, kind: str, *, field: str | None = None, tex
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise UserError(f"not a text file (expected {kind})", file=path, field=field) from None
+
+
+def read_xml(path: str | PathLike, kind: str, *, root: str | None = None,
+             name: str | None = None) -> tuple[str, ET.Element]:
+    """A user's XML file (a URDF, an MJCF) as its text and parsed root element, read by :func:`read_input`.
+
+    Malformed XML is a one-line :class:`UserError`; with ``root``, so is a root element of another tag
+    ("not NAME: the root element is <x>, expected <ROOT>", ``name`` naming the format, e.g. "a URDF").
+    """
+    path = Path(path)
+    text = read_input(path, kind)
+    try:
+        element = ET.fromstring(text)
+    except ET.ParseError as error:
+        raise UserError(f"malformed XML: {error}", file=path) from None
+    if root is not None and element.tag != root:
+        raise UserError(f"not {name}: the root element is <{element.tag}>, expected <{root}>", file=path)
+    return text, element

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.atomic import atomic_open, prepare_folder
-from sawyer_trace.errors import UserError, read_input
+from sawyer_trace.errors import UserError, read_xml
 from sawyer_trace.model import repair
 from sawyer_trace.model.profile import RobotProfile, sawyer_profile
 from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, add_torque_actuators
@@ -59,13 +59,7 @@ def load_mjcf(mjcf: str | os.PathLike, options: ConvertOptions = ConvertOptions(
               profile: RobotProfile | None = None) -> Robot:
     """A robot from an MJCF file (see the module docstring); ``profile`` defaults to the Sawyer's where it fits."""
     path = Path(mjcf)
-    text = read_input(path, "MJCF")
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as error:
-        raise UserError(f"malformed XML: {error}", file=path) from None
-    if root.tag != "mujoco":
-        raise UserError(f"not an MJCF file: the root element is <{root.tag}>, expected <mujoco>", file=path)
+    _, root = read_xml(path, "MJCF", root="mujoco", name="an MJCF file")
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except ValueError as error:
@@ -146,12 +140,8 @@ def load_robot_file(path: str | os.PathLike, options: ConvertOptions = ConvertOp
     from sawyer_trace.model.urdf import convert_urdf
 
     path = Path(path)
-    text = read_input(path, "robot")
-    try:
-        tag = ET.fromstring(text).tag
-    except ET.ParseError as error:
-        raise UserError(f"malformed XML: {error}", file=path) from None
-    if tag == "mujoco":
+    _, element = read_xml(path, "robot")
+    if element.tag == "mujoco":
         return load_mjcf(path, options, profile)
     return convert_urdf(path, options, profile)
 

@@ -39,7 +39,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from sawyer_trace.errors import UserError, read_input
+from sawyer_trace.errors import UserError, read_xml
 from sawyer_trace.model import repair
 from sawyer_trace.model.profile import RobotProfile, sawyer_profile
 from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, add_torque_actuators, joint_ranges
@@ -70,14 +70,7 @@ class UrdfJoint:
 
 
 def _read_urdf(path: Path) -> tuple[str, ET.Element]:
-    text = read_input(path, "URDF")
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as error:
-        raise UserError(f"malformed XML: {error}", file=path) from None
-    if root.tag != "robot":
-        raise UserError(f"not a URDF: the root element is <{root.tag}>, expected <robot>", file=path)
-    return text, root
+    return read_xml(path, "URDF", root="robot", name="a URDF")
 
 
 def _float_attr(element: ET.Element | None, name: str, default: float, path: Path, where: str) -> float:
