@@ -28,12 +28,9 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-from sawyer_trace.paths import build_task_path  # noqa: E402
-from sawyer_trace.runner import run_scenario  # noqa: E402
-from sawyer_trace.scenario import load_scenario  # noqa: E402
+from sawyer_trace.paths import build_task_path
+from sawyer_trace.runner import run_scenario
+from sawyer_trace.scenario import load_scenario
 
 
 class HalfTimer:

@@ -22,16 +22,15 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
+from sawyer_trace.model import load_sawyer
+from sawyer_trace.paths import build_task_path
+from sawyer_trace.paths import order as stroke_order
+from sawyer_trace.resources import resolve_data_path
+from sawyer_trace.scenario import IKConfig, load_scenario
+
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-import numpy as np  # noqa: E402
-
-from sawyer_trace.model import load_sawyer  # noqa: E402
-from sawyer_trace.paths import build_task_path  # noqa: E402
-from sawyer_trace.paths import order as stroke_order  # noqa: E402
-from sawyer_trace.resources import resolve_data_path  # noqa: E402
-from sawyer_trace.scenario import IKConfig, load_scenario  # noqa: E402
 
 
 def _median_seconds(work, repeat: int) -> float:

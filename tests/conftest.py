@@ -23,6 +23,18 @@ def official_description() -> Path:
     return OFFICIAL_DESCRIPTION
 
 
+@pytest.fixture(scope="session")
+def gl():
+    """Offscreen OpenGL for the video tests; they skip, with the reason, where there is none."""
+    from sawyer_trace.errors import UserError
+    from sawyer_trace.record.video import probe_gl
+
+    try:
+        probe_gl()
+    except UserError as error:
+        pytest.skip(f"no offscreen OpenGL here: {error}")
+
+
 def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run ``sawyer-trace ARGS`` in a subprocess, the way a user does, and capture its output.
 

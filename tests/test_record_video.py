@@ -18,19 +18,10 @@ import numpy as np
 import pytest
 from record_support import circle_plan, feed, planned_run
 
-from sawyer_trace.errors import UserError
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.record.video import VideoRecorder, probe_gl
+from sawyer_trace.record.video import VideoRecorder
 
 WIDTH, HEIGHT, FPS, DURATION = 320, 240, 10.0, 2.5
-
-
-@pytest.fixture(scope="module")
-def gl():
-    try:
-        probe_gl()
-    except UserError as error:
-        pytest.skip(f"no offscreen OpenGL here: {error}")
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 from record_support import circle_plan, planned_run
 
-from sawyer_trace.errors import UserError
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.record import video as video_module
 from sawyer_trace.record.video import (
@@ -27,20 +26,11 @@ from sawyer_trace.record.video import (
     RenderSettings,
     VideoRecorder,
     VideoWorkerError,
-    probe_gl,
 )
 
 WIDTH, HEIGHT, FPS, DURATION = 160, 120, 10.0, 3.0
 #: A short segment cap, so that the trail's stride changes within the run (the slot cache is reset then).
 SHORT_TRAIL = (Overlay("trail", TRAIL_RGBA, max_segments=12),)
-
-
-@pytest.fixture(scope="module")
-def gl():
-    try:
-        probe_gl()
-    except UserError as error:
-        pytest.skip(f"no offscreen OpenGL here: {error}")
 
 
 @pytest.fixture(scope="module")
