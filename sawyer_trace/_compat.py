@@ -5,6 +5,11 @@
   version, or ``MINK_DISABLE_NATIVE`` set, as mink itself honours) the same
   operations run through mink's public :class:`mink.lie.SE3` (slower, same
   numbers to rounding). pyproject bounds mink below the next major version.
+* foxglove-sdk's native channel (``foxglove.Channel.base``, a ``foxglove._foxglove_py.BaseChannel``):
+  a recording logs tens of thousands of pre-encoded messages, and the public
+  :meth:`foxglove.Channel.log` spends a third of each call on type checks of
+  the message; :func:`channel_logger` calls the native method it ends in
+  (the same bytes), or the public one where a foxglove-sdk has no ``base``.
 """
 
 from __future__ import annotations
@@ -47,3 +52,11 @@ def se3_frame_pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, xmat)
     return np.concatenate([quat, xpos])
+
+
+def channel_logger(channel):
+    """A callable ``log(data: bytes, log_time: int)`` that logs pre-encoded bytes on a ``foxglove.Channel``."""
+    log = getattr(getattr(channel, "base", None), "log", None)
+    if callable(log):
+        return log
+    return lambda data, log_time: channel.log(data, log_time=log_time)  # pragma: no cover - other SDKs

@@ -228,9 +228,9 @@ def test_identical_input_gives_identical_bytes(planned, recording, tmp_path):
     again = tmp_path / "run.mcap"
     feed([McapRecorder(again, scenario.output, scenario)], run, SUMMARY)
     assert again.read_bytes() == recording.read_bytes()
-    in_place = tmp_path / "in_place.mcap"  # recorded on the loop's thread instead of the worker's
-    feed([McapRecorder(in_place, scenario.output, scenario, background=False)], run, SUMMARY)
-    assert in_place.read_bytes() == recording.read_bytes()
+    threaded = tmp_path / "threaded.mcap"  # recorded on a thread of its own instead of the loop's
+    feed([McapRecorder(threaded, scenario.output, scenario, background=True)], run, SUMMARY)
+    assert threaded.read_bytes() == recording.read_bytes()
 
 
 def test_an_error_on_the_recording_thread_reaches_the_loop(planned, tmp_path):
@@ -239,7 +239,7 @@ def test_an_error_on_the_recording_thread_reaches_the_loop(planned, tmp_path):
     from sawyer_trace.record.reader import read_summary
 
     scenario, run = planned
-    recorder = McapRecorder(tmp_path / "run.mcap", scenario.output, scenario)
+    recorder = McapRecorder(tmp_path / "run.mcap", scenario.output, scenario, background=True)
     recorder.on_start(run.context)
     broken = dataclasses.replace(run.chunks[0], qpos=run.chunks[0].qpos[:, :3])  # too few joints for the FK
     recorder.on_chunk(broken)

@@ -60,11 +60,30 @@ class PolylineIndex:
         self.dd = np.where(dd > 0, dd, 1.0)
         self.tree = cKDTree(self.a + self.d / 2)
         self.reach = float(np.sqrt(dd.max())) / 2
+        self._a = [np.ascontiguousarray(c) for c in self.a.T]  # per coordinate, for gathers of (K, k)
+        self._d = [np.ascontiguousarray(c) for c in self.d.T]
 
     def _distances(self, points: np.ndarray, near: np.ndarray) -> np.ndarray:
-        a, d = self.a[near], self.d[near]
-        t = np.clip(np.einsum("kcj,kcj->kc", points[:, None, :] - a, d) / self.dd[near], 0.0, 1.0)
-        return np.linalg.norm(points[:, None, :] - (a + t[..., None] * d), axis=-1).min(axis=1)
+        """Distance from each point ``(K, D)`` to the nearest of its candidate segments ``near`` ``(K, k)``:
+        ``|p - (a + clip((p - a)·d / |d|², 0, 1) d)|``, coordinate by coordinate on ``(K, k)`` arrays (a
+        gather of each coordinate, then in place); the square root is taken of the smallest squared
+        distance (it is monotonic)."""
+        columns = [(points[:, j:j + 1], a[near], d[near]) for j, (a, d) in enumerate(zip(self._a, self._d))]
+        t = None
+        for p, a, d in columns:
+            term = p - a
+            term *= d
+            t = term if t is None else np.add(t, term, out=t)
+        t /= self.dd[near]
+        np.clip(t, 0.0, 1.0, out=t)
+        squared = None
+        for p, a, d in columns:
+            d *= t
+            d += a
+            np.subtract(p, d, out=d)
+            d *= d
+            squared = d if squared is None else np.add(squared, d, out=squared)
+        return np.sqrt(squared.min(axis=1))
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each of ``points`` ``(K, D)`` to the nearest point on any of the polylines

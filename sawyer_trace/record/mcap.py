@@ -57,6 +57,7 @@ import math
 import queue
 import sys
 import threading
+from collections.abc import Callable
 from itertools import chain, repeat
 from pathlib import Path
 from typing import Any
@@ -79,6 +80,7 @@ from foxglove.messages import (
 )
 
 from sawyer_trace import __version__
+from sawyer_trace._compat import channel_logger
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.record import scene, wire
@@ -189,33 +191,37 @@ def _json_schema(schema: dict) -> foxglove.Schema:
 
 
 class _Worker:
-    """Runs the recorder's per-chunk work on a thread of its own, job after job, in the order submitted.
+    """Runs the recorder's work job after job, in the order submitted, on the loop's thread (the default)
+    or on a thread of its own.
 
-    The simulation loop hands a chunk over and goes on preparing the next one while MuJoCo steps on
-    the other core; the FK, the encoding and foxglove-sdk's logging (which compresses each chunk of the
-    file without holding the GIL) run here meanwhile. One FIFO queue and one thread keep the order of
-    every message, so the file's bytes are those of recording in place. Messages of a job are collected
-    in :attr:`pending` and handed to foxglove-sdk in one loop at its end (:meth:`flush`).
+    In place (``threaded=False``), a job waits until the loop hands over its next chunk (:meth:`run`):
+    the run's first messages and the events before a chunk are written with it, while MuJoCo steps the
+    following chunk on the other core (:mod:`sawyer_trace.sim` pipelines the rollout), never while the
+    rollout waits for the loop. On a thread of its own, the FIFO queue and the one thread keep the same
+    order; with two cores already busy (the rollout and the loop's thread), its share of the GIL
+    delays the loop more than recording in place does. Either way the file's bytes are the same. Messages
+    of a job are collected in :attr:`pending` and handed to foxglove-sdk in one loop at its end
+    (:meth:`flush`).
 
-    ``threaded=False`` runs each job at once on the caller's thread (the live view, which paces the
-    loop itself). At most ``depth`` jobs wait; then the loop waits for the recorder. An error in a job is
-    raised by the next :meth:`submit` or :meth:`drain`.
+    At most ``depth`` jobs wait on the thread; then the loop waits for the recorder. An error in a job is
+    raised by :meth:`run` in place, by the next :meth:`submit` or :meth:`drain` on the thread.
     """
 
-    def __init__(self, threaded: bool = True, depth: int = 64):
-        self.pending: list[tuple[foxglove.Channel, bytes, int]] = []
+    def __init__(self, threaded: bool = False, depth: int = 64):
+        self.pending: list[tuple[Callable[[bytes, int], None], bytes, int]] = []  # (Topic.write, data, ns)
         self._error: BaseException | None = None
         self._thread = None
+        self._jobs: list[tuple[Callable, tuple]] = []  # in place: submitted, not yet run
         if threaded:
             self._queue: queue.Queue = queue.Queue(maxsize=depth)
             self._thread = threading.Thread(target=self._run, name="sawyer-trace-mcap", daemon=True)
             self._thread.start()
 
     def flush(self) -> None:
-        """Hand the collected messages to foxglove-sdk (on the worker's thread)."""
+        """Hand the collected messages to foxglove-sdk (on the thread that runs the jobs)."""
         pending, self.pending = self.pending, []
-        for channel, data, log_time in pending:
-            channel.log(data, log_time=log_time)
+        for write, data, log_time in pending:
+            write(data, log_time)
 
     def _job(self, fn, args) -> None:
         fn(*args)
@@ -240,12 +246,19 @@ class _Worker:
             raise error
 
     def submit(self, fn, *args) -> None:
-        """Run ``fn(*args)`` after every job submitted before."""
+        """Run ``fn(*args)`` after every job submitted before (in place: at the next :meth:`run`)."""
         self._raise()
         if self._thread is None:
-            self._job(fn, (*args,))
+            self._jobs.append((fn, args))
         else:
             self._queue.put((fn, args))
+
+    def run(self) -> None:
+        """In place: run the jobs submitted so far (on a thread of its own they are already under way)."""
+        while self._jobs:
+            jobs, self._jobs = self._jobs, []
+            for fn, args in jobs:
+                self._job(fn, args)
 
     def drain(self) -> None:
         """Wait for every job submitted (before any other write to the file)."""
@@ -256,10 +269,12 @@ class _Worker:
                 if not self._thread.is_alive():
                     break
         else:
+            self.run()
             self.flush()
         self._raise()
 
     def stop(self) -> None:
+        self._jobs = []
         if self._thread is not None:
             self._queue.put(None)
             self._thread.join()
@@ -285,6 +300,7 @@ class Topic:
             schema, encoding = schema.get_schema(), "protobuf"
         self.topic = topic
         self.channel = foxglove.Channel(topic, schema=schema, message_encoding=encoding, context=ctx)
+        self.write = channel_logger(self.channel)  # write(data, ns): into the file (the writer's thread only)
         self._mirror = live.channel(topic, schema=schema, message_encoding=encoding) if live is not None else None
         self._live = live
         self._latch = latch
@@ -292,13 +308,13 @@ class Topic:
 
     def log(self, data: bytes, ns: int) -> None:
         """Log one encoded message at simulation time ``ns`` (int nanoseconds)."""
-        self._writer.pending.append((self.channel, data, ns))
+        self._writer.pending.append((self.write, data, ns))
         if self._mirror is not None:
             self._live.queue(self._mirror, data, ns, latch=self._latch)
 
     def log_many(self, data: list[bytes], ns: list[int]) -> None:
         """Log encoded messages at their times (lists of equal length)."""
-        self._writer.pending.extend(zip(repeat(self.channel), data, ns))
+        self._writer.pending.extend(zip(repeat(self.write), data, ns))
         self.mirror(data, ns)
 
     def mirror(self, data: list[bytes], ns: list[int]) -> None:
@@ -316,8 +332,8 @@ class McapRecorder(SimSubscriber):
     metadata); ``source_image`` the PNG for ``/source/image`` (default: for an image
     scenario, :func:`annotated_source_image` of the run's model and path); ``live`` a
     :class:`~sawyer_trace.record.live.LiveServer` every message is mirrored to;
-    ``background`` records each chunk on a thread of its own (see :class:`_Worker`; off with a live
-    view), the same bytes as in place. Video frames arrive through :meth:`log_video_frame` from a
+    ``background`` records on a thread of its own instead of the loop's (see :class:`_Worker`; never
+    with a live view), the same bytes. Video frames arrive through :meth:`log_video_frame` from a
     :class:`~sawyer_trace.record.video.VideoRecorder`.
 
     To add a channel: declare it in :meth:`_declare_channels` (a :class:`Topic`) and feed it from
@@ -325,7 +341,7 @@ class McapRecorder(SimSubscriber):
     """
 
     def __init__(self, path: str | Path, output: OutputConfig, scenario: Any, *, source_image: bytes | None = None,
-                 live=None, background: bool = True):
+                 live=None, background: bool = False):
         self.path = Path(path)
         self.output = output
         self.scenario = scenario
@@ -419,13 +435,18 @@ class McapRecorder(SimSubscriber):
         self._ghost_tf_encoder = wire.frame_transforms(tuple((GHOST_PREFIX + p, GHOST_PREFIX + c) for p, c in edges))
         self._joints_encoder = wire.joint_states(tuple(self._joint_names))
         self._pose_encoder = wire.pose_in_frame(WORLD_FRAME)
+        # the messages at t = 0 (the URDF, the scene, the picture): a job like a chunk's, so that in place
+        # they are written while MuJoCo steps the first chunks
+        self._file.submit(self._record_start, robot.urdf_text, context.plan.task_path)
 
-        if robot.urdf_text is not None:  # an MJCF robot has no URDF to show
-            self._ch_description.log(json.dumps({"data": robot.urdf_text}).encode(), 0)
+    def _record_start(self, urdf_text: str | None, task_path) -> None:
+        model = self._model
+        if urdf_text is not None:  # an MJCF robot has no URDF to show
+            self._ch_description.log(json.dumps({"data": urdf_text}).encode(), 0)
             self._file.flush()  # the attachment follows the first message in the file
-            self._writer.attach(log_time=0, create_time=0, name="robot_description.urdf",
-                                media_type="application/xml", data=robot.urdf_text.encode("utf-8"))
-        entities = scene.path_entities(context.plan.task_path, 0)
+            self._io.writer.attach(log_time=0, create_time=0, name="robot_description.urdf",
+                                media_type="application/xml", data=urdf_text.encode("utf-8"))
+        entities = scene.path_entities(task_path, 0)
         surface = scene.surface_entity(model, 0)
         if surface is not None:
             entities.insert(0, surface)
@@ -474,6 +495,7 @@ class McapRecorder(SimSubscriber):
         if self._writer is None or not len(chunk):
             return
         self._file.submit(self._record_chunk, chunk)
+        self._file.run()
         self._flush_live(to_ns(chunk.time[-1]))
 
     def _record_chunk(self, chunk: StateChunk) -> None:
@@ -534,7 +556,7 @@ class McapRecorder(SimSubscriber):
 
     def _log_rows(self, topics: tuple[Topic, ...], payloads: tuple[list[bytes], ...], times: list[int]) -> None:
         """Row by row, one message on each of ``topics`` (payloads[i][row] on topics[i]) at ``times[row]``."""
-        self._file.pending.extend(chain.from_iterable(zip(*[zip(repeat(topic.channel), data, times)
+        self._file.pending.extend(chain.from_iterable(zip(*[zip(repeat(topic.write), data, times)
                                                             for topic, data in zip(topics, payloads)])))
         for topic, data in zip(topics, payloads):
             topic.mirror(data, times)
