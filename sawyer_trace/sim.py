@@ -26,7 +26,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Callable, Sequence
+import queue
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
@@ -51,6 +53,10 @@ __all__ = ["ChunkResult", "Reference", "Simulation", "SimulationError", "Waypoin
 
 #: A reference: times (K,) s -> (q, q̇, q̈), each (K, nq).
 Reference = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+#: How many prepared chunks the simulation thread may run ahead of the loop's thread (see Simulation._ahead).
+AHEAD = 3
 
 
 def pipelining_enabled() -> bool:
@@ -358,10 +364,12 @@ class Simulation:
         """Follow the plan's trajectory, then hold its end for ``settle_time``.
 
         The controls of a chunk do not depend on the simulated state (the
-        feedback runs inside MuJoCo's actuators), so the next chunk is prepared,
-        and the last one handed to the subscribers, while MuJoCo simulates the
-        current one on a second thread (``mujoco.rollout`` releases the GIL).
-        The results are the same as stepping chunk after chunk. Returns how many waypoints were passed.
+        feedback runs inside MuJoCo's actuators), so chunks are prepared ahead,
+        and the last one handed to the subscribers, while MuJoCo simulates them
+        one after another on a second thread (``mujoco.rollout`` releases the GIL;
+        see :meth:`_ahead`). With computed torque a chunk starts from the state
+        the last one was finished with: only its preparation overlaps. The results
+        are the same as stepping chunk after chunk. Returns how many waypoints were passed.
         """
         wp = self.waypoints
         total = int(math.ceil((trajectory.duration + self.sim.settle_time) / self.h - 1e-9)) + 1
@@ -384,20 +392,73 @@ class Simulation:
                 current = plan_at(first)
                 events.after(self.finish(current, self.execute(current, self.state)))
             return self.reached
+        if pipelined:
+            for current, result in self._ahead(plan_at(first) for first in starts):
+                events.after(self.finish(current, result))
+            return self.reached
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sawyer-trace-sim") as pool:
-            current = plan_at(starts[0])
+            current = plan_at(starts[0])  # computed torque: a chunk starts where the last one was finished
             future = pool.submit(self.execute, current, self.state)
             for n in range(len(starts)):
                 following = plan_at(starts[n + 1]) if n + 1 < len(starts) else None
-                result = future.result()
-                if following is not None and pipelined:
-                    future = pool.submit(self.execute, following, result.final)
-                chunk = self.finish(current, result)
+                chunk = self.finish(current, future.result())
                 events.after(chunk)
-                if following is not None and not pipelined:
+                if following is not None:
                     future = pool.submit(self.execute, following, self.state)
                 current = following
         return self.reached
+
+    def _ahead(self, plans: Iterator[_ChunkPlan]) -> Iterator[tuple[_ChunkPlan, ChunkResult]]:
+        """Simulate prepared chunks one after another on a second thread, each from the last one's final
+        state, and yield ``(plan, result)`` in order.
+
+        The thread runs up to :data:`AHEAD` chunks ahead of the caller: it takes the next prepared chunk as
+        soon as one ends, so a caller that spends longer on one chunk (a recorder writing several at once)
+        does not leave MuJoCo waiting. The next chunk is prepared before a result is yielded. When the
+        caller stops (a failed health check, an interrupt) the thread ends after its current chunk.
+        """
+        todo: queue.Queue = queue.Queue()
+        done: queue.Queue = queue.Queue()
+        stop = threading.Event()
+
+        def simulate_chunks(state: np.ndarray) -> None:
+            try:
+                while not stop.is_set():
+                    plan = todo.get()
+                    if plan is None:
+                        return
+                    result = self.execute(plan, state)
+                    state = result.final
+                    done.put((plan, result))
+            except BaseException as error:  # raised on the caller's thread
+                done.put(error)
+
+        worker = threading.Thread(target=simulate_chunks, args=(self.state,), name="sawyer-trace-sim", daemon=True)
+        in_flight = 0
+
+        def feed() -> None:
+            nonlocal in_flight
+            while in_flight < AHEAD:
+                plan = next(plans, None)
+                if plan is None:
+                    return
+                todo.put(plan)
+                in_flight += 1
+
+        feed()
+        worker.start()
+        try:
+            while in_flight:
+                item = done.get()
+                if isinstance(item, BaseException):
+                    raise item
+                in_flight -= 1
+                feed()
+                yield item
+        finally:
+            stop.set()
+            todo.put(None)
+            worker.join()
 
     # ------------------------------------------------------------------ supervisor mode
 

@@ -5,8 +5,8 @@ several trials:
 
 * MCAP: closed-loop steps/s of ``sawyer_trace.sim.simulate`` with the metrics subscriber alone, and
   with the metrics plus :class:`~sawyer_trace.record.mcap.McapRecorder` (file closed inside the timing),
-  recording on its own thread (the default) and on the loop's thread (``background=False``).
-  Printed: both medians and their ratio (target: MCAP on / off >= 0.90).
+  recording on the loop's thread (the default) and on a thread of its own (``background=True``).
+  Printed: the medians and the ratios (target: MCAP on / off >= 0.90).
 * Video: the states of one closed-loop run are kept; then frames/s, from the first state to the closed
   MP4, of
 
@@ -98,7 +98,7 @@ def main() -> int:
     output = dataclasses.replace(scenario.output, video=False, width=args.width, height=args.height)
     tmp = Path(tempfile.mkdtemp(prefix="bench_record_"))
 
-    def closed_loop(with_mcap: bool, background: bool = True) -> tuple[float, int]:
+    def closed_loop(with_mcap: bool, background: bool = False) -> tuple[float, int]:
         metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
         subscribers = [metrics]
         recorder = None
@@ -112,12 +112,12 @@ def main() -> int:
         cpu_seconds[(with_mcap, background)].append(time.process_time() - cpu)
         return time.perf_counter() - start, outcome.steps
 
-    cpu_seconds: dict[tuple[bool, bool], list[float]] = {(False, True): [], (True, True): [], (True, False): []}
+    cpu_seconds: dict[tuple[bool, bool], list[float]] = {(False, False): [], (True, False): [], (True, True): []}
     if not args.skip_mcap:
         closed_loop(True)  # warm-up (imports, first-call costs)
-        on, off, in_place = [], [], []
+        on, off, threaded = [], [], []
         for _ in range(args.trials):
-            for flag, background, sink in ((False, True, off), (True, True, on), (True, False, in_place)):
+            for flag, background, sink in ((False, False, off), (True, False, on), (True, True, threaded)):
                 wall, steps = closed_loop(flag, background)
                 sink.append(steps / wall)
         size = (tmp / "run.mcap").stat().st_size
@@ -126,15 +126,15 @@ def main() -> int:
               f"{args.trials} trials, run.mcap {size / 1e6:.2f} MB")
         print(f"closed loop, MCAP off: {statistics.median(off):10.0f} steps/s (median)")
         print(f"closed loop, MCAP on:  {statistics.median(on):10.0f} steps/s (median)")
-        print(f"closed loop, MCAP on, recorded on the loop's thread: {statistics.median(in_place):10.0f} steps/s "
+        print(f"closed loop, MCAP on, recorded on a thread of its own: {statistics.median(threaded):10.0f} steps/s "
               f"(median)")
-        print(f"MCAP on / off: {ratio:.3f}  (target >= 0.90); on the loop's thread / off: "
-              f"{statistics.median(in_place) / statistics.median(off):.3f}")
+        print(f"MCAP on / off: {ratio:.3f}  (target >= 0.90); on a thread of its own / off: "
+              f"{statistics.median(threaded) / statistics.median(off):.3f}")
         simulated = steps * plant.timestep
         cpu = {k: statistics.median(v[1:] if len(v) > 1 else v) for k, v in cpu_seconds.items()}
-        print(f"process CPU (all threads) per simulated second: MCAP off {1e3 * cpu[False, True] / simulated:.1f} "
-              f"ms, on {1e3 * cpu[True, True] / simulated:.1f} ms, on the loop's thread "
-              f"{1e3 * cpu[True, False] / simulated:.1f} ms")
+        print(f"process CPU (all threads) per simulated second: MCAP off {1e3 * cpu[False, False] / simulated:.1f} "
+              f"ms, on {1e3 * cpu[True, False] / simulated:.1f} ms, on a thread of its own "
+              f"{1e3 * cpu[True, True] / simulated:.1f} ms")
     if args.no_video:
         return 0
 

@@ -194,3 +194,27 @@ def test_waypoints_command(tmp_path):
     result = run_cli("waypoints", "coins", "-o", str(tmp_path / "x.csv"), "--set", "source.colour=1", timeout=120)
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert "valid keys here: kind, image, csv" in result.stderr and not (tmp_path / "x.csv").exists()
+
+
+def test_nearest_segment_index_equals_brute_force():
+    """PolylineIndex (k-d tree over segment midpoints, candidates grown until settled) against the distance
+    to every segment of every polyline, computed one point at a time by projection."""
+    from sawyer_trace.paths.reference import PolylineIndex
+
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        lines = [np.cumsum(rng.normal(0, 0.01, (int(rng.integers(2, 120)), 3)), axis=0)
+                 for _ in range(int(rng.integers(1, 4)))]
+        closed = [bool(rng.integers(0, 2)) for _ in lines]
+        points = rng.normal(0, 0.05, (300, 3))
+        expected = []
+        for p in points:
+            best = math.inf
+            for line, is_closed in zip(lines, closed):
+                ends = list(zip(line[:-1], line[1:])) + ([(line[-1], line[0])] if is_closed else [])
+                for a, b in ends:
+                    d = b - a
+                    t = min(max(float(np.dot(p - a, d) / np.dot(d, d)), 0.0), 1.0)
+                    best = min(best, float(np.linalg.norm(p - (a + t * d))))
+            expected.append(best)
+        assert PolylineIndex(lines, closed).distance(points) == pytest.approx(expected, abs=1e-15)

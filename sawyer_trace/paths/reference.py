@@ -97,7 +97,7 @@ class PolylineIndex:
         out = np.empty(len(points))
         todo = np.arange(len(points))
         n = len(self.a)
-        k = min(8, n)
+        k = min(4, n)  # most points of a traced path settle with their 4 nearest midpoints
         while len(todo):
             radius, near = self.tree.query(points[todo], k=k)
             best = self._distances(points[todo], near.reshape(len(todo), -1))

@@ -57,7 +57,9 @@ import math
 import queue
 import sys
 import threading
+from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from itertools import chain, repeat
 from pathlib import Path
 from typing import Any
@@ -324,6 +326,23 @@ class Topic:
                 self._live.queue(self._mirror, d, t, latch=self._latch)
 
 
+@dataclass(frozen=True, eq=False)
+class _ChunkRows:
+    """The encoded high-rate messages of one chunk: /tf and /reference/tf at ``tf_ns``; /joint_states,
+    /ee/pose, /target/pose and /tracking (``state``, one list each) at ``state_ns`` (int ns)."""
+
+    chunk: StateChunk
+    tf_ns: list[int]
+    tf: list[bytes]
+    ghost_tf: list[bytes]
+    state_ns: list[int]
+    state: tuple[list[bytes], ...]
+
+
+#: Chunks of the loop recorded together in place (one encoding pass for all of them; 1 with a live view).
+RECORD_BATCH = 8
+
+
 class McapRecorder(SimSubscriber):
     """A simulation subscriber that writes ``run.mcap`` (see the module docstring).
 
@@ -404,6 +423,11 @@ class McapRecorder(SimSubscriber):
         self._stack = stack
         self._file = _Worker(threaded=self.background)
         stack.callback(self._file.stop)
+        self._batch = 1 if self.live is not None else RECORD_BATCH
+        self._chunks_held = 0  # chunks submitted in place since the jobs last ran
+        self._lock = threading.Lock()  # guards _waiting (filled by the loop, taken by whoever records)
+        self._waiting: list[StateChunk] = []  # chunks whose messages are not encoded yet
+        self._ready: deque[_ChunkRows] = deque()  # encoded, not yet logged
         if self.source_image is None and getattr(self.scenario.source, "kind", None) == "image":
             self.source_image = annotated_source_image(model, context.plan.task_path, self.scenario.mapping)
         self._declare_channels(self._ctx)
@@ -494,12 +518,18 @@ class McapRecorder(SimSubscriber):
     def on_chunk(self, chunk: StateChunk) -> None:
         if self._writer is None or not len(chunk):
             return
+        with self._lock:
+            self._waiting.append(chunk)
         self._file.submit(self._record_chunk, chunk)
-        self._file.run()
+        self._chunks_held += 1
+        if self._chunks_held >= self._batch:  # in place: record the chunks held so far, encoded together
+            self._chunks_held = 0
+            self._file.run()
         self._flush_live(to_ns(chunk.time[-1]))
 
     def _record_chunk(self, chunk: StateChunk) -> None:
         time = chunk.time
+        rows = self._rows_of(chunk)
         # every channel fed from the state stream is fed here, each from the rows its selector picks
         for k in self._second_rows.select(time):
             self._log_every_second(to_ns(time[k]))
@@ -507,16 +537,11 @@ class McapRecorder(SimSubscriber):
             ns = to_ns(time[k])
             self._ch_robot.log(self._robot.encode(ns), ns)
             self._ch_ghost.log(self._ghost.encode(ns), ns)
-        tf_rows = self._tf_rows.select(time)
-        if len(tf_rows):  # the measured arm on /tf, the ghost at q_ref on /reference/tf: one FK pass for both
-            ns = _ns(time[tf_rows])
-            measured = chunk.full_qpos[tf_rows]
-            reference = measured.copy()
-            reference[:, self._arm_qpos] = chunk.q_ref[tf_rows]
-            values = self._transform_values(np.vstack([measured, reference]))
-            self._ch_tf.log_many(self._tf_encoder.encode(ns, values[:len(ns)]), ns.tolist())
-            self._ch_ghost_tf.log_many(self._ghost_tf_encoder.encode(ns, values[len(ns):]), ns.tolist())
-        self._log_state(chunk, self._state_rows.select(time))
+        if rows.tf_ns:  # the measured arm on /tf, the ghost at q_ref on /reference/tf
+            self._ch_tf.log_many(rows.tf, rows.tf_ns)
+            self._ch_ghost_tf.log_many(rows.ghost_tf, rows.tf_ns)
+        if rows.state_ns:
+            self._log_rows((self._ch_joints, self._ch_ee, self._ch_target, self._ch_tracking), rows.state, rows.state_ns)
         self._log_trace(chunk)
         if self._contact is not None:  # logs to its own channels: after this chunk's other messages
             self._file.flush()
@@ -527,32 +552,75 @@ class McapRecorder(SimSubscriber):
         if self.live is not None:
             self.live.flush(until)
 
+    def _rows_of(self, chunk: StateChunk) -> _ChunkRows:
+        """The /tf, /reference/tf and state messages of ``chunk``, encoded with every chunk waiting after it."""
+        if not self._ready:
+            with self._lock:
+                chunks, self._waiting = self._waiting, []
+            self._ready.extend(self._encode(chunks))
+        rows = self._ready.popleft()
+        if rows.chunk is not chunk:  # pragma: no cover - the jobs run in the order the chunks came
+            raise RuntimeError("run.mcap: chunks recorded out of order")
+        return rows
+
+    def _encode(self, chunks: list[StateChunk]) -> list[_ChunkRows]:
+        """The high-rate messages of several chunks, in one pass: the rows each selector picks per chunk (in
+        order, as chunk by chunk), one forward-kinematics pass and one encoding per channel for all of them,
+        then split per chunk. Every message has the bytes it has when encoded alone."""
+        tf_rows = [self._tf_rows.select(c.time) for c in chunks]
+        state_rows = [self._state_rows.select(c.time) for c in chunks]
+
+        def split(items: list, rows: list[np.ndarray]) -> list[list]:
+            bounds = np.cumsum([0] + [len(r) for r in rows]).tolist()
+            return [items[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+
+        def gather(field: str, rows: list[np.ndarray]) -> np.ndarray:
+            return np.concatenate([getattr(c, field)[r] for c, r in zip(chunks, rows)])
+
+        empty = [[] for _ in chunks]
+        tf = ghost_tf = tf_ns = empty
+        if sum(len(r) for r in tf_rows):
+            ns = _ns(gather("time", tf_rows))
+            measured = np.concatenate([c.full_qpos[r] for c, r in zip(chunks, tf_rows)])
+            reference = measured.copy()
+            reference[:, self._arm_qpos] = gather("q_ref", tf_rows)
+            values = self._transform_values(np.vstack([measured, reference]))
+            tf = split(self._tf_encoder.encode(ns, values[:len(ns)]), tf_rows)
+            ghost_tf = split(self._ghost_tf_encoder.encode(ns, values[len(ns):]), tf_rows)
+            tf_ns = split(ns.tolist(), tf_rows)
+        state, state_ns = [()] * len(chunks), empty
+        if sum(len(r) for r in state_rows):
+            ns = _ns(gather("time", state_rows))
+            fields = {f: gather(f, state_rows) for f in ("qpos", "qvel", "torque", "ee_pos", "ee_quat", "target_pos",
+                                                         "target_quat", "ref_ee_pos", "q_ref", "waypoint", "saturated")}
+            payloads = [split(p, state_rows) for p in self._state_messages(ns, **fields)]
+            state = list(zip(*payloads))
+            state_ns = split(ns.tolist(), state_rows)
+        return [_ChunkRows(c, *parts) for c, *parts in zip(chunks, tf_ns, tf, ghost_tf, state_ns, state)]
+
     def _transform_values(self, qpos: np.ndarray) -> np.ndarray:
         """The moving link transforms at configurations ``qpos`` ``(N, nq)`` as encoder columns ``(N, 7 E)``:
         translation x, y, z and rotation x, y, z, w of each edge."""
         translation, quat = self._frames.moving_transforms(qpos)
         return np.concatenate([translation, quat[..., [1, 2, 3, 0]]], axis=2).reshape(len(qpos), -1)
 
-    def _log_state(self, chunk: StateChunk, rows: np.ndarray) -> None:
-        if not len(rows):
-            return
-        ns = _ns(chunk.time[rows])
-        n = len(rows)
-        joints = np.stack([chunk.qpos[rows], chunk.qvel[rows], chunk.torque[rows]], axis=2).reshape(n, -1)
-        ee = np.hstack([chunk.ee_pos[rows], chunk.ee_quat[rows][:, [1, 2, 3, 0]]])
-        target = np.hstack([chunk.target_pos[rows], chunk.target_quat[rows][:, [1, 2, 3, 0]]])
-        error = chunk.ee_pos[rows] - chunk.ref_ee_pos[rows]
-        tracking_columns = (np.linalg.norm(error, axis=1), np.abs(chunk.qpos[rows] - chunk.q_ref[rows]).max(axis=1),
-                            np.linalg.norm(chunk.ee_pos[rows] - chunk.target_pos[rows], axis=1), chunk.waypoint[rows])
+    def _state_messages(self, ns: np.ndarray, *, qpos, qvel, torque, ee_pos, ee_quat, target_pos, target_quat,
+                        ref_ee_pos, q_ref, waypoint, saturated) -> tuple[list[bytes], ...]:
+        """/joint_states, /ee/pose, /target/pose and /tracking of the rows given (arrays of the StateChunk fields)."""
+        n = len(ns)
+        joints = np.stack([qpos, qvel, torque], axis=2).reshape(n, -1)
+        ee = np.hstack([ee_pos, ee_quat[:, [1, 2, 3, 0]]])
+        target = np.hstack([target_pos, target_quat[:, [1, 2, 3, 0]]])
+        error = ee_pos - ref_ee_pos
+        tracking_columns = (np.linalg.norm(error, axis=1), np.abs(qpos - q_ref).max(axis=1),
+                            np.linalg.norm(ee_pos - target_pos, axis=1), waypoint)
         sec, nsec = np.divmod(ns, NS_PER_S)
         columns = [sec.tolist(), nsec.tolist(), *error.T.tolist(), *[c.tolist() for c in tracking_columns],
-                   ["true" if v else "false" for v in chunk.saturated[rows].tolist()]]
+                   ["true" if v else "false" for v in saturated.tolist()]]
         texts = (_ROW_SEPARATOR.join([_TRACKING_JSON] * n) % tuple(chain.from_iterable(zip(*columns))))
         tracking = [t.encode() for t in texts.split(_ROW_SEPARATOR)]
-        times = ns.tolist()
-        self._log_rows((self._ch_joints, self._ch_ee, self._ch_target, self._ch_tracking),
-                       (self._joints_encoder.encode(ns, joints), self._pose_encoder.encode(ns, ee),
-                        self._pose_encoder.encode(ns, target), tracking), times)
+        return (self._joints_encoder.encode(ns, joints), self._pose_encoder.encode(ns, ee),
+                self._pose_encoder.encode(ns, target), tracking)
 
     def _log_rows(self, topics: tuple[Topic, ...], payloads: tuple[list[bytes], ...], times: list[int]) -> None:
         """Row by row, one message on each of ``topics`` (payloads[i][row] on topics[i]) at ``times[row]``."""
