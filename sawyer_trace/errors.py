@@ -36,6 +36,16 @@ class UserError(Exception):
         parts = [p for p in (self.file, self.field, self.problem) if p]
         super().__init__(": ".join(parts))
 
+    def __reduce__(self):  # survives a process boundary (a sweep worker, the recording process)
+        return _user_error, (type(self), self.problem, self.file, self.field)
+
+
+def _user_error(cls, problem: str, file: str | None, field: str | None) -> UserError:
+    """A UserError (or subclass) rebuilt from its parts, as pickle does."""
+    error = Exception.__new__(cls)
+    UserError.__init__(error, problem, file=file, field=field)
+    return error
+
 
 class RunFailed(Exception):
     """A run that started but could not finish (diverged, supervisor timeout). Exit status 1."""
@@ -53,6 +63,9 @@ class WriteFailed(RunFailed):
         self.cause = " ".join(str(cause).split())
         self.errno = errno
         super().__init__(f"{self.file}: {self.cause}")
+
+    def __reduce__(self):
+        return type(self), (self.file, self.cause), {"errno": self.errno}
 
     @classmethod
     def from_os_error(cls, file: str | PathLike, error: OSError) -> WriteFailed:

@@ -5,7 +5,8 @@ several trials:
 
 * MCAP: closed-loop steps/s of ``sawyer_trace.sim.simulate`` with the metrics subscriber alone, and
   with the metrics plus :class:`~sawyer_trace.record.mcap.McapRecorder` (file closed inside the timing),
-  recording on the loop's thread (the default) and on a thread of its own (``background=True``).
+  recording where it records by default (``where="auto"``: a forked process where it can) and, for
+  comparison, on the loop's thread (``"loop"``) and on a thread of its own (``"thread"``).
   Printed: the medians and the ratios (target: MCAP on / off >= 0.90).
 * Video: the states of one closed-loop run are kept; then frames/s, from the first state to the closed
   MP4, of
@@ -98,43 +99,44 @@ def main() -> int:
     output = dataclasses.replace(scenario.output, video=False, width=args.width, height=args.height)
     tmp = Path(tempfile.mkdtemp(prefix="bench_record_"))
 
-    def closed_loop(with_mcap: bool, background: bool = False) -> tuple[float, int]:
+    def closed_loop(with_mcap: bool, where: str = "auto") -> tuple[float, int]:
         metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
         subscribers = [metrics]
         recorder = None
         if with_mcap:
-            recorder = McapRecorder(tmp / "run.mcap", output, scenario, background=background)
+            recorder = McapRecorder(tmp / "run.mcap", output, scenario, where=where)
             subscribers.append(recorder)
         start, cpu = time.perf_counter(), time.process_time()
         outcome = simulate(plant, plan, scenario.control, scenario.sim, context, subscribers)
         if recorder is not None:
             recorder.close(metrics.summary(0.0))
-        cpu_seconds[(with_mcap, background)].append(time.process_time() - cpu)
+        cpu_seconds[where if with_mcap else "off"].append(time.process_time() - cpu)
         return time.perf_counter() - start, outcome.steps
 
-    cpu_seconds: dict[tuple[bool, bool], list[float]] = {(False, False): [], (True, False): [], (True, True): []}
+    places = ("auto", "loop", "thread")
+    cpu_seconds: dict[str, list[float]] = {where: [] for where in ("off", *places)}
     if not args.skip_mcap:
         closed_loop(True)  # warm-up (imports, first-call costs)
-        on, off, threaded = [], [], []
+        rates: dict[str, list[float]] = {where: [] for where in ("off", *places)}
         for _ in range(args.trials):
-            for flag, background, sink in ((False, False, off), (True, False, on), (True, True, threaded)):
-                wall, steps = closed_loop(flag, background)
-                sink.append(steps / wall)
+            for where in rates:
+                wall, steps = closed_loop(where != "off", where)
+                rates[where].append(steps / wall)
         size = (tmp / "run.mcap").stat().st_size
-        ratio = statistics.median(on) / statistics.median(off)
+        median = {where: statistics.median(r) for where, r in rates.items()}
         print(f"scenario {scenario.name}: {steps} steps ({steps * plant.timestep:.2f} s simulated), "
               f"{args.trials} trials, run.mcap {size / 1e6:.2f} MB")
-        print(f"closed loop, MCAP off: {statistics.median(off):10.0f} steps/s (median)")
-        print(f"closed loop, MCAP on:  {statistics.median(on):10.0f} steps/s (median)")
-        print(f"closed loop, MCAP on, recorded on a thread of its own: {statistics.median(threaded):10.0f} steps/s "
-              f"(median)")
-        print(f"MCAP on / off: {ratio:.3f}  (target >= 0.90); on a thread of its own / off: "
-              f"{statistics.median(threaded) / statistics.median(off):.3f}")
+        print(f"closed loop, MCAP off: {median['off']:10.0f} steps/s (median)")
+        labels = {"auto": "MCAP on (default: a forked process where it can)", "loop": "MCAP on the loop's thread",
+                  "thread": "MCAP on a thread of its own"}
+        for where in places:
+            print(f"closed loop, {labels[where]}: {median[where]:10.0f} steps/s (median), "
+                  f"on / off {median[where] / median['off']:.3f}")
+        print(f"MCAP on / off: {median['auto'] / median['off']:.3f}  (target >= 0.90)")
         simulated = steps * plant.timestep
         cpu = {k: statistics.median(v[1:] if len(v) > 1 else v) for k, v in cpu_seconds.items()}
-        print(f"process CPU (all threads) per simulated second: MCAP off {1e3 * cpu[False, False] / simulated:.1f} "
-              f"ms, on {1e3 * cpu[True, False] / simulated:.1f} ms, on a thread of its own "
-              f"{1e3 * cpu[True, True] / simulated:.1f} ms")
+        print("CPU of this process (all threads; not the recording process) per simulated second: "
+              + ", ".join(f"{where} {1e3 * cpu[where] / simulated:.1f} ms" for where in cpu))
     if args.no_video:
         return 0
 

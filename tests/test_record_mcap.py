@@ -228,9 +228,10 @@ def test_identical_input_gives_identical_bytes(planned, recording, tmp_path):
     again = tmp_path / "run.mcap"
     feed([McapRecorder(again, scenario.output, scenario)], run, SUMMARY)
     assert again.read_bytes() == recording.read_bytes()
-    threaded = tmp_path / "threaded.mcap"  # recorded on a thread of its own instead of the loop's
-    feed([McapRecorder(threaded, scenario.output, scenario, background=True)], run, SUMMARY)
-    assert threaded.read_bytes() == recording.read_bytes()
+    for where in ("loop", "thread", "process"):  # on the loop's thread, on one of its own, in a forked process
+        other = tmp_path / f"{where}.mcap"
+        feed([McapRecorder(other, scenario.output, scenario, where=where)], run, SUMMARY)
+        assert other.read_bytes() == recording.read_bytes(), where
 
 
 def test_an_error_on_the_recording_thread_reaches_the_loop(planned, tmp_path):
@@ -239,7 +240,7 @@ def test_an_error_on_the_recording_thread_reaches_the_loop(planned, tmp_path):
     from sawyer_trace.record.reader import read_summary
 
     scenario, run = planned
-    recorder = McapRecorder(tmp_path / "run.mcap", scenario.output, scenario, background=True)
+    recorder = McapRecorder(tmp_path / "run.mcap", scenario.output, scenario, where="thread")
     recorder.on_start(run.context)
     broken = dataclasses.replace(run.chunks[0], qpos=run.chunks[0].qpos[:, :3])  # too few joints for the FK
     recorder.on_chunk(broken)

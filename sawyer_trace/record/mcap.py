@@ -339,6 +339,9 @@ class _ChunkRows:
     state: tuple[list[bytes], ...]
 
 
+#: Where a recording may run (see McapRecorder).
+PLACES = ("auto", "process", "loop", "thread")
+
 #: Chunks of the loop recorded together in place (one encoding pass for all of them; 1 with a live view).
 RECORD_BATCH = 8
 
@@ -351,8 +354,17 @@ class McapRecorder(SimSubscriber):
     metadata); ``source_image`` the PNG for ``/source/image`` (default: for an image
     scenario, :func:`annotated_source_image` of the run's model and path); ``live`` a
     :class:`~sawyer_trace.record.live.LiveServer` every message is mirrored to;
-    ``background`` records on a thread of its own instead of the loop's (see :class:`_Worker`; never
-    with a live view), the same bytes. Video frames arrive through :meth:`log_video_frame` from a
+    ``where`` the recording runs, always with the same bytes:
+
+    * ``"process"``: a child process forked when the run starts (:mod:`sawyer_trace.record.forked`), so that
+      its Python and foxglove-sdk's compression run beside the loop's instead of sharing its GIL;
+    * ``"loop"``: on the loop's thread, a batch of chunks at a time while MuJoCo steps the next ones
+      (see :class:`_Worker`); always with a live view;
+    * ``"thread"``: on a thread of its own;
+    * ``"auto"`` (the default): ``"process"`` where a fork is safe (:func:`~sawyer_trace.record.forked.can_fork`)
+      and the loop pipelines (not in a sweep worker, whose pool already fills the cores), else ``"loop"``.
+
+    Video frames arrive through :meth:`log_video_frame` from a
     :class:`~sawyer_trace.record.video.VideoRecorder`.
 
     To add a channel: declare it in :meth:`_declare_channels` (a :class:`Topic`) and feed it from
@@ -360,13 +372,16 @@ class McapRecorder(SimSubscriber):
     """
 
     def __init__(self, path: str | Path, output: OutputConfig, scenario: Any, *, source_image: bytes | None = None,
-                 live=None, background: bool = False):
+                 live=None, where: str = "auto"):
+        if where not in PLACES:
+            raise ValueError(f"McapRecorder: where must be one of {', '.join(PLACES)}, not {where!r}")
         self.path = Path(path)
         self.output = output
         self.scenario = scenario
         self.source_image = source_image
         self.live = live
-        self.background = background and live is None
+        self.where = "loop" if live is not None else where
+        self._child = None  # where == "process": the parent's handle on the recording process
         self._stack: contextlib.ExitStack | None = None
         self._writer = None
         self._outcome: SimOutcome | None = None
@@ -403,6 +418,19 @@ class McapRecorder(SimSubscriber):
             self._ch_image = topic("/source/image", CompressedImage, latch=True)
 
     def on_start(self, context: SimContext) -> None:
+        if self.where == "auto":
+            from sawyer_trace.record.forked import can_fork
+            from sawyer_trace.sim import pipelining_enabled
+
+            self.where = "process" if can_fork() and pipelining_enabled() else "loop"
+        if self.where == "process":
+            from sawyer_trace.record.forked import ForkedRecorder
+
+            path, output, scenario, image = self.path, self.output, self.scenario, self.source_image
+            self._child = ForkedRecorder(lambda: McapRecorder(path, output, scenario, source_image=image, where="loop"),
+                                         path)
+            self._child.start(context)
+            return
         robot, model = context.robot, context.model
         self._model = model
         self._frames = LinkFrames(model, robot.urdf_text)
@@ -421,7 +449,7 @@ class McapRecorder(SimSubscriber):
             stack.__exit__(*sys.exc_info())
             raise
         self._stack = stack
-        self._file = _Worker(threaded=self.background)
+        self._file = _Worker(threaded=self.where == "thread")
         stack.callback(self._file.stop)
         self._batch = 1 if self.live is not None else RECORD_BATCH
         self._chunks_held = 0  # chunks submitted in place since the jobs last ran
@@ -516,6 +544,10 @@ class McapRecorder(SimSubscriber):
                                  P=[f, 0, cx, 0, 0, f, cy, 0, 0, 0, 1, 0])
 
     def on_chunk(self, chunk: StateChunk) -> None:
+        if self._child is not None:
+            if len(chunk):
+                self._child.call("on_chunk", chunk)
+            return
         if self._writer is None or not len(chunk):
             return
         with self._lock:
@@ -646,6 +678,9 @@ class McapRecorder(SimSubscriber):
     # ------------------------------------------------------------------ events, video, end
 
     def on_event(self, event: SimEvent) -> None:
+        if self._child is not None:
+            self._child.call("on_event", event)
+            return
         if self._writer is None:
             return
         self._file.submit(self._record_event, event)
@@ -657,6 +692,10 @@ class McapRecorder(SimSubscriber):
 
     def log_video_frame(self, time: float, data: bytes) -> None:
         """Log one H.264 access unit (Annex B) shown at simulation time ``time`` (s) on ``/camera/NAME``."""
+        if self._child is not None:
+            if self.camera:
+                self._child.call("log_video_frame", time, data)
+            return
         if self._writer is None or not self.camera:
             return
         self._file.submit(self._record_video_frame, time, data)
@@ -667,11 +706,17 @@ class McapRecorder(SimSubscriber):
                                            data=data, format="h264").encode(), ns)
 
     def on_finish(self, outcome: SimOutcome) -> None:
+        if self._child is not None:
+            self._child.call("on_finish", outcome)
         self._outcome = outcome
 
     def close(self, summary: dict | None) -> list[Path]:
         """Write the metadata, finish the summary and index, move the file into place; returns ``[path]``
         (``[]`` when the run never started)."""
+        if self._child is not None:
+            child, self._child = self._child, None
+            self._closed = True
+            return child.close(summary)
         if self._closed or self._stack is None:
             self._closed = True
             return []

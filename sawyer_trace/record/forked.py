@@ -1,0 +1,200 @@
+"""A recorder in a process of its own, forked at the start of the run: its Python runs beside the loop's.
+
+The simulation loop is two threads: MuJoCo stepping (``mujoco.rollout``, which
+releases the GIL) and the loop's own Python (preparing controls, metrics). A
+recorder on either thread, or on a third, shares that one GIL: everything it
+does in Python, and foxglove-sdk's compression (which holds the GIL), comes off
+the loop's time. :class:`ForkedRecorder` runs it in a child process instead,
+forked when the run starts so that it inherits the run's model, plan and
+scenario as they are (nothing is pickled but the chunks as they come). The
+child records exactly as in place, so the file has the same bytes.
+
+Protocol (one pipe): the parent sends ``(method, args)`` for every subscriber
+call (``on_chunk``, ``on_event``, ``on_finish``, ``log_video_frame``) and
+``("close", (summary,))`` at the end; the child answers only an error (as soon
+as it happens; the parent raises it at its next call, as a thread would) and
+the result of ``close`` (the files written, or the error closing raised).
+
+Failure cases:
+
+* an error in the child (a full disk): raised on the loop's thread at the next call, and the file is then
+  closed the way the recorder closes it in place;
+* the child killed: the parent's next call raises :class:`RecordingProcessDied` (one line, with the exit
+  status); its temporary file is removed;
+* the parent killed: the child reads the end of the pipe and closes the recording as an interrupted run
+  (a complete, shorter file); Ctrl-C is left to the parent (the child ignores SIGINT), which closes it.
+
+A fork is only safe while the process has one thread (a thread holding a lock at the fork would leave it
+locked in the child), so :func:`can_fork` is false otherwise, and where ``os.fork`` is missing; the caller
+then records in place.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import queue
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+from sawyer_trace.atomic import remove_stale_temporaries
+from sawyer_trace.errors import RunFailed
+
+
+class RecordingProcessDied(RunFailed):
+    """The recording process ended before the run did (killed, out of memory). Exit status 1."""
+
+
+def can_fork() -> bool:
+    """Whether a recorder may be forked here now: POSIX ``fork`` and no thread but this one."""
+    return hasattr(os, "fork") and sys.platform != "darwin" and threading.active_count() == 1
+
+
+class ForkedRecorder:
+    """The parent's handle on a recorder that ``make()`` builds in a forked child (see the module docstring).
+
+    ``path``: the file the recorder writes (its folder is cleaned of the child's temporary if it dies).
+    """
+
+    def __init__(self, make: Callable[[], object], path: str | os.PathLike):
+        self._make = make
+        self.path = Path(path)
+        self._conn = None
+        self._process = None
+        self._failed = False
+
+    def start(self, context) -> None:
+        """Fork the child and start its recorder with the run's ``context``."""
+        fork = multiprocessing.get_context("fork")
+        parent, child = fork.Pipe()
+        self._process = fork.Process(target=_serve, args=(child, self._make, context), daemon=True,
+                                     name="sawyer-trace-mcap")
+        self._process.start()
+        child.close()
+        self._conn = parent
+
+    def call(self, method: str, *args) -> None:
+        """Hand ``recorder.method(*args)`` to the child; raise an error the child reported since the last call."""
+        if self._conn is None or self._failed:
+            return
+        self._check()
+        try:
+            self._conn.send((method, args))
+        except (BrokenPipeError, ConnectionResetError, EOFError):
+            self._died()
+
+    def close(self, summary: dict | None) -> list[Path]:
+        """Close the child's recorder (``summary`` as for ``close`` in place) and wait for it; the files written."""
+        conn, self._conn = self._conn, None
+        if conn is None:
+            return []
+        try:
+            conn.send(("close", (summary,)))
+            while True:
+                kind, payload = conn.recv()
+                if kind == "closed":
+                    return payload
+                if kind == "error" and payload[1]:  # the error closing raised
+                    raise payload[0]
+                # an error reported during the run and not yet raised: it was, or will be, raised elsewhere
+        except (BrokenPipeError, ConnectionResetError, EOFError):
+            self._conn = conn
+            self._died()
+        finally:
+            conn.close()
+            self._join()
+        return []  # pragma: no cover - _died raises
+
+    def _check(self) -> None:
+        while self._conn.poll():
+            try:
+                kind, (error, _closing) = self._conn.recv()
+            except (EOFError, OSError):
+                self._died()
+            if kind == "error":
+                self._failed = True  # the child has stopped recording; close() still finishes its file
+                raise error
+
+    def _died(self) -> None:
+        process = self._process
+        process.join(5)
+        code = process.exitcode
+        with contextlib.suppress(OSError):
+            remove_stale_temporaries(self.path.parent)
+        self._conn = None
+        how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
+        raise RecordingProcessDied(f"{self.path.name}: the recording process ended before the run ({how}); "
+                                   "nothing was written")
+
+    def _join(self) -> None:
+        if self._process is not None:
+            self._process.join(10)
+            if self._process.is_alive():  # pragma: no cover - a child that does not finish its file
+                self._process.terminate()
+                self._process.join(2)
+
+
+def _portable(error: BaseException) -> BaseException:
+    """``error`` if it survives pickling, else a RuntimeError with its text (one line)."""
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(error))
+    except Exception:
+        return RuntimeError(f"{type(error).__name__}: {error}")
+    return error
+
+
+def _serve(conn, make: Callable[[], object], context) -> None:
+    """The child: build the recorder, feed it what the parent sends, close it when told (or when the
+    parent is gone)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when the recording ends
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+
+    def read() -> None:  # the pipe is drained while the recorder works: the parent never waits on a send
+        try:
+            while True:
+                inbox.put(conn.recv())
+        except (EOFError, OSError):
+            inbox.put(None)
+
+    threading.Thread(target=read, name="sawyer-trace-mcap-inbox", daemon=True).start()
+    recorder = make()
+    failed = False
+
+    def report(error: BaseException, closing: bool) -> None:
+        with contextlib.suppress(OSError):
+            conn.send(("error", (_portable(error), closing)))
+
+    try:
+        recorder.on_start(context)
+    except BaseException as error:
+        failed = True
+        report(error, False)
+    while True:
+        message = inbox.get()
+        if message is None:  # the parent is gone: finish the file as an interrupted run
+            with contextlib.suppress(BaseException):
+                recorder.close(None)
+            return
+        method, args = message
+        if method == "close":
+            try:
+                result = recorder.close(*args)
+            except BaseException as error:
+                report(error, True)
+            else:
+                with contextlib.suppress(OSError):
+                    conn.send(("closed", result))
+            return
+        if failed:
+            continue
+        try:
+            getattr(recorder, method)(*args)
+        except BaseException as error:
+            failed = True
+            report(error, False)
