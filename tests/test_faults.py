@@ -29,7 +29,7 @@ from mcap.reader import make_reader
 
 from sawyer_trace import atomic, cli
 from sawyer_trace import plan as plan_module
-from sawyer_trace.record import mcapio, video
+from sawyer_trace.record import forked, mcapio, video
 
 SHORT = ["--quiet", "--set", "source.shape.radius=0.02", "--set", "mapping.approach_height=0.03", "--set",
          "mapping.approach_points=5", "--set", "sim.settle_time=0.1"]
@@ -121,6 +121,9 @@ class _FullMuxer:
 def _inject(monkeypatch, where: str, disk: Disk) -> None:
     if where == "run.mcap":
         monkeypatch.setattr(mcapio, "open", disk.open, raising=False)
+        # recorded in this process, so that disk.failures counts (test_a_full_disk_in_the_recording_process
+        # covers the forked recorder)
+        monkeypatch.setattr(forked, "can_fork", lambda: False)
     elif where == "video.mp4":
         original = video.H264Writer.__init__
 
@@ -183,6 +186,20 @@ def test_a_full_disk_under_each_writer_is_one_line_and_exit_1(where, free, tmp_p
     assert plt.get_fignums() == [], "figures were left open"
 
 
+def test_a_full_disk_in_the_recording_process_is_one_line_and_exit_1(tmp_path, monkeypatch, capsys):
+    """The same fault with run.mcap recorded in its forked process (it inherits the full disk): the child's
+    error reaches the loop, the file is removed, the run says so in one line."""
+    if not forked.can_fork():
+        pytest.skip("no fork here: run.mcap is recorded in the run's process")
+    monkeypatch.setattr(mcapio, "open", Disk(40_000).open, raising=False)
+    out = tmp_path / "out"
+    code = cli.main(["run", "circle", "--out", str(out), *SHORT, *NO_VIDEO])
+    lines = capsys.readouterr().err.splitlines()
+    assert code == 1 and lines == [f"sawyer-trace: error: {out / 'run.mcap'}: no space left on device"], lines
+    assert not (out / "run.mcap").exists() and not (out / "summary.json").exists()
+    assert _leftovers(out) == []
+
+
 def test_a_full_disk_is_reported_in_a_fresh_interpreter_without_a_panic_at_exit(tmp_path):
     """The same injected fault as above for run.mcap, in a process of its own: what it prints up
     to the interpreter's exit (where an unclosed SDK writer made pyo3 panic) is one line."""
@@ -237,6 +254,18 @@ def test_a_real_full_file_system_gives_one_line_exit_1_and_no_panic(small_tmpfs)
     assert not (out / "run.mcap").exists() and not (out / "summary.json").exists()
 
 
+def _wait_gone(pid: int, timeout: float = 20.0) -> bool:
+    """Whether process ``pid`` has ended (waiting up to ``timeout`` s)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
 def _temporaries(folder: Path) -> list[Path]:
     return sorted(folder.glob(f".*{atomic.TEMP_MARK}*{atomic.TEMP_SUFFIX}")) if folder.exists() else []
 
@@ -262,7 +291,9 @@ def test_kill_9_mid_run_then_a_rerun_cleans_up_and_completes(tmp_path):
         process.stderr.close()
     stale = _temporaries(out)
     assert [p.name.split(atomic.TEMP_MARK)[0] for p in stale] == [".run.mcap"], stale
-    assert str(process.pid) in stale[0].name
+    # written by the run's process or by its recording process, which leaves it too when the run is killed
+    writer = int(re.search(re.escape(atomic.TEMP_MARK) + r"(\d+)-", stale[0].name)[1])
+    assert writer == process.pid or _wait_gone(writer), stale[0].name
     assert stale[0].stat().st_size > 0  # it had written into it
     result = run_cli("run", "circle", "--out", str(out), *SHORT, *NO_VIDEO, timeout=300)
     assert result.returncode == 0, result.stderr

@@ -254,6 +254,31 @@ def test_an_error_on_the_recording_thread_reaches_the_loop(planned, tmp_path):
         read_summary(tmp_path / "run.mcap")  # finished: summary section and statistics
 
 
+def test_a_killed_recording_process_is_an_error_and_leaves_nothing(planned, tmp_path):
+    """The forked recorder killed mid-run: the loop's next call raises RecordingProcessDied naming the file and
+    the signal, the child's temporary file is removed, and closing afterwards writes nothing."""
+    import os
+    import signal
+
+    from sawyer_trace.record.forked import RecordingProcessDied, can_fork
+
+    if not can_fork():
+        pytest.skip("no fork here")
+    scenario, run = planned
+    recorder = McapRecorder(tmp_path / "run.mcap", scenario.output, scenario, where="process")
+    recorder.on_start(run.context)
+    recorder.on_chunk(run.chunks[0])
+    child = recorder._child._process
+    os.kill(child.pid, signal.SIGKILL)
+    child.join(10)
+    with pytest.raises(RecordingProcessDied, match=r"run\.mcap: the recording process ended .*signal 9"):
+        for chunk in run.chunks[1:]:
+            recorder.on_chunk(chunk)
+        recorder.close(None)
+    assert recorder.close(None) == []
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_closing_mid_run_leaves_a_complete_shorter_file(planned, tmp_path):
     scenario, run = planned
     path = tmp_path / "run.mcap"

@@ -9,11 +9,12 @@ forked when the run starts so that it inherits the run's model, plan and
 scenario as they are (nothing is pickled but the chunks as they come). The
 child records exactly as in place, so the file has the same bytes.
 
-Protocol (one pipe): the parent sends ``(method, args)`` for every subscriber
-call (``on_chunk``, ``on_event``, ``on_finish``, ``log_video_frame``) and
-``("close", (summary,))`` at the end; the child answers only an error (as soon
-as it happens; the parent raises it at its next call, as a thread would) and
-the result of ``close`` (the files written, or the error closing raised).
+Protocol (one pipe): the parent sends lists of ``(method, args)``, the subscriber
+calls (``on_event``, ``on_finish``, ``log_video_frame``) since the last chunk and
+the ``on_chunk`` that ends them, and ``("close", (summary,))`` last; the child
+answers only an error (as soon as it happens; the parent raises it at its next
+chunk, as a thread would) and the result of ``close`` (the files written, or the
+error closing raised).
 
 Failure cases:
 
@@ -21,8 +22,9 @@ Failure cases:
   closed the way the recorder closes it in place;
 * the child killed: the parent's next call raises :class:`RecordingProcessDied` (one line, with the exit
   status); its temporary file is removed;
-* the parent killed: the child reads the end of the pipe and closes the recording as an interrupted run
-  (a complete, shorter file); Ctrl-C is left to the parent (the child ignores SIGINT), which closes it.
+* the parent killed (SIGKILL): the child reads the end of the pipe and ends too, leaving its temporary
+  file as a killed run leaves its own (the next run into the folder removes it: it names a process that is
+  gone); Ctrl-C is left to the parent (the child ignores SIGINT), which closes the recording as usual.
 
 A fork is only safe while the process has one thread (a thread holding a lock at the fork would leave it
 locked in the child), so :func:`can_fork` is false otherwise, and where ``os.fork`` is missing; the caller
@@ -66,24 +68,32 @@ class ForkedRecorder:
         self._conn = None
         self._process = None
         self._failed = False
+        self._outbox: list[tuple[str, tuple]] = []  # calls not sent yet
 
     def start(self, context) -> None:
         """Fork the child and start its recorder with the run's ``context``."""
         fork = multiprocessing.get_context("fork")
         parent, child = fork.Pipe()
-        self._process = fork.Process(target=_serve, args=(child, self._make, context), daemon=True,
+        self._process = fork.Process(target=_serve, args=(child, parent, self._make, context), daemon=True,
                                      name="sawyer-trace-mcap")
         self._process.start()
         child.close()
         self._conn = parent
 
     def call(self, method: str, *args) -> None:
-        """Hand ``recorder.method(*args)`` to the child; raise an error the child reported since the last call."""
+        """Hand ``recorder.method(*args)`` to the child: calls are sent together with the next ``on_chunk``
+        (one message, one pickling pass); then an error the child reported since is raised."""
         if self._conn is None or self._failed:
             return
+        self._outbox.append((method, args))
+        if method == "on_chunk":
+            self._send()
+
+    def _send(self) -> None:
+        outbox, self._outbox = self._outbox, []
         self._check()
         try:
-            self._conn.send((method, args))
+            self._conn.send(outbox)
         except (BrokenPipeError, ConnectionResetError, EOFError):
             self._died()
 
@@ -93,7 +103,8 @@ class ForkedRecorder:
         if conn is None:
             return []
         try:
-            conn.send(("close", (summary,)))
+            conn.send([*(self._outbox if not self._failed else []), ("close", (summary,))])
+            self._outbox = []
             while True:
                 kind, payload = conn.recv()
                 if kind == "closed":
@@ -149,9 +160,10 @@ def _portable(error: BaseException) -> BaseException:
     return error
 
 
-def _serve(conn, make: Callable[[], object], context) -> None:
-    """The child: build the recorder, feed it what the parent sends, close it when told (or when the
+def _serve(conn, parent_end, make: Callable[[], object], context) -> None:
+    """The child: build the recorder, feed it what the parent sends, close it when told (or end when the
     parent is gone)."""
+    parent_end.close()  # the fork's copy: the pipe must end when the parent does
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when the recording ends
     inbox: queue.SimpleQueue = queue.SimpleQueue()
 
@@ -176,25 +188,23 @@ def _serve(conn, make: Callable[[], object], context) -> None:
         failed = True
         report(error, False)
     while True:
-        message = inbox.get()
-        if message is None:  # the parent is gone: finish the file as an interrupted run
-            with contextlib.suppress(BaseException):
-                recorder.close(None)
+        calls = inbox.get()
+        if calls is None:  # the parent was killed: leave the temporary file, as a killed run does
             return
-        method, args = message
-        if method == "close":
+        for method, args in calls:
+            if method == "close":
+                try:
+                    result = recorder.close(*args)
+                except BaseException as error:
+                    report(error, True)
+                else:
+                    with contextlib.suppress(OSError):
+                        conn.send(("closed", result))
+                return
+            if failed:
+                continue
             try:
-                result = recorder.close(*args)
+                getattr(recorder, method)(*args)
             except BaseException as error:
-                report(error, True)
-            else:
-                with contextlib.suppress(OSError):
-                    conn.send(("closed", result))
-            return
-        if failed:
-            continue
-        try:
-            getattr(recorder, method)(*args)
-        except BaseException as error:
-            failed = True
-            report(error, False)
+                failed = True
+                report(error, False)
