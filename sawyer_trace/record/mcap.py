@@ -573,7 +573,8 @@ class McapRecorder(SimSubscriber):
             self._ch_tf.log_many(rows.tf, rows.tf_ns)
             self._ch_ghost_tf.log_many(rows.ghost_tf, rows.tf_ns)
         if rows.state_ns:
-            self._log_rows((self._ch_joints, self._ch_ee, self._ch_target, self._ch_tracking), rows.state, rows.state_ns)
+            topics = (self._ch_joints, self._ch_ee, self._ch_target, self._ch_tracking)
+            self._log_rows(topics, rows.state, rows.state_ns)
         self._log_trace(chunk)
         if self._contact is not None:  # logs to its own channels: after this chunk's other messages
             self._file.flush()
