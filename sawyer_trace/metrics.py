@@ -86,6 +86,8 @@ class RunMetrics(SimSubscriber):
     warnings: list[str] = field(default_factory=list)
     outcome: SimOutcome | None = None
     traced_points: dict[int, list[np.ndarray]] = field(default_factory=dict)
+    #: per traced boundary, the largest distance of a traced point to it so far (m): one half of the Hausdorff
+    traced_to_boundary: dict[int, float] = field(default_factory=dict)
     mode: str = "trajectory"
     contact: ContactMetrics | None = None
 
@@ -133,6 +135,9 @@ class RunMetrics(SimSubscriber):
                 self.trace.add(distances)
                 self.trace_plan.add(self._reference.distance(ref_pos[rows], segment=int(seg)))
                 self.traced_points.setdefault(int(seg), []).append(points)
+                if len(distances):
+                    worst = float(distances.max())
+                    self.traced_to_boundary[int(seg)] = max(self.traced_to_boundary.get(int(seg), worst), worst)
             else:
                 self.trace.add(self._reference.distance(points))
                 self.trace_plan.add(self._reference.distance(ref_pos[rows]))
@@ -157,7 +162,8 @@ class RunMetrics(SimSubscriber):
         """
         if not self.traced_points or not self._polylines:
             return None
-        return max(self._reference.hausdorff(np.vstack(parts), seg, closed=False)
+        return max(self._reference.hausdorff(np.vstack(parts), seg, closed=False,
+                                             to_boundary=self.traced_to_boundary.get(seg))
                    for seg, parts in sorted(self.traced_points.items()))
 
     def summary(self, wall_s: float) -> dict:

@@ -445,9 +445,9 @@ class Simulation:
                 todo.put(plan)
                 in_flight += 1
 
-        feed()
-        worker.start()
+        worker.start()  # it waits for the first chunk, simulates it while the next ones are prepared
         try:
+            feed()
             while in_flight:
                 item = done.get()
                 if isinstance(item, BaseException):
