@@ -45,6 +45,7 @@ Quaternions are w, x, y, z (MuJoCo order).
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
@@ -59,6 +60,9 @@ from sawyer_trace.rotations import frame_with_z, matrices_to_quats, quats_to_mat
 from sawyer_trace.scenario import IKConfig
 
 Orientation = Literal["full", "axis"]
+
+#: Contact screens (:class:`ContactScreen`) per model and values of its joints other than the arm's.
+_SCREENS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 #: Batched solver (:meth:`PathIK.solve_path_batched`): backbone spacing (waypoints; halved each pass, a power
 #: of two), QP steps per pass, and the pose step that makes a jump (both ends go into the backbone).
@@ -462,8 +466,19 @@ class PathIK:
            waypoints the passes left unconverged, and every branch flip the report finds, going on from a
            repaired waypoint until the solutions meet the batched ones again.
 
-        Collisions are checked at every converged solution, as in the sequential solver.
+        Collisions are checked at every converged solution, as in the sequential solver. A waypoint in
+        collision is no warm start and no neighbour to interpolate from; as that is rare, the passes first take
+        every converged solution as reachable and check all of them at the end at once (:class:`ContactScreen`,
+        then MuJoCo where it cannot rule a contact out); only if one is in collision is the path solved again
+        with the check after each pass.
         """
+        result = self._solve_path_batched(position, quat, q_start, progress, check_late=True)
+        if result is None:
+            result = self._solve_path_batched(position, quat, q_start, progress, check_late=False)
+        return result
+
+    def _solve_path_batched(self, position, quat, q_start, progress, check_late: bool) -> IKResult | None:
+        """:meth:`solve_path_batched`; ``check_late``: the collision check at the end, None if one is found."""
         position = np.asarray(position, dtype=float)
         quat = np.asarray(quat, dtype=float)
         n = len(position)
@@ -483,6 +498,15 @@ class PathIK:
                 collision[i] = self._contacts(q_all[i])
             return bool(converged[i] and not collision[i])
 
+        def finish_all(indices: np.ndarray) -> None:
+            """:func:`finish` for converged waypoints at once: MuJoCo only where the screen cannot rule a contact
+            out."""
+            indices = indices[converged[indices]]
+            if self.check_collisions and len(indices) and not check_late:
+                for i in indices[self._may_touch(q_all[indices], q_start)]:
+                    collision[i] = self._contacts(q_all[i])
+            reachable[indices] = [not collision[i] for i in indices]
+
         # 1. the backbone
         steps = pose_steps(position, quat) if n > 1 else np.zeros((0, 6))
         jump = ((np.linalg.norm(steps[:, :3], axis=1) > JUMP_POSITION)
@@ -494,15 +518,31 @@ class PathIK:
         backbone[np.flatnonzero(jump) + 1] = True
         warm = np.array(q_start, dtype=float)
         reachable = np.zeros(n, dtype=bool)
-        for i in np.flatnonzero(backbone):
+        order = np.flatnonzero(backbone)
+        # in turn, taking every converged solution as reachable; then the collision check of all at once, and
+        # from the first one in collision on (its successors started from it), again with the check in turn
+        for i in order:
             q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
                                                                    warm.copy())
             q_all[i] = q
             converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
             solved[i] = True
-            reachable[i] = finish(i)
-            if reachable[i]:
+            if converged[i]:
                 warm = q
+        finish_all(order)
+        hit = np.flatnonzero(converged[order] & ~reachable[order])
+        if len(hit):
+            earlier = order[:hit[0]][reachable[order[:hit[0]]]]
+            warm = q_all[earlier[-1]].copy() if len(earlier) else np.array(q_start, dtype=float)
+            for i in order[hit[0] + 1:]:
+                collision[i] = ""
+                q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
+                                                                       warm.copy())
+                q_all[i] = q
+                converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
+                reachable[i] = finish(i)
+                if reachable[i]:
+                    warm = q
         if progress is not None:
             progress(int(solved.sum()))
         # 2. the passes between
@@ -526,15 +566,20 @@ class PathIK:
                                                     posture, BATCH_ITERATIONS)
                 q_all[new], converged[new], iterations[new], pos_err[new], ori_err[new] = q, ok, taken, pe, oe
                 solved[new] = True
-                for i in new[ok]:
-                    reachable[i] = finish(i)
+                finish_all(new)
             if progress is not None:
                 progress(int(solved.sum()))
         # 3. repair: what the passes left unconverged, in path order, from the previous reachable solution
         self._repair(np.flatnonzero(~converged), q_all, converged, reachable, pos_err, ori_err,
                      iterations, collision, targets, target_mats, directions, q_start, finish)
         jacobians = np.empty((n, 6, len(self.arm)))
-        _, _, jacobians[:] = self._chain.site(q_all)
+        frames: list = []
+        _, _, jacobians[:] = self._chain.site(q_all, frames=frames)
+        if check_late and self.check_collisions:
+            for i in np.flatnonzero(converged & self._screen(q_start).may_touch(frames)):
+                collision[i] = self._contacts(q_all[i])
+                if collision[i]:
+                    return None
         report = self._report(position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
                               tuple(collision))
         if len(report.branch_flips):  # a pass may have landed on another branch: redo those in turn
@@ -576,6 +621,23 @@ class PathIK:
                     break
                 i += 1
         return changed
+
+    def _may_touch(self, q: np.ndarray, q_start: np.ndarray) -> np.ndarray:
+        """(N,) bool: the configurations ``q`` (N, nq; the other joints as in ``q_start``) in which MuJoCo may
+        find a contact (:class:`ContactScreen`, one per model and values of the other joints)."""
+        frames: list = []
+        self._chain.site(q, jacobian=False, frames=frames)
+        return self._screen(q_start).may_touch(frames)
+
+    def _screen(self, q_start: np.ndarray) -> ContactScreen:
+        """The :class:`ContactScreen` of the arm with its other joints as in ``q_start`` (kept per model)."""
+        others = np.ones(self.model.nq, dtype=bool)
+        others[self.model.jnt_qposadr[self.arm]] = False
+        key = (self.site_id, *np.asarray(q_start, dtype=float)[others].tolist())
+        screens = _SCREENS.setdefault(self.model, {})
+        if key not in screens:
+            screens[key] = ContactScreen(self.model, self._chain, np.asarray(q_start, dtype=float))
+        return screens[key]
 
     def _contacts(self, q: np.ndarray) -> str:
         """'' when collision-free at ``q``, else the deepest contact as 'body1/body2 N mm'."""
@@ -770,6 +832,8 @@ class ArmChain:
             chain.append(int(b))
             b = model.body_parentid[b]
         self.steps = []
+        self.bodies = list(reversed(chain))  # the body of each step, world to site
+        self.folds = []  # per step F_b: the step's frame is (body position, body rotation · F_b)
         previous = np.eye(3)
         adrs = []
         for b in reversed(chain):
@@ -777,6 +841,7 @@ class ArmChain:
             if n == 0:
                 self.steps.append((previous.T @ _quat_matrix(model.body_quat[b]) @ previous,
                                    previous.T @ model.body_pos[b], -1))
+                self.folds.append(previous)
                 continue
             j = model.body_jntadr[b]
             if n != 1 or model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or model.jnt_pos[j].any():
@@ -785,6 +850,7 @@ class ArmChain:
             self.steps.append((previous.T @ _quat_matrix(model.body_quat[b]) @ frame, previous.T @ model.body_pos[b],
                                int(model.jnt_qposadr[j])))
             adrs.append(int(model.jnt_qposadr[j]))
+            self.folds.append(frame)
             previous = frame
         if sorted(adrs) != sorted(int(model.jnt_qposadr[j]) for j in joints):
             raise ValueError("the chain to the site does not move exactly the arm joints")
@@ -793,8 +859,9 @@ class ArmChain:
         self.site_offset = previous.T @ model.site_pos[site_id]
         self.site_rotation = previous.T @ _quat_matrix(model.site_quat[site_id])
 
-    def site(self, qpos: np.ndarray, jacobian: bool = True):
-        """Site position (N, 3), rotation (N, 3, 3) and world Jacobian (N, 6, n_arm) or None."""
+    def site(self, qpos: np.ndarray, jacobian: bool = True, frames: list | None = None):
+        """Site position (N, 3), rotation (N, 3, 3) and world Jacobian (N, 6, n_arm) or None. ``frames``, a
+        list, gets each step's frame (position (N, 3), folded rotation (N, 3, 3); see ``folds``)."""
         n = len(qpos)
         rot = np.broadcast_to(np.eye(3), (n, 3, 3))
         pos = np.zeros((n, 3))
@@ -808,6 +875,8 @@ class ArmChain:
                 rot = np.stack([x * c[:, None] + y * s[:, None], y * c[:, None] - x * s[:, None], rot[:, :, 2]], axis=2)
                 axes.append(rot[:, :, 2])
                 origins.append(pos)
+            if frames is not None:
+                frames.append((pos, rot))
         site_pos = pos + rot @ self.site_offset
         site_rot = rot @ self.site_rotation
         if not jacobian:
@@ -826,3 +895,156 @@ def _quat_matrix(quat: np.ndarray) -> np.ndarray:
     out = np.empty(9)
     mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
     return out.reshape(3, 3)
+
+
+class ContactScreen:
+    """An exact screen in numpy before MuJoCo's collision test: which configurations of the arm *may* have a
+    contact with negative distance, so that MuJoCo (:meth:`PathIK._contacts`) runs only for those.
+
+    The geom pairs are the ones MuJoCo's collision detection can test (contype/conaffinity, different weld
+    bodies, the parent filter, the model's excludes, plus its explicit pairs). Every other joint than the arm's
+    keeps its value of ``q_ref`` (the path's start), so each collision geom is fixed in the frame of one step
+    of :class:`ArmChain` (its nearest ancestor on the chain) or in the world. A pair fixed in one frame, or
+    moved relative to each other by one arm joint only, is decided here once: MuJoCo's ``mj_geomDistance``
+    over the joint's whole turn (``SAMPLES`` angles; between two samples no point of the moving geom moves
+    more than ρ·δ/2, ρ its farthest reach from the axis) either keeps it clear by more than that (the pair
+    is left out) or not (MuJoCo checks it every time). The other pairs are screened per configuration with
+    MuJoCo's own bounding spheres (``geom_rbound``; a plane is a half-space): a pair whose spheres are
+    apart cannot penetrate. ``tests/test_ik_batched.py`` checks the screen against ``mj_collision``.
+    """
+
+    SAMPLES = 360
+    SLACK = 1e-4  # m, beyond the sampling bound, for the distance query's own tolerance
+
+    def __init__(self, model: mujoco.MjModel, chain: ArmChain, q_ref: np.ndarray):
+        flags = int(model.opt.disableflags)
+        self.always = bool(flags & (int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+                                    | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)))  # then: no screen
+        data = mujoco.MjData(model)
+        data.qpos[:] = q_ref
+        mujoco.mj_kinematics(model, data)
+        step_of = {b: k for k, b in enumerate(chain.bodies)}
+        weld, parent = model.body_weldid, model.body_parentid
+
+        def anchor(body: int) -> int:
+            while body != 0 and body not in step_of:
+                body = int(parent[body])
+            return step_of.get(body, -1)
+
+        geoms = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
+        excluded = {(int(s) >> 16, int(s) & 0xFFFF) for s in model.exclude_signature}
+        filter_parent = not flags & int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+        pairs = set()
+        for i, g1 in enumerate(geoms):
+            for g2 in geoms[i + 1:]:
+                if not (model.geom_contype[g1] & model.geom_conaffinity[g2]
+                        or model.geom_contype[g2] & model.geom_conaffinity[g1]):
+                    continue
+                b1, b2 = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
+                w1, w2 = int(weld[b1]), int(weld[b2])
+                if w1 == w2 or (min(b1, b2), max(b1, b2)) in excluded:
+                    continue
+                if filter_parent and w1 and w2 and (w1 == weld[parent[w2]] or w2 == weld[parent[w1]]):
+                    continue
+                pairs.add((g1, g2))
+        pairs |= {(min(a, b), max(a, b)) for a, b in zip(model.pair_geom1, model.pair_geom2)}
+        # each geom in the frame of its anchor step (folded rotation), from the kinematics at q_ref
+        frame_pos = [data.xpos[b] for b in chain.bodies]
+        frame_rot = [data.xmat[b].reshape(3, 3) @ f for b, f in zip(chain.bodies, chain.folds)]
+        joint_steps = [k for k, (_, _, adr) in enumerate(chain.steps) if adr >= 0]
+        plane = int(mujoco.mjtGeom.mjGEOM_PLANE)
+        self._geoms: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}  # g -> (anchor, offset, plane normal)
+
+        def local(g: int) -> tuple[int, np.ndarray, np.ndarray]:
+            if g not in self._geoms:
+                k = anchor(int(model.geom_bodyid[g]))
+                centre, normal = data.geom_xpos[g].copy(), data.geom_xmat[g].reshape(3, 3)[:, 2].copy()
+                if k >= 0:
+                    centre = frame_rot[k].T @ (centre - frame_pos[k])
+                    normal = frame_rot[k].T @ normal
+                self._geoms[g] = (k, centre, normal)
+            return self._geoms[g]
+
+        screened, self.checked = [], []  # checked: pairs MuJoCo must test every time
+        for g1, g2 in sorted(pairs):
+            types = (int(model.geom_type[g1]), int(model.geom_type[g2]))
+            if types == (plane, plane):
+                continue  # MuJoCo has no plane-plane test
+            (k1, _, _), (k2, _, _) = local(g1), local(g2)
+            lo, hi = sorted((k1, k2))
+            between = [k for k in joint_steps if lo < k <= hi]
+            if len(between) <= 1 and not self.always:
+                clear = self._clear_throughout(model, data, g1, g2, between, chain, q_ref)
+                mujoco.mj_kinematics(model, data)  # back to q_ref (the sampling moved a joint)
+                if clear is True:
+                    continue
+                if clear is None:
+                    self.checked.append((g1, g2))
+                    continue
+            if plane not in types and min(model.geom_rbound[g1], model.geom_rbound[g2]) <= 0:
+                self.checked.append((g1, g2))
+                continue
+            screened.append((g1, g2))
+        self.pairs = screened
+        used = sorted({g for pair in screened for g in pair})
+        self._column = {g: c for c, g in enumerate(used)}
+        self._used = used
+        sphere = [(g1, g2) for g1, g2 in screened if plane not in (model.geom_type[g1], model.geom_type[g2])]
+        self._sphere_a = np.array([self._column[a] for a, _ in sphere], dtype=int)
+        self._sphere_b = np.array([self._column[b] for _, b in sphere], dtype=int)
+        self._sphere_r2 = np.array([(model.geom_rbound[a] + model.geom_rbound[b]) ** 2 for a, b in sphere])
+        self._planes = [(g1, g2) if model.geom_type[g1] == plane else (g2, g1) for g1, g2 in screened
+                        if plane in (model.geom_type[g1], model.geom_type[g2])]
+        self._rbound = model.geom_rbound
+
+    def _clear_throughout(self, model, data, g1, g2, between, chain, q_ref) -> bool | None:
+        """True: the pair is clear for every value of the one joint between them (or for the fixed relative
+        pose); None: it may touch; False: leave it to the per-configuration screen (a query failed)."""
+        fromto = np.zeros(6)
+        try:
+            if not between:
+                return True if mujoco.mj_geomDistance(model, data, g1, g2, 1.0, fromto) > self.SLACK else None
+            adr = chain.steps[between[0]][2]
+            joint = int(np.flatnonzero(model.jnt_qposadr == adr)[0])
+            axis, point = data.xaxis[joint].copy(), data.xanchor[joint].copy()
+            # the geom beyond the joint moves; its farthest reach from the axis
+            mover = g2 if self._geoms[g2][0] >= between[0] else g1
+            reach = float(np.linalg.norm(np.cross(data.geom_xpos[mover] - point, axis))) + model.geom_rbound[mover]
+            if model.geom_type[mover] == mujoco.mjtGeom.mjGEOM_PLANE or model.geom_rbound[mover] <= 0:
+                return False
+            delta = 2 * math.pi / self.SAMPLES
+            smallest = math.inf
+            for angle in np.arange(self.SAMPLES) * delta:
+                data.qpos[:] = q_ref
+                data.qpos[adr] = angle
+                mujoco.mj_kinematics(model, data)
+                smallest = min(smallest, mujoco.mj_geomDistance(model, data, g1, g2, 1.0, fromto))
+            data.qpos[:] = q_ref
+            return True if smallest > reach * delta / 2 + self.SLACK else None
+        except mujoco.FatalError:
+            return False
+
+    def may_touch(self, frames: list) -> np.ndarray:
+        """(N,) bool: the configurations whose ``frames`` (from ``ArmChain.site(..., frames=...)``) MuJoCo
+        must test; the others have no contact with negative distance."""
+        n = len(frames[0][0])
+        if self.always or self.checked:
+            return np.ones(n, dtype=bool)
+        centres = np.empty((n, len(self._used), 3))
+        for g, c in self._column.items():
+            k, offset, _ = self._geoms[g]
+            centres[:, c] = offset if k < 0 else frames[k][0] + frames[k][1] @ offset
+        out = np.zeros(n, dtype=bool)
+        if len(self._sphere_a):
+            d = centres[:, self._sphere_a] - centres[:, self._sphere_b]
+            out |= (np.einsum("npi,npi->np", d, d) <= self._sphere_r2).any(axis=1)
+        for p, g in self._planes:
+            k, point, normal = self._geoms[p]
+            if k >= 0:
+                point = frames[k][0] + frames[k][1] @ point
+                normal = frames[k][1] @ normal
+                height = np.einsum("ni,ni->n", centres[:, self._column[g]] - point, normal)
+            else:
+                height = (centres[:, self._column[g]] - point) @ normal
+            out |= height <= self._rbound[g]
+        return out

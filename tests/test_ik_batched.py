@@ -143,3 +143,21 @@ def test_batched_reports_the_same_unreachable_waypoints(robot, start):
     assert 10 < len(unreachable) < n // 2 and np.array_equal(unreachable, np.arange(unreachable[0], n))
     np.testing.assert_array_equal(batched.report.unreachable_indices, unreachable)
     np.testing.assert_array_equal(batched.index, sequential.index)
+
+
+@pytest.mark.parametrize("head_pan", [0.0, 0.6])
+def test_contact_screen_never_clears_a_configuration_mujoco_finds_in_contact(robot, head_pan):
+    """Random arm configurations (many touching the pedestal or the arm itself): every one that MuJoCo's
+    mj_collision finds with a contact of negative distance is one the screen leaves to MuJoCo."""
+    ik = PathIK(robot)
+    rng = np.random.default_rng(3)
+    n = 1500
+    q_start = robot.neutral_q.copy()
+    q_start[robot.joint_names.index("head_pan")] = head_pan
+    q = np.tile(q_start, (n, 1))
+    q[:, ik.arm] = rng.uniform(robot.lower[ik.arm], robot.upper[ik.arm], (n, len(ik.arm)))
+    ik._arm_chain()
+    may_touch = ik._may_touch(q, q_start)
+    touching = np.array([bool(ik._contacts(x)) for x in q])
+    assert touching.sum() > 100 and (~may_touch).sum() > 100  # both kinds are exercised
+    assert not np.any(touching & ~may_touch)
