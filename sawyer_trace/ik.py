@@ -581,14 +581,14 @@ class PathIK:
                 if collision[i]:
                     return None
         report = self._report(position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
-                              tuple(collision))
+                              tuple(collision), fast=True)
         if len(report.branch_flips):  # a pass may have landed on another branch: redo those in turn
             changed = self._repair(report.branch_flips, q_all, converged, reachable, pos_err, ori_err, iterations,
                                    collision, targets, target_mats, directions, q_start, finish, follow=True)
             if changed:
                 _, _, jacobians[:] = self._chain.site(q_all)
                 report = self._report(position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
-                                      tuple(collision))
+                                      tuple(collision), fast=True)
         if progress is not None:
             progress(n)
         keep = report.reachable
@@ -667,14 +667,32 @@ class PathIK:
         return self._jac[:, self.arm]
 
     def _report(self, position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
-                collision) -> IKReport:
+                collision, fast: bool = False) -> IKReport:
+        """The path figures. ``fast`` (the batched solver): the same figures from :func:`jacobian_figures`
+        (linear solves, and an eigenproblem only where the smallest singular value may be); else from one
+        eigendecomposition of J Jᵀ per waypoint (the sequential solver's figures, unchanged)."""
         reachable = converged & np.array([not c for c in collision], dtype=bool)
         index = np.nonzero(reachable)[0]
         flips = np.zeros(0, dtype=int)
         max_step = max_unexplained = 0.0
         limit_distance, limit_joint, limit_index = math.inf, "", -1
         sigma, sigma_index = math.inf, -1
-        if len(index):
+        figures = None
+        if len(index) > 1 and fast:
+            q = q_all[index][:, self.arm]
+            figures = jacobian_figures(jacobians[index], pose_steps(position[index], quat[index]))
+        if figures is not None:
+            predicted, k, sigma = figures
+            unexplained = np.abs(np.diff(q, axis=0) - predicted).max(axis=1)
+            flips = index[1:][unexplained > self.flip_threshold]
+            max_step = float(np.abs(np.diff(q, axis=0)).max())
+            max_unexplained = float(unexplained.max())
+            distance = np.minimum(q - self.lower, self.upper - q)
+            k_limit, j = np.unravel_index(np.argmin(distance), distance.shape)
+            limit_distance, limit_joint, limit_index = float(distance[k_limit, j]), self.arm_names[j], \
+                int(index[k_limit])
+            sigma_index = int(index[k])
+        elif len(index):
             q = q_all[index][:, self.arm]
             jac = jacobians[index]
             # J = U Σ Vᵀ (6 x 7): J Jᵀ = U Σ² Uᵀ gives U and σ² (a 6x6 symmetric eigenproblem, cheaper than
@@ -700,6 +718,45 @@ class PathIK:
                         branch_flips=flips, max_joint_step=max_step, max_unexplained_step=max_unexplained,
                         min_limit_distance=limit_distance, min_limit_joint=limit_joint, min_limit_index=limit_index,
                         min_singular_value=sigma, min_singular_index=sigma_index)
+
+
+def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, int, float] | None:
+    """For M >= 2 Jacobians ``jac`` (M, 6, n) of full row rank and the M-1 pose ``steps`` (M-1, 6) between them:
+    the trapezoidal joint steps ½(J⁺ᵢ + J⁺ᵢ₊₁)·Δxᵢ (M-1, n) of :func:`unexplained_joint_steps`, and where the
+    smallest singular value of all is, and its value. None when a J Jᵀ is singular (use the SVD instead).
+
+    J⁺Δx = Jᵀ y with (J Jᵀ) y = Δx: one batched linear solve, which also gives X = (J Jᵀ)⁻¹. The smallest
+    singular value of J is 1/√λmax(X): λmax(X) lies between the Rayleigh quotient of X at a vector after a
+    few power steps and ‖X⁴‖_F^¼ (at most 6^⅛ above it), so only the waypoints whose bound interval reaches
+    below the best upper bound get an exact eigenvalue solve.
+    """
+    m = len(jac)
+    a = jac @ jac.transpose(0, 2, 1)
+    rhs = np.zeros((m, 6, 8))
+    rhs[:, :, :6] = np.eye(6)
+    rhs[1:, :, 6] = steps  # Δx_{i-1} at waypoint i
+    rhs[:-1, :, 7] = steps  # Δx_i at waypoint i
+    try:
+        solution = np.linalg.solve(a, rhs)
+    except np.linalg.LinAlgError:
+        return None
+    inverse = solution[:, :, :6]
+    image = jac.transpose(0, 2, 1) @ solution[:, :, 6:]  # (M, n, 2): J⁺ᵢΔx_{i-1}, J⁺ᵢΔxᵢ
+    predicted = 0.5 * (image[:-1, :, 1] + image[1:, :, 0])
+    v = np.ones((m, 6))
+    for _ in range(4):
+        v = np.einsum("nij,nj->ni", inverse, v)
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+    rayleigh = np.einsum("ni,nij,nj->n", v, inverse, v)  # <= λmax(X)
+    square = inverse @ inverse
+    fourth = square @ square
+    upper = np.sqrt(np.sqrt(np.sqrt(np.einsum("nij,nij->n", fourth, fourth))))  # ||X⁴||_F^¼ >= λmax(X)
+    if not (np.isfinite(upper).all() and (rayleigh > 0).all()):
+        return None
+    candidates = np.flatnonzero(upper >= rayleigh.max())
+    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(a[candidates])[:, 0], 0.0))
+    k = int(np.argmin(smallest))
+    return predicted, int(candidates[k]), float(smallest[k])
 
 
 def pose_steps(position: np.ndarray, quat: np.ndarray) -> np.ndarray:

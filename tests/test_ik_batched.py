@@ -161,3 +161,33 @@ def test_contact_screen_never_clears_a_configuration_mujoco_finds_in_contact(rob
     touching = np.array([bool(ik._contacts(x)) for x in q])
     assert touching.sum() > 100 and (~may_touch).sum() > 100  # both kinds are exercised
     assert not np.any(touching & ~may_touch)
+
+
+def test_fast_report_figures_equal_the_eigendecomposition(robot, start):
+    """The batched solver's report (linear solves, eigenvalues only where the minimum may be) gives the
+    figures of the per-waypoint eigendecomposition: on coins, and on a path with a branch flip."""
+    ik = PathIK(robot)
+    loaded = load_scenario("coins")
+    path = build_task_path(loaded.scenario)
+    n = 150
+    line = np.stack([np.full(n, 0.6), np.linspace(-0.35, -0.15, n), np.full(n, 0.3)], axis=1)
+    jumped = np.vstack([line, line[::-1] + [-0.05, 0.8, -0.05]])
+    quat = np.array([tool_down_quat(0.0)] * n + [tool_down_quat(2.5)] * n)
+    for position, quats, q0 in [(np.asarray(path.position), np.asarray(path.quat), robot.neutral_q),
+                                (jumped, quat, start)]:
+        result = ik.solve_path(position, quats, q0, batched=False)
+        r = result.report
+        q_all = np.tile(q0, (len(position), 1))
+        q_all[result.index] = result.q
+        jacobians = np.zeros((len(position), 6, len(ik.arm)))
+        jacobians[result.index] = [ik.jacobian(q) for q in result.q]
+        args = (position, quats, q_all, jacobians, r.converged, r.position_error, r.orientation_error,
+                r.iterations, r.collision)
+        slow, fast = ik._report(*args), ik._report(*args, fast=True)
+        np.testing.assert_array_equal(fast.branch_flips, slow.branch_flips)
+        assert fast.min_singular_index == slow.min_singular_index
+        assert fast.min_limit_index == slow.min_limit_index and fast.min_limit_joint == slow.min_limit_joint
+        assert fast.min_singular_value == pytest.approx(slow.min_singular_value, rel=1e-9)
+        assert fast.max_unexplained_step == pytest.approx(slow.max_unexplained_step, rel=1e-9, abs=1e-12)
+        assert fast.max_joint_step == slow.max_joint_step
+    assert len(slow.branch_flips) == 1
