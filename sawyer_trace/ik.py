@@ -68,6 +68,7 @@ _SCREENS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: of two), QP steps per pass, and the pose step that makes a jump (both ends go into the backbone).
 BATCH_STRIDE = 16
 BATCH_ITERATIONS = 4
+BATCH_SPLIT = 2
 JUMP_POSITION = 0.01  # m
 JUMP_ANGLE = math.radians(5.0)
 
@@ -391,7 +392,7 @@ class PathIK:
                  else np.einsum("nij,nj->ni", rot_t, direction))
             W = np.concatenate([W, self.axis_cost * (-_skew(d) @ body[:, 3:])], axis=1)
             w = np.concatenate([w, -self.axis_cost * (self._axis - d)], axis=1)
-        H = np.einsum("nki,nkj->nij", W, W)
+        H = W.transpose(0, 2, 1) @ W
         n = H.shape[1]
         H[:, np.arange(n), np.arange(n)] += (self._base_damping + mu)[:, None]
         q_arm = q[:, self.arm]
@@ -549,7 +550,7 @@ class PathIK:
         length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(steps, axis=1))])
         stride = BATCH_STRIDE
         while stride > 1:
-            stride //= 2
+            stride = max(stride // BATCH_SPLIT, 1)
             new = np.flatnonzero(~solved & (np.arange(n) % stride == 0))
             known = np.flatnonzero(reachable)
             if len(new) and len(known):
@@ -838,7 +839,7 @@ def se3_rminus_jlog(target_rot, target_pos, rot, pos) -> tuple[np.ndarray, np.nd
     """For N frames (R, p) and targets (R*, p*): mink's ``target.minus(frame)`` = log(frame⁻¹ target) (N, 6),
     tangent order [v, ω], and ``jlog(target⁻¹ frame)`` (N, 6, 6), the inverse right Jacobian of SE(3) at
     log(target⁻¹ frame) = −log(frame⁻¹ target). ``tests/test_ik.py`` checks both against mink's own."""
-    rel_rot = np.einsum("nji,njk->nik", rot, target_rot)  # Rᵀ R*
+    rel_rot = rot.transpose(0, 2, 1) @ target_rot  # Rᵀ R*
     rel_pos = np.einsum("nji,nj->ni", rot, target_pos - pos)  # Rᵀ (p* − p)
     phi = _so3_log(rel_rot)
     theta = np.linalg.norm(phi, axis=1)
@@ -918,34 +919,83 @@ class ArmChain:
 
     def site(self, qpos: np.ndarray, jacobian: bool = True, frames: list | None = None):
         """Site position (N, 3), rotation (N, 3, 3) and world Jacobian (N, 6, n_arm) or None. ``frames``, a
-        list, gets each step's frame (position (N, 3), folded rotation (N, 3, 3); see ``folds``)."""
+        list, gets each step's frame, "structure of arrays": position (3, N), folded rotation (3, 3, N) (see
+        ``folds``).
+
+        Computed in that layout (each batched 3x3 product is a few vectorised multiply-adds over N, skipping
+        the zeros of the constants): the same transforms as ``mj_kinematics`` to rounding."""
         n = len(qpos)
-        rot = np.broadcast_to(np.eye(3), (n, 3, 3))
-        pos = np.zeros((n, 3))
+        rot = None  # (3, 3, N); before the first joint the constant ``fixed`` (3, 3)
+        fixed = np.eye(3)
+        pos = np.zeros(3)
         axes, origins = [], []
+        angles = qpos.T
         for constant, offset, adr in self.steps:
-            pos = pos + rot @ offset
-            rot = rot @ constant
+            if rot is None:
+                pos = pos + fixed @ offset
+                fixed = fixed @ constant
+            else:
+                pos = pos + _soa_apply(rot, offset)
+                rot = _soa_rotate(rot, constant)
             if adr >= 0:
-                c, s = np.cos(qpos[:, adr]), np.sin(qpos[:, adr])
-                x, y = rot[:, :, 0].copy(), rot[:, :, 1]
-                rot = np.stack([x * c[:, None] + y * s[:, None], y * c[:, None] - x * s[:, None], rot[:, :, 2]], axis=2)
-                axes.append(rot[:, :, 2])
+                c, s = np.cos(angles[adr]), np.sin(angles[adr])
+                if rot is None:  # the first joint: its frame is the constant one turned about z
+                    rot = np.empty((3, 3, n))
+                    rot[:, 0] = fixed[:, 0:1] * c + fixed[:, 1:2] * s
+                    rot[:, 1] = fixed[:, 1:2] * c - fixed[:, 0:1] * s
+                    rot[:, 2] = fixed[:, 2:3]
+                    pos = np.broadcast_to(pos[:, None], (3, n))
+                else:
+                    x, y = rot[:, 0], rot[:, 1]
+                    turned = np.empty_like(rot)
+                    turned[:, 0] = x * c + y * s
+                    turned[:, 1] = y * c - x * s
+                    turned[:, 2] = rot[:, 2]
+                    rot = turned
+                axes.append(rot[:, 2])
                 origins.append(pos)
             if frames is not None:
-                frames.append((pos, rot))
-        site_pos = pos + rot @ self.site_offset
-        site_rot = rot @ self.site_rotation
+                if rot is None:
+                    frames.append((np.broadcast_to(pos[:, None], (3, n)),
+                                   np.broadcast_to(fixed[:, :, None], (3, 3, n))))
+                else:
+                    frames.append((pos, rot))
+        site_pos = pos + _soa_apply(rot, self.site_offset)
+        site_rot = _soa_rotate(rot, self.site_rotation)
+        site_pos_n, site_rot_n = site_pos.T, site_rot.transpose(2, 0, 1)
         if not jacobian:
-            return site_pos, site_rot, None
-        jac = np.empty((n, 6, len(axes)))
+            return site_pos_n, site_rot_n, None
+        jac = np.empty((6, len(axes), n))
         for column, z, o in zip(self.columns, axes, origins):
-            r = site_pos - o  # z x r, written out (np.cross is slow on small rows)
-            jac[:, 0, column] = z[:, 1] * r[:, 2] - z[:, 2] * r[:, 1]
-            jac[:, 1, column] = z[:, 2] * r[:, 0] - z[:, 0] * r[:, 2]
-            jac[:, 2, column] = z[:, 0] * r[:, 1] - z[:, 1] * r[:, 0]
-            jac[:, 3:, column] = z
-        return site_pos, site_rot, jac
+            r = site_pos - o  # z x r, written out
+            jac[0, column] = z[1] * r[2] - z[2] * r[1]
+            jac[1, column] = z[2] * r[0] - z[0] * r[2]
+            jac[2, column] = z[0] * r[1] - z[1] * r[0]
+            jac[3:, column] = z
+        return site_pos_n, site_rot_n, jac.transpose(2, 0, 1)
+
+
+def _soa_apply(rot: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    """rot (3, 3, N) @ a constant vec (3,) -> (3, N), skipping zero entries."""
+    out = None
+    for j in range(3):
+        if vec[j] != 0.0:
+            term = rot[:, j] * vec[j]
+            out = term if out is None else out + term
+    return np.zeros(rot.shape[::2]) if out is None else out
+
+
+def _soa_rotate(rot: np.ndarray, const: np.ndarray) -> np.ndarray:
+    """rot (3, 3, N) @ const (3, 3) -> (3, 3, N), skipping zero entries of ``const``."""
+    out = np.empty_like(rot)
+    for k in range(3):
+        column = None
+        for j in range(3):
+            if const[j, k] != 0.0:
+                term = rot[:, j] * const[j, k]
+                column = term if column is None else column + term
+        out[:, k] = 0.0 if column is None else column
+    return out
 
 
 def _quat_matrix(quat: np.ndarray) -> np.ndarray:
@@ -1084,24 +1134,25 @@ class ContactScreen:
     def may_touch(self, frames: list) -> np.ndarray:
         """(N,) bool: the configurations whose ``frames`` (from ``ArmChain.site(..., frames=...)``) MuJoCo
         must test; the others have no contact with negative distance."""
-        n = len(frames[0][0])
+        n = frames[0][0].shape[1]
         if self.always or self.checked:
             return np.ones(n, dtype=bool)
-        centres = np.empty((n, len(self._used), 3))
+        centres = np.empty((len(self._used), 3, n))
         for g, c in self._column.items():
             k, offset, _ = self._geoms[g]
-            centres[:, c] = offset if k < 0 else frames[k][0] + frames[k][1] @ offset
+            centres[c] = offset[:, None] if k < 0 else frames[k][0] + _soa_apply(frames[k][1], offset)
         out = np.zeros(n, dtype=bool)
         if len(self._sphere_a):
-            d = centres[:, self._sphere_a] - centres[:, self._sphere_b]
-            out |= (np.einsum("npi,npi->np", d, d) <= self._sphere_r2).any(axis=1)
+            d = centres[self._sphere_a] - centres[self._sphere_b]
+            d *= d
+            out |= (d.sum(axis=1) <= self._sphere_r2[:, None]).any(axis=0)
         for p, g in self._planes:
             k, point, normal = self._geoms[p]
             if k >= 0:
-                point = frames[k][0] + frames[k][1] @ point
-                normal = frames[k][1] @ normal
-                height = np.einsum("ni,ni->n", centres[:, self._column[g]] - point, normal)
+                point = frames[k][0] + _soa_apply(frames[k][1], point)
+                normal = _soa_apply(frames[k][1], normal)
+                height = ((centres[self._column[g]] - point) * normal).sum(axis=0)
             else:
-                height = (centres[:, self._column[g]] - point) @ normal
+                height = normal @ (centres[self._column[g]] - point[:, None])
             out |= height <= self._rbound[g]
         return out
