@@ -726,23 +726,26 @@ def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, in
     the trapezoidal joint steps ½(J⁺ᵢ + J⁺ᵢ₊₁)·Δxᵢ (M-1, n) of :func:`unexplained_joint_steps`, and where the
     smallest singular value of all is, and its value. None when a J Jᵀ is singular (use the SVD instead).
 
-    J⁺Δx = Jᵀ y with (J Jᵀ) y = Δx: one batched linear solve, which also gives X = (J Jᵀ)⁻¹. The smallest
+    J⁺Δx = Jᵀ X Δx with X = (J Jᵀ)⁻¹ = L⁻ᵀ L⁻¹ from the Cholesky factor L (batched). The smallest
     singular value of J is 1/√λmax(X): λmax(X) lies between the Rayleigh quotient of X at a vector after a
     few power steps and ‖X⁴‖_F^¼ (at most 6^⅛ above it), so only the waypoints whose bound interval reaches
     below the best upper bound get an exact eigenvalue solve.
     """
     m = len(jac)
     a = jac @ jac.transpose(0, 2, 1)
-    rhs = np.zeros((m, 6, 8))
-    rhs[:, :, :6] = np.eye(6)
-    rhs[1:, :, 6] = steps  # Δx_{i-1} at waypoint i
-    rhs[:-1, :, 7] = steps  # Δx_i at waypoint i
     try:
-        solution = np.linalg.solve(a, rhs)
+        lower = np.linalg.cholesky(a)
     except np.linalg.LinAlgError:
         return None
-    inverse = solution[:, :, :6]
-    image = jac.transpose(0, 2, 1) @ solution[:, :, 6:]  # (M, n, 2): J⁺ᵢΔx_{i-1}, J⁺ᵢΔxᵢ
+    factor = _lower_inverse(lower.transpose(1, 2, 0))  # L⁻¹, (6, 6, M)
+    if not np.isfinite(factor).all():
+        return None
+    factor = factor.transpose(2, 0, 1)
+    inverse = factor.transpose(0, 2, 1) @ factor  # X = L⁻ᵀ L⁻¹
+    rhs = np.zeros((m, 6, 2))
+    rhs[1:, :, 0] = steps  # Δx_{i-1} at waypoint i
+    rhs[:-1, :, 1] = steps  # Δx_i at waypoint i
+    image = jac.transpose(0, 2, 1) @ (inverse @ rhs)  # (M, n, 2): J⁺ᵢΔx_{i-1}, J⁺ᵢΔxᵢ
     predicted = 0.5 * (image[:-1, :, 1] + image[1:, :, 0])
     v = np.ones((m, 6))
     for _ in range(4):
@@ -758,6 +761,20 @@ def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, in
     smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(a[candidates])[:, 0], 0.0))
     k = int(np.argmin(smallest))
     return predicted, int(candidates[k]), float(smallest[k])
+
+
+def _lower_inverse(lower: np.ndarray) -> np.ndarray:
+    """Inverses of lower-triangular matrices (k, k, M) by forward substitution, vectorised over M."""
+    k = lower.shape[0]
+    out = np.zeros_like(lower)
+    for i in range(k):
+        out[i, i] = 1.0 / lower[i, i]
+        for j in range(i):
+            total = lower[i, j] * out[j, j]
+            for t in range(j + 1, i):
+                total = total + lower[i, t] * out[t, j]
+            out[i, j] = -total * out[i, i]
+    return out
 
 
 def pose_steps(position: np.ndarray, quat: np.ndarray) -> np.ndarray:
