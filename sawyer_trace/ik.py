@@ -68,7 +68,7 @@ _SCREENS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: of two), QP steps per pass, and the pose step that makes a jump (both ends go into the backbone).
 BATCH_STRIDE = 16
 BATCH_ITERATIONS = 4
-BATCH_SPLIT = 2
+BATCH_SPLIT = 4
 JUMP_POSITION = 0.01  # m
 JUMP_ANGLE = math.radians(5.0)
 
