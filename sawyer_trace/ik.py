@@ -64,8 +64,9 @@ Orientation = Literal["full", "axis"]
 #: Contact screens (:class:`ContactScreen`) per model and values of its joints other than the arm's.
 _SCREENS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
-#: Batched solver (:meth:`PathIK.solve_path_batched`): backbone spacing (waypoints; halved each pass, a power
-#: of two), QP steps per pass, and the pose step that makes a jump (both ends go into the backbone).
+#: Batched solver (:meth:`PathIK.solve_path_batched`): backbone spacing (waypoints; divided by ``BATCH_SPLIT``
+#: each pass, a power of it), QP steps per pass, and the pose step that makes a jump (both ends go into the
+#: backbone).
 BATCH_STRIDE = 16
 BATCH_ITERATIONS = 4
 BATCH_SPLIT = 4
@@ -457,12 +458,15 @@ class PathIK:
                            progress: Callable[[int], None] | None = None) -> IKResult:
         """:meth:`solve_path_sequential`'s solutions, in vectorised passes:
 
-        1. a backbone, solved in turn as the sequential solver does (warm start = the previous reachable
-           backbone solution): every ``BATCH_STRIDE``-th waypoint, the last one, and both ends of every
-           jump in the path (a pose step over ``JUMP_POSITION`` m or ``JUMP_ANGLE`` rad);
-        2. the waypoints between, halving the spacing each pass: each starts from the linear interpolation
-           (in path length) of its two nearest solved neighbours, which is also its posture target, and takes
-           up to ``BATCH_ITERATIONS`` QP steps, all waypoints of the pass at once (:meth:`batch_step`);
+        1. a backbone, solved in turn as the sequential solver does: every ``BATCH_STRIDE``-th waypoint, the
+           last one, and both ends of every jump in the path (a pose step over ``JUMP_POSITION`` m or
+           ``JUMP_ANGLE`` rad). The warm start (and posture target) is the previous reachable backbone
+           solution moved by J⁺Δx, Δx the pose change along the path since (none across a jump, where it is
+           the previous solution itself, as in the sequential solver);
+        2. the waypoints between, dividing the spacing by ``BATCH_SPLIT`` each pass: each starts from the linear
+           interpolation (in path length) of its two nearest solved neighbours, which is also its posture
+           target, and takes up to ``BATCH_ITERATIONS`` QP steps, all waypoints of the pass at once
+           (:meth:`batch_step`);
         3. repair, in path order, with the sequential warm start from the previous reachable solution: the
            waypoints the passes left unconverged, and every branch flip the report finds, going on from a
            repaired waypoint until the solutions meet the batched ones again.
@@ -522,14 +526,22 @@ class PathIK:
         order = np.flatnonzero(backbone)
         # in turn, taking every converged solution as reachable; then the collision check of all at once, and
         # from the first one in collision on (its successors started from it), again with the check in turn
+        summed = np.concatenate([np.zeros((1, 6)), np.cumsum(steps, axis=0)])
+        jumps = np.concatenate([[0], np.cumsum(jump)])
+        previous = -1
         for i in order:
+            start = warm.copy()
+            if previous >= 0 and jumps[i] == jumps[previous]:  # a first-order step along the path
+                jac = self.jacobian(warm)
+                start[self.arm] += jac.T @ np.linalg.solve(jac @ jac.T, summed[i] - summed[previous])
             q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
-                                                                   warm.copy())
+                                                                   start)
             q_all[i] = q
             converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
             solved[i] = True
             if converged[i]:
                 warm = q
+                previous = i
         finish_all(order)
         hit = np.flatnonzero(converged[order] & ~reachable[order])
         if len(hit):
