@@ -533,7 +533,10 @@ class PathIK:
             start = warm.copy()
             if previous >= 0 and jumps[i] == jumps[previous]:  # a first-order step along the path
                 jac = self.jacobian(warm)
-                start[self.arm] += jac.T @ np.linalg.solve(jac @ jac.T, summed[i] - summed[previous])
+                gram, step = jac @ jac.T, np.empty(6)
+                if mujoco.mju_cholFactor(gram, 0.0) == 6:  # J⁺Δx = Jᵀ (J Jᵀ)⁻¹ Δx
+                    mujoco.mju_cholSolve(step, gram, summed[i] - summed[previous])
+                    start[self.arm] += jac.T @ step
             q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
                                                                    start)
             q_all[i] = q
@@ -1049,7 +1052,7 @@ class ContactScreen:
     apart cannot penetrate. ``tests/test_ik_batched.py`` checks the screen against ``mj_collision``.
     """
 
-    SAMPLES = 360
+    SAMPLES = 120
     SLACK = 1e-4  # m, beyond the sampling bound, for the distance query's own tolerance
 
     def __init__(self, model: mujoco.MjModel, chain: ArmChain, q_ref: np.ndarray):
