@@ -16,9 +16,12 @@ returned configuration puts the site within that tolerance (checked after the ti
 * mink: ``mink.solve_ik`` called in the obvious way (same tasks, daqp), for reference (coins only).
 
 Figures are medians over trials of (converged waypoints) / (wall time). Printed: batched / RTB (target >= 3)
-and batched / DLS (target >= 1.5) per path.
+and batched / DLS (target >= 1.5) per path. ``--stages`` prints instead where the batched solver's time goes
+(CPU ms per solve, median of the trials: the sequential solves of the backbone and repairs, the batched Newton
+passes with their FK and Jacobians, the contact screen and MuJoCo's collision checks, the report).
 
     python scripts/bench_ik.py [--trials 7] [--mink-trials 3] [--scenario coins] [--circle-points 2000]
+                               [--clock cpu] [--stages]
 """
 
 from __future__ import annotations
@@ -198,6 +201,55 @@ def fk_converged(robot, position, quat, q: np.ndarray) -> int:
     return count
 
 
+def stage_profile(robot, paths: dict, trials: int) -> None:
+    """CPU ms per batched solve spent in each stage (wrapped methods; nested stages are also in their callers)."""
+    import sawyer_trace.ik as ik_module
+
+    ik = PathIK(robot)
+    ik._arm_chain()
+    spent: dict[str, float] = {}
+    calls: dict[str, int] = {}
+
+    def wrap(owner, name: str, label: str) -> None:
+        original = getattr(owner, name)
+
+        def timed(*args, **kwargs):
+            start = time.process_time()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.process_time() - start
+                calls[label] = calls.get(label, 0) + 1
+
+        setattr(owner, name, timed)
+
+    stages = [(ik, "_solve", "sequential solves (backbone, repairs)"),
+              (ik, "_newton", "batched Newton passes (with their FK)"),
+              (ik._chain, "site", "  FK + Jacobians (ArmChain.site, all calls)"),
+              (ik, "batch_step", "  QP steps (batch_step)"),
+              (ik_module.ContactScreen, "may_touch", "contact screen (numpy)"),
+              (ik, "_contacts", "MuJoCo collision checks"),
+              (ik, "_report", "report"),
+              (ik, "_solve_path_batched", "total")]
+    for owner, name, label in stages:
+        wrap(owner, name, label)
+    for label, (position, quat) in paths.items():
+        per_trial = []
+        for trial in range(trials + 1):
+            spent.clear()
+            calls.clear()
+            ik.solve_path(position, quat, robot.neutral_q, batched=True)
+            if trial:  # the first one builds the contact screen
+                per_trial.append((dict(spent), dict(calls)))
+        print(f"{label}: {len(position)} waypoints, CPU ms per solve (median of {trials}), calls")
+        for _, _, name in stages:
+            values = [t.get(name, 0.0) for t, _ in per_trial]
+            print(f"  {name:44s} {statistics.median(values) * 1e3:7.2f}  {per_trial[-1][1].get(name, 0)}")
+        top = [name for _, _, name in stages if not name.startswith(" ") and name != "total"]
+        rest = [t["total"] - sum(t.get(name, 0.0) for name in top) for t, _ in per_trial]
+        print(f"  {'rest (targets, interpolation, report FK, ...)':44s} {statistics.median(rest) * 1e3:7.2f}")
+
+
 def circle_path(points: int, radius: float = 0.1, centre=(0.65, 0.0, 0.25)) -> tuple[np.ndarray, np.ndarray]:
     """``points`` poses on a horizontal circle, tool pointing down (the last one closes the loop)."""
     angle = np.linspace(0.0, 2 * math.pi, points)
@@ -213,6 +265,7 @@ def main() -> int:
     parser.add_argument("--circle-points", type=int, default=2000)
     parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                         help="time with the wall clock (default) or this process's CPU time (a loaded machine)")
+    parser.add_argument("--stages", action="store_true", help="print the batched solver's time per stage")
     args = parser.parse_args()
     clock = time.perf_counter if args.clock == "wall" else time.process_time
     loaded = load_scenario(args.scenario)
@@ -220,6 +273,9 @@ def main() -> int:
     robot = load_sawyer()
     paths = {f"{args.scenario} path": (np.asarray(path.position), np.asarray(path.quat)),
              f"{args.circle_points}-point circle": circle_path(args.circle_points)}
+    if args.stages:
+        stage_profile(robot, paths, args.trials)
+        return 0
     try:
         arm = rtb_arm(robot)
     except ImportError:
