@@ -458,11 +458,9 @@ class PathIK:
                            progress: Callable[[int], None] | None = None) -> IKResult:
         """:meth:`solve_path_sequential`'s solutions, in vectorised passes:
 
-        1. a backbone, solved in turn as the sequential solver does: every ``BATCH_STRIDE``-th waypoint, the
-           last one, and both ends of every jump in the path (a pose step over ``JUMP_POSITION`` m or
-           ``JUMP_ANGLE`` rad). The warm start (and posture target) is the previous reachable backbone
-           solution moved by J⁺Δx, Δx the pose change along the path since (none across a jump, where it is
-           the previous solution itself, as in the sequential solver);
+        1. a backbone, solved in turn as the sequential solver does (warm start = the previous reachable
+           backbone solution): every ``BATCH_STRIDE``-th waypoint, the last one, and both ends of every
+           jump in the path (a pose step over ``JUMP_POSITION`` m or ``JUMP_ANGLE`` rad);
         2. the waypoints between, dividing the spacing by ``BATCH_SPLIT`` each pass: each starts from the linear
            interpolation (in path length) of its two nearest solved neighbours, which is also its posture
            target, and takes up to ``BATCH_ITERATIONS`` QP steps, all waypoints of the pass at once
@@ -521,44 +519,34 @@ class PathIK:
         backbone[-1] = True
         backbone[np.flatnonzero(jump)] = True
         backbone[np.flatnonzero(jump) + 1] = True
-        warm = np.array(q_start, dtype=float)
         reachable = np.zeros(n, dtype=bool)
         order = np.flatnonzero(backbone)
         # in turn, taking every converged solution as reachable; then the collision check of all at once, and
-        # from the first one in collision on (its successors started from it), again with the check in turn
-        summed = np.concatenate([np.zeros((1, 6)), np.cumsum(steps, axis=0)])
-        jumps = np.concatenate([[0], np.cumsum(jump)])
-        previous = -1
-        for i in order:
-            start = warm.copy()
-            if previous >= 0 and jumps[i] == jumps[previous]:  # a first-order step along the path
-                jac = self.jacobian(warm)
-                gram, step = jac @ jac.T, np.empty(6)
-                if mujoco.mju_cholFactor(gram, 0.0) == 6:  # J⁺Δx = Jᵀ (J Jᵀ)⁻¹ Δx
-                    mujoco.mju_cholSolve(step, gram, summed[i] - summed[previous])
-                    start[self.arm] += jac.T @ step
-            q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
-                                                                   start)
-            q_all[i] = q
-            converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
-            solved[i] = True
-            if converged[i]:
-                warm = q
-                previous = i
-        finish_all(order)
-        hit = np.flatnonzero(converged[order] & ~reachable[order])
-        if len(hit):
-            earlier = order[:hit[0]][reachable[order[:hit[0]]]]
-            warm = q_all[earlier[-1]].copy() if len(earlier) else np.array(q_start, dtype=float)
-            for i in order[hit[0] + 1:]:
-                collision[i] = ""
+        # from the first one in collision on (its successors started from it) again, with the check in turn
+
+        def backbone_from(first: int, warm: np.ndarray, check: bool) -> None:
+            """Solve ``order[first:]`` in turn, the first from ``warm``; ``check``: the collision check of each
+            in turn, else every converged one taken as reachable."""
+            for i in order[first:]:
                 q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
                                                                        warm.copy())
                 q_all[i] = q
                 converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
-                reachable[i] = finish(i)
-                if reachable[i]:
+                solved[i] = True
+                collision[i] = ""
+                ok = finish(i) if check else bool(converged[i])
+                if check:
+                    reachable[i] = ok
+                if ok:
                     warm = q
+
+        backbone_from(0, np.array(q_start, dtype=float), check=False)
+        finish_all(order)
+        hit = np.flatnonzero(converged[order] & ~reachable[order])
+        if len(hit):  # from the first one in collision on, again, with the check in turn
+            earlier = order[:hit[0]][reachable[order[:hit[0]]]]
+            backbone_from(hit[0] + 1, q_all[earlier[-1]].copy() if len(earlier) else np.array(q_start, dtype=float),
+                          check=True)
         if progress is not None:
             progress(int(solved.sum()))
         # 2. the passes between

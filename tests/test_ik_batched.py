@@ -191,3 +191,29 @@ def test_fast_report_figures_equal_the_eigendecomposition(robot, start):
         assert fast.max_unexplained_step == pytest.approx(slow.max_unexplained_step, rel=1e-9, abs=1e-12)
         assert fast.max_joint_step == slow.max_joint_step
     assert len(slow.branch_flips) == 1
+
+
+def test_batched_reports_the_same_collisions(robot, start):
+    """Out to a pose where the forearm touches the head and back: the waypoints in collision are those of the
+    sequential solver, but where the sequential contact is under 0.5 mm deep at the edges (the redundant joint
+    settles a little differently); every waypoint the batched solver keeps is free of contact by mj_collision."""
+    m = 150
+    a = np.linspace(0.0, 1.0, m)[:, None]
+    near, far = np.array([0.6, 0.0, 0.35]), np.array([0.2, -0.2, 0.3])
+    position = np.vstack([near * (1 - a) + far * a, far * (1 - a) + near * a])
+    quat = np.tile(tool_down_quat(), (2 * m, 1))
+    ik = PathIK(robot)
+    sequential = ik.solve_path(position, quat, start, batched=False)
+    batched = ik.solve_path(position, quat, start, batched=True)
+    in_collision = {int(i) for i in sequential.report.unreachable_indices}
+    assert len(in_collision) > 5 and all(sequential.report.collision[i] for i in in_collision)
+    differ = in_collision ^ {int(i) for i in batched.report.unreachable_indices}
+    for i in differ:
+        depth = float(sequential.report.collision[i].split()[-3])
+        assert i in in_collision and depth < 0.5, (i, sequential.report.collision[i])
+    data = mujoco.MjData(robot.model)
+    for q in batched.q:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(robot.model, data)
+        mujoco.mj_collision(robot.model, data)
+        assert all(data.contact[k].dist >= 0 for k in range(data.ncon))
