@@ -1115,7 +1115,7 @@ class ContactScreen:
         self.pairs = screened
         used = sorted({g for pair in screened for g in pair})
         self._column = {g: c for c, g in enumerate(used)}
-        self._used = used
+        self.geoms = used
         sphere = [(g1, g2) for g1, g2 in screened if plane not in (model.geom_type[g1], model.geom_type[g2])]
         self._sphere_a = np.array([self._column[a] for a, _ in sphere], dtype=int)
         self._sphere_b = np.array([self._column[b] for _, b in sphere], dtype=int)
@@ -1151,16 +1151,22 @@ class ContactScreen:
         except mujoco.FatalError:
             return False
 
+    def centres(self, frames: list) -> np.ndarray:
+        """World positions (G, 3, N) of the screened geoms (``geoms`` order) in the configurations of ``frames``."""
+        n = frames[0][0].shape[1]
+        centres = np.empty((len(self.geoms), 3, n))
+        for c, g in enumerate(self.geoms):
+            k, offset, _ = self._geoms[g]
+            centres[c] = offset[:, None] if k < 0 else frames[k][0] + _soa_apply(frames[k][1], offset)
+        return centres
+
     def may_touch(self, frames: list) -> np.ndarray:
         """(N,) bool: the configurations whose ``frames`` (from ``ArmChain.site(..., frames=...)``) MuJoCo
         must test; the others have no contact with negative distance."""
         n = frames[0][0].shape[1]
         if self.always or self.checked:
             return np.ones(n, dtype=bool)
-        centres = np.empty((len(self._used), 3, n))
-        for g, c in self._column.items():
-            k, offset, _ = self._geoms[g]
-            centres[c] = offset[:, None] if k < 0 else frames[k][0] + _soa_apply(frames[k][1], offset)
+        centres = self.centres(frames)
         out = np.zeros(n, dtype=bool)
         if len(self._sphere_a):
             d = centres[self._sphere_a] - centres[self._sphere_b]

@@ -217,3 +217,25 @@ def test_batched_reports_the_same_collisions(robot, start):
         mujoco.mj_kinematics(robot.model, data)
         mujoco.mj_collision(robot.model, data)
         assert all(data.contact[k].dist >= 0 for k in range(data.ncon))
+
+
+def test_contact_screen_geoms_are_where_mujoco_puts_them(robot):
+    """The screen's geom centres, from the batched FK frames and offsets fixed at the start, equal MuJoCo's
+    geom_xpos in random configurations (head turned)."""
+    ik = PathIK(robot)
+    ik._arm_chain()
+    q_start = robot.neutral_q.copy()
+    q_start[robot.joint_names.index("head_pan")] = -0.4
+    rng = np.random.default_rng(8)
+    q = np.tile(q_start, (20, 1))
+    q[:, ik.arm] = rng.uniform(robot.lower[ik.arm], robot.upper[ik.arm], (20, len(ik.arm)))
+    screen = ik._screen(q_start)
+    frames: list = []
+    ik._chain.site(q, jacobian=False, frames=frames)
+    centres = screen.centres(frames)
+    assert len(screen.geoms) > 5
+    data = mujoco.MjData(robot.model)
+    for i in range(len(q)):
+        data.qpos[:] = q[i]
+        mujoco.mj_kinematics(robot.model, data)
+        np.testing.assert_allclose(centres[:, :, i], data.geom_xpos[screen.geoms], atol=1e-12)
