@@ -45,6 +45,7 @@ Quaternions are w, x, y, z (MuJoCo order).
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
@@ -60,10 +61,15 @@ from sawyer_trace.scenario import IKConfig
 
 Orientation = Literal["full", "axis"]
 
-#: Batched solver (:meth:`PathIK.solve_path_batched`): backbone spacing (waypoints; halved each pass, a power
-#: of two), QP steps per pass, and the pose step that makes a jump (both ends go into the backbone).
+#: Contact screens (:class:`ContactScreen`) per model and values of its joints other than the arm's.
+_SCREENS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+#: Batched solver (:meth:`PathIK.solve_path_batched`): backbone spacing (waypoints; divided by ``BATCH_SPLIT``
+#: each pass, a power of it), QP steps per pass, and the pose step that makes a jump (both ends go into the
+#: backbone).
 BATCH_STRIDE = 16
 BATCH_ITERATIONS = 4
+BATCH_SPLIT = 4
 JUMP_POSITION = 0.01  # m
 JUMP_ANGLE = math.radians(5.0)
 
@@ -387,7 +393,7 @@ class PathIK:
                  else np.einsum("nij,nj->ni", rot_t, direction))
             W = np.concatenate([W, self.axis_cost * (-_skew(d) @ body[:, 3:])], axis=1)
             w = np.concatenate([w, -self.axis_cost * (self._axis - d)], axis=1)
-        H = np.einsum("nki,nkj->nij", W, W)
+        H = W.transpose(0, 2, 1) @ W
         n = H.shape[1]
         H[:, np.arange(n), np.arange(n)] += (self._base_damping + mu)[:, None]
         q_arm = q[:, self.arm]
@@ -455,15 +461,27 @@ class PathIK:
         1. a backbone, solved in turn as the sequential solver does (warm start = the previous reachable
            backbone solution): every ``BATCH_STRIDE``-th waypoint, the last one, and both ends of every
            jump in the path (a pose step over ``JUMP_POSITION`` m or ``JUMP_ANGLE`` rad);
-        2. the waypoints between, halving the spacing each pass: each starts from the linear interpolation
-           (in path length) of its two nearest solved neighbours, which is also its posture target, and takes
-           up to ``BATCH_ITERATIONS`` QP steps, all waypoints of the pass at once (:meth:`batch_step`);
+        2. the waypoints between, dividing the spacing by ``BATCH_SPLIT`` each pass: each starts from the linear
+           interpolation (in path length) of its two nearest solved neighbours, which is also its posture
+           target, and takes up to ``BATCH_ITERATIONS`` QP steps, all waypoints of the pass at once
+           (:meth:`batch_step`);
         3. repair, in path order, with the sequential warm start from the previous reachable solution: the
            waypoints the passes left unconverged, and every branch flip the report finds, going on from a
            repaired waypoint until the solutions meet the batched ones again.
 
-        Collisions are checked at every converged solution, as in the sequential solver.
+        Collisions are checked at every converged solution, as in the sequential solver. A waypoint in
+        collision is no warm start and no neighbour to interpolate from; as that is rare, the passes first take
+        every converged solution as reachable and check all of them at the end at once (:class:`ContactScreen`,
+        then MuJoCo where it cannot rule a contact out); only if one is in collision is the path solved again
+        with the check after each pass.
         """
+        result = self._solve_path_batched(position, quat, q_start, progress, check_late=True)
+        if result is None:
+            result = self._solve_path_batched(position, quat, q_start, progress, check_late=False)
+        return result
+
+    def _solve_path_batched(self, position, quat, q_start, progress, check_late: bool) -> IKResult | None:
+        """:meth:`solve_path_batched`; ``check_late``: the collision check at the end, None if one is found."""
         position = np.asarray(position, dtype=float)
         quat = np.asarray(quat, dtype=float)
         n = len(position)
@@ -483,6 +501,15 @@ class PathIK:
                 collision[i] = self._contacts(q_all[i])
             return bool(converged[i] and not collision[i])
 
+        def finish_all(indices: np.ndarray) -> None:
+            """:func:`finish` for converged waypoints at once: MuJoCo only where the screen cannot rule a contact
+            out."""
+            indices = indices[converged[indices]]
+            if self.check_collisions and len(indices) and not check_late:
+                for i in indices[self._may_touch(q_all[indices], q_start)]:
+                    collision[i] = self._contacts(q_all[i])
+            reachable[indices] = [not collision[i] for i in indices]
+
         # 1. the backbone
         steps = pose_steps(position, quat) if n > 1 else np.zeros((0, 6))
         jump = ((np.linalg.norm(steps[:, :3], axis=1) > JUMP_POSITION)
@@ -492,24 +519,41 @@ class PathIK:
         backbone[-1] = True
         backbone[np.flatnonzero(jump)] = True
         backbone[np.flatnonzero(jump) + 1] = True
-        warm = np.array(q_start, dtype=float)
         reachable = np.zeros(n, dtype=bool)
-        for i in np.flatnonzero(backbone):
-            q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
-                                                                   warm.copy())
-            q_all[i] = q
-            converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
-            solved[i] = True
-            reachable[i] = finish(i)
-            if reachable[i]:
-                warm = q
+        order = np.flatnonzero(backbone)
+        # in turn, taking every converged solution as reachable; then the collision check of all at once, and
+        # from the first one in collision on (its successors started from it) again, with the check in turn
+
+        def backbone_from(first: int, warm: np.ndarray, check: bool) -> None:
+            """Solve ``order[first:]`` in turn, the first from ``warm``; ``check``: the collision check of each
+            in turn, else every converged one taken as reachable."""
+            for i in order[first:]:
+                q, iterations[i], pos_err[i], ori_err[i] = self._solve(targets[i], target_mats[i], directions[i],
+                                                                       warm.copy())
+                q_all[i] = q
+                converged[i] = pos_err[i] <= self.position_tolerance and ori_err[i] <= self.orientation_tolerance
+                solved[i] = True
+                collision[i] = ""
+                ok = finish(i) if check else bool(converged[i])
+                if check:
+                    reachable[i] = ok
+                if ok:
+                    warm = q
+
+        backbone_from(0, np.array(q_start, dtype=float), check=False)
+        finish_all(order)
+        hit = np.flatnonzero(converged[order] & ~reachable[order])
+        if len(hit):  # from the first one in collision on, again, with the check in turn
+            earlier = order[:hit[0]][reachable[order[:hit[0]]]]
+            backbone_from(hit[0] + 1, q_all[earlier[-1]].copy() if len(earlier) else np.array(q_start, dtype=float),
+                          check=True)
         if progress is not None:
             progress(int(solved.sum()))
         # 2. the passes between
         length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(steps, axis=1))])
         stride = BATCH_STRIDE
         while stride > 1:
-            stride //= 2
+            stride = max(stride // BATCH_SPLIT, 1)
             new = np.flatnonzero(~solved & (np.arange(n) % stride == 0))
             known = np.flatnonzero(reachable)
             if len(new) and len(known):
@@ -526,24 +570,29 @@ class PathIK:
                                                     posture, BATCH_ITERATIONS)
                 q_all[new], converged[new], iterations[new], pos_err[new], ori_err[new] = q, ok, taken, pe, oe
                 solved[new] = True
-                for i in new[ok]:
-                    reachable[i] = finish(i)
+                finish_all(new)
             if progress is not None:
                 progress(int(solved.sum()))
         # 3. repair: what the passes left unconverged, in path order, from the previous reachable solution
         self._repair(np.flatnonzero(~converged), q_all, converged, reachable, pos_err, ori_err,
                      iterations, collision, targets, target_mats, directions, q_start, finish)
         jacobians = np.empty((n, 6, len(self.arm)))
-        _, _, jacobians[:] = self._chain.site(q_all)
+        frames: list = []
+        _, _, jacobians[:] = self._chain.site(q_all, frames=frames)
+        if check_late and self.check_collisions:
+            for i in np.flatnonzero(converged & self._screen(q_start).may_touch(frames)):
+                collision[i] = self._contacts(q_all[i])
+                if collision[i]:
+                    return None
         report = self._report(position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
-                              tuple(collision))
+                              tuple(collision), fast=True)
         if len(report.branch_flips):  # a pass may have landed on another branch: redo those in turn
             changed = self._repair(report.branch_flips, q_all, converged, reachable, pos_err, ori_err, iterations,
                                    collision, targets, target_mats, directions, q_start, finish, follow=True)
             if changed:
                 _, _, jacobians[:] = self._chain.site(q_all)
                 report = self._report(position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
-                                      tuple(collision))
+                                      tuple(collision), fast=True)
         if progress is not None:
             progress(n)
         keep = report.reachable
@@ -577,6 +626,23 @@ class PathIK:
                 i += 1
         return changed
 
+    def _may_touch(self, q: np.ndarray, q_start: np.ndarray) -> np.ndarray:
+        """(N,) bool: the configurations ``q`` (N, nq; the other joints as in ``q_start``) in which MuJoCo may
+        find a contact (:class:`ContactScreen`, one per model and values of the other joints)."""
+        frames: list = []
+        self._chain.site(q, jacobian=False, frames=frames)
+        return self._screen(q_start).may_touch(frames)
+
+    def _screen(self, q_start: np.ndarray) -> ContactScreen:
+        """The :class:`ContactScreen` of the arm with its other joints as in ``q_start`` (kept per model)."""
+        others = np.ones(self.model.nq, dtype=bool)
+        others[self.model.jnt_qposadr[self.arm]] = False
+        key = (self.site_id, *np.asarray(q_start, dtype=float)[others].tolist())
+        screens = _SCREENS.setdefault(self.model, {})
+        if key not in screens:
+            screens[key] = ContactScreen(self.model, self._chain, np.asarray(q_start, dtype=float))
+        return screens[key]
+
     def _contacts(self, q: np.ndarray) -> str:
         """'' when collision-free at ``q``, else the deepest contact as 'body1/body2 N mm'."""
         model, data = self.model, self.data
@@ -605,14 +671,32 @@ class PathIK:
         return self._jac[:, self.arm]
 
     def _report(self, position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
-                collision) -> IKReport:
+                collision, fast: bool = False) -> IKReport:
+        """The path figures. ``fast`` (the batched solver): the same figures from :func:`jacobian_figures`
+        (linear solves, and an eigenproblem only where the smallest singular value may be); else from one
+        eigendecomposition of J Jᵀ per waypoint (the sequential solver's figures, unchanged)."""
         reachable = converged & np.array([not c for c in collision], dtype=bool)
         index = np.nonzero(reachable)[0]
         flips = np.zeros(0, dtype=int)
         max_step = max_unexplained = 0.0
         limit_distance, limit_joint, limit_index = math.inf, "", -1
         sigma, sigma_index = math.inf, -1
-        if len(index):
+        figures = None
+        if len(index) > 1 and fast:
+            q = q_all[index][:, self.arm]
+            figures = jacobian_figures(jacobians[index], pose_steps(position[index], quat[index]))
+        if figures is not None:
+            predicted, k, sigma = figures
+            unexplained = np.abs(np.diff(q, axis=0) - predicted).max(axis=1)
+            flips = index[1:][unexplained > self.flip_threshold]
+            max_step = float(np.abs(np.diff(q, axis=0)).max())
+            max_unexplained = float(unexplained.max())
+            distance = np.minimum(q - self.lower, self.upper - q)
+            k_limit, j = np.unravel_index(np.argmin(distance), distance.shape)
+            limit_distance, limit_joint, limit_index = float(distance[k_limit, j]), self.arm_names[j], \
+                int(index[k_limit])
+            sigma_index = int(index[k])
+        elif len(index):
             q = q_all[index][:, self.arm]
             jac = jacobians[index]
             # J = U Σ Vᵀ (6 x 7): J Jᵀ = U Σ² Uᵀ gives U and σ² (a 6x6 symmetric eigenproblem, cheaper than
@@ -638,6 +722,62 @@ class PathIK:
                         branch_flips=flips, max_joint_step=max_step, max_unexplained_step=max_unexplained,
                         min_limit_distance=limit_distance, min_limit_joint=limit_joint, min_limit_index=limit_index,
                         min_singular_value=sigma, min_singular_index=sigma_index)
+
+
+def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, int, float] | None:
+    """For M >= 2 Jacobians ``jac`` (M, 6, n) of full row rank and the M-1 pose ``steps`` (M-1, 6) between them:
+    the trapezoidal joint steps ½(J⁺ᵢ + J⁺ᵢ₊₁)·Δxᵢ (M-1, n) of :func:`unexplained_joint_steps`, and where the
+    smallest singular value of all is, and its value. None when a J Jᵀ is singular (use the SVD instead).
+
+    J⁺Δx = Jᵀ X Δx with X = (J Jᵀ)⁻¹ = L⁻ᵀ L⁻¹ from the Cholesky factor L (batched). The smallest
+    singular value of J is 1/√λmax(X): λmax(X) lies between the Rayleigh quotient of X at a vector after a
+    few power steps and ‖X⁴‖_F^¼ (at most 6^⅛ above it), so only the waypoints whose bound interval reaches
+    below the best upper bound get an exact eigenvalue solve.
+    """
+    m = len(jac)
+    a = jac @ jac.transpose(0, 2, 1)
+    try:
+        lower = np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        return None
+    factor = _lower_inverse(lower.transpose(1, 2, 0))  # L⁻¹, (6, 6, M)
+    if not np.isfinite(factor).all():
+        return None
+    factor = factor.transpose(2, 0, 1)
+    inverse = factor.transpose(0, 2, 1) @ factor  # X = L⁻ᵀ L⁻¹
+    rhs = np.zeros((m, 6, 2))
+    rhs[1:, :, 0] = steps  # Δx_{i-1} at waypoint i
+    rhs[:-1, :, 1] = steps  # Δx_i at waypoint i
+    image = jac.transpose(0, 2, 1) @ (inverse @ rhs)  # (M, n, 2): J⁺ᵢΔx_{i-1}, J⁺ᵢΔxᵢ
+    predicted = 0.5 * (image[:-1, :, 1] + image[1:, :, 0])
+    v = np.ones((m, 6))
+    for _ in range(4):
+        v = np.einsum("nij,nj->ni", inverse, v)
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+    rayleigh = np.einsum("ni,nij,nj->n", v, inverse, v)  # <= λmax(X)
+    square = inverse @ inverse
+    fourth = square @ square
+    upper = np.sqrt(np.sqrt(np.sqrt(np.einsum("nij,nij->n", fourth, fourth))))  # ||X⁴||_F^¼ >= λmax(X)
+    if not (np.isfinite(upper).all() and (rayleigh > 0).all()):
+        return None
+    candidates = np.flatnonzero(upper >= rayleigh.max())
+    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(a[candidates])[:, 0], 0.0))
+    k = int(np.argmin(smallest))
+    return predicted, int(candidates[k]), float(smallest[k])
+
+
+def _lower_inverse(lower: np.ndarray) -> np.ndarray:
+    """Inverses of lower-triangular matrices (k, k, M) by forward substitution, vectorised over M."""
+    k = lower.shape[0]
+    out = np.zeros_like(lower)
+    for i in range(k):
+        out[i, i] = 1.0 / lower[i, i]
+        for j in range(i):
+            total = lower[i, j] * out[j, j]
+            for t in range(j + 1, i):
+                total = total + lower[i, t] * out[t, j]
+            out[i, j] = -total * out[i, i]
+    return out
 
 
 def pose_steps(position: np.ndarray, quat: np.ndarray) -> np.ndarray:
@@ -719,7 +859,7 @@ def se3_rminus_jlog(target_rot, target_pos, rot, pos) -> tuple[np.ndarray, np.nd
     """For N frames (R, p) and targets (R*, p*): mink's ``target.minus(frame)`` = log(frame⁻¹ target) (N, 6),
     tangent order [v, ω], and ``jlog(target⁻¹ frame)`` (N, 6, 6), the inverse right Jacobian of SE(3) at
     log(target⁻¹ frame) = −log(frame⁻¹ target). ``tests/test_ik.py`` checks both against mink's own."""
-    rel_rot = np.einsum("nji,njk->nik", rot, target_rot)  # Rᵀ R*
+    rel_rot = rot.transpose(0, 2, 1) @ target_rot  # Rᵀ R*
     rel_pos = np.einsum("nji,nj->ni", rot, target_pos - pos)  # Rᵀ (p* − p)
     phi = _so3_log(rel_rot)
     theta = np.linalg.norm(phi, axis=1)
@@ -770,6 +910,8 @@ class ArmChain:
             chain.append(int(b))
             b = model.body_parentid[b]
         self.steps = []
+        self.bodies = list(reversed(chain))  # the body of each step, world to site
+        self.folds = []  # per step F_b: the step's frame is (body position, body rotation · F_b)
         previous = np.eye(3)
         adrs = []
         for b in reversed(chain):
@@ -777,6 +919,7 @@ class ArmChain:
             if n == 0:
                 self.steps.append((previous.T @ _quat_matrix(model.body_quat[b]) @ previous,
                                    previous.T @ model.body_pos[b], -1))
+                self.folds.append(previous)
                 continue
             j = model.body_jntadr[b]
             if n != 1 or model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or model.jnt_pos[j].any():
@@ -785,6 +928,7 @@ class ArmChain:
             self.steps.append((previous.T @ _quat_matrix(model.body_quat[b]) @ frame, previous.T @ model.body_pos[b],
                                int(model.jnt_qposadr[j])))
             adrs.append(int(model.jnt_qposadr[j]))
+            self.folds.append(frame)
             previous = frame
         if sorted(adrs) != sorted(int(model.jnt_qposadr[j]) for j in joints):
             raise ValueError("the chain to the site does not move exactly the arm joints")
@@ -793,36 +937,248 @@ class ArmChain:
         self.site_offset = previous.T @ model.site_pos[site_id]
         self.site_rotation = previous.T @ _quat_matrix(model.site_quat[site_id])
 
-    def site(self, qpos: np.ndarray, jacobian: bool = True):
-        """Site position (N, 3), rotation (N, 3, 3) and world Jacobian (N, 6, n_arm) or None."""
+    def site(self, qpos: np.ndarray, jacobian: bool = True, frames: list | None = None):
+        """Site position (N, 3), rotation (N, 3, 3) and world Jacobian (N, 6, n_arm) or None. ``frames``, a
+        list, gets each step's frame, "structure of arrays": position (3, N), folded rotation (3, 3, N) (see
+        ``folds``).
+
+        Computed in that layout (each batched 3x3 product is a few vectorised multiply-adds over N, skipping
+        the zeros of the constants): the same transforms as ``mj_kinematics`` to rounding."""
         n = len(qpos)
-        rot = np.broadcast_to(np.eye(3), (n, 3, 3))
-        pos = np.zeros((n, 3))
+        rot = None  # (3, 3, N); before the first joint the constant ``fixed`` (3, 3)
+        fixed = np.eye(3)
+        pos = np.zeros(3)
         axes, origins = [], []
+        angles = qpos.T
         for constant, offset, adr in self.steps:
-            pos = pos + rot @ offset
-            rot = rot @ constant
+            if rot is None:
+                pos = pos + fixed @ offset
+                fixed = fixed @ constant
+            else:
+                pos = pos + _soa_apply(rot, offset)
+                rot = _soa_rotate(rot, constant)
             if adr >= 0:
-                c, s = np.cos(qpos[:, adr]), np.sin(qpos[:, adr])
-                x, y = rot[:, :, 0].copy(), rot[:, :, 1]
-                rot = np.stack([x * c[:, None] + y * s[:, None], y * c[:, None] - x * s[:, None], rot[:, :, 2]], axis=2)
-                axes.append(rot[:, :, 2])
+                c, s = np.cos(angles[adr]), np.sin(angles[adr])
+                if rot is None:  # the first joint: its frame is the constant one turned about z
+                    rot = np.empty((3, 3, n))
+                    rot[:, 0] = fixed[:, 0:1] * c + fixed[:, 1:2] * s
+                    rot[:, 1] = fixed[:, 1:2] * c - fixed[:, 0:1] * s
+                    rot[:, 2] = fixed[:, 2:3]
+                    pos = np.broadcast_to(pos[:, None], (3, n))
+                else:
+                    x, y = rot[:, 0], rot[:, 1]
+                    turned = np.empty_like(rot)
+                    turned[:, 0] = x * c + y * s
+                    turned[:, 1] = y * c - x * s
+                    turned[:, 2] = rot[:, 2]
+                    rot = turned
+                axes.append(rot[:, 2])
                 origins.append(pos)
-        site_pos = pos + rot @ self.site_offset
-        site_rot = rot @ self.site_rotation
+            if frames is not None:
+                if rot is None:
+                    frames.append((np.broadcast_to(pos[:, None], (3, n)),
+                                   np.broadcast_to(fixed[:, :, None], (3, 3, n))))
+                else:
+                    frames.append((pos, rot))
+        site_pos = pos + _soa_apply(rot, self.site_offset)
+        site_rot = _soa_rotate(rot, self.site_rotation)
+        site_pos_n, site_rot_n = site_pos.T, site_rot.transpose(2, 0, 1)
         if not jacobian:
-            return site_pos, site_rot, None
-        jac = np.empty((n, 6, len(axes)))
+            return site_pos_n, site_rot_n, None
+        jac = np.empty((6, len(axes), n))
         for column, z, o in zip(self.columns, axes, origins):
-            r = site_pos - o  # z x r, written out (np.cross is slow on small rows)
-            jac[:, 0, column] = z[:, 1] * r[:, 2] - z[:, 2] * r[:, 1]
-            jac[:, 1, column] = z[:, 2] * r[:, 0] - z[:, 0] * r[:, 2]
-            jac[:, 2, column] = z[:, 0] * r[:, 1] - z[:, 1] * r[:, 0]
-            jac[:, 3:, column] = z
-        return site_pos, site_rot, jac
+            r = site_pos - o  # z x r, written out
+            jac[0, column] = z[1] * r[2] - z[2] * r[1]
+            jac[1, column] = z[2] * r[0] - z[0] * r[2]
+            jac[2, column] = z[0] * r[1] - z[1] * r[0]
+            jac[3:, column] = z
+        return site_pos_n, site_rot_n, jac.transpose(2, 0, 1)
+
+
+def _soa_apply(rot: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    """rot (3, 3, N) @ a constant vec (3,) -> (3, N), skipping zero entries."""
+    out = None
+    for j in range(3):
+        if vec[j] != 0.0:
+            term = rot[:, j] * vec[j]
+            out = term if out is None else out + term
+    return np.zeros(rot.shape[::2]) if out is None else out
+
+
+def _soa_rotate(rot: np.ndarray, const: np.ndarray) -> np.ndarray:
+    """rot (3, 3, N) @ const (3, 3) -> (3, 3, N), skipping zero entries of ``const``."""
+    out = np.empty_like(rot)
+    for k in range(3):
+        column = None
+        for j in range(3):
+            if const[j, k] != 0.0:
+                term = rot[:, j] * const[j, k]
+                column = term if column is None else column + term
+        out[:, k] = 0.0 if column is None else column
+    return out
 
 
 def _quat_matrix(quat: np.ndarray) -> np.ndarray:
     out = np.empty(9)
     mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
     return out.reshape(3, 3)
+
+
+class ContactScreen:
+    """An exact screen in numpy before MuJoCo's collision test: which configurations of the arm *may* have a
+    contact with negative distance, so that MuJoCo (:meth:`PathIK._contacts`) runs only for those.
+
+    The geom pairs are the ones MuJoCo's collision detection can test (contype/conaffinity, different weld
+    bodies, the parent filter, the model's excludes, plus its explicit pairs). Every other joint than the arm's
+    keeps its value of ``q_ref`` (the path's start), so each collision geom is fixed in the frame of one step
+    of :class:`ArmChain` (its nearest ancestor on the chain) or in the world. A pair fixed in one frame, or
+    moved relative to each other by one arm joint only, is decided here once: MuJoCo's ``mj_geomDistance``
+    over the joint's whole turn (``SAMPLES`` angles; between two samples no point of the moving geom moves
+    more than ρ·δ/2, ρ its farthest reach from the axis) either keeps it clear by more than that (the pair
+    is left out) or not (MuJoCo checks it every time). The other pairs are screened per configuration with
+    MuJoCo's own bounding spheres (``geom_rbound``; a plane is a half-space): a pair whose spheres are
+    apart cannot penetrate. ``tests/test_ik_batched.py`` checks the screen against ``mj_collision``.
+    """
+
+    SAMPLES = 120
+    SLACK = 1e-4  # m, beyond the sampling bound, for the distance query's own tolerance
+
+    def __init__(self, model: mujoco.MjModel, chain: ArmChain, q_ref: np.ndarray):
+        flags = int(model.opt.disableflags)
+        self.always = bool(flags & (int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+                                    | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)))  # then: no screen
+        data = mujoco.MjData(model)
+        data.qpos[:] = q_ref
+        mujoco.mj_kinematics(model, data)
+        step_of = {b: k for k, b in enumerate(chain.bodies)}
+        weld, parent = model.body_weldid, model.body_parentid
+
+        def anchor(body: int) -> int:
+            while body != 0 and body not in step_of:
+                body = int(parent[body])
+            return step_of.get(body, -1)
+
+        geoms = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
+        excluded = {(int(s) >> 16, int(s) & 0xFFFF) for s in model.exclude_signature}
+        filter_parent = not flags & int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+        pairs = set()
+        for i, g1 in enumerate(geoms):
+            for g2 in geoms[i + 1:]:
+                if not (model.geom_contype[g1] & model.geom_conaffinity[g2]
+                        or model.geom_contype[g2] & model.geom_conaffinity[g1]):
+                    continue
+                b1, b2 = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
+                w1, w2 = int(weld[b1]), int(weld[b2])
+                if w1 == w2 or (min(b1, b2), max(b1, b2)) in excluded:
+                    continue
+                if filter_parent and w1 and w2 and (w1 == weld[parent[w2]] or w2 == weld[parent[w1]]):
+                    continue
+                pairs.add((g1, g2))
+        pairs |= {(min(a, b), max(a, b)) for a, b in zip(model.pair_geom1, model.pair_geom2)}
+        # each geom in the frame of its anchor step (folded rotation), from the kinematics at q_ref
+        frame_pos = [data.xpos[b] for b in chain.bodies]
+        frame_rot = [data.xmat[b].reshape(3, 3) @ f for b, f in zip(chain.bodies, chain.folds)]
+        joint_steps = [k for k, (_, _, adr) in enumerate(chain.steps) if adr >= 0]
+        plane = int(mujoco.mjtGeom.mjGEOM_PLANE)
+        self._geoms: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}  # g -> (anchor, offset, plane normal)
+
+        def local(g: int) -> tuple[int, np.ndarray, np.ndarray]:
+            if g not in self._geoms:
+                k = anchor(int(model.geom_bodyid[g]))
+                centre, normal = data.geom_xpos[g].copy(), data.geom_xmat[g].reshape(3, 3)[:, 2].copy()
+                if k >= 0:
+                    centre = frame_rot[k].T @ (centre - frame_pos[k])
+                    normal = frame_rot[k].T @ normal
+                self._geoms[g] = (k, centre, normal)
+            return self._geoms[g]
+
+        screened, self.checked = [], []  # checked: pairs MuJoCo must test every time
+        for g1, g2 in sorted(pairs):
+            types = (int(model.geom_type[g1]), int(model.geom_type[g2]))
+            if types == (plane, plane):
+                continue  # MuJoCo has no plane-plane test
+            (k1, _, _), (k2, _, _) = local(g1), local(g2)
+            lo, hi = sorted((k1, k2))
+            between = [k for k in joint_steps if lo < k <= hi]
+            if len(between) <= 1 and not self.always:
+                clear = self._clear_throughout(model, data, g1, g2, between, chain, q_ref)
+                mujoco.mj_kinematics(model, data)  # back to q_ref (the sampling moved a joint)
+                if clear is True:
+                    continue
+                if clear is None:
+                    self.checked.append((g1, g2))
+                    continue
+            if plane not in types and min(model.geom_rbound[g1], model.geom_rbound[g2]) <= 0:
+                self.checked.append((g1, g2))
+                continue
+            screened.append((g1, g2))
+        self.pairs = screened
+        used = sorted({g for pair in screened for g in pair})
+        self._column = {g: c for c, g in enumerate(used)}
+        self.geoms = used
+        sphere = [(g1, g2) for g1, g2 in screened if plane not in (model.geom_type[g1], model.geom_type[g2])]
+        self._sphere_a = np.array([self._column[a] for a, _ in sphere], dtype=int)
+        self._sphere_b = np.array([self._column[b] for _, b in sphere], dtype=int)
+        self._sphere_r2 = np.array([(model.geom_rbound[a] + model.geom_rbound[b]) ** 2 for a, b in sphere])
+        self._planes = [(g1, g2) if model.geom_type[g1] == plane else (g2, g1) for g1, g2 in screened
+                        if plane in (model.geom_type[g1], model.geom_type[g2])]
+        self._rbound = model.geom_rbound
+
+    def _clear_throughout(self, model, data, g1, g2, between, chain, q_ref) -> bool | None:
+        """True: the pair is clear for every value of the one joint between them (or for the fixed relative
+        pose); None: it may touch; False: leave it to the per-configuration screen (a query failed)."""
+        fromto = np.zeros(6)
+        try:
+            if not between:
+                return True if mujoco.mj_geomDistance(model, data, g1, g2, 1.0, fromto) > self.SLACK else None
+            adr = chain.steps[between[0]][2]
+            joint = int(np.flatnonzero(model.jnt_qposadr == adr)[0])
+            axis, point = data.xaxis[joint].copy(), data.xanchor[joint].copy()
+            # the geom beyond the joint moves; its farthest reach from the axis
+            mover = g2 if self._geoms[g2][0] >= between[0] else g1
+            reach = float(np.linalg.norm(np.cross(data.geom_xpos[mover] - point, axis))) + model.geom_rbound[mover]
+            if model.geom_type[mover] == mujoco.mjtGeom.mjGEOM_PLANE or model.geom_rbound[mover] <= 0:
+                return False
+            delta = 2 * math.pi / self.SAMPLES
+            smallest = math.inf
+            for angle in np.arange(self.SAMPLES) * delta:
+                data.qpos[:] = q_ref
+                data.qpos[adr] = angle
+                mujoco.mj_kinematics(model, data)
+                smallest = min(smallest, mujoco.mj_geomDistance(model, data, g1, g2, 1.0, fromto))
+            data.qpos[:] = q_ref
+            return True if smallest > reach * delta / 2 + self.SLACK else None
+        except mujoco.FatalError:
+            return False
+
+    def centres(self, frames: list) -> np.ndarray:
+        """World positions (G, 3, N) of the screened geoms (``geoms`` order) in the configurations of ``frames``."""
+        n = frames[0][0].shape[1]
+        centres = np.empty((len(self.geoms), 3, n))
+        for c, g in enumerate(self.geoms):
+            k, offset, _ = self._geoms[g]
+            centres[c] = offset[:, None] if k < 0 else frames[k][0] + _soa_apply(frames[k][1], offset)
+        return centres
+
+    def may_touch(self, frames: list) -> np.ndarray:
+        """(N,) bool: the configurations whose ``frames`` (from ``ArmChain.site(..., frames=...)``) MuJoCo
+        must test; the others have no contact with negative distance."""
+        n = frames[0][0].shape[1]
+        if self.always or self.checked:
+            return np.ones(n, dtype=bool)
+        centres = self.centres(frames)
+        out = np.zeros(n, dtype=bool)
+        if len(self._sphere_a):
+            d = centres[self._sphere_a] - centres[self._sphere_b]
+            d *= d
+            out |= (d.sum(axis=1) <= self._sphere_r2[:, None]).any(axis=0)
+        for p, g in self._planes:
+            k, point, normal = self._geoms[p]
+            if k >= 0:
+                point = frames[k][0] + _soa_apply(frames[k][1], point)
+                normal = _soa_apply(frames[k][1], normal)
+                height = ((centres[self._column[g]] - point) * normal).sum(axis=0)
+            else:
+                height = normal @ (centres[self._column[g]] - point[:, None])
+            out |= height <= self._rbound[g]
+        return out
