@@ -207,6 +207,46 @@ def test_determinism_bit_identical_histories(circle, tmp_path):
     assert a == b
 
 
+class _Slow(Collect):
+    """A subscriber that takes 20 ms over some chunks (as a recorder encoding several at once) and can fail."""
+
+    def __init__(self, fail_at: int | None = None):
+        super().__init__()
+        self.fail_at = fail_at
+
+    def on_chunk(self, chunk):
+        import time
+
+        super().on_chunk(chunk)
+        if self.fail_at is not None and len(self.chunks) == self.fail_at:
+            raise RuntimeError("a subscriber failed")
+        if len(self.chunks) % 3 == 0:
+            time.sleep(0.02)
+
+
+def test_running_chunks_ahead_gives_the_one_thread_histories(tmp_path, monkeypatch):
+    """The simulation thread runs ahead of a slow subscriber and the history is that of stepping chunk after
+    chunk on one thread (SAWYER_TRACE_SIM_PIPELINE=0); a subscriber that raises stops the run and its thread."""
+    import threading
+
+    off = ["output.mcap=false", "output.video=false", "output.plots=false"]
+    slow = _Slow()
+    result = run_scenario(load_scenario("circle", off), tmp_path / "slow", progress=False, record=False,
+                          extra_subscribers=[slow])
+    monkeypatch.setenv("SAWYER_TRACE_SIM_PIPELINE", "0")
+    _, serial = _run("circle", tmp_path / "serial")
+    monkeypatch.delenv("SAWYER_TRACE_SIM_PIPELINE")
+    assert result.summary["ok"]
+    for name in ("time", "qpos", "qvel", "torque", "ee_pos", "q_ref"):
+        assert np.array_equal(slow.stack(name), serial.stack(name)), name
+    failing = _Slow(fail_at=4)
+    with pytest.raises(RuntimeError, match="a subscriber failed"):
+        run_scenario(load_scenario("circle", off), tmp_path / "failing", progress=False, record=False,
+                     extra_subscribers=[failing])
+    assert not [t for t in threading.enumerate() if t.name.startswith("sawyer-trace-sim")]
+    assert len(failing.chunks) == 4
+
+
 # ----------------------------------------------------------------------------- supervisor mode
 
 
