@@ -102,16 +102,21 @@ class ForkedRecorder:
         conn, self._conn = self._conn, None
         if conn is None:
             return []
+        unraised = None  # an error of the last calls, reported after the parent last looked
         try:
             conn.send([*(self._outbox if not self._failed else []), ("close", (summary,))])
             self._outbox = []
             while True:
                 kind, payload = conn.recv()
                 if kind == "closed":
+                    if unraised is not None:
+                        raise unraised
                     return payload
-                if kind == "error" and payload[1]:  # the error closing raised
-                    raise payload[0]
-                # an error reported during the run and not yet raised: it was, or will be, raised elsewhere
+                error, closing = payload
+                if closing:  # the error closing raised
+                    raise error
+                if not self._failed:
+                    self._failed, unraised = True, error
         except (BrokenPipeError, ConnectionResetError, EOFError):
             self._conn = conn
             self._died()
@@ -175,26 +180,27 @@ def _serve(conn, parent_end, make: Callable[[], object], context) -> None:
             inbox.put(None)
 
     threading.Thread(target=read, name="sawyer-trace-mcap-inbox", daemon=True).start()
-    recorder = make()
     failed = False
 
     def report(error: BaseException, closing: bool) -> None:
         with contextlib.suppress(OSError):
             conn.send(("error", (_portable(error), closing)))
 
+    recorder = None
     try:
+        recorder = make()
         recorder.on_start(context)
     except BaseException as error:
         failed = True
         report(error, False)
     while True:
         calls = inbox.get()
-        if calls is None:  # the parent was killed: leave the temporary file, as a killed run does
-            return
+        if calls is None:  # the parent was killed: end as it did, leaving the temporary file (no clean-up runs)
+            os._exit(0)
         for method, args in calls:
             if method == "close":
                 try:
-                    result = recorder.close(*args)
+                    result = recorder.close(*args) if recorder is not None else []
                 except BaseException as error:
                     report(error, True)
                 else:
