@@ -73,7 +73,7 @@ class ForkedRecorder:
     def start(self, context) -> None:
         """Fork the child and start its recorder with the run's ``context``."""
         fork = multiprocessing.get_context("fork")
-        parent, child = fork.Pipe()
+        parent, child = _pipes(fork)
         self._process = fork.Process(target=_serve, args=(child, parent, self._make, context), daemon=True,
                                      name="sawyer-trace-mcap")
         self._process.start()
@@ -154,6 +154,43 @@ class ForkedRecorder:
                 self._process.join(2)
 
 
+#: Bytes the pipe to the child holds (two chunks of the loop): a send returns at once while the child is busy.
+PIPE_BYTES = 1 << 20
+
+
+class _Channel:
+    """Two one-way pipes as one connection: ``send`` into one, ``recv`` and ``poll`` from the other."""
+
+    def __init__(self, receive, send):
+        self._receive, self._send = receive, send
+
+    def send(self, obj) -> None:
+        self._send.send(obj)
+
+    def recv(self):
+        return self._receive.recv()
+
+    def poll(self) -> bool:
+        return self._receive.poll()
+
+    def close(self) -> None:
+        self._receive.close()
+        self._send.close()
+
+
+def _pipes(fork) -> tuple[_Channel, _Channel]:
+    """The parent's and the child's end. The pipe down to the child is made to hold :data:`PIPE_BYTES`
+    where Linux allows it (a socket pair's buffer is capped lower), so the loop never waits on a send while
+    the recorder is busy."""
+    down_receive, down_send = fork.Pipe(duplex=False)
+    up_receive, up_send = fork.Pipe(duplex=False)
+    with contextlib.suppress(ImportError, AttributeError, OSError):
+        import fcntl
+
+        fcntl.fcntl(down_send.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+    return _Channel(up_receive, down_send), _Channel(down_receive, up_send)
+
+
 def _portable(error: BaseException) -> BaseException:
     """``error`` if it survives pickling, else a RuntimeError with its text (one line)."""
     import pickle
@@ -170,6 +207,7 @@ def _serve(conn, parent_end, make: Callable[[], object], context) -> None:
     parent is gone)."""
     parent_end.close()  # the fork's copy: the pipe must end when the parent does
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when the recording ends
+    sys.setswitchinterval(5e-4)  # the pipe's reader gets the GIL soon after a chunk arrives
     inbox: queue.SimpleQueue = queue.SimpleQueue()
 
     def read() -> None:  # the pipe is drained while the recorder works: the parent never waits on a send
