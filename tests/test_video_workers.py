@@ -110,7 +110,7 @@ def test_overlay_strips_cover_what_mujocos_own_line_geoms_cover(renderers, gl):
     points = tool + np.stack([0.12 * np.cos(angle), 0.12 * np.sin(angle), -0.1 + 0.02 * np.sin(5 * angle)], axis=1)
     points[150] = np.nan  # a pen-up break: the segments on either side are not drawn
     strips = FrameRenderer(model, RenderSettings(WIDTH, HEIGHT, "front", overlays=(Overlay("trail", TRAIL_RGBA),)))
-    reference = OffscreenRenderer(model, WIDTH, HEIGHT, "front", reflections=False)
+    reference = OffscreenRenderer(model, WIDTH, HEIGHT, "front", reflections=False, stacks=video_module.RENDER_STACKS)
     try:
         strips.extend({"trail": points})
         strips.draw(q, None, None, {"trail": len(points)}, {})

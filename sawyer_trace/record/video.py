@@ -74,6 +74,12 @@ WORKERS_ENV = "SAWYER_TRACE_VIDEO_WORKERS"
 #: Frames the listeners (the MCAP's camera channel) lag behind the simulation: older frames are handed on
 #: during the run, in order, waiting for the workers if need be; enough to keep many workers busy.
 LAG_FRAMES = 256
+#: ``vis.quality.numstacks`` of the video's render context: the subdivisions of MuJoCo's built-in spheres
+#: (latitude), cylinder sides and caps (MuJoCo's default: 16). At 8 the frames differ from 16's in a few
+#: hundred pixels of 307 200, by one level in all but a few edge pixels, for about a third less render time
+#: on a software renderer (docs/video.md).
+RENDER_STACKS = 8
+_OPAQUE_ALPHA = 0.995  # mjr_render draws a geom with a smaller alpha as transparent
 
 
 def _own_geom(geom) -> None:
@@ -125,6 +131,18 @@ def probe_gl() -> None:
     context.free()
 
 
+def _add_sphere(scene: mujoco.MjvScene, centre: np.ndarray, radius: float, rgba) -> bool:
+    """Append a sphere to ``scene``; False when it is full."""
+    if scene.ngeom >= scene.maxgeom:
+        return False
+    geom = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
+                        np.asarray(centre, dtype=float), _IDENTITY9, np.asarray(rgba, dtype=np.float32))
+    _own_geom(geom)
+    scene.ngeom += 1
+    return True
+
+
 _CURRENT_RENDERER = None  # the OffscreenRenderer whose context is current in this process
 
 
@@ -132,12 +150,14 @@ class OffscreenRenderer:
     """Renders ``model`` from one of its cameras into ``(height, width, 3)`` uint8 RGB frames.
 
     ``shadows`` turns MuJoCo's shadow maps on; ``reflections`` the floor's reflection (MuJoCo's
-    default, on here for compatibility); ``multisamples`` sets ``model.vis.quality.offsamples``
-    while the render context is made (restored after).
+    default, on here for compatibility); ``multisamples`` sets ``model.vis.quality.offsamples`` and
+    ``stacks`` (None: the model's) ``model.vis.quality.numstacks`` while the render context is made
+    (restored after).
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str, *,
-                 shadows: bool = False, multisamples: int = 0, max_geom: int = 10000, reflections: bool = True):
+                 shadows: bool = False, multisamples: int = 0, max_geom: int = 10000, reflections: bool = True,
+                 stacks: int | None = None):
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise UserError(f"{width}x{height} is larger than the model's offscreen buffer "
                             f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}", field="output.width")
@@ -148,12 +168,15 @@ class OffscreenRenderer:
         self.model = model
         self.width, self.height = width, height
         self._gl = open_gl_context(width, height)
-        saved = model.vis.quality.offsamples
-        model.vis.quality.offsamples = multisamples
+        quality = model.vis.quality
+        saved = quality.offsamples, quality.numstacks
+        quality.offsamples = multisamples
+        if stacks is not None:
+            quality.numstacks = int(stacks)
         try:
             self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         finally:
-            model.vis.quality.offsamples = saved
+            quality.offsamples, quality.numstacks = saved
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         global _CURRENT_RENDERER
         _CURRENT_RENDERER = self
@@ -167,13 +190,15 @@ class OffscreenRenderer:
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._camera.fixedcamid = cam
+        self.camera_id = cam
         self._rect = mujoco.MjrRect(0, 0, width, height)
         self._pixels = np.empty((height, width, 3), dtype=np.uint8)
 
-    def update(self, data: mujoco.MjData) -> None:
-        """Fill the scene from ``data`` (positions, cameras and lights must be current)."""
-        mujoco.mjv_updateScene(self.model, data, self._option, self._perturb, self._camera,
-                               mujoco.mjtCatBit.mjCAT_ALL, self.scene)
+    def update(self, data: mujoco.MjData, categories: int = mujoco.mjtCatBit.mjCAT_ALL) -> None:
+        """Fill the scene from ``data`` (positions, cameras and lights must be current) with the geoms of
+        ``categories`` (``mjtCatBit`` bits)."""
+        mujoco.mjv_updateScene(self.model, data, self._option, self._perturb, self._camera, int(categories),
+                               self.scene)
 
     def add_line(self, start: np.ndarray, end: np.ndarray, rgba, width: float = 3.0) -> bool:
         """Append a line segment (``width`` pixels) to the scene; False when the scene is full."""
@@ -192,15 +217,7 @@ class OffscreenRenderer:
 
     def add_sphere(self, centre: np.ndarray, radius: float, rgba) -> bool:
         """Append a sphere to the scene; False when the scene is full."""
-        scene = self.scene
-        if scene.ngeom >= scene.maxgeom:
-            return False
-        geom = scene.geoms[scene.ngeom]
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
-                            np.asarray(centre, dtype=float), _IDENTITY9, np.asarray(rgba, dtype=np.float32))
-        _own_geom(geom)
-        scene.ngeom += 1
-        return True
+        return _add_sphere(self.scene, centre, radius, rgba)
 
     def _current(self) -> None:
         """Make this renderer's context the current one (several renderers may live in one thread)."""
@@ -460,19 +477,84 @@ class FrameRenderer:
     run, with MuJoCo's camera matrices and depth buffer (the pixels MuJoCo's own ``mjGEOM_LINE`` geoms of
     the same width and colour cover, at a fraction of the cost: one draw call instead of one per segment).
     They are not mirrored in the floor (``reflections``).
+
+    The static layer (``static_layer``, where it applies: see :meth:`_can_layer`): the geoms welded to the
+    world and the sky look the same in every frame from a camera fixed in the world, so they are rendered
+    once, colour and depth; each frame renders the moving geoms alone and takes the static layer's pixel
+    wherever the static layer is nearer (the z-buffer's own rule, on the two depth maps). The target
+    sphere, the one translucent geom, is rendered opaque on its own in a second region of the offscreen
+    buffer and blended over the composite the way ``mjr_render`` blends it (twice: front to back, back to
+    front); the trail is drawn over it, as before. Frames equal the full render's up to the rounding of
+    that blend (a test compares them).
     """
 
-    def __init__(self, model: mujoco.MjModel, settings: RenderSettings):
+    def __init__(self, model: mujoco.MjModel, settings: RenderSettings, *, static_layer: bool = True):
         self.model = model
         self.settings = settings
         self.lines = [_Polyline(o) for o in settings.overlays]
         self.renderer = OffscreenRenderer(model, settings.width, settings.height, settings.camera,
                                           shadows=settings.shadows, multisamples=settings.multisamples,
-                                          reflections=settings.reflections, max_geom=2 * (model.ngeom + 64) + 1)
+                                          reflections=settings.reflections, max_geom=2 * (model.ngeom + 64) + 1,
+                                          stacks=RENDER_STACKS)
         self.data = mujoco.MjData(model)
         self.reference = mujoco.MjData(model) if settings.ghost else None
         self._ghost_rgba = np.asarray(GHOST_RGBA, dtype=np.float32)
         self._strips: list[tuple[np.ndarray, Overlay, list[tuple[int, int]]]] = []
+        self.layered = bool(static_layer) and self._can_layer()
+        self._layer: tuple[np.ndarray, np.ndarray] | None = None  # the static layer: RGBA as uint32, depth
+        self._target: tuple[np.ndarray, float, np.ndarray] | None = None  # centre, radius, rgba of the sphere
+        if self.layered:
+            w, h = settings.width, settings.height
+            self._depth = np.empty((h, w), dtype=np.float32)
+            room = model.vis.global_
+            self._second = mujoco.MjrRect(w, 0, w, h) if room.offwidth >= 2 * w else mujoco.MjrRect(0, h, w, h)
+            self._sphere_scene = mujoco.MjvScene(model, maxgeom=4)
+            for flag in (mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_SHADOW,
+                         mujoco.mjtRndFlag.mjRND_REFLECTION):
+                self._sphere_scene.flags[flag] = 0
+
+    def _can_layer(self) -> bool:
+        """Whether the static layer gives the full render's picture here: no shadows, floor reflection,
+        multisampling or ghost (the moving geoms would change the static ones' pixels, or translucent
+        geoms would lie over them), a camera and lights fixed in the world, and room in the offscreen
+        buffer for the target sphere's second region. (Translucent geoms of the model itself are checked
+        when the layer is made.)"""
+        s, m = self.settings, self.model
+        if s.shadows or s.reflections or s.multisamples or s.ghost:
+            return False
+        fixed = mujoco.mjtCamLight.mjCAMLIGHT_FIXED
+        cam = self.renderer.camera_id
+        if m.cam_mode[cam] != fixed or m.body_weldid[m.cam_bodyid[cam]] != 0:
+            return False
+        if m.nlight and (np.any(m.light_mode != fixed) or np.any(m.body_weldid[m.light_bodyid] != 0)):
+            return False
+        room = m.vis.global_
+        return room.offwidth >= 2 * s.width or room.offheight >= 2 * s.height
+
+    def _make_layer(self, data: mujoco.MjData) -> None:
+        """Render the static layer (or give it up where the model has a visible translucent geom, or a plane
+        seen from behind, which ``mjr_render`` draws translucent)."""
+        renderer, scene = self.renderer, self.renderer.scene
+        renderer.update(data)
+        head = 0.5 * (np.asarray(scene.camera[0].pos) + np.asarray(scene.camera[1].pos))
+        for i in range(scene.ngeom):
+            geom = scene.geoms[i]
+            normal = np.asarray(geom.mat).reshape(3, 3)[:, 2]
+            if geom.rgba[3] < _OPAQUE_ALPHA or (geom.type == mujoco.mjtGeom.mjGEOM_PLANE
+                                                 and float(np.dot(head - np.asarray(geom.pos), normal)) < 0):
+                self.layered = False
+                return
+        from OpenGL import GL
+
+        w, h = self.settings.width, self.settings.height
+        renderer.update(data, mujoco.mjtCatBit.mjCAT_STATIC)
+        renderer._current()
+        mujoco.mjr_render(renderer._rect, scene, renderer._context)
+        colour = np.empty((h, w, 4), dtype=np.uint8)
+        depth = np.empty((h, w), dtype=np.float32)
+        GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, colour)
+        GL.glReadPixels(0, 0, w, h, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT, depth)
+        self._layer = (colour.view(np.uint32)[..., 0], depth)
 
     def extend(self, points: dict[str, np.ndarray]) -> None:
         """Append points to the overlays' buffers (by overlay name)."""
@@ -483,12 +565,16 @@ class FrameRenderer:
     def draw(self, qpos: np.ndarray, target: np.ndarray | None, ghost: np.ndarray | None,
              counts: dict[str, int], tails: dict[str, np.ndarray | None]) -> None:
         """Fill the scene for one frame: the model at ``qpos``, the ghost at ``ghost``, the target sphere,
-        then each overlay's first ``counts[name]`` buffered points and its tail point."""
+        then each overlay's first ``counts[name]`` buffered points and its tail point. (With the static
+        layer, the scene holds the moving geoms only.)"""
         model, data, scene = self.model, self.data, self.renderer.scene
         data.qpos[:] = qpos
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
-        self.renderer.update(data)
+        if self.layered and self._layer is None:
+            self._make_layer(data)
+        self.renderer.update(data, (mujoco.mjtCatBit.mjCAT_DYNAMIC | mujoco.mjtCatBit.mjCAT_DECOR) if self.layered
+                             else mujoco.mjtCatBit.mjCAT_ALL)
         if self.reference is not None and ghost is not None:
             first = scene.ngeom
             self.reference.qpos[:] = ghost
@@ -503,8 +589,9 @@ class FrameRenderer:
                 geom.texid = -1
                 geom.matid = -1
                 geom.castshadow = 0
-        if target is not None:
-            self.renderer.add_sphere(target, TARGET_RADIUS, TARGET_RGBA)
+        self._target = None
+        if target is not None and self.renderer.add_sphere(target, TARGET_RADIUS, TARGET_RGBA):
+            self._target = (np.asarray(target, dtype=float), TARGET_RADIUS, np.asarray(TARGET_RGBA, dtype=np.float32))
         self._strips = []
         for line in self.lines:
             name = line.overlay.name
@@ -512,17 +599,23 @@ class FrameRenderer:
             if runs:
                 self._strips.append((np.ascontiguousarray(points), line.overlay, runs))
 
-    def _draw_overlays(self) -> None:
+    def _draw_overlays(self, mark: bool = False) -> None:
+        """Draw the overlay strips; ``mark``: also set the stencil to 1 where they pass the depth test."""
         if not self._strips:
             return
         from OpenGL import GL
 
-        GL.glPushAttrib(GL.GL_ENABLE_BIT | GL.GL_CURRENT_BIT | GL.GL_LINE_BIT)
+        GL.glPushAttrib(GL.GL_ENABLE_BIT | GL.GL_CURRENT_BIT | GL.GL_LINE_BIT | GL.GL_STENCIL_BUFFER_BIT)
         try:
             GL.glDisable(GL.GL_LIGHTING)
             GL.glDisable(GL.GL_TEXTURE_2D)
             GL.glDisable(GL.GL_BLEND)
             GL.glEnable(GL.GL_DEPTH_TEST)
+            if mark:
+                GL.glEnable(GL.GL_STENCIL_TEST)
+                GL.glStencilMask(0xFF)
+                GL.glStencilFunc(GL.GL_ALWAYS, 1, 0xFF)
+                GL.glStencilOp(GL.GL_KEEP, GL.GL_KEEP, GL.GL_REPLACE)
             GL.glEnableClientState(GL.GL_VERTEX_ARRAY)
             for points, overlay, runs in self._strips:
                 GL.glColor4f(*(float(c) for c in overlay.rgba))
@@ -534,6 +627,109 @@ class FrameRenderer:
         finally:
             GL.glPopAttrib()
 
+    def _sphere_box(self, centre: np.ndarray, radius: float) -> tuple[int, int, int, int] | None:
+        """The pixels ``(x0, y0, x1, y1)`` (row 0 at the bottom, ends excluded) that hold a sphere, from the
+        camera matrices ``mjr_render`` left in place; None where it is out of view."""
+        from OpenGL import GL
+
+        w, h = self.settings.width, self.settings.height
+        projection = np.array(GL.glGetDoublev(GL.GL_PROJECTION_MATRIX), dtype=float).reshape(4, 4).T
+        view = np.array(GL.glGetDoublev(GL.GL_MODELVIEW_MATRIX), dtype=float).reshape(4, 4).T
+        corners = centre + radius * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        clip = (projection @ view @ np.hstack([corners, np.ones((8, 1))]).T).T
+        if not (clip[:, 3] > 1e-9).all():  # partly behind the camera: the whole frame
+            return 0, 0, w, h
+        ndc = clip[:, :2] / clip[:, 3:]
+        x = (ndc[:, 0] + 1) * 0.5 * w
+        y = (ndc[:, 1] + 1) * 0.5 * h
+        x0, x1 = max(0, math.floor(x.min()) - 2), min(w, math.ceil(x.max()) + 2)
+        y0, y1 = max(0, math.floor(y.min()) - 2), min(h, math.ceil(y.max()) + 2)
+        return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
+
+    def _render_layered(self) -> np.ndarray:
+        from OpenGL import GL
+
+        renderer, scene = self.renderer, self.renderer.scene
+        w, h = self.settings.width, self.settings.height
+        renderer._current()
+        count, sky = scene.ngeom, scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]
+        if self._target is not None:
+            scene.ngeom = count - 1  # the target sphere, added last: blended below
+        scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0  # in the static layer
+        try:
+            mujoco.mjr_render(renderer._rect, scene, renderer._context)
+        finally:
+            scene.ngeom = count
+            scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = sky
+        box = None if self._target is None else self._sphere_box(*self._target[:2])
+        if box is not None:  # the stencil marks where the overlays are drawn (they go over the sphere)
+            x0, y0, x1, y1 = box
+            GL.glEnable(GL.GL_SCISSOR_TEST)
+            GL.glScissor(x0, y0, x1 - x0, y1 - y0)
+            GL.glStencilMask(0xFF)
+            GL.glClearStencil(0)
+            GL.glClear(GL.GL_STENCIL_BUFFER_BIT)
+            GL.glDisable(GL.GL_SCISSOR_TEST)
+        self._draw_overlays(mark=box is not None)
+        if box is not None:
+            self._render_target()  # before any read-back: the rasteriser takes both scenes in one go
+        rgba = renderer._rgba
+        GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, rgba)
+        GL.glReadPixels(0, 0, w, h, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT, self._depth)
+        colour, depth = self._layer
+        nearer = depth > self._depth  # MuJoCo's depth runs from 1 (near) to 0 (far, cleared); ties: the moving geom
+        np.copyto(rgba.view(np.uint32)[..., 0], colour, where=nearer)
+        if box is not None:
+            self._blend_target(box, nearer)
+        return rgba
+
+    def _render_target(self) -> None:
+        """Render the target sphere alone, opaque, in the second region of the offscreen buffer (``mjr_render``
+        clears that region only), with the frame's lights and camera."""
+        centre, radius, rgba = self._target
+        renderer, sphere_scene = self.renderer, self._sphere_scene
+        mujoco.mjv_updateScene(self.model, self.data, renderer._option, renderer._perturb, renderer._camera, 0,
+                               sphere_scene)  # the lights and the camera only
+        opaque = rgba.copy()
+        opaque[3] = 1.0
+        _add_sphere(sphere_scene, centre, radius, opaque)
+        mujoco.mjr_render(self._second, sphere_scene, renderer._context)
+
+    def _blend_target(self, box: tuple[int, int, int, int], nearer: np.ndarray) -> None:
+        """Blend the target sphere over the composite inside ``box``: where it is drawn, in front of the
+        opaque scene, and not under an overlay line (the stencil marks), ``c <- a s + (1 - a) c`` twice
+        (``mjr_render`` draws transparent geoms front to back, then back to front), ``s`` its colour
+        rendered opaque (:meth:`_render_target`)."""
+        from OpenGL import GL
+
+        x0, y0, x1, y1 = box
+        bw, bh = x1 - x0, y1 - y0
+        left, bottom = self._second.left, self._second.bottom
+        marks = np.empty((bh, bw), dtype=np.uint8)
+        lit = np.empty((bh, bw, 4), dtype=np.uint8)
+        lit_depth = np.empty((bh, bw), dtype=np.float32)
+        GL.glReadPixels(x0, y0, bw, bh, GL.GL_STENCIL_INDEX, GL.GL_UNSIGNED_BYTE, marks)
+        GL.glReadPixels(left + x0, bottom + y0, bw, bh, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, lit)
+        GL.glReadPixels(left + x0, bottom + y0, bw, bh, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT, lit_depth)
+        scene_depth = np.maximum(self._depth[y0:y1, x0:x1], self._layer[1][y0:y1, x0:x1])
+        line = (marks != 0) & ~nearer[y0:y1, x0:x1]  # an overlay pixel the static layer did not cover
+        shown = (lit_depth > 0) & (lit_depth >= scene_depth) & ~line
+        if not shown.any():
+            return
+        out = self.renderer._rgba[y0:y1, x0:x1, :3]
+        alpha = float(self._target[2][3])
+        source = lit[..., :3][shown].astype(np.float32)
+        blended = out[shown].astype(np.float32)
+        for _ in range(2):
+            blended = np.rint(alpha * source + (1.0 - alpha) * blended)
+        out[shown] = np.clip(blended, 0, 255).astype(np.uint8)
+
+    def frame_rgba(self) -> np.ndarray:
+        """Render the filled scene and the overlays: RGBA, row 0 at the bottom."""
+        if self.layered and self._layer is not None and not self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT]:
+            return self._render_layered()
+        return self.renderer.render_rgba(self._draw_overlays)
+
     def render_batch(self, batch: FrameBatch):
         """Render every frame of ``batch``; yields ``(frame index, yuv420p planes)`` in order."""
         self.extend(batch.points)
@@ -544,10 +740,6 @@ class FrameRenderer:
             ghost = batch.ghost[k] if batch.ghost is not None else None
             self.draw(batch.qpos[k], batch.target[k], ghost, counts, tails)
             yield batch.first + k, self.frame_yuv()
-
-    def frame_rgba(self) -> np.ndarray:
-        """Render the filled scene and the overlays: RGBA, row 0 at the bottom."""
-        return self.renderer.render_rgba(self._draw_overlays)
 
     def frame_yuv(self) -> np.ndarray:
         return to_yuv420p(self.frame_rgba())
