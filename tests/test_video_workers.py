@@ -1,6 +1,6 @@
 """video.mp4 rendered in worker processes: the same bytes for 1 and 2 workers, a killed worker fails the
-video, the overlay strips cover what MuJoCo's own line geoms cover, and the ghost changes only the pixels that
-the arm at the reference configuration covers.
+video, the overlay strips cover what MuJoCo's own line geoms cover, the ghost changes only the pixels that
+the arm at the reference configuration covers, and the static layer gives the full render's frames.
 
 The recorder is fed the planned circle (record_support.py). Skips where no offscreen OpenGL context exists.
 """
@@ -87,7 +87,9 @@ def test_a_killed_worker_fails_the_video_and_leaves_no_file(run, tmp_path):
 def renderers(gl):
     model = load_sawyer().model
     settings = RenderSettings(WIDTH, HEIGHT, "front", overlays=SHORT_TRAIL)
-    made = [FrameRenderer(model, settings), FrameRenderer(model, dataclasses.replace(settings, ghost=True))]
+    # both without the static layer (the ghost has none), so that they differ by the ghost alone
+    made = [FrameRenderer(model, settings, static_layer=False),
+            FrameRenderer(model, dataclasses.replace(settings, ghost=True))]
     yield model, made
     for renderer in made:
         renderer.close()
@@ -172,3 +174,47 @@ def test_ghost_changes_pixels_only_where_the_reference_arm_is(renderers):
     assert not (changed & ~grown).any()  # nothing outside the reference arm changed
     exposed = reference_arm & ~real_arm  # where the ghost is over the background, it must show
     assert exposed.sum() > 100 and (changed & exposed).sum() > 0.95 * exposed.sum()
+
+
+def test_static_layer_gives_the_full_renders_frames(run):
+    """The static layer (world-welded geoms and sky rendered once, composited by depth; the translucent
+    target blended afterwards) against the full render of the same scene: equal to one level (the blend's
+    rounding), with the target under the tool, in front of the arm, and under the end of the trail."""
+    planned, _ = run
+    model = load_sawyer().model
+    settings = RenderSettings(320, 240, "front", overlays=(Overlay("trail", TRAIL_RGBA),))
+    full = FrameRenderer(model, settings, static_layer=False)
+    layered = FrameRenderer(model, settings)
+    ghosted = FrameRenderer(model, dataclasses.replace(settings, ghost=True))
+    try:
+        assert layered.layered and not full.layered
+        assert not ghosted.layered  # a translucent arm over the static geoms: the full render
+        chunk = planned.chunks[len(planned.chunks) // 2]
+        for renderer in (full, layered):
+            renderer.extend({"trail": chunk.ee_pos[::5]})
+        data = mujoco.MjData(model)
+        camera = model.cam_pos[model.camera("front").id]  # fixed in the world
+        blended = 0
+        for k, where in ((0, "below"), (len(chunk) // 2, "arm"), (len(chunk) - 1, "trail")):
+            data.qpos[:] = chunk.qpos[k]
+            mujoco.mj_kinematics(model, data)
+            target = chunk.ee_pos[k] + [0.0, 0.0, -0.15]  # under the tool: over the static geoms
+            if where == "arm":  # a fifth of the way from the elbow to the camera: over the arm
+                target = 0.8 * data.xpos[model.body("right_l3").id] + 0.2 * camera
+            tails = {"trail": target if where == "trail" else chunk.ee_pos[k]}
+            frames = []
+            for renderer in (full, layered):
+                renderer.draw(chunk.qpos[k], target, None, {"trail": len(chunk.ee_pos[::5])}, tails)
+                frames.append(renderer.frame_rgba()[..., :3].astype(int))
+            layered.draw(chunk.qpos[k], None, None, {"trail": len(chunk.ee_pos[::5])}, tails)
+            without = layered.frame_rgba()[..., :3].astype(int)
+            difference = np.abs(frames[0] - frames[1]).max(axis=2)
+            sphere = np.abs(frames[1] - without).max(axis=2) > 0
+            assert difference.max() <= 1, where
+            assert not (difference & ~sphere).any(), where  # exact away from the sphere
+            assert sphere.sum() >= 5, where  # the target is in view and blended
+            blended += int(sphere.sum())
+        assert blended > 20
+    finally:
+        for renderer in (full, layered, ghosted):
+            renderer.close()
