@@ -13,8 +13,9 @@ several trials:
   - the recorder as it was before issue 15 (``legacy``, re-implemented here: one process, render, the
     trail as up to 1000 line geoms rebuilt every frame, ``mjr_readPixels`` RGB, floor reflection on,
     H.264 encode and MP4 mux, frame after frame);
-  - :class:`~sawyer_trace.record.video.VideoRecorder` (worker processes, default count, and 1 worker),
-    with the floor reflection off (the default) and on;
+  - :class:`~sawyer_trace.record.video.VideoRecorder` (worker processes, the default count and one other:
+    1, or 2 where the default is 1), with the floor reflection off (the default, with the static layer)
+    and on (the full render);
   - the bare renderer (``mjv_updateScene`` + ``mjr_render`` + ``mjr_readPixels`` of the same frames, no
     trail, no encoding) for reference.
 
@@ -207,9 +208,10 @@ def main() -> int:
 
     outcome = simulate(plant, plan, scenario.control, scenario.sim, context, [])
     workers = default_workers()
+    other = 2 if workers == 1 else 1  # the other worker count, for comparison
     runs = {"legacy": legacy, "bare": bare,
             f"recorder, {workers} workers": lambda: recorder(workers, False),
-            "recorder, 1 worker": lambda: recorder(1, False),
+            f"recorder, {other} workers": lambda: recorder(other, False),
             f"recorder, {workers} workers, reflection on": lambda: recorder(workers, True)}
     rates: dict[str, list[float]] = {name: [] for name in runs}
     per_cpu: dict[str, list[float]] = {name: [] for name in runs}

@@ -9,7 +9,14 @@ software renderer llvmpipe's rasteriser threads are in it) and wall milliseconds
 * the floor reflection on and off;
 * the trail: 1000 MuJoCo line geoms added every frame (before issue 15) against one OpenGL line strip
   drawn after ``mjr_render`` (:class:`~sawyer_trace.record.video.FrameRenderer`), render included;
-* RGBA -> yuv420p conversion, and H.264 encoding (libx264 veryfast, one thread) against ultrafast.
+* RGBA -> yuv420p conversion, and H.264 encoding (libx264 veryfast, one thread) against ultrafast;
+* the frame as the workers render it (:class:`~sawyer_trace.record.video.FrameRenderer`, reflection off):
+  with the static layer (the default: the world-welded geoms and the sky rendered once, each frame the
+  moving geoms composited by depth) against the full render, both at ``numstacks`` 8 (the video's), and
+  the full render at MuJoCo's default 16 (before); the three interleaved frame by frame, with the largest
+  pixel difference against the last.
+
+The rows before the last three draw the full scene (``static_layer=False``).
 
     python scripts/bench_video_costs.py [--frames 60] [--width 640 --height 480]
 """
@@ -28,6 +35,7 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.model import load_sawyer
+from sawyer_trace.record import video as video_module
 from sawyer_trace.record.video import (
     TRAIL,
     FrameRenderer,
@@ -73,7 +81,7 @@ def main() -> int:
     trail = tips[0] + np.cumsum(rng.normal(0, 0.002, (1000 + n + 1, 3)), axis=0)
     rows: dict[str, tuple[float, float]] = {}
     for reflections in (True, False):
-        fr = FrameRenderer(model, RenderSettings(w, h, "front", reflections=reflections))
+        fr = FrameRenderer(model, RenderSettings(w, h, "front", reflections=reflections), static_layer=False)
         fr.extend({TRAIL.name: trail})
         r = fr.renderer
         rgb = np.empty((h, w, 3), np.uint8)
@@ -145,11 +153,50 @@ def main() -> int:
                 rows[f"H.264 encode, {preset}, 1 thread"] = timed(lambda i: writer.write_yuv(planes), n)  # noqa: B023
                 writer.close(keep=False)
         fr.close()
+    rows.update(_layer_rows(model, w, h, n, q, tips, trail))
     print(f"{w}x{h}, {n} frames, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, LP_NUM_THREADS="
           f"{os.environ.get('LP_NUM_THREADS', 'unset')}; per frame:")
     for name, (cpu, wall) in rows.items():
         print(f"  {name + ':':62s} {cpu:7.2f} ms CPU {wall:8.2f} ms wall")
     return 0
+
+
+def _layer_rows(model, w, h, n, q, tips, trail) -> dict[str, tuple[float, float]]:
+    """The static layer against the full render (numstacks 8) and the full render at numstacks 16,
+    interleaved frame by frame: (CPU ms, wall ms) per frame, scene + render + read-back."""
+    settings = RenderSettings(w, h, "front")
+    saved = video_module.RENDER_STACKS
+    try:
+        made = {"static layer, numstacks 8 (default)": FrameRenderer(model, settings),
+                "full render, numstacks 8": FrameRenderer(model, settings, static_layer=False)}
+        video_module.RENDER_STACKS = None  # the model's own: 16
+        made["full render, numstacks 16 (before)"] = FrameRenderer(model, settings, static_layer=False)
+    finally:
+        video_module.RENDER_STACKS = saved
+    assert next(iter(made.values())).layered
+    spent = {name: [0.0, 0.0] for name in made}
+    frames: dict[str, list[np.ndarray]] = {name: [] for name in made}
+    for fr in made.values():
+        fr.extend({TRAIL.name: trail})
+    for i in range(n + 1):
+        for name, fr in made.items():
+            cpu, wall = time.process_time(), time.perf_counter()
+            fr.draw(q[i], tips[i], None, {TRAIL.name: 1000 + i}, {TRAIL.name: tips[i]})
+            image = fr.frame_rgba()
+            if i:  # the first frame makes the static layer
+                spent[name][0] += time.process_time() - cpu
+                spent[name][1] += time.perf_counter() - wall
+            frames[name].append(image[..., :3].astype(np.int16))
+    for fr in made.values():
+        fr.close()
+    before = np.array(frames["full render, numstacks 16 (before)"])
+    rows = {}
+    for name in made:
+        diff = np.abs(np.array(frames[name]) - before).max(axis=3)
+        differing = (diff > 0).mean() * w * h
+        label = f"{name} (vs before: largest diff {int(diff.max())}, {differing:.0f} pixels differ per frame)"
+        rows[label] = (spent[name][0] / n * 1e3, spent[name][1] / n * 1e3)
+    return rows
 
 
 def _writer_with_preset(path, width, height, preset):

@@ -20,7 +20,11 @@ fails the video (:class:`VideoWorkerError`, no file) rather than cutting it shor
 Rendering is offscreen OpenGL: EGL when ``MUJOCO_GL`` is unset and there is no
 display (Mesa's software EGL works without a GPU), else what ``MUJOCO_GL``
 names. Shadows, multisampling and the floor reflection are off by default: on a
-software renderer they cost 2-20x. Frames are read back as RGBA (the fast
+software renderer they cost 2-20x. From a camera fixed in the world the geoms
+welded to the world and the sky are rendered once (the static layer, colour and
+depth); each frame renders the moving geoms and takes the static layer's pixel
+where it is nearer (:class:`FrameRenderer`). The render context uses
+``numstacks`` = :data:`RENDER_STACKS`. Frames are read back as RGBA (the fast
 format of ``glReadPixels``) and converted to yuv420p in the worker.
 
 Encoding: libx264 through PyAV, yuv420p, constant rate factor ``output.crf``,
