@@ -57,11 +57,14 @@ def _record(run, output, path, workers, kill=False):
     return recorder.close({}), units
 
 
-def test_one_and_two_workers_write_the_same_bytes(run, tmp_path, monkeypatch):
+@pytest.mark.parametrize("ghost", [True, False], ids=["full render (ghost)", "static layer"])
+def test_one_and_two_workers_write_the_same_bytes(run, tmp_path, monkeypatch, ghost):
     """... and hand the listeners the same units at the same points of the run (a short lag here, so that
-    most arrive while the chunks are still coming)."""
+    most arrive while the chunks are still coming); with the ghost (the full render) and without (each
+    worker makes its own static layer)."""
     monkeypatch.setattr(video_module, "LAG_FRAMES", 4)
     planned, output = run
+    output = dataclasses.replace(output, ghost=ghost)
     one, units_one = _record(planned, output, tmp_path / "one.mp4", 1)
     two, units_two = _record(planned, output, tmp_path / "two.mp4", 2)
     assert one == [tmp_path / "one.mp4"] and two == [tmp_path / "two.mp4"]
