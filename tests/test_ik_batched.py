@@ -143,3 +143,99 @@ def test_batched_reports_the_same_unreachable_waypoints(robot, start):
     assert 10 < len(unreachable) < n // 2 and np.array_equal(unreachable, np.arange(unreachable[0], n))
     np.testing.assert_array_equal(batched.report.unreachable_indices, unreachable)
     np.testing.assert_array_equal(batched.index, sequential.index)
+
+
+@pytest.mark.parametrize("head_pan", [0.0, 0.6])
+def test_contact_screen_never_clears_a_configuration_mujoco_finds_in_contact(robot, head_pan):
+    """Random arm configurations (many touching the pedestal or the arm itself): every one that MuJoCo's
+    mj_collision finds with a contact of negative distance is one the screen leaves to MuJoCo."""
+    ik = PathIK(robot)
+    rng = np.random.default_rng(3)
+    n = 1500
+    q_start = robot.neutral_q.copy()
+    q_start[robot.joint_names.index("head_pan")] = head_pan
+    q = np.tile(q_start, (n, 1))
+    q[:, ik.arm] = rng.uniform(robot.lower[ik.arm], robot.upper[ik.arm], (n, len(ik.arm)))
+    ik._arm_chain()
+    may_touch = ik._may_touch(q, q_start)
+    touching = np.array([bool(ik._contacts(x)) for x in q])
+    assert touching.sum() > 100 and (~may_touch).sum() > 100  # both kinds are exercised
+    assert not np.any(touching & ~may_touch)
+
+
+def test_fast_report_figures_equal_the_eigendecomposition(robot, start):
+    """The batched solver's report (linear solves, eigenvalues only where the minimum may be) gives the
+    figures of the per-waypoint eigendecomposition: on coins, and on a path with a branch flip."""
+    ik = PathIK(robot)
+    loaded = load_scenario("coins")
+    path = build_task_path(loaded.scenario)
+    n = 150
+    line = np.stack([np.full(n, 0.6), np.linspace(-0.35, -0.15, n), np.full(n, 0.3)], axis=1)
+    jumped = np.vstack([line, line[::-1] + [-0.05, 0.8, -0.05]])
+    quat = np.array([tool_down_quat(0.0)] * n + [tool_down_quat(2.5)] * n)
+    for position, quats, q0 in [(np.asarray(path.position), np.asarray(path.quat), robot.neutral_q),
+                                (jumped, quat, start)]:
+        result = ik.solve_path(position, quats, q0, batched=False)
+        r = result.report
+        q_all = np.tile(q0, (len(position), 1))
+        q_all[result.index] = result.q
+        jacobians = np.zeros((len(position), 6, len(ik.arm)))
+        jacobians[result.index] = [ik.jacobian(q) for q in result.q]
+        args = (position, quats, q_all, jacobians, r.converged, r.position_error, r.orientation_error,
+                r.iterations, r.collision)
+        slow, fast = ik._report(*args), ik._report(*args, fast=True)
+        np.testing.assert_array_equal(fast.branch_flips, slow.branch_flips)
+        assert fast.min_singular_index == slow.min_singular_index
+        assert fast.min_limit_index == slow.min_limit_index and fast.min_limit_joint == slow.min_limit_joint
+        assert fast.min_singular_value == pytest.approx(slow.min_singular_value, rel=1e-9)
+        assert fast.max_unexplained_step == pytest.approx(slow.max_unexplained_step, rel=1e-9, abs=1e-12)
+        assert fast.max_joint_step == slow.max_joint_step
+    assert len(slow.branch_flips) == 1
+
+
+def test_batched_reports_the_same_collisions(robot, start):
+    """Out to a pose where the forearm touches the head and back: the waypoints in collision are those of the
+    sequential solver, but where the sequential contact is under 0.5 mm deep at the edges (the redundant joint
+    settles a little differently); every waypoint the batched solver keeps is free of contact by mj_collision."""
+    m = 150
+    a = np.linspace(0.0, 1.0, m)[:, None]
+    near, far = np.array([0.6, 0.0, 0.35]), np.array([0.2, -0.2, 0.3])
+    position = np.vstack([near * (1 - a) + far * a, far * (1 - a) + near * a])
+    quat = np.tile(tool_down_quat(), (2 * m, 1))
+    ik = PathIK(robot)
+    sequential = ik.solve_path(position, quat, start, batched=False)
+    batched = ik.solve_path(position, quat, start, batched=True)
+    in_collision = {int(i) for i in sequential.report.unreachable_indices}
+    assert len(in_collision) > 5 and all(sequential.report.collision[i] for i in in_collision)
+    differ = in_collision ^ {int(i) for i in batched.report.unreachable_indices}
+    for i in differ:
+        depth = float(sequential.report.collision[i].split()[-3])
+        assert i in in_collision and depth < 0.5, (i, sequential.report.collision[i])
+    data = mujoco.MjData(robot.model)
+    for q in batched.q:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(robot.model, data)
+        mujoco.mj_collision(robot.model, data)
+        assert all(data.contact[k].dist >= 0 for k in range(data.ncon))
+
+
+def test_contact_screen_geoms_are_where_mujoco_puts_them(robot):
+    """The screen's geom centres, from the batched FK frames and offsets fixed at the start, equal MuJoCo's
+    geom_xpos in random configurations (head turned)."""
+    ik = PathIK(robot)
+    ik._arm_chain()
+    q_start = robot.neutral_q.copy()
+    q_start[robot.joint_names.index("head_pan")] = -0.4
+    rng = np.random.default_rng(8)
+    q = np.tile(q_start, (20, 1))
+    q[:, ik.arm] = rng.uniform(robot.lower[ik.arm], robot.upper[ik.arm], (20, len(ik.arm)))
+    screen = ik._screen(q_start)
+    frames: list = []
+    ik._chain.site(q, jacobian=False, frames=frames)
+    centres = screen.centres(frames)
+    assert len(screen.geoms) > 5
+    data = mujoco.MjData(robot.model)
+    for i in range(len(q)):
+        data.qpos[:] = q[i]
+        mujoco.mj_kinematics(robot.model, data)
+        np.testing.assert_allclose(centres[:, :, i], data.geom_xpos[screen.geoms], atol=1e-12)
