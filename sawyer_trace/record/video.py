@@ -80,8 +80,8 @@ WORKERS_ENV = "SAWYER_TRACE_VIDEO_WORKERS"
 LAG_FRAMES = 256
 #: ``vis.quality.numstacks`` of the video's render context: the subdivisions of MuJoCo's built-in spheres
 #: (latitude), cylinder sides and caps (MuJoCo's default: 16). At 8 the frames differ from 16's in a few
-#: hundred pixels of 307 200, by one level in all but a few edge pixels, for about a third less render time
-#: on a software renderer (docs/video.md).
+#: hundred pixels of 307 200, by one level in all but a few edge pixels, for 15-20 % less time for a full
+#: render and about a third less for the moving geoms alone on a software renderer (docs/video.md).
 RENDER_STACKS = 8
 _OPAQUE_ALPHA = 0.995  # mjr_render draws a geom with a smaller alpha as transparent
 
