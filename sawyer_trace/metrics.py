@@ -88,6 +88,9 @@ class RunMetrics(SimSubscriber):
     traced_points: dict[int, list[np.ndarray]] = field(default_factory=dict)
     #: per traced boundary, the largest distance of a traced point to it so far (m): one half of the Hausdorff
     traced_to_boundary: dict[int, float] = field(default_factory=dict)
+    #: per traced boundary, the distance of each of its vertices to the path traced along it so far (m): the
+    #: other half, kept chunk by chunk (the new stretch, joined to the last point before it)
+    boundary_to_traced: dict[int, np.ndarray] = field(default_factory=dict)
     mode: str = "trajectory"
     contact: ContactMetrics | None = None
 
@@ -134,13 +137,21 @@ class RunMetrics(SimSubscriber):
                 distances = self._reference.distance(points, segment=int(seg))
                 self.trace.add(distances)
                 self.trace_plan.add(self._reference.distance(ref_pos[rows], segment=int(seg)))
-                self.traced_points.setdefault(int(seg), []).append(points)
-                if len(distances):
-                    worst = float(distances.max())
-                    self.traced_to_boundary[int(seg)] = max(self.traced_to_boundary.get(int(seg), worst), worst)
+                self._keep_traced(int(seg), points, distances)
             else:
                 self.trace.add(self._reference.distance(points))
                 self.trace_plan.add(self._reference.distance(ref_pos[rows]))
+
+    def _keep_traced(self, seg: int, points: np.ndarray, distances: np.ndarray) -> None:
+        """Both halves of boundary ``seg``'s Hausdorff distance, with the traced ``points`` of a chunk added."""
+        parts = self.traced_points.setdefault(seg, [])
+        stretch = points if not parts else np.vstack([parts[-1][-1:], points])  # joined to the path before
+        parts.append(points)
+        worst = float(distances.max())
+        self.traced_to_boundary[seg] = max(self.traced_to_boundary.get(seg, worst), worst)
+        near = self._reference.distance_from_boundary(seg, stretch, closed=False)
+        kept = self.boundary_to_traced.get(seg)
+        self.boundary_to_traced[seg] = near if kept is None else np.minimum(kept, near)
 
     def on_event(self, event: SimEvent) -> None:
         if event.kind == "waypoint_reached" and self.mode == "supervisor":
@@ -157,14 +168,15 @@ class RunMetrics(SimSubscriber):
     def hausdorff(self) -> float | None:
         """The largest symmetric Hausdorff distance (m) between a traced boundary and its shape, or None.
 
-        Per boundary, :meth:`~sawyer_trace.paths.reference.PolylineReference.hausdorff` of the traced path
-        (an open polyline) and the boundary.
+        Per boundary, the symmetric Hausdorff distance of the traced path (an open polyline) and the boundary
+        (:meth:`~sawyer_trace.paths.reference.PolylineReference.hausdorff`), from its two halves kept while
+        the run went: the largest distance of a traced point to the boundary, and of a boundary vertex to the
+        traced path.
         """
         if not self.traced_points or not self._polylines:
             return None
-        return max(self._reference.hausdorff(np.vstack(parts), seg, closed=False,
-                                             to_boundary=self.traced_to_boundary.get(seg))
-                   for seg, parts in sorted(self.traced_points.items()))
+        return max(max(self.traced_to_boundary[seg], float(self.boundary_to_traced[seg].max()))
+                   for seg in sorted(self.traced_points))
 
     def summary(self, wall_s: float) -> dict:
         """The nested metrics dict of ``summary.json`` (lengths in mm, angles in degrees)."""
