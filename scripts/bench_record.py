@@ -23,7 +23,7 @@ several trials:
   Printed: medians and the ratio recorder / legacy (target >= 2).
 
     python scripts/bench_record.py [SCENARIO] [--trials 5] [--video-trials 1] [--width 640 --height 480]
-                                   [--skip-mcap] [--set KEY=VALUE ...]
+                                   [--skip-mcap] [--no-video] [--spare-core] [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -82,6 +82,37 @@ def _cpu() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
+def spare_core(closed_loop, trials: int) -> None:
+    """MCAP off and in a forked process with the loop's two threads pinned to core 0 and the recording process
+    to core 1: the recorder on a core of its own, as on a machine with one to spare (the loop on one core is
+    slower than on two, so only the ratio carries over)."""
+    import os
+
+    from sawyer_trace.record import forked
+
+    start = forked.ForkedRecorder.start
+
+    def pinned_start(self, context):
+        start(self, context)
+        os.sched_setaffinity(self._process.pid, {1})
+
+    everything = os.sched_getaffinity(0)
+    forked.ForkedRecorder.start = pinned_start
+    os.sched_setaffinity(0, {0})
+    try:
+        rates = {"off": [], "process": []}
+        for _ in range(trials):
+            for where in rates:
+                wall, steps = closed_loop(where != "off", where)
+                rates[where].append(steps / wall)
+    finally:
+        os.sched_setaffinity(0, everything)
+        forked.ForkedRecorder.start = start
+    off, on = statistics.median(rates["off"]), statistics.median(rates["process"])
+    print(f"with a core to spare (loop on core 0, recording process on core 1): MCAP off {off:.0f} steps/s, "
+          f"in a forked process {on:.0f} steps/s, on / off {on / off:.3f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", nargs="?", default="circle")
@@ -92,6 +123,9 @@ def main() -> int:
     parser.add_argument("--skip-mcap", action="store_true", help="only the video part")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--no-video", action="store_true", help="measure the MCAP part only")
+    parser.add_argument("--spare-core", action="store_true",
+                        help="also: MCAP off / in a forked process with the loop pinned to core 0 and the recording "
+                             "process to core 1 (what a machine with a core to spare gives; Linux, 2+ cores)")
     args = parser.parse_args()
     loaded = load_scenario(args.scenario, args.overrides)
     scenario = loaded.scenario
@@ -114,7 +148,7 @@ def main() -> int:
         cpu_seconds[where if with_mcap else "off"].append(time.process_time() - cpu)
         return time.perf_counter() - start, outcome.steps
 
-    places = ("auto", "loop", "thread")
+    places = ("auto", "loop", "thread", "process")
     cpu_seconds: dict[str, list[float]] = {where: [] for where in ("off", *places)}
     if not args.skip_mcap:
         closed_loop(True)  # warm-up (imports, first-call costs)
@@ -128,8 +162,9 @@ def main() -> int:
         print(f"scenario {scenario.name}: {steps} steps ({steps * plant.timestep:.2f} s simulated), "
               f"{args.trials} trials, run.mcap {size / 1e6:.2f} MB")
         print(f"closed loop, MCAP off: {median['off']:10.0f} steps/s (median)")
-        labels = {"auto": "MCAP on (default: a forked process where it can)", "loop": "MCAP on the loop's thread",
-                  "thread": "MCAP on a thread of its own"}
+        labels = {"auto": f"MCAP on (default, here {McapRecorder(tmp / 'x', output, scenario).resolved_where()!r})",
+                  "loop": "MCAP on the loop's thread", "thread": "MCAP on a thread of its own",
+                  "process": "MCAP in a forked process"}
         for where in places:
             print(f"closed loop, {labels[where]}: {median[where]:10.0f} steps/s (median), "
                   f"on / off {median[where] / median['off']:.3f}")
@@ -138,6 +173,8 @@ def main() -> int:
         cpu = {k: statistics.median(v[1:] if len(v) > 1 else v) for k, v in cpu_seconds.items()}
         print("CPU of this process (all threads; not the recording process) per simulated second: "
               + ", ".join(f"{where} {1e3 * cpu[where] / simulated:.1f} ms" for where in cpu))
+        if args.spare_core:
+            spare_core(closed_loop, args.trials)
     if args.no_video:
         return 0
 

@@ -41,10 +41,16 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
+from multiprocessing.reduction import ForkingPickler
 from pathlib import Path
 
 from sawyer_trace.atomic import remove_stale_temporaries
 from sawyer_trace.errors import RunFailed
+
+#: Cores a process-recorded run wants: the loop's two threads (MuJoCo stepping, the loop's Python) and the
+#: recording process. With fewer, the recorder only takes CPU time from the loop (measured: on 2 cores the
+#: run is slower than recording on the loop's thread, docs/benchmarks.md).
+PROCESS_MIN_CORES = 3
 
 
 class RecordingProcessDied(RunFailed):
@@ -78,6 +84,7 @@ class ForkedRecorder:
                                      name="sawyer-trace-mcap")
         self._process.start()
         child.close()
+        parent._send = _Sender(parent._send)  # after the fork: the child has no copy of the thread
         self._conn = parent
 
     def call(self, method: str, *args) -> None:
@@ -141,7 +148,10 @@ class ForkedRecorder:
         code = process.exitcode
         with contextlib.suppress(OSError):
             remove_stale_temporaries(self.path.parent)
-        self._conn = None
+        conn, self._conn = self._conn, None
+        if conn is not None:
+            with contextlib.suppress(OSError):
+                conn.close()  # the sending thread ends
         how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
         raise RecordingProcessDied(f"{self.path.name}: the recording process ended before the run ({how}); "
                                    "nothing was written")
@@ -158,8 +168,42 @@ class ForkedRecorder:
 PIPE_BYTES = 1 << 20
 
 
+class _Sender:
+    """Writes messages into a pipe from a thread of its own: the caller pickles a message and goes on, and
+    only this thread waits when the pipe is full (while the child is busy); at most ``depth`` messages wait.
+    A failed write is raised by the next :meth:`send` or by :meth:`close`."""
+
+    def __init__(self, connection, depth: int = 32):
+        self._connection = connection
+        self._queue: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: OSError | None = None
+        self._thread = threading.Thread(target=self._run, name="sawyer-trace-mcap-send", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while (data := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._connection.send_bytes(data)
+                except OSError as error:  # the child is gone: raised on the loop's thread
+                    self._error = error
+
+    def send(self, obj) -> None:
+        if self._error is not None:
+            raise self._error
+        self._queue.put(ForkingPickler.dumps(obj))
+
+    def close(self) -> None:
+        """Write what is queued, stop the thread, close the pipe."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._connection.close()
+
+
 class _Channel:
-    """Two one-way pipes as one connection: ``send`` into one, ``recv`` and ``poll`` from the other."""
+    """Two one-way pipes as one connection: ``send`` into one (directly, or through a :class:`_Sender`),
+    ``recv`` and ``poll`` from the other."""
 
     def __init__(self, receive, send):
         self._receive, self._send = receive, send

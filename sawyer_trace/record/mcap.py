@@ -361,10 +361,14 @@ class McapRecorder(SimSubscriber):
     * ``"loop"``: on the loop's thread, a batch of chunks at a time while MuJoCo steps the next ones
       (see :class:`_Worker`); always with a live view;
     * ``"thread"``: on a thread of its own;
-    * ``"auto"`` (the default): ``"process"`` where a fork is safe (:func:`~sawyer_trace.record.forked.can_fork`)
-      and the loop pipelines (not in a sweep worker, whose pool already fills the cores), else ``"loop"``.
+    * ``"auto"`` (the default): ``"process"`` where it has a core of its own (at least
+      :data:`~sawyer_trace.record.forked.PROCESS_MIN_CORES`: the loop's two threads keep two busy), the
+      loop pipelines (not in a sweep worker, whose pool already fills the cores) and a fork is safe
+      (:func:`~sawyer_trace.record.forked.can_fork`), else ``"loop"``. On two cores a third busy process
+      only takes CPU time from the loop's threads: recording in place costs less there.
 
-    Video frames arrive through :meth:`log_video_frame` from a
+    ``batch``: on the loop's thread, how many chunks are recorded together (default :data:`RECORD_BATCH`;
+    1 with a live view). Video frames arrive through :meth:`log_video_frame` from a
     :class:`~sawyer_trace.record.video.VideoRecorder`.
 
     To add a channel: declare it in :meth:`_declare_channels` (a :class:`Topic`) and feed it from
@@ -372,7 +376,7 @@ class McapRecorder(SimSubscriber):
     """
 
     def __init__(self, path: str | Path, output: OutputConfig, scenario: Any, *, source_image: bytes | None = None,
-                 live=None, where: str = "auto"):
+                 live=None, where: str = "auto", batch: int | None = None):
         if where not in PLACES:
             raise ValueError(f"McapRecorder: where must be one of {', '.join(PLACES)}, not {where!r}")
         self.path = Path(path)
@@ -382,6 +386,7 @@ class McapRecorder(SimSubscriber):
         self.live = live
         self.where = "loop" if live is not None else where
         self._child = None  # where == "process": the parent's handle on the recording process
+        self._batch = 1 if live is not None else (RECORD_BATCH if batch is None else max(1, int(batch)))
         self._stack: contextlib.ExitStack | None = None
         self._writer = None
         self._outcome: SimOutcome | None = None
@@ -417,18 +422,26 @@ class McapRecorder(SimSubscriber):
         if self.source_image is not None:
             self._ch_image = topic("/source/image", CompressedImage, latch=True)
 
-    def on_start(self, context: SimContext) -> None:
-        if self.where == "auto":
-            from sawyer_trace.record.forked import can_fork
-            from sawyer_trace.sim import pipelining_enabled
+    def resolved_where(self) -> str:
+        """Where the recording runs (``"auto"`` decided as :meth:`on_start` decides it, now)."""
+        if self.where != "auto":
+            return self.where
+        from sawyer_trace.record.forked import PROCESS_MIN_CORES, can_fork
+        from sawyer_trace.record.video import available_cores
+        from sawyer_trace.sim import pipelining_enabled
 
-            self.where = "process" if can_fork() and pipelining_enabled() else "loop"
+        spare = available_cores() >= PROCESS_MIN_CORES and pipelining_enabled()
+        return "process" if spare and can_fork() else "loop"
+
+    def on_start(self, context: SimContext) -> None:
+        self.where = self.resolved_where()
         if self.where == "process":
             from sawyer_trace.record.forked import ForkedRecorder
 
             path, output, scenario, image = self.path, self.output, self.scenario, self.source_image
-            self._child = ForkedRecorder(lambda: McapRecorder(path, output, scenario, source_image=image, where="loop"),
-                                         path)
+            # in its process the recorder has a core of its own: each chunk at once, nothing left for the end
+            self._child = ForkedRecorder(lambda: McapRecorder(path, output, scenario, source_image=image, where="loop",
+                                                              batch=1), path)
             self._child.start(context)
             return
         robot, model = context.robot, context.model
@@ -451,7 +464,6 @@ class McapRecorder(SimSubscriber):
         self._stack = stack
         self._file = _Worker(threaded=self.where == "thread")
         stack.callback(self._file.stop)
-        self._batch = 1 if self.live is not None else RECORD_BATCH
         self._chunks_held = 0  # chunks submitted in place since the jobs last ran
         self._lock = threading.Lock()  # guards _waiting (filled by the loop, taken by whoever records)
         self._waiting: list[StateChunk] = []  # chunks whose messages are not encoded yet
