@@ -191,10 +191,15 @@ def test_a_full_disk_in_the_recording_process_is_one_line_and_exit_1(tmp_path, m
     error reaches the loop, the file is removed, the run says so in one line."""
     if not forked.can_fork():
         pytest.skip("no fork here: run.mcap is recorded in the run's process")
+    monkeypatch.setattr(forked, "PROCESS_MIN_CORES", 1)  # in a process of its own on any machine
     monkeypatch.setattr(mcapio, "open", Disk(40_000).open, raising=False)
+    started = []
+    start = forked.ForkedRecorder.start
+    monkeypatch.setattr(forked.ForkedRecorder, "start", lambda self, context: started.append(1) or start(self, context))
     out = tmp_path / "out"
     code = cli.main(["run", "circle", "--out", str(out), *SHORT, *NO_VIDEO])
     lines = capsys.readouterr().err.splitlines()
+    assert started == [1], "run.mcap was not recorded in a process of its own"
     assert code == 1 and lines == [f"sawyer-trace: error: {out / 'run.mcap'}: no space left on device"], lines
     assert not (out / "run.mcap").exists() and not (out / "summary.json").exists()
     assert _leftovers(out) == []
