@@ -23,6 +23,7 @@ the chunk to every subscriber (see :mod:`sawyer_trace.simtypes`).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -392,9 +393,10 @@ class Simulation:
                 current = plan_at(first)
                 events.after(self.finish(current, self.execute(current, self.state)))
             return self.reached
-        if pipelined:
-            for current, result in self._ahead(plan_at(first) for first in starts):
-                events.after(self.finish(current, result))
+        if pipelined:  # closed on the way out, whatever stops the loop: its thread ends then
+            with contextlib.closing(self._ahead(plan_at(first) for first in starts)) as results:
+                for current, result in results:
+                    events.after(self.finish(current, result))
             return self.reached
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sawyer-trace-sim") as pool:
             current = plan_at(starts[0])  # computed torque: a chunk starts where the last one was finished

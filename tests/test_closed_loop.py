@@ -73,6 +73,19 @@ def _trace_rows(collect, plan):
     return trace_steps(plan, collect.stack("waypoint"))
 
 
+def test_the_hausdorff_kept_during_the_run_is_that_of_the_whole_traced_path(coins):
+    """The metrics keep both halves of each boundary's Hausdorff distance chunk by chunk; computed once from the
+    whole traced path of each boundary (every trace step's end effector, in order) it is the same."""
+    result, collect = coins
+    path = result.plan.task_path
+    rows = _trace_rows(collect, result.plan)
+    segments = np.asarray(path.segment)[collect.stack("waypoint")]
+    ee = collect.stack("ee_pos")
+    whole = max(path.reference.hausdorff(ee[rows & (segments == seg)], int(seg), closed=False)
+                for seg in np.unique(segments[rows]))
+    assert result.summary["trace"]["hausdorff_mm"] == pytest.approx(whole * 1e3, rel=1e-12)
+
+
 @pytest.mark.parametrize("name", ["circle", "coins", "membrane"])
 def test_trajectory_mode_tracks_within_bounds(name, request):
     result, collect = request.getfixturevalue(name)

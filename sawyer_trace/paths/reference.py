@@ -155,15 +155,11 @@ class PolylineReference:
         """Distance (m) from each vertex of boundary ``segment`` to the polyline through ``points``."""
         return point_polyline_distance(self.boundaries[segment], [points], [closed])
 
-    def hausdorff(self, points: np.ndarray, segment: int, closed: bool | None = None,
-                  to_boundary: float | None = None) -> float:
+    def hausdorff(self, points: np.ndarray, segment: int, closed: bool | None = None) -> float:
         """Symmetric Hausdorff distance (m) between a traced polyline ``points`` ``(K, 3)`` and
-        boundary ``segment``; ``closed`` says whether ``points`` is a loop (default: as the boundary).
-        ``to_boundary``: the largest distance of ``points`` to the boundary when the caller has it already
-        (the metrics keep it while the run goes), else computed here."""
+        boundary ``segment``; ``closed`` says whether ``points`` is a loop (default: as the boundary)."""
         is_closed = self.closed[segment] if closed is None else closed
-        if to_boundary is None:
-            to_boundary = self.distance(points, segment).max()
+        to_boundary = self.distance(points, segment).max()
         return float(max(to_boundary, self.distance_from_boundary(segment, points, is_closed).max()))
 
 
