@@ -58,7 +58,8 @@ class RecordingProcessDied(RunFailed):
 
 
 def can_fork() -> bool:
-    """Whether a recorder may be forked here now: POSIX ``fork`` and no thread but this one."""
+    """Whether a recorder may be forked here now: POSIX ``fork`` (not macOS, where system libraries are not
+    fork-safe) and no thread but this one."""
     return hasattr(os, "fork") and sys.platform != "darwin" and threading.active_count() == 1
 
 
@@ -171,7 +172,7 @@ PIPE_BYTES = 1 << 20
 class _Sender:
     """Writes messages into a pipe from a thread of its own: the caller pickles a message and goes on, and
     only this thread waits when the pipe is full (while the child is busy); at most ``depth`` messages wait.
-    A failed write is raised by the next :meth:`send` or by :meth:`close`."""
+    A failed write (the child is gone) is raised by the next :meth:`send`."""
 
     def __init__(self, connection, depth: int = 32):
         self._connection = connection
