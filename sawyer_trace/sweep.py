@@ -62,6 +62,7 @@ from pathlib import Path
 from typing import Any
 
 from sawyer_trace.atomic import atomic_open, atomic_path, prepare_folder
+from sawyer_trace.cores import available_cores
 from sawyer_trace.errors import UserError
 from sawyer_trace.progress import Progress
 from sawyer_trace.scenario import (
@@ -899,13 +900,6 @@ class _Bar(Progress):
 # ============================================================================ the sweep
 
 
-def _cpu_count() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
 def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] | None = None,
               random: Mapping[str, tuple[float, float]] | None = None, samples: int = 0, seed: int = 0,
               sets: Sequence[str] = (), jobs: int | None = None, engine: str = "local",
@@ -922,7 +916,7 @@ def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] 
     if address and engine != "ray":
         raise UserError("--address needs --engine ray")
     rank_rows([], rank)
-    if engine == "local" and (jobs or _cpu_count()) > 1:
+    if engine == "local" and (jobs or available_cores()) > 1:
         import multiprocessing as mp
 
         if getattr(mp.current_process(), "_inheriting", False):
@@ -941,7 +935,7 @@ def run_sweep(scenario: str | Path | None, *, grid: Mapping[str, Sequence[str]] 
         prepare_folder(folder)
     elif resume or record:
         raise UserError("--resume and --record need an output folder (--out)")
-    jobs = jobs or _cpu_count()
+    jobs = jobs or available_cores()
 
     rows: dict[str, Row] = {}
     todo: list[Variant] = []

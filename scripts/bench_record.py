@@ -41,6 +41,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from sawyer_trace.cores import available_cores
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
@@ -52,7 +53,6 @@ from sawyer_trace.record.video import (
     H264Writer,
     OffscreenRenderer,
     VideoRecorder,
-    available_cores,
     default_workers,
 )
 from sawyer_trace.runner import prepare_run

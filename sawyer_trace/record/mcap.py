@@ -426,8 +426,8 @@ class McapRecorder(SimSubscriber):
         """Where the recording runs (``"auto"`` decided as :meth:`on_start` decides it, now)."""
         if self.where != "auto":
             return self.where
+        from sawyer_trace.cores import available_cores
         from sawyer_trace.record.forked import PROCESS_MIN_CORES, can_fork
-        from sawyer_trace.record.video import available_cores
         from sawyer_trace.sim import pipelining_enabled
 
         spare = available_cores() >= PROCESS_MIN_CORES and pipelining_enabled()

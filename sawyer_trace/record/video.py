@@ -55,6 +55,7 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.atomic import atomic_path, is_write_error
+from sawyer_trace.cores import available_cores
 from sawyer_trace.errors import RunFailed, UserError, WriteFailed
 from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.progress import Progress
@@ -773,13 +774,6 @@ def _worker_main(model: mujoco.MjModel, settings: RenderSettings, backend: str, 
         if renderer is not None:
             renderer.close()
         results.close()
-
-
-def available_cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def default_workers() -> int:
