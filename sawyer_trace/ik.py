@@ -56,6 +56,7 @@ import numpy as np
 
 from sawyer_trace._compat import se3_frame_pose, se3_jlog_tb, se3_rminus
 from sawyer_trace.errors import UserError
+from sawyer_trace.kinematics import site_chain
 from sawyer_trace.rotations import frame_with_z, matrices_to_quats, quats_to_matrices, relative_rotation_vectors
 from sawyer_trace.scenario import IKConfig
 
@@ -904,17 +905,12 @@ class ArmChain:
     """
 
     def __init__(self, model: mujoco.MjModel, site_id: int, joints: np.ndarray):
-        chain = []
-        b = model.site_bodyid[site_id]
-        while b != 0:
-            chain.append(int(b))
-            b = model.body_parentid[b]
         self.steps = []
-        self.bodies = list(reversed(chain))  # the body of each step, world to site
+        self.bodies = site_chain(model, site_id)  # the body of each step, world to site
         self.folds = []  # per step F_b: the step's frame is (body position, body rotation · F_b)
         previous = np.eye(3)
         adrs = []
-        for b in reversed(chain):
+        for b in self.bodies:
             n = model.body_jntnum[b]
             if n == 0:
                 self.steps.append((previous.T @ _quat_matrix(model.body_quat[b]) @ previous,

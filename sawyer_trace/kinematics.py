@@ -23,7 +23,7 @@ import numpy as np
 
 from sawyer_trace.rotations import frame_with_z, matrices_to_quats, quat_angles, quat_to_mat
 
-__all__ = ["body_poses", "matrices_to_quats", "quat_angles", "site_pose_quats", "site_poses"]
+__all__ = ["body_poses", "matrices_to_quats", "quat_angles", "site_chain", "site_pose_quats", "site_poses"]
 
 
 def _quat_to_matrix(quat: np.ndarray) -> np.ndarray:
@@ -76,6 +76,16 @@ def _child_pose(model: mujoco.MjModel, b: int, parent_pos: np.ndarray, parent_ro
     return p, r
 
 
+def site_chain(model: mujoco.MjModel, site_id: int) -> list[int]:
+    """The bodies from the world (exclusive) to site ``site_id``'s body, in that order (parents first)."""
+    chain = []
+    b = int(model.site_bodyid[site_id])
+    while b != 0:
+        chain.append(b)
+        b = int(model.body_parentid[b])
+    return chain[::-1]
+
+
 def body_poses(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World positions (N, nbody, 3) m and rotation matrices (N, nbody, 3, 3) of every body."""
     qpos = np.atleast_2d(np.asarray(qpos, dtype=float))
@@ -102,14 +112,9 @@ class _HingeChain:
 
     def __init__(self, model: mujoco.MjModel, site: str):
         sid = model.site(site).id
-        chain = []
-        b = model.site_bodyid[sid]
-        while b != 0:
-            chain.append(int(b))
-            b = model.body_parentid[b]
         self.steps = []
         previous = np.eye(3)
-        for b in reversed(chain):
+        for b in site_chain(model, sid):
             j = model.body_jntadr[b]
             axis = model.jnt_axis[j]
             frame = frame_with_z(axis)
@@ -121,13 +126,11 @@ class _HingeChain:
 
     @staticmethod
     def applies(model: mujoco.MjModel, site: str) -> bool:
-        b = model.site_bodyid[model.site(site).id]
-        while b != 0:
+        for b in site_chain(model, model.site(site).id):
             j = model.body_jntadr[b]
             if (model.body_jntnum[b] != 1 or int(model.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_HINGE)
                     or model.jnt_pos[j].any()):
                 return False
-            b = model.body_parentid[b]
         return True
 
     def poses(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -164,14 +167,9 @@ def site_poses(model: mujoco.MjModel, qpos: np.ndarray, site: str) -> tuple[np.n
     if chain is not None:
         return chain.poses(qpos)
     sid = model.site(site).id
-    bodies = []
-    b = model.site_bodyid[sid]
-    while b != 0:
-        bodies.append(b)
-        b = model.body_parentid[b]
     pos = np.zeros((3, len(qpos)))
     rot = np.broadcast_to(np.eye(3)[:, :, None], (3, 3, len(qpos)))
-    for b in reversed(bodies):
+    for b in site_chain(model, sid):
         pos, rot = _child_pose(model, b, pos, rot, qpos)
     site_pos = pos + _apply(rot, model.site_pos[sid])
     site_rot = _rotate_const(rot, _quat_to_matrix(model.site_quat[sid]))
