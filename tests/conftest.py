@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,3 +46,8 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subpro
     script = Path(sys.executable).with_name("sawyer-trace")
     command = [str(script)] if script.is_file() else [sys.executable, "-m", "sawyer_trace.cli"]
     return subprocess.run([*command, *args], cwd=cwd or REPO, capture_output=True, text=True, timeout=timeout)
+
+
+def tool_down_quat(yaw: float = 0.0) -> np.ndarray:
+    """Quaternion (w, x, y, z) of a tool pointing straight down: Rz(yaw)·Ry(π)."""
+    return np.array([0.0, -math.sin(yaw / 2), math.cos(yaw / 2), 0.0])

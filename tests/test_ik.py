@@ -8,16 +8,12 @@ import mink
 import mujoco
 import numpy as np
 import pytest
+from conftest import tool_down_quat
 
 from sawyer_trace.ik import PathIK, UnreachableWaypoints, pose_steps, pose_targets, unexplained_joint_steps
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.plan import path_ik
 from sawyer_trace.scenario import IKConfig
-
-
-def tool_down_quat(yaw: float = 0.0) -> np.ndarray:
-    """Quaternion (w, x, y, z) of a tool pointing straight down: Rz(yaw)·Ry(π)."""
-    return np.array([0.0, -math.sin(yaw / 2), math.cos(yaw / 2), 0.0])
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from conftest import tool_down_quat
 from mink.lie import SE3
 from scipy.spatial.transform import Rotation
 
@@ -18,10 +19,6 @@ from sawyer_trace.ik import PathIK, pose_targets, se3_rminus_jlog
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import build_task_path
 from sawyer_trace.scenario import load_scenario
-
-
-def tool_down_quat(yaw: float = 0.0) -> np.ndarray:
-    return np.array([0.0, -math.sin(yaw / 2), math.cos(yaw / 2), 0.0])
 
 
 @pytest.fixture(scope="module")
