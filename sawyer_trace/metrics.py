@@ -85,7 +85,8 @@ class RunMetrics(SimSubscriber):
     reached: list[int] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     outcome: SimOutcome | None = None
-    traced_points: dict[int, list[np.ndarray]] = field(default_factory=dict)
+    #: per traced boundary, the last point traced along it (m): where the next chunk's stretch joins on
+    traced_last: dict[int, np.ndarray] = field(default_factory=dict)
     #: per traced boundary, the largest distance of a traced point to it so far (m): one half of the Hausdorff
     traced_to_boundary: dict[int, float] = field(default_factory=dict)
     #: per traced boundary, the distance of each of its vertices to the path traced along it so far (m): the
@@ -144,9 +145,9 @@ class RunMetrics(SimSubscriber):
 
     def _keep_traced(self, seg: int, points: np.ndarray, distances: np.ndarray) -> None:
         """Both halves of boundary ``seg``'s Hausdorff distance, with the traced ``points`` of a chunk added."""
-        parts = self.traced_points.setdefault(seg, [])
-        stretch = points if not parts else np.vstack([parts[-1][-1:], points])  # joined to the path before
-        parts.append(points)
+        last = self.traced_last.get(seg)
+        stretch = points if last is None else np.vstack([last[None], points])  # joined to the path before
+        self.traced_last[seg] = points[-1].copy()
         worst = float(distances.max())
         self.traced_to_boundary[seg] = max(self.traced_to_boundary.get(seg, worst), worst)
         near = self._reference.distance_from_boundary(seg, stretch, closed=False)
@@ -173,10 +174,10 @@ class RunMetrics(SimSubscriber):
         the run went: the largest distance of a traced point to the boundary, and of a boundary vertex to the
         traced path.
         """
-        if not self.traced_points or not self._polylines:
+        if not self.traced_to_boundary or not self._polylines:
             return None
         return max(max(self.traced_to_boundary[seg], float(self.boundary_to_traced[seg].max()))
-                   for seg in sorted(self.traced_points))
+                   for seg in sorted(self.traced_to_boundary))
 
     def summary(self, wall_s: float) -> dict:
         """The nested metrics dict of ``summary.json`` (lengths in mm, angles in degrees)."""

@@ -196,14 +196,13 @@ class _Worker:
     """Runs the recorder's work job after job, in the order submitted, on the loop's thread (the default)
     or on a thread of its own.
 
-    In place (``threaded=False``), a job waits until the loop hands over its next chunk (:meth:`run`):
-    the run's first messages and the events before a chunk are written with it, while MuJoCo steps the
-    following chunk on the other core (:mod:`sawyer_trace.sim` pipelines the rollout), never while the
-    rollout waits for the loop. On a thread of its own, the FIFO queue and the one thread keep the same
-    order; with two cores already busy (the rollout and the loop's thread), its share of the GIL
-    delays the loop more than recording in place does. Either way the file's bytes are the same. Messages
-    of a job are collected in :attr:`pending` and handed to foxglove-sdk in one loop at its end
-    (:meth:`flush`).
+    In place (``threaded=False``), a job waits until the recorder runs the jobs (:meth:`run`, every
+    ``batch`` chunks): the run's first messages and the events are written with the chunks after them,
+    while MuJoCo steps the following chunks on the other core (:mod:`sawyer_trace.sim` runs ahead). On a
+    thread of its own, the FIFO queue and the one thread keep the same order; with two cores already busy
+    (the rollout and the loop's thread), its share of the GIL delays the loop more than recording in place
+    does. Either way the file's bytes are the same. Messages of a job are collected in :attr:`pending` and
+    handed to foxglove-sdk in one loop at its end (:meth:`flush`).
 
     At most ``depth`` jobs wait on the thread; then the loop waits for the recorder. An error in a job is
     raised by :meth:`run` in place, by the next :meth:`submit` or :meth:`drain` on the thread.
