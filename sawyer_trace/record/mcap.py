@@ -513,7 +513,7 @@ class McapRecorder(SimSubscriber):
         surface = scene.surface_entity(model, 0)
         if surface is not None:
             entities.insert(0, surface)
-        self._ch_scene.log(SceneUpdate(entities=entities).encode(), 0)
+        self._ch_scene.log(scene.scene_update(entities), 0)  # every entity already encoded
         if self.source_image is not None:
             self._ch_image.log(CompressedImage(timestamp=scene.timestamp(0), frame_id="source_image",
                                                data=self.source_image, format="png").encode(), 0)

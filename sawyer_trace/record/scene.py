@@ -24,6 +24,7 @@ vertex. Quaternions handed to Foxglove are x, y, z, w (MuJoCo's are w, x, y, z).
 from __future__ import annotations
 
 import sys
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -39,7 +40,6 @@ from foxglove.messages import (
     SceneEntity,
     SpherePrimitive,
     Timestamp,
-    TriangleListPrimitive,
     Vector3,
 )
 
@@ -204,15 +204,24 @@ class RobotDrawing:
         return bytes(out)
 
 
-def _grid_triangles(rows: int, cols: int) -> list[int]:
-    """Vertex indices of two triangles per cell of a ``rows x cols`` vertex grid (row-major)."""
-    r, c = np.meshgrid(np.arange(rows - 1), np.arange(cols - 1), indexing="ij")
-    a = (r * cols + c).ravel()
-    b, d, e = a + 1, a + cols, a + cols + 1
-    return np.column_stack([a, b, e, a, e, d]).ravel().tolist()
+def _grid_triangles(rows: int, cols: int) -> np.ndarray:
+    """Vertex indices of two triangles per cell of a ``rows x cols`` vertex grid (row-major), uint32:
+    for the cell whose top-left vertex is ``a``, ``(a, a + 1, a + cols + 1)`` and ``(a, a + cols + 1, a + cols)``."""
+    a = np.arange(rows - 1, dtype=np.uint32)[:, None] * np.uint32(cols) + np.arange(cols - 1, dtype=np.uint32)
+    return (a.reshape(-1, 1) + np.array([0, 1, cols + 1, 0, cols + 1, cols], dtype=np.uint32)).ravel()
 
 
-def _image_plane(model: mujoco.MjModel, g: int) -> TriangleListPrimitive | None:
+class SurfaceGrid(NamedTuple):
+    """A tracing surface as a triangle grid: ``pose`` of the geom, ``points`` ``(V, 3)`` (m) in its frame,
+    ``colors`` ``(V, 4)`` rgba per vertex, ``indices`` ``(3 F,)`` uint32 (see :func:`triangle_list`)."""
+
+    pose: Pose
+    points: np.ndarray
+    colors: np.ndarray
+    indices: np.ndarray
+
+
+def _image_plane(model: mujoco.MjModel, g: int) -> SurfaceGrid | None:
     """The picture on the top face of the ``image_plane`` box (column -> local +x, row -> local -y)."""
     mat = model.geom_matid[g]
     if mat < 0:
@@ -222,7 +231,6 @@ def _image_plane(model: mujoco.MjModel, g: int) -> TriangleListPrimitive | None:
         return None
     h, w, nch = int(model.tex_height[tex]), int(model.tex_width[tex]), int(model.tex_nchannel[tex])
     data = model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * nch].reshape(h, w, nch)
-    image = np.flipud(data[:, :, :3])  # MuJoCo's texture rows run bottom-up
     scale = SURFACE_GRID / max(h, w)
     rows, cols = max(2, int(round(h * scale))), max(2, int(round(w * scale)))
     sx, sy, thickness = model.geom_size[g]
@@ -231,13 +239,16 @@ def _image_plane(model: mujoco.MjModel, g: int) -> TriangleListPrimitive | None:
     uu, vv = np.meshgrid(u, v)
     local = np.column_stack([(-sx + 2 * sx * uu).ravel(), (sy - 2 * sy * vv).ravel(),
                              np.full(uu.size, thickness + 2e-4)])
-    pix = image[np.round(vv * (h - 1)).astype(int), np.round(uu * (w - 1)).astype(int)].reshape(-1, 3) / 255.0
-    colours = [Color(r=r, g=gg, b=b, a=1.0) for r, gg, b in pix.tolist()]
-    return TriangleListPrimitive(pose=pose(model.geom_pos[g], model.geom_quat[g]), points=points(local),
-                                 colors=colours, indices=_grid_triangles(rows, cols))
+    # the nearest pixel of each vertex; MuJoCo's texture rows run bottom-up
+    row = h - 1 - np.round(v * (h - 1)).astype(int)
+    col = np.round(u * (w - 1)).astype(int)
+    colours = np.empty((rows * cols, 4))
+    colours[:, :3] = data.take(row, axis=0).take(col, axis=1)[:, :, :3].reshape(-1, 3) / 255.0
+    colours[:, 3] = 1.0
+    return SurfaceGrid(pose(model.geom_pos[g], model.geom_quat[g]), local, colours, _grid_triangles(rows, cols))
 
 
-def _height_field(model: mujoco.MjModel, g: int) -> TriangleListPrimitive:
+def _height_field(model: mujoco.MjModel, g: int) -> SurfaceGrid:
     """The height field geom ``g`` as a triangle grid, shaded from its colour by height."""
     hf = model.geom_dataid[g]
     nrow, ncol = int(model.hfield_nrow[hf]), int(model.hfield_ncol[hf])
@@ -246,26 +257,46 @@ def _height_field(model: mujoco.MjModel, g: int) -> TriangleListPrimitive:
     xx, yy = np.meshgrid(np.linspace(-sx, sx, ncol), np.linspace(-sy, sy, nrow))
     local = np.column_stack([xx.ravel(), yy.ravel(), (data * sz).ravel()])
     base = geom_rgba(model, g)
-    shade = 0.55 + 0.45 * data.ravel()
-    colours = [Color(r=base[0] * s, g=base[1] * s, b=base[2] * s, a=float(base[3])) for s in shade.tolist()]
-    return TriangleListPrimitive(pose=pose(model.geom_pos[g], model.geom_quat[g]), points=points(local),
-                                 colors=colours, indices=_grid_triangles(nrow, ncol))
+    shade = (0.55 + 0.45 * data.ravel()).astype(float)
+    colours = np.column_stack([base[0] * shade, base[1] * shade, base[2] * shade, np.full(len(shade), base[3])])
+    return SurfaceGrid(pose(model.geom_pos[g], model.geom_quat[g]), local, colours, _grid_triangles(nrow, ncol))
 
 
-def surface_entity(model: mujoco.MjModel, ns: int) -> SceneEntity | None:
-    """The tracing surface in ``model`` (``image_plane`` or ``surface``), or None when there is none."""
-    triangles = []
+def surface_grids(model: mujoco.MjModel) -> list[SurfaceGrid]:
+    """The tracing surfaces in ``model``: the ``image_plane`` picture and the ``surface`` height field."""
+    grids = []
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, IMAGE_PLANE)
     if g >= 0:
         plane = _image_plane(model, g)
         if plane is not None:
-            triangles.append(plane)
+            grids.append(plane)
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, SURFACE)
     if g >= 0 and geom_type(model, g) == GEOM_HFIELD:
-        triangles.append(_height_field(model, g))
-    if not triangles:
+        grids.append(_height_field(model, g))
+    return grids
+
+
+def triangle_list(grid: SurfaceGrid) -> bytes:
+    """``grid`` as an encoded ``foxglove.TriangleListPrimitive`` with a colour per vertex (no single colour),
+    the bytes of foxglove-sdk's encoder built in numpy: pose (1), points (2), colors (4), indices (5)."""
+    return b"".join((wire.length_delimited(1, grid.pose.encode()), wire.double_messages(2, grid.points),
+                     wire.double_messages(4, grid.colors), wire.packed_fixed32(5, grid.indices)))
+
+
+def _entity_head(ns: int, entity_id: str) -> bytes:
+    """The encoded fields 1..3 (timestamp, frame id, id) of a ``foxglove.SceneEntity`` in the world frame."""
+    return SceneEntity(timestamp=timestamp(ns), frame_id=WORLD_FRAME, id=entity_id).encode()
+
+
+def surface_entity(model: mujoco.MjModel, ns: int) -> bytes | None:
+    """The tracing surface in ``model`` (``image_plane`` or ``surface``) as an encoded ``foxglove.SceneEntity``,
+    or None when there is none."""
+    grids = surface_grids(model)
+    if not grids:
         return None
-    return SceneEntity(timestamp=timestamp(ns), frame_id=WORLD_FRAME, id="surface", triangles=triangles)
+    triangles = [triangle_list(t) for t in grids]
+    return b"".join([_entity_head(ns, "surface"),
+                     *(part for t in triangles for part in (wire.key(12, wire.WIRE_LEN), wire.varint(len(t)), t))])
 
 
 #: Colours of the desired path by waypoint kind (approach, travel, trace) and of the reference shape.
@@ -273,20 +304,42 @@ PATH_COLOURS = {0: (0.55, 0.55, 0.60, 0.8), 1: (0.30, 0.55, 0.95, 0.9), 2: (0.10
 REFERENCE_COLOUR = (0.95, 0.85, 0.10, 0.9)
 
 
-def path_entities(task_path, ns: int) -> list[SceneEntity]:
+def path_colours(kinds) -> np.ndarray:
+    """``(N, 4)`` rgba of the waypoints of kinds ``kinds`` (:data:`PATH_COLOURS`; another kind as kind 0)."""
+    kinds = np.asarray(kinds).reshape(-1)
+    values, which = np.unique(kinds, return_inverse=True)
+    palette = np.array([PATH_COLOURS.get(k, PATH_COLOURS[0]) for k in values.tolist()], dtype=float).reshape(-1, 4)
+    return palette[which.reshape(-1)]
+
+
+def _line(kind: LinePrimitiveLineType, thickness: float, points_: np.ndarray, *, rgba=None, colours=None) -> bytes:
+    """An encoded ``foxglove.LinePrimitive``: type (1) and thickness (3), points (5), one colour (6) or a
+    colour per point (7); no pose, no indices."""
+    points_ = np.asarray(points_, dtype=float).reshape(-1, 3)
+    out = LinePrimitive(type=kind, thickness=thickness).encode() + wire.double_messages(5, points_)
+    if rgba is not None:
+        out += wire.length_delimited(6, color(rgba).encode())
+    if colours is not None:
+        out += wire.double_messages(7, colours)
+    return out
+
+
+def path_entities(task_path, ns: int) -> list[bytes]:
     """The desired path (every waypoint in order, coloured by kind) and, for polyline shapes,
-    the reference boundaries (closed loops closed)."""
-    position = np.asarray(task_path.position, dtype=float)
-    kinds = np.asarray(task_path.kind).tolist()
-    stamp = timestamp(ns)
-    path = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.002, points=points(position),
-                         colors=[color(PATH_COLOURS.get(k, PATH_COLOURS[0])) for k in kinds])
-    entities = [SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id="path/desired", lines=[path])]
+    the reference boundaries (closed loops closed), as encoded ``foxglove.SceneEntity`` messages."""
+    path = _line(LinePrimitiveLineType.LineStrip, 0.002, task_path.position, colours=path_colours(task_path.kind))
+    entities = [_entity_head(ns, "path/desired") + wire.length_delimited(11, path)]
     reference = getattr(task_path, "reference", None)
     boundaries = getattr(reference, "boundaries", None)
     if boundaries:
-        lines = [LinePrimitive(type=LinePrimitiveLineType.LineLoop if closed else LinePrimitiveLineType.LineStrip,
-                               thickness=0.0015, points=points(b), color=color(REFERENCE_COLOUR))
-                 for b, closed in zip(boundaries, reference.closed)]
-        entities.append(SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id="path/reference", lines=lines))
+        lines = b"".join(wire.length_delimited(11, _line(LinePrimitiveLineType.LineLoop if closed
+                                                         else LinePrimitiveLineType.LineStrip,
+                                                         0.0015, b, rgba=REFERENCE_COLOUR))
+                         for b, closed in zip(boundaries, reference.closed))
+        entities.append(_entity_head(ns, "path/reference") + lines)
     return entities
+
+
+def scene_update(entities) -> bytes:
+    """An encoded ``foxglove.SceneUpdate`` holding the encoded ``foxglove.SceneEntity`` messages ``entities``."""
+    return b"".join([part for e in entities for part in (wire.key(2, wire.WIRE_LEN), wire.varint(len(e)), e)])

@@ -267,3 +267,54 @@ class LineStripUpdate:
         line_size = sum(len(p) for p in points) + len(self._line_tail)
         head = key(1, WIRE_LEN) + varint(len(stamp)) + stamp + self._names + key(11, WIRE_LEN) + varint(line_size)
         return b"".join([key(2, WIRE_LEN), varint(len(head) + line_size), head, *points, self._line_tail])
+
+
+# ----------------------------------------------------------------------------- proto3 encodings (defaults left out)
+#
+# The functions below reproduce foxglove-sdk's own encoder (prost) byte for byte, for messages built once
+# (the t = 0 scene): a scalar equal to its default (0.0, -0.0 included) is left out, a NaN is written with
+# its bits, a repeated numeric field is packed and left out when empty, fields go in field-number order.
+
+
+def length_delimited(field_number: int, payload: bytes) -> bytes:
+    """A length-delimited field (a sub-message, a string, a packed array) holding ``payload``."""
+    return b"".join((key(field_number, WIRE_LEN), varint(len(payload)), payload))
+
+
+def packed_fixed32(field_number: int, values) -> bytes:
+    """A ``repeated fixed32`` field (packed), nothing when ``values`` is empty."""
+    data = np.ascontiguousarray(values, dtype="<u4").reshape(-1)
+    return length_delimited(field_number, memoryview(data).cast("B")) if len(data) else b""
+
+
+#: A double field as it sits in a message: its one-byte key, then the value (9 bytes, unaligned).
+_DOUBLE_FIELD = np.dtype([("key", "u1"), ("value", "<f8")])
+
+
+def double_messages(field_number: int, values: np.ndarray) -> bytes:
+    """A repeated sub-message field, one element per row of ``values`` ``(N, K)``: a message whose fields
+    1..K are the row's doubles (``foxglove.Point3`` with K = 3, ``foxglove.Color`` with K = 4), each left
+    out where it equals 0.0 or -0.0 (proto3); an all-zero row is an empty element. Every element is laid
+    out in full in one ``(N, bytes)`` array; where some value is zero, the bytes of those fields are
+    then dropped by one boolean mask."""
+    values = np.ascontiguousarray(values, dtype="<f8")
+    n, k = values.shape
+    if k > 14:  # one-byte keys, and an element under 128 bytes so that its length is one byte
+        raise ValueError(f"double_messages takes at most 14 fields, got {k}")
+    if n == 0:
+        return b""
+    head = np.frombuffer(key(field_number, WIRE_LEN), dtype=np.uint8)
+    start = len(head) + 1  # the fields follow the element's key and its one-byte length
+    present = values != 0.0  # False for 0.0 and -0.0, True for NaN
+    data = np.empty((n, start + 9 * k), dtype=np.uint8)
+    data[:, :len(head)] = head
+    fields = data[:, start:].view(_DOUBLE_FIELD)  # (N, K) fields
+    fields["key"] = [key(j + 1, WIRE_I64)[0] for j in range(k)]
+    fields["value"] = values
+    if present.all():
+        data[:, len(head)] = 9 * k
+        return data.tobytes()
+    data[:, len(head)] = 9 * present.sum(axis=1)
+    keep = np.ones(data.shape, dtype=bool)
+    keep[:, start:] = np.repeat(present, 9, axis=1)
+    return data[keep].tobytes()
