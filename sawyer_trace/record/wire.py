@@ -314,7 +314,11 @@ def double_messages(field_number: int, values: np.ndarray) -> bytes:
     if present.all():
         data[:, len(head)] = 9 * k
         return data.tobytes()
-    data[:, len(head)] = 9 * present.sum(axis=1)
-    keep = np.ones(data.shape, dtype=bool)
-    keep[:, start:] = np.repeat(present, 9, axis=1)
-    return data[keep].tobytes()
+    count = present[:, 0].astype(np.uint8)  # column by column: numpy's sum along a short axis is slow
+    for j in range(1, k):
+        count += present[:, j]
+    data[:, len(head)] = 9 * count
+    row, column = np.nonzero(~present)
+    keep = np.ones(data.size, dtype=bool)
+    keep[((row * data.shape[1] + start + 9 * column)[:, None] + np.arange(9)).ravel()] = False
+    return data.ravel()[keep].tobytes()

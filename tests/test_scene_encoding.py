@@ -1,0 +1,160 @@
+"""The t = 0 ``/scene`` message, encoded in numpy (``record/scene.py``, ``record/wire.py``), against
+foxglove-sdk's own encoder: byte equality on the real coins picture and membrane height field, and on
+random inputs full of the values proto3 treats specially (0.0, -0.0, NaN) and of extremes."""
+
+from __future__ import annotations
+
+import functools
+import struct
+from types import SimpleNamespace
+
+import cv2
+import mujoco
+import numpy as np
+import pytest
+from foxglove.messages import (
+    Color,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    TriangleListPrimitive,
+    Vector3,
+)
+
+from sawyer_trace.paths import build_task_path
+from sawyer_trace.record import scene
+from sawyer_trace.record.frames import WORLD_FRAME
+from sawyer_trace.scenario import load_scenario
+from sawyer_trace.scene import add_tracing_surface
+
+# ---------------------------------------------------------------- the second method: foxglove-sdk objects
+
+
+def sdk_points(array) -> list[Point3]:
+    return [Point3(x=x, y=y, z=z) for x, y, z in np.asarray(array, dtype=float).reshape(-1, 3).tolist()]
+
+
+def sdk_colours(array) -> list[Color]:
+    return [Color(r=r, g=g, b=b, a=a) for r, g, b, a in np.asarray(array, dtype=float).reshape(-1, 4).tolist()]
+
+
+def sdk_triangles(grid: scene.SurfaceGrid) -> TriangleListPrimitive:
+    return TriangleListPrimitive(pose=grid.pose, points=sdk_points(grid.points), colors=sdk_colours(grid.colors),
+                                 indices=np.asarray(grid.indices).tolist())
+
+
+def sdk_surface(grids, ns: int) -> SceneEntity:
+    return SceneEntity(timestamp=scene.timestamp(ns), frame_id=WORLD_FRAME, id="surface",
+                       triangles=[sdk_triangles(g) for g in grids])
+
+
+def sdk_path_entities(task_path, ns: int) -> list[SceneEntity]:
+    """The desired path and the reference, one foxglove-sdk object per point and colour."""
+    kinds = np.asarray(task_path.kind).tolist()
+    colours = [Color(**dict(zip("rgba", map(float, scene.PATH_COLOURS.get(k, scene.PATH_COLOURS[0])))))
+               for k in kinds]
+    path = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.002, points=sdk_points(task_path.position),
+                         colors=colours)
+    entities = [SceneEntity(timestamp=scene.timestamp(ns), frame_id=WORLD_FRAME, id="path/desired", lines=[path])]
+    reference = getattr(task_path, "reference", None)
+    if getattr(reference, "boundaries", None):
+        yellow = Color(**dict(zip("rgba", scene.REFERENCE_COLOUR)))
+        lines = [LinePrimitive(type=LinePrimitiveLineType.LineLoop if closed else LinePrimitiveLineType.LineStrip,
+                               thickness=0.0015, points=sdk_points(b), color=yellow)
+                 for b, closed in zip(reference.boundaries, reference.closed)]
+        entities.append(SceneEntity(timestamp=scene.timestamp(ns), frame_id=WORLD_FRAME, id="path/reference",
+                                    lines=lines))
+    return entities
+
+
+# ---------------------------------------------------------------- real surfaces
+
+
+@functools.cache
+def surface_scene(name: str):
+    """The scenario, its tracing surface alone in a model, and its task path."""
+    loaded = load_scenario(name)
+    task_path = build_task_path(loaded.scenario)
+    spec = mujoco.MjSpec()
+    add_tracing_surface(spec, loaded.scenario, task_path)
+    return loaded.scenario, spec.compile(), task_path
+
+
+@pytest.mark.parametrize("name", ["coins", "membrane"])
+def test_the_real_surface_and_path_encode_as_foxglove_sdk_does(name):
+    _, model, task_path = surface_scene(name)
+    grids = scene.surface_grids(model)
+    assert len(grids) == 1 and len(grids[0].points) > 900  # the picture or the height field, a full grid
+    for ns in (0, 1_500_000_123):
+        ours = scene.surface_entity(model, ns)
+        assert ours == sdk_surface(grids, ns).encode()
+        paths = scene.path_entities(task_path, ns)
+        reference = sdk_path_entities(task_path, ns)
+        assert paths == [e.encode() for e in reference]
+        assert scene.scene_update([ours, *paths]) == SceneUpdate(entities=[sdk_surface(grids, ns),
+                                                                           *reference]).encode()
+
+
+def test_the_picture_grid_corners_are_the_picture_corners():
+    """The image plane's first vertex is the picture's top-left pixel at local (-sx, +sy), the last its
+    bottom-right one at (+sx, -sy), both just above the plate's top face."""
+    scenario, model, _ = surface_scene("coins")
+    rgb = cv2.cvtColor(cv2.imread(str(scenario.source.image), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    grid, = scene.surface_grids(model)
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "image_plane")
+    sx, sy, half_thickness = model.geom_size[g]
+    np.testing.assert_array_equal(np.round(grid.colors[[0, -1], :3] * 255), rgb[[0, -1], [0, -1]])
+    np.testing.assert_array_equal(grid.colors[:, 3], 1.0)
+    np.testing.assert_allclose(grid.points[[0, -1]], [[-sx, sy, half_thickness + 2e-4], [sx, -sy, half_thickness + 2e-4]],
+                               atol=1e-15)
+
+
+# ---------------------------------------------------------------- random inputs
+
+NAN_WITH_PAYLOAD = struct.unpack("<d", bytes.fromhex("0100000000f8ff7f"))[0]
+SPECIAL = np.array([0.0, -0.0, np.nan, -np.nan, NAN_WITH_PAYLOAD, 5e-324, -1e-310, 1e-300, 1e300, -1.7976931348623157e308,
+                    np.inf, -np.inf, 1.0, -1.0])
+
+
+def awkward(rng: np.random.Generator, shape) -> np.ndarray:
+    """Normal values, about half of them replaced by one of :data:`SPECIAL` (many exact zeros)."""
+    values = rng.normal(size=shape) * 10.0 ** rng.integers(-5, 5, size=shape)
+    special = rng.random(shape) < 0.5
+    values[special] = rng.choice(SPECIAL, size=int(special.sum()))
+    return values
+
+
+def test_random_triangle_lists_encode_as_foxglove_sdk_does():
+    rng = np.random.default_rng(15)
+    for n in (0, 1, 2, 3, 50):
+        for _ in range(4):
+            p, q = awkward(rng, 3).tolist(), awkward(rng, 4).tolist()
+            pose = Pose(position=Vector3(x=p[0], y=p[1], z=p[2]), orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
+            indices = rng.integers(0, 2**32, size=int(rng.integers(0, 10)) * 3, dtype=np.uint64).astype(np.uint32)
+            if len(indices):
+                indices[0], indices[-1] = 0, 2**32 - 1
+            grid = scene.SurfaceGrid(pose, awkward(rng, (n, 3)), awkward(rng, (n, 4)), indices)
+            assert scene.triangle_list(grid) == sdk_triangles(grid).encode()
+    zero = scene.SurfaceGrid(Pose(), np.zeros((2, 3)), -np.zeros((2, 4)), np.zeros(0, np.uint32))  # empty elements
+    assert scene.triangle_list(zero) == sdk_triangles(zero).encode()
+
+
+def test_random_paths_encode_as_foxglove_sdk_does():
+    """Paths of 0, 1 and more points, kinds outside PATH_COLOURS, references with empty and one-point
+    boundaries, or none."""
+    rng = np.random.default_rng(16)
+    for n in (0, 1, 2, 40):
+        for case in range(4):
+            kinds = rng.choice([0, 1, 2, 3, 7, -1], size=n)
+            sizes = rng.choice([0, 1, 2, 25], size=int(rng.integers(1, 4)))
+            reference = (None if case == 0 else SimpleNamespace(boundaries=[] if case == 1 else
+                                                                [awkward(rng, (s, 3)) for s in sizes],
+                                                                closed=rng.random(len(sizes)) < 0.5))
+            task_path = SimpleNamespace(position=awkward(rng, (n, 3)), kind=kinds, reference=reference)
+            ns = int(rng.integers(0, 10**12))
+            assert scene.path_entities(task_path, ns) == [e.encode() for e in sdk_path_entities(task_path, ns)]
+    assert scene.scene_update([]) == SceneUpdate().encode() == b""
