@@ -95,8 +95,8 @@ def test_the_real_surface_and_path_encode_as_foxglove_sdk_does(name):
         paths = scene.path_entities(task_path, ns)
         reference = sdk_path_entities(task_path, ns)
         assert paths == [e.encode() for e in reference]
-        assert scene.scene_update([ours, *paths]) == SceneUpdate(entities=[sdk_surface(grids, ns),
-                                                                           *reference]).encode()
+        assert scene.scene_update(model, task_path, ns) == SceneUpdate(entities=[sdk_surface(grids, ns),
+                                                                                 *reference]).encode()
 
 
 def test_the_picture_grid_corners_are_the_picture_corners():
@@ -109,15 +109,15 @@ def test_the_picture_grid_corners_are_the_picture_corners():
     sx, sy, half_thickness = model.geom_size[g]
     np.testing.assert_array_equal(np.round(grid.colors[[0, -1], :3] * 255), rgb[[0, -1], [0, -1]])
     np.testing.assert_array_equal(grid.colors[:, 3], 1.0)
-    np.testing.assert_allclose(grid.points[[0, -1]], [[-sx, sy, half_thickness + 2e-4], [sx, -sy, half_thickness + 2e-4]],
-                               atol=1e-15)
+    top = half_thickness + 2e-4
+    np.testing.assert_allclose(grid.points[[0, -1]], [[-sx, sy, top], [sx, -sy, top]], atol=1e-15)
 
 
 # ---------------------------------------------------------------- random inputs
 
 NAN_WITH_PAYLOAD = struct.unpack("<d", bytes.fromhex("0100000000f8ff7f"))[0]
-SPECIAL = np.array([0.0, -0.0, np.nan, -np.nan, NAN_WITH_PAYLOAD, 5e-324, -1e-310, 1e-300, 1e300, -1.7976931348623157e308,
-                    np.inf, -np.inf, 1.0, -1.0])
+SPECIAL = np.array([0.0, -0.0, np.nan, -np.nan, NAN_WITH_PAYLOAD, 5e-324, -1e-310, 1e-300, 1e300,
+                    -1.7976931348623157e308, np.inf, -np.inf, 1.0, -1.0])
 
 
 def awkward(rng: np.random.Generator, shape) -> np.ndarray:
@@ -133,7 +133,8 @@ def test_random_triangle_lists_encode_as_foxglove_sdk_does():
     for n in (0, 1, 2, 3, 50):
         for _ in range(4):
             p, q = awkward(rng, 3).tolist(), awkward(rng, 4).tolist()
-            pose = Pose(position=Vector3(x=p[0], y=p[1], z=p[2]), orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
+            pose = Pose(position=Vector3(x=p[0], y=p[1], z=p[2]),
+                        orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
             indices = rng.integers(0, 2**32, size=int(rng.integers(0, 10)) * 3, dtype=np.uint64).astype(np.uint32)
             if len(indices):
                 indices[0], indices[-1] = 0, 2**32 - 1
@@ -156,5 +157,11 @@ def test_random_paths_encode_as_foxglove_sdk_does():
                                                                 closed=rng.random(len(sizes)) < 0.5))
             task_path = SimpleNamespace(position=awkward(rng, (n, 3)), kind=kinds, reference=reference)
             ns = int(rng.integers(0, 10**12))
-            assert scene.path_entities(task_path, ns) == [e.encode() for e in sdk_path_entities(task_path, ns)]
-    assert scene.scene_update([]) == SceneUpdate().encode() == b""
+            reference = sdk_path_entities(task_path, ns)
+            assert scene.path_entities(task_path, ns) == [e.encode() for e in reference]
+            # a model without a tracing surface: the path entities alone
+            assert scene.scene_update(EMPTY_MODEL, task_path, ns) == SceneUpdate(entities=reference).encode()
+    assert scene.surface_entity(EMPTY_MODEL, 0) is None
+
+
+EMPTY_MODEL = mujoco.MjSpec().compile()

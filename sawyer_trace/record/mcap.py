@@ -509,11 +509,7 @@ class McapRecorder(SimSubscriber):
             self._file.flush()  # the attachment follows the first message in the file
             self._io.writer.attach(log_time=0, create_time=0, name="robot_description.urdf",
                                 media_type="application/xml", data=urdf_text.encode("utf-8"))
-        entities = scene.path_entities(task_path, 0)
-        surface = scene.surface_entity(model, 0)
-        if surface is not None:
-            entities.insert(0, surface)
-        self._ch_scene.log(scene.scene_update(entities), 0)  # every entity already encoded
+        self._ch_scene.log(scene.scene_update(model, task_path, 0), 0)  # the surface, the path, the reference
         if self.source_image is not None:
             self._ch_image.log(CompressedImage(timestamp=scene.timestamp(0), frame_id="source_image",
                                                data=self.source_image, format="png").encode(), 0)

@@ -208,7 +208,9 @@ def _grid_triangles(rows: int, cols: int) -> np.ndarray:
     """Vertex indices of two triangles per cell of a ``rows x cols`` vertex grid (row-major), uint32:
     for the cell whose top-left vertex is ``a``, ``(a, a + 1, a + cols + 1)`` and ``(a, a + cols + 1, a + cols)``."""
     a = np.arange(rows - 1, dtype=np.uint32)[:, None] * np.uint32(cols) + np.arange(cols - 1, dtype=np.uint32)
-    return (a.reshape(-1, 1) + np.array([0, 1, cols + 1, 0, cols + 1, cols], dtype=np.uint32)).ravel()
+    out = np.empty((a.size, 6), dtype=np.uint32)
+    np.add(a.reshape(-1, 1), np.array([0, 1, cols + 1, 0, cols + 1, cols], dtype=np.uint32), out=out)
+    return out.reshape(-1)
 
 
 class SurfaceGrid(NamedTuple):
@@ -234,18 +236,20 @@ def _image_plane(model: mujoco.MjModel, g: int) -> SurfaceGrid | None:
     scale = SURFACE_GRID / max(h, w)
     rows, cols = max(2, int(round(h * scale))), max(2, int(round(w * scale)))
     sx, sy, thickness = model.geom_size[g]
-    u = np.linspace(0.0, 1.0, cols)
+    u = np.linspace(0.0, 1.0, cols)  # across the columns (x), then down the rows (y)
     v = np.linspace(0.0, 1.0, rows)
-    uu, vv = np.meshgrid(u, v)
-    local = np.column_stack([(-sx + 2 * sx * uu).ravel(), (sy - 2 * sy * vv).ravel(),
-                             np.full(uu.size, thickness + 2e-4)])
+    local = np.empty((rows, cols, 3))  # vertex (i, j) at (u[j], v[i]); filled in place, no temporaries
+    local[:, :, 0] = -sx + 2 * sx * u
+    local[:, :, 1] = (sy - 2 * sy * v)[:, None]
+    local[:, :, 2] = thickness + 2e-4
     # the nearest pixel of each vertex; MuJoCo's texture rows run bottom-up
     row = h - 1 - np.round(v * (h - 1)).astype(int)
     col = np.round(u * (w - 1)).astype(int)
-    colours = np.empty((rows * cols, 4))
-    colours[:, :3] = data.take(row, axis=0).take(col, axis=1)[:, :, :3].reshape(-1, 3) / 255.0
-    colours[:, 3] = 1.0
-    return SurfaceGrid(pose(model.geom_pos[g], model.geom_quat[g]), local, colours, _grid_triangles(rows, cols))
+    colours = np.empty((rows, cols, 4))
+    np.divide(data.take(row, axis=0).take(col, axis=1)[:, :, :3], 255.0, out=colours[:, :, :3])
+    colours[:, :, 3] = 1.0
+    return SurfaceGrid(pose(model.geom_pos[g], model.geom_quat[g]), local.reshape(-1, 3), colours.reshape(-1, 4),
+                       _grid_triangles(rows, cols))
 
 
 def _height_field(model: mujoco.MjModel, g: int) -> SurfaceGrid:
@@ -254,12 +258,17 @@ def _height_field(model: mujoco.MjModel, g: int) -> SurfaceGrid:
     nrow, ncol = int(model.hfield_nrow[hf]), int(model.hfield_ncol[hf])
     sx, sy, sz, _ = model.hfield_size[hf]
     data = model.hfield_data[model.hfield_adr[hf]:model.hfield_adr[hf] + nrow * ncol].reshape(nrow, ncol)
-    xx, yy = np.meshgrid(np.linspace(-sx, sx, ncol), np.linspace(-sy, sy, nrow))
-    local = np.column_stack([xx.ravel(), yy.ravel(), (data * sz).ravel()])
+    local = np.empty((nrow, ncol, 3))
+    local[:, :, 0] = np.linspace(-sx, sx, ncol)
+    local[:, :, 1] = np.linspace(-sy, sy, nrow)[:, None]
+    local[:, :, 2] = data * sz
     base = geom_rgba(model, g)
-    shade = (0.55 + 0.45 * data.ravel()).astype(float)
-    colours = np.column_stack([base[0] * shade, base[1] * shade, base[2] * shade, np.full(len(shade), base[3])])
-    return SurfaceGrid(pose(model.geom_pos[g], model.geom_quat[g]), local, colours, _grid_triangles(nrow, ncol))
+    shade = (0.55 + 0.45 * data.reshape(-1)).astype(float)  # in the height field's float32, as MuJoCo stores it
+    colours = np.empty((nrow * ncol, 4))
+    np.multiply(shade[:, None], base[:3], out=colours[:, :3])
+    colours[:, 3] = base[3]
+    return SurfaceGrid(pose(model.geom_pos[g], model.geom_quat[g]), local.reshape(-1, 3), colours,
+                       _grid_triangles(nrow, ncol))
 
 
 def surface_grids(model: mujoco.MjModel) -> list[SurfaceGrid]:
@@ -276,11 +285,23 @@ def surface_grids(model: mujoco.MjModel) -> list[SurfaceGrid]:
     return grids
 
 
+def _triangle_parts(grid: SurfaceGrid) -> list:
+    """The encoded ``foxglove.TriangleListPrimitive`` of ``grid`` in parts (bytes and views, to join once):
+    pose (1), points (2), colors (4), indices (5), the field order of foxglove-sdk's encoder; the parts
+    it leaves out (no single colour, no points, no indices) are left out."""
+    pose_bytes = grid.pose.encode()
+    indices = wire.packed_fixed32(grid.indices)
+    parts = [wire.field_head(1, len(pose_bytes)), pose_bytes, wire.double_messages(2, grid.points),
+             wire.double_messages(4, grid.colors)]
+    if len(indices):
+        parts += [wire.field_head(5, len(indices)), indices]
+    return parts
+
+
 def triangle_list(grid: SurfaceGrid) -> bytes:
     """``grid`` as an encoded ``foxglove.TriangleListPrimitive`` with a colour per vertex (no single colour),
-    the bytes of foxglove-sdk's encoder built in numpy: pose (1), points (2), colors (4), indices (5)."""
-    return b"".join((wire.length_delimited(1, grid.pose.encode()), wire.double_messages(2, grid.points),
-                     wire.double_messages(4, grid.colors), wire.packed_fixed32(5, grid.indices)))
+    the bytes of foxglove-sdk's encoder built in numpy."""
+    return b"".join(_triangle_parts(grid))
 
 
 def _entity_head(ns: int, entity_id: str) -> bytes:
@@ -288,15 +309,23 @@ def _entity_head(ns: int, entity_id: str) -> bytes:
     return SceneEntity(timestamp=timestamp(ns), frame_id=WORLD_FRAME, id=entity_id).encode()
 
 
-def surface_entity(model: mujoco.MjModel, ns: int) -> bytes | None:
-    """The tracing surface in ``model`` (``image_plane`` or ``surface``) as an encoded ``foxglove.SceneEntity``,
-    or None when there is none."""
+def _surface_parts(model: mujoco.MjModel, ns: int) -> list | None:
+    """:func:`surface_entity` in parts (bytes and views, to join once), or None."""
     grids = surface_grids(model)
     if not grids:
         return None
-    triangles = [triangle_list(t) for t in grids]
-    return b"".join([_entity_head(ns, "surface"),
-                     *(part for t in triangles for part in (wire.key(12, wire.WIRE_LEN), wire.varint(len(t)), t))])
+    parts = [_entity_head(ns, "surface")]
+    for grid in grids:  # SceneEntity.triangles (12)
+        triangle = _triangle_parts(grid)
+        parts += [wire.field_head(12, sum(len(p) for p in triangle)), *triangle]
+    return parts
+
+
+def surface_entity(model: mujoco.MjModel, ns: int) -> bytes | None:
+    """The tracing surface in ``model`` (``image_plane`` or ``surface``) as an encoded ``foxglove.SceneEntity``,
+    or None when there is none."""
+    parts = _surface_parts(model, ns)
+    return None if parts is None else b"".join(parts)
 
 
 #: Colours of the desired path by waypoint kind (approach, travel, trace) and of the reference shape.
@@ -315,13 +344,13 @@ def path_colours(kinds) -> np.ndarray:
 def _line(kind: LinePrimitiveLineType, thickness: float, points_: np.ndarray, *, rgba=None, colours=None) -> bytes:
     """An encoded ``foxglove.LinePrimitive``: type (1) and thickness (3), points (5), one colour (6) or a
     colour per point (7); no pose, no indices."""
-    points_ = np.asarray(points_, dtype=float).reshape(-1, 3)
-    out = LinePrimitive(type=kind, thickness=thickness).encode() + wire.double_messages(5, points_)
+    parts = [LinePrimitive(type=kind, thickness=thickness).encode(),
+             wire.double_messages(5, np.asarray(points_, dtype=float).reshape(-1, 3))]
     if rgba is not None:
-        out += wire.length_delimited(6, color(rgba).encode())
+        parts.append(wire.length_delimited(6, color(rgba).encode()))
     if colours is not None:
-        out += wire.double_messages(7, colours)
-    return out
+        parts.append(wire.double_messages(7, colours))
+    return b"".join(parts)
 
 
 def path_entities(task_path, ns: int) -> list[bytes]:
@@ -340,6 +369,12 @@ def path_entities(task_path, ns: int) -> list[bytes]:
     return entities
 
 
-def scene_update(entities) -> bytes:
-    """An encoded ``foxglove.SceneUpdate`` holding the encoded ``foxglove.SceneEntity`` messages ``entities``."""
-    return b"".join([part for e in entities for part in (wire.key(2, wire.WIRE_LEN), wire.varint(len(e)), e)])
+def scene_update(model: mujoco.MjModel, task_path, ns: int) -> bytes:
+    """The encoded ``foxglove.SceneUpdate`` of the scene at ``ns`` (``/scene``): the tracing surface (when
+    ``model`` has one, :func:`surface_entity`), then :func:`path_entities`. The surface's megabyte is
+    copied once, into the message."""
+    surface = _surface_parts(model, ns)
+    parts = [] if surface is None else [wire.field_head(2, sum(len(p) for p in surface)), *surface]
+    for entity in path_entities(task_path, ns):  # SceneUpdate.entities (2)
+        parts += [wire.field_head(2, len(entity)), entity]
+    return b"".join(parts)

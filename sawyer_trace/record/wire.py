@@ -276,33 +276,39 @@ class LineStripUpdate:
 # its bits, a repeated numeric field is packed and left out when empty, fields go in field-number order.
 
 
-def length_delimited(field_number: int, payload: bytes) -> bytes:
+def field_head(field_number: int, size: int) -> bytes:
+    """The key and the length of a length-delimited field of ``size`` bytes (what goes before them)."""
+    return key(field_number, WIRE_LEN) + varint(size)
+
+
+def length_delimited(field_number: int, payload) -> bytes:
     """A length-delimited field (a sub-message, a string, a packed array) holding ``payload``."""
-    return b"".join((key(field_number, WIRE_LEN), varint(len(payload)), payload))
+    return b"".join((field_head(field_number, len(payload)), payload))
 
 
-def packed_fixed32(field_number: int, values) -> bytes:
-    """A ``repeated fixed32`` field (packed), nothing when ``values`` is empty."""
-    data = np.ascontiguousarray(values, dtype="<u4").reshape(-1)
-    return length_delimited(field_number, memoryview(data).cast("B")) if len(data) else b""
+def packed_fixed32(values) -> memoryview:
+    """The payload of a ``repeated fixed32`` field (packed: the values' 4 bytes each, little-endian),
+    without a copy where ``values`` is a contiguous ``<u4`` array already."""
+    return memoryview(np.ascontiguousarray(values, dtype="<u4").reshape(-1)).cast("B")
 
 
 #: A double field as it sits in a message: its one-byte key, then the value (9 bytes, unaligned).
 _DOUBLE_FIELD = np.dtype([("key", "u1"), ("value", "<f8")])
 
 
-def double_messages(field_number: int, values: np.ndarray) -> bytes:
+def double_messages(field_number: int, values: np.ndarray) -> memoryview:
     """A repeated sub-message field, one element per row of ``values`` ``(N, K)``: a message whose fields
     1..K are the row's doubles (``foxglove.Point3`` with K = 3, ``foxglove.Color`` with K = 4), each left
     out where it equals 0.0 or -0.0 (proto3); an all-zero row is an empty element. Every element is laid
     out in full in one ``(N, bytes)`` array; where some value is zero, the bytes of those fields are
-    then dropped by one boolean mask."""
+    then dropped by one boolean mask. Returned as a view of that array (``bytes()`` of it, or hand it to
+    ``b"".join`` with the other parts of a message: the recording's large messages are copied once)."""
     values = np.ascontiguousarray(values, dtype="<f8")
     n, k = values.shape
     if k > 14:  # one-byte keys, and an element under 128 bytes so that its length is one byte
         raise ValueError(f"double_messages takes at most 14 fields, got {k}")
     if n == 0:
-        return b""
+        return memoryview(b"")
     head = np.frombuffer(key(field_number, WIRE_LEN), dtype=np.uint8)
     start = len(head) + 1  # the fields follow the element's key and its one-byte length
     present = values != 0.0  # False for 0.0 and -0.0, True for NaN
@@ -313,7 +319,7 @@ def double_messages(field_number: int, values: np.ndarray) -> bytes:
     fields["value"] = values
     if present.all():
         data[:, len(head)] = 9 * k
-        return data.tobytes()
+        return memoryview(data.reshape(-1))
     count = present[:, 0].astype(np.uint8)  # column by column: numpy's sum along a short axis is slow
     for j in range(1, k):
         count += present[:, j]
@@ -321,4 +327,4 @@ def double_messages(field_number: int, values: np.ndarray) -> bytes:
     row, column = np.nonzero(~present)
     keep = np.ones(data.size, dtype=bool)
     keep[((row * data.shape[1] + start + 9 * column)[:, None] + np.arange(9)).ravel()] = False
-    return data.ravel()[keep].tobytes()
+    return memoryview(data.reshape(-1)[keep])
