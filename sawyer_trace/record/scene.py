@@ -336,7 +336,10 @@ REFERENCE_COLOUR = (0.95, 0.85, 0.10, 0.9)
 def path_colours(kinds) -> np.ndarray:
     """``(N, 4)`` rgba of the waypoints of kinds ``kinds`` (:data:`PATH_COLOURS`; another kind as kind 0)."""
     kinds = np.asarray(kinds).reshape(-1)
-    values, which = np.unique(kinds, return_inverse=True)
+    if kinds.dtype.kind in "iu" and len(kinds) and 0 <= kinds.min() and kinds.max() < 256:  # a table by kind
+        values, which = np.arange(int(kinds.max()) + 1), kinds
+    else:
+        values, which = np.unique(kinds, return_inverse=True)
     palette = np.array([PATH_COLOURS.get(k, PATH_COLOURS[0]) for k in values.tolist()], dtype=float).reshape(-1, 4)
     return palette[which.reshape(-1)]
 

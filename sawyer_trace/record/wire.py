@@ -292,8 +292,8 @@ def packed_fixed32(values) -> memoryview:
     return memoryview(np.ascontiguousarray(values, dtype="<u4").reshape(-1)).cast("B")
 
 
-#: A double field as it sits in a message: its one-byte key, then the value (9 bytes, unaligned).
-_DOUBLE_FIELD = np.dtype([("key", "u1"), ("value", "<f8")])
+#: The keys of double fields 1..14 (one byte each).
+_DOUBLE_KEYS = np.array([key(j, WIRE_I64)[0] for j in range(1, 15)], dtype=np.uint8)
 
 
 def double_messages(field_number: int, values: np.ndarray) -> memoryview:
@@ -312,11 +312,11 @@ def double_messages(field_number: int, values: np.ndarray) -> memoryview:
     head = np.frombuffer(key(field_number, WIRE_LEN), dtype=np.uint8)
     start = len(head) + 1  # the fields follow the element's key and its one-byte length
     present = values != 0.0  # False for 0.0 and -0.0, True for NaN
-    data = np.empty((n, start + 9 * k), dtype=np.uint8)
+    width = start + 9 * k
+    data = np.empty((n, width), dtype=np.uint8)
     data[:, :len(head)] = head
-    fields = data[:, start:].view(_DOUBLE_FIELD)  # (N, K) fields
-    fields["key"] = [key(j + 1, WIRE_I64)[0] for j in range(k)]
-    fields["value"] = values
+    data[:, start:width:9] = _DOUBLE_KEYS[:k]  # each field: its key, then its 8 bytes (unaligned)
+    np.ndarray((n, k), dtype="<f8", buffer=data, offset=start + 1, strides=(width, 9))[...] = values
     if present.all():
         data[:, len(head)] = 9 * k
         return memoryview(data.reshape(-1))
@@ -326,5 +326,5 @@ def double_messages(field_number: int, values: np.ndarray) -> memoryview:
     data[:, len(head)] = 9 * count
     row, column = np.nonzero(~present)
     keep = np.ones(data.size, dtype=bool)
-    keep[((row * data.shape[1] + start + 9 * column)[:, None] + np.arange(9)).ravel()] = False
+    keep[((row * width + start + 9 * column)[:, None] + np.arange(9)).ravel()] = False
     return memoryview(data.reshape(-1)[keep])
