@@ -19,6 +19,12 @@ mesh       triangle list of the mesh faces
 The tracing surface (the ``image_plane`` box with the picture as its texture,
 or the ``surface`` height field) becomes a triangle grid with a colour per
 vertex. Quaternions handed to Foxglove are x, y, z, w (MuJoCo's are w, x, y, z).
+
+The ``/scene`` message (:func:`scene_update`: the surface, the desired path,
+the reference) holds tens of thousands of points and colours; it is written as
+protobuf bytes by numpy (:func:`sawyer_trace.record.wire.double_messages`),
+the same bytes foxglove-sdk's encoder gives for the same message objects
+(``tests/test_scene_encoding.py`` compares them).
 """
 
 from __future__ import annotations
@@ -344,11 +350,11 @@ def path_colours(kinds) -> np.ndarray:
     return palette[which.reshape(-1)]
 
 
-def _line(kind: LinePrimitiveLineType, thickness: float, points_: np.ndarray, *, rgba=None, colours=None) -> bytes:
+def _line(kind: LinePrimitiveLineType, thickness: float, vertices: np.ndarray, *, rgba=None, colours=None) -> bytes:
     """An encoded ``foxglove.LinePrimitive``: type (1) and thickness (3), points (5), one colour (6) or a
     colour per point (7); no pose, no indices."""
     parts = [LinePrimitive(type=kind, thickness=thickness).encode(),
-             wire.double_messages(5, np.asarray(points_, dtype=float).reshape(-1, 3))]
+             wire.double_messages(5, np.asarray(vertices, dtype=float).reshape(-1, 3))]
     if rgba is not None:
         parts.append(wire.length_delimited(6, color(rgba).encode()))
     if colours is not None:
