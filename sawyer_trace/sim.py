@@ -59,6 +59,9 @@ Reference = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 #: How many prepared chunks the simulation thread may run ahead of the loop's thread (see Simulation._ahead).
 AHEAD = 3
 
+#: The most chunks of trajectory mode whose reference and its forward kinematics are computed in one call.
+PREPARE_GROUP = 8
+
 
 def pipelining_enabled() -> bool:
     """Whether trajectory mode simulates the next chunk on a second thread: yes unless the environment sets
@@ -242,10 +245,16 @@ class Simulation:
 
     # ------------------------------------------------------------------ one chunk of steps
 
-    def prepare(self, reference: Reference, first_step: int, count: int, target: np.ndarray) -> _ChunkPlan:
-        """The reference and the controls of ``count`` steps from ``first_step`` (needs no simulation state)."""
+    def prepare(self, reference: Reference, first_step: int, count: int, target: np.ndarray, *,
+                sample: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                pose: tuple[np.ndarray, np.ndarray] | None = None) -> _ChunkPlan:
+        """The reference and the controls of ``count`` steps from ``first_step`` (needs no simulation state).
+
+        ``sample`` (q, q̇, q̈) and ``pose`` (the end-effector's reference position and quaternion), when
+        given, are ``reference`` and its forward kinematics at those steps, already computed (see
+        :meth:`prepare_group`)."""
         t = (first_step + np.arange(count)) * self.h
-        q_ref, qd_ref, qdd_ref = reference(t)
+        q_ref, qd_ref, qdd_ref = reference(t) if sample is None else sample
         controls = None
         if not self.control.enabled:
             controls = np.zeros((count, self.model.nu))
@@ -257,7 +266,9 @@ class Simulation:
                 controls = np.zeros((count, self.model.nu))
                 controls[:, self.plant.motor] = self.plant.gains.kd * qd_ref
                 controls[:, self.plant.servo] = q_ref
-        if self.plant.reference_pose is not None:
+        if pose is not None:
+            ref_pos, ref_quat = pose
+        elif self.plant.reference_pose is not None:
             ref_pos, ref_quat = self.plant.reference_pose(q_ref)
         else:
             ref_pos, ref_quat = site_pose_quats(self.model, q_ref, self.ee_site)
@@ -265,6 +276,26 @@ class Simulation:
             controls = np.hstack([controls, *self.plant.patch_pose(q_ref)])
         return _ChunkPlan(t=t, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, controls=controls, target=target,
                           ref_ee_pos=ref_pos, ref_ee_quat=ref_quat)
+
+    def prepare_group(self, reference: Reference, first_step: int, counts: Sequence[int],
+                      targets: Sequence[np.ndarray]) -> list[_ChunkPlan]:
+        """:meth:`prepare` for consecutive chunks of ``counts`` steps from ``first_step``, with the reference
+        and its forward kinematics evaluated for all of them in one call each (numpy's overhead per call is
+        then paid once, not per chunk). Both are computed row by row, so every chunk gets the same bits as
+        prepared alone; the feed-forward and the controls are still computed chunk by chunk."""
+        bounds = np.cumsum([0, *counts]).tolist()
+        t = (first_step + np.arange(bounds[-1])) * self.h
+        q_ref, qd_ref, qdd_ref = reference(t)
+        pose = None
+        if self.plant.reference_pose is None:  # the pen's traced point is left to prepare()
+            pose = site_pose_quats(self.model, q_ref, self.ee_site)
+        plans = []
+        for a, b, target in zip(bounds[:-1], bounds[1:], targets):
+            rows = slice(a, b)
+            plans.append(self.prepare(reference, first_step + a, b - a, target,
+                                      sample=(q_ref[rows], qd_ref[rows], qdd_ref[rows]),
+                                      pose=None if pose is None else (pose[0][rows], pose[1][rows])))
+        return plans
 
     def execute(self, plan: _ChunkPlan, initial: np.ndarray) -> ChunkResult:
         """Simulate a prepared chunk from the state ``initial`` (see :class:`ChunkResult`).
@@ -379,13 +410,26 @@ class Simulation:
             sample = trajectory.evaluate(t)
             return sample.q, sample.qd, sample.qdd
 
+        def targets(first: int, count: int) -> np.ndarray:
+            t = (first + np.arange(count)) * self.h
+            return np.minimum(np.searchsorted(wp.time, t, side="right"), len(wp.time) - 1)
+
         def plan_at(first: int) -> _ChunkPlan:
             count = min(self.sim.chunk_steps, total - first)
-            t = (first + np.arange(count)) * self.h
-            target = np.minimum(np.searchsorted(wp.time, t, side="right"), len(wp.time) - 1)
-            return self.prepare(reference, first, count, target)
+            return self.prepare(reference, first, count, targets(first, count))
 
         starts = list(range(0, total, self.sim.chunk_steps))
+
+        def grouped_plans() -> Iterator[_ChunkPlan]:
+            """The chunks' plans, prepared in groups of 1, 2, 4, ... up to PREPARE_GROUP chunks (the first
+            group small, so that MuJoCo starts at once)."""
+            n, size = 0, 1
+            while n < len(starts):
+                firsts = starts[n:n + size]
+                counts = [min(self.sim.chunk_steps, total - f) for f in firsts]
+                yield from self.prepare_group(reference, firsts[0], counts,
+                                              [targets(f, c) for f, c in zip(firsts, counts)])
+                n, size = n + len(firsts), min(2 * size, PREPARE_GROUP)
         pipelined = self.plant.law == "feedforward_pd" or not self.control.enabled
         events = _TrajectoryEvents(self, wp)
         if not pipelining_enabled():  # one thread: the same chunks in the same order
@@ -394,7 +438,7 @@ class Simulation:
                 events.after(self.finish(current, self.execute(current, self.state)))
             return self.reached
         if pipelined:  # closed on the way out, whatever stops the loop: its thread ends then
-            with contextlib.closing(self._ahead(plan_at(first) for first in starts)) as results:
+            with contextlib.closing(self._ahead(grouped_plans())) as results:
                 for current, result in results:
                     events.after(self.finish(current, result))
             return self.reached
