@@ -46,6 +46,11 @@ from sawyer_trace.rotations import quat_angles
 from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
 
+#: Chunks whose traced rows are measured against the shape in one query per boundary (see
+#: RunMetrics._reduce_held): numpy's and the k-d tree's overhead per call is then paid once per batch.
+TRACE_BATCH = 8
+
+
 @dataclass
 class _Stat:
     """Running sum of squares, count and maximum of a non-negative quantity."""
@@ -94,6 +99,9 @@ class RunMetrics(SimSubscriber):
     boundary_to_traced: dict[int, np.ndarray] = field(default_factory=dict)
     mode: str = "trajectory"
     contact: ContactMetrics | None = None
+    #: traced rows not measured yet, (boundary, traced points, their reference points), and of how many chunks
+    _held: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list, init=False, repr=False)
+    _held_chunks: int = field(default=0, init=False, repr=False)
 
     # ------------------------------------------------------------------ subscriber
     def on_start(self, context: SimContext) -> None:
@@ -107,6 +115,7 @@ class RunMetrics(SimSubscriber):
         self.joint_sum_sq = np.zeros(n)
         self.joint_max = np.zeros(n)
         self.torque_peak = np.zeros(n)
+        self._held, self._held_chunks = [], 0
         if getattr(getattr(context.scenario, "tool", None), "kind", "none") == "pen":
             self.contact = ContactMetrics(context)
 
@@ -133,15 +142,41 @@ class RunMetrics(SimSubscriber):
         segments = self._segment[target]
         for seg in np.unique(segments[on_trace]):
             rows = on_trace & (segments == seg)
-            points = chunk.ee_pos[rows]
+            self._held.append((int(seg), chunk.ee_pos[rows], ref_pos[rows]))
+        self._held_chunks += 1
+        if self._held_chunks >= TRACE_BATCH:
+            self._reduce_held()
+
+    def _reduce_held(self) -> None:
+        """The shape error of the traced rows held (per chunk and boundary, in order), in one distance query
+        per boundary for all of them.
+
+        Every distance is that of one point to its nearest segment, whatever else is in the query, and the
+        statistics are still added chunk by chunk, in order; the boundary's vertices are measured against
+        the chunks' stretches joined into one polyline, which has exactly the segments of the stretches
+        one by one. So the numbers are bit for bit those of reducing each chunk as it comes.
+        """
+        held, self._held, self._held_chunks = self._held, [], 0
+        if not held:
+            return
+        measured: dict[int, np.ndarray] = {}
+        planned: dict[int, np.ndarray] = {}
+        for seg in dict.fromkeys(seg for seg, _, _ in held):
+            mine = [(points, ref) for s, points, ref in held if s == seg]
+            points = np.concatenate([p for p, _ in mine])
             if self._polylines:
-                distances = self._reference.distance(points, segment=int(seg))
-                self.trace.add(distances)
-                self.trace_plan.add(self._reference.distance(ref_pos[rows], segment=int(seg)))
-                self._keep_traced(int(seg), points, distances)
+                both = self._reference.distance(np.concatenate([points, *[r for _, r in mine]]), segment=seg)
+                measured[seg], planned[seg] = both[:len(points)], both[len(points):]
+                self._keep_traced(seg, points, measured[seg])
             else:
-                self.trace.add(self._reference.distance(points))
-                self.trace_plan.add(self._reference.distance(ref_pos[rows]))
+                measured[seg] = self._reference.distance(points)
+                planned[seg] = self._reference.distance(np.concatenate([r for _, r in mine]))
+        used = dict.fromkeys(measured, 0)
+        for seg, points, _ in held:  # the statistics in the order of the rows, as chunk by chunk
+            a = used[seg]
+            used[seg] = b = a + len(points)
+            self.trace.add(measured[seg][a:b].copy())
+            self.trace_plan.add(planned[seg][a:b].copy())
 
     def _keep_traced(self, seg: int, points: np.ndarray, distances: np.ndarray) -> None:
         """Both halves of boundary ``seg``'s Hausdorff distance, with the traced ``points`` of a chunk added."""
@@ -161,6 +196,7 @@ class RunMetrics(SimSubscriber):
             self.warnings.append(str(event.detail.get("message", "")))
 
     def on_finish(self, outcome: SimOutcome) -> None:
+        self._reduce_held()
         self.outcome = outcome
         if self.contact is not None:
             self.contact.ink.on_finish(outcome)
@@ -174,6 +210,7 @@ class RunMetrics(SimSubscriber):
         the run went: the largest distance of a traced point to the boundary, and of a boundary vertex to the
         traced path.
         """
+        self._reduce_held()
         if not self.traced_to_boundary or not self._polylines:
             return None
         return max(max(self.traced_to_boundary[seg], float(self.boundary_to_traced[seg].max()))
@@ -181,6 +218,7 @@ class RunMetrics(SimSubscriber):
 
     def summary(self, wall_s: float) -> dict:
         """The nested metrics dict of ``summary.json`` (lengths in mm, angles in degrees)."""
+        self._reduce_held()
         ik_report = self.plan.ik.report
         n_waypoints = len(self.plan.task_path.position)
         failed = n_waypoints - len(self.plan.ik.index)

@@ -86,6 +86,43 @@ def test_the_hausdorff_kept_during_the_run_is_that_of_the_whole_traced_path(coin
     assert result.summary["trace"]["hausdorff_mm"] == pytest.approx(whole * 1e3, rel=1e-12)
 
 
+def test_shape_error_reduced_in_batches_is_that_of_chunk_by_chunk(coins, monkeypatch):
+    """The traced rows are measured against the boundaries a batch of chunks at a time: every summary number is
+    bit for bit what chunk-by-chunk reduction gives (batch 1), for batches that divide the run's chunks and
+    ones that do not; and the trace RMS is that of brute-force distances to every boundary segment."""
+    from sawyer_trace import metrics as metrics_module
+    from sawyer_trace.metrics import RunMetrics
+
+    result, collect = coins
+    robot = collect.context.robot
+    summaries = []
+    for batch in (1, 3, metrics_module.TRACE_BATCH):
+        monkeypatch.setattr(metrics_module, "TRACE_BATCH", batch)
+        metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
+        metrics.on_start(collect.context)
+        for chunk in collect.chunks:
+            metrics.on_chunk(chunk)
+        metrics.on_finish(collect.outcome)
+        summaries.append(metrics.summary(0.0))
+    assert summaries[1] == summaries[0] and summaries[2] == summaries[0]
+    assert summaries[0]["trace"] == result.summary["trace"]
+
+    path = result.plan.task_path
+    rows = _trace_rows(collect, result.plan)
+    segments = np.asarray(path.segment)[collect.stack("waypoint")][rows]
+    ee = collect.stack("ee_pos")[rows]
+    squared = []
+    for seg in np.unique(segments):
+        points = ee[segments == seg]
+        line = np.asarray(path.reference.boundaries[seg])
+        a, d = line, np.roll(line, -1, axis=0) - line  # closed loops: every vertex starts a segment
+        t = np.clip(np.einsum("ksj,sj->ks", points[:, None] - a[None], d) / np.einsum("sj,sj->s", d, d), 0, 1)
+        gap = points[:, None] - (a[None] + t[..., None] * d[None])
+        squared.append(np.einsum("ksj,ksj->ks", gap, gap).min(axis=1))
+    brute = np.sqrt(np.mean(np.concatenate(squared)))
+    assert summaries[0]["trace"]["rms_mm"] == pytest.approx(brute * 1e3, rel=1e-9)
+
+
 @pytest.mark.parametrize("name", ["circle", "coins", "membrane"])
 def test_trajectory_mode_tracks_within_bounds(name, request):
     result, collect = request.getfixturevalue(name)
