@@ -45,7 +45,6 @@ from sawyer_trace.plan import Plan, trace_steps
 from sawyer_trace.rotations import quat_angles
 from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
-
 #: Chunks whose traced rows are measured against the shape in one query per boundary (see
 #: RunMetrics._reduce_held): numpy's and the k-d tree's overhead per call is then paid once per batch.
 TRACE_BATCH = 8
