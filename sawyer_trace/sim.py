@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import math
 import os
 import queue
@@ -593,6 +594,26 @@ def _hold(q: np.ndarray) -> Reference:
     return reference
 
 
+@contextlib.contextmanager
+def _frozen_heap() -> Iterator[None]:
+    """Leave the objects alive before the loop out of the garbage collector's passes while it runs.
+
+    The model, the plan and the imported libraries are tens of thousands of objects; a full collection,
+    which the loop's own allocations trigger now and then, would scan them all (about 50 ms on coins, a
+    tenth of a recorded run). ``gc.freeze`` moves them to the permanent generation; ``gc.unfreeze`` puts
+    them back in the oldest one afterwards. Objects made during the loop are collected as usual. Where the
+    collector is off or the caller has frozen objects of its own, it is left as it is.
+    """
+    if not gc.isenabled() or gc.get_freeze_count():
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 def simulate(plant: Plant, plan: Plan, control: ControlConfig, sim: SimConfig, context: SimContext,
              subscribers: Sequence[SimSubscriber] = ()) -> SimOutcome:
     """Run the closed loop for ``plan`` in ``control.mode``; every subscriber sees start, chunks, events, finish.
@@ -614,10 +635,11 @@ def simulate(plant: Plant, plan: Plan, control: ControlConfig, sim: SimConfig, c
         return SimOutcome(ok=ok, steps=loop.step, time=loop.step * loop.h, reason=reason, reached=loop.reached)
 
     try:
-        if control.mode == "trajectory":
-            loop.run_trajectory(plan.trajectory)
-        else:
-            loop.run_supervisor()
+        with _frozen_heap():
+            if control.mode == "trajectory":
+                loop.run_trajectory(plan.trajectory)
+            else:
+                loop.run_supervisor()
     except SimulationError as error:
         result = outcome(False, str(error))
     except KeyboardInterrupt:

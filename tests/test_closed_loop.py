@@ -287,14 +287,55 @@ def test_running_chunks_ahead_gives_the_one_thread_histories(tmp_path, monkeypat
     _, serial = _run("circle", tmp_path / "serial")
     monkeypatch.delenv("SAWYER_TRACE_SIM_PIPELINE")
     assert result.summary["ok"]
-    for name in ("time", "qpos", "qvel", "torque", "ee_pos", "q_ref"):
-        assert np.array_equal(slow.stack(name), serial.stack(name)), name
+    for name in ("time", "qpos", "qvel", "torque", "ee_pos", "q_ref", "ref_ee_pos", "ref_ee_quat"):
+        assert np.array_equal(slow.stack(name), serial.stack(name)), name  # chunks prepared in groups, or one by one
     failing = _Slow(fail_at=4)
     with pytest.raises(RuntimeError, match="a subscriber failed"):
         run_scenario(load_scenario("circle", off), tmp_path / "failing", progress=False, record=False,
                      extra_subscribers=[failing])
     assert not [t for t in threading.enumerate() if t.name.startswith("sawyer-trace-sim")]
     assert len(failing.chunks) == 4
+
+
+class _Cycle:
+    """An object in a reference cycle: only the garbage collector frees it."""
+
+    def __init__(self):
+        self.me = self
+
+
+def test_the_loop_leaves_the_objects_before_it_out_of_collections_and_still_collects_its_own(tmp_path):
+    """During the loop the objects alive before it are frozen (gc.freeze), a cycle made in the loop is still
+    collected, and afterwards nothing is left frozen; a caller's own frozen objects stay frozen."""
+    import gc
+    import weakref
+
+    class Probe(Collect):
+        def __init__(self):
+            super().__init__()
+            self.frozen, self.collected = [], []
+
+        def on_chunk(self, chunk):
+            super().on_chunk(chunk)
+            self.frozen.append(gc.get_freeze_count())
+            ref = weakref.ref(_Cycle())
+            gc.collect()
+            self.collected.append(ref() is None)
+
+    assert gc.get_freeze_count() == 0
+    off = ["output.mcap=false", "output.video=false", "output.plots=false", "trajectory.trace_speed=0.2"]
+    probe = Probe()
+    run_scenario(load_scenario("circle", off), tmp_path / "a", progress=False, record=False, extra_subscribers=[probe])
+    assert probe.frozen and min(probe.frozen) > 1000  # the model, the plan, the libraries
+    assert all(probe.collected)
+    assert gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        mine = gc.get_freeze_count()
+        run_scenario(load_scenario("circle", off), tmp_path / "b", progress=False, record=False)
+        assert gc.get_freeze_count() > 0.9 * mine  # not unfrozen (a frozen object freed meanwhile leaves the count)
+    finally:
+        gc.unfreeze()
 
 
 # ----------------------------------------------------------------------------- supervisor mode
