@@ -195,24 +195,45 @@ class InverseDynamics:
     def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         q, qd, qdd = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd)
         out = np.empty_like(q)
-        model, data, qpos, dof = self._model, self._data, self._qpos, self._dof
+        model, data, inverse = self._model, self._data, mujoco.mj_inverse
+        if not (isinstance(self._qpos, slice) and isinstance(self._dof, slice)):
+            return self._scattered(q, qd, qdd)
+        # views into MjData, made once: a thousand samples a second pass through here
+        qpos, qvel, qacc = data.qpos[self._qpos], data.qvel[self._dof], data.qacc[self._dof]
+        force = data.qfrc_inverse[self._dof]
         if self._contact is None:
-            for k in range(len(q)):
-                data.qpos[qpos] = q[k]
-                data.qvel[dof] = qd[k]
-                data.qacc[dof] = qdd[k]
-                mujoco.mj_inverse(model, data)
-                out[k] = data.qfrc_inverse[dof]
+            for q_k, qd_k, qdd_k, out_k in zip(q, qd, qdd, out):
+                qpos[:] = q_k
+                qvel[:] = qd_k
+                qacc[:] = qdd_k
+                inverse(model, data)
+                out_k[:] = force
             return out
         compression, wrench = self._contact.states(q, qd)  # the pen at its planned compression
+        slide = data.qpos[self._slide:self._slide + 1]
+        for q_k, qd_k, qdd_k, c_k, out_k in zip(q, qd, qdd, compression, out):
+            qpos[:] = q_k
+            qvel[:] = qd_k
+            qacc[:] = qdd_k
+            slide[0] = c_k
+            inverse(model, data)
+            out_k[:] = force
+        return out + wrench  # and its contact force on the arm
+
+    def _scattered(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` for joints that are not consecutive in MjData (indexed one sample at a time)."""
+        out = np.empty_like(q)
+        model, data, qpos, dof = self._model, self._data, self._qpos, self._dof
+        compression, wrench = self._contact.states(q, qd) if self._contact is not None else (None, 0.0)
         for k in range(len(q)):
             data.qpos[qpos] = q[k]
             data.qvel[dof] = qd[k]
             data.qacc[dof] = qdd[k]
-            data.qpos[self._slide] = compression[k]
+            if compression is not None:
+                data.qpos[self._slide] = compression[k]
             mujoco.mj_inverse(model, data)
-            out[k] = data.qfrc_inverse[dof] + wrench[k]  # and its contact force on the arm
-        return out
+            out[k] = data.qfrc_inverse[dof]
+        return out + wrench
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:

@@ -40,3 +40,28 @@ def test_chunked_feedforward_equals_interp_of_inverse_dynamics_at_the_knots():
         expected = np.repeat(tau, len(t), axis=0) if len(knots) == 1 else np.stack(
             [np.interp(t, knots * interval, tau[:, j]) for j in range(nq)], axis=1)
         assert np.array_equal(got, expected)
+
+
+def test_inverse_dynamics_is_m_qdd_plus_bias_whichever_way_the_joints_are_addressed():
+    """InverseDynamics writes consecutive joints through views into MjData, scattered ones (an index array)
+    sample by sample: the same torques, and both are M(q) q̈ + c(q, q̇) − passive(q̇) from mj_fullM."""
+    from sawyer_trace.control import InverseDynamics
+
+    setup = prepare_run(load_scenario("circle", []), progress=False)
+    plant = setup.plant
+    model, nq = plant.dynamics, plant.dynamics.nq
+    rng = np.random.default_rng(7)
+    q, qd, qdd = rng.uniform(-1, 1, (3, 20, nq))
+    consecutive = InverseDynamics(plant)
+    scattered = InverseDynamics(plant)
+    scattered._qpos, scattered._dof = np.arange(nq), np.arange(nq)
+    tau = consecutive(q, qd, qdd)
+    assert np.array_equal(scattered(q, qd, qdd), tau)
+    data = mujoco.MjData(model)
+    mass = np.empty((model.nv, model.nv))
+    for k in range(len(q)):
+        data.qpos[:], data.qvel[:] = q[k], qd[k]
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, mass)
+        expected = mass @ qdd[k] + data.qfrc_bias - data.qfrc_passive
+        np.testing.assert_allclose(tau[k], expected, rtol=1e-9, atol=1e-9)
