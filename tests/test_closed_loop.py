@@ -86,6 +86,43 @@ def test_the_hausdorff_kept_during_the_run_is_that_of_the_whole_traced_path(coin
     assert result.summary["trace"]["hausdorff_mm"] == pytest.approx(whole * 1e3, rel=1e-12)
 
 
+def test_shape_error_reduced_in_batches_is_that_of_chunk_by_chunk(coins, monkeypatch):
+    """The traced rows are measured against the boundaries a batch of chunks at a time: every summary number is
+    bit for bit what chunk-by-chunk reduction gives (batch 1), for batches that divide the run's chunks and
+    ones that do not; and the trace RMS is that of brute-force distances to every boundary segment."""
+    from sawyer_trace import metrics as metrics_module
+    from sawyer_trace.metrics import RunMetrics
+
+    result, collect = coins
+    robot = collect.context.robot
+    summaries = []
+    for batch in (1, 3, metrics_module.TRACE_BATCH):
+        monkeypatch.setattr(metrics_module, "TRACE_BATCH", batch)
+        metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
+        metrics.on_start(collect.context)
+        for chunk in collect.chunks:
+            metrics.on_chunk(chunk)
+        metrics.on_finish(collect.outcome)
+        summaries.append(metrics.summary(0.0))
+    assert summaries[1] == summaries[0] and summaries[2] == summaries[0]
+    assert summaries[0]["trace"] == result.summary["trace"]
+
+    path = result.plan.task_path
+    rows = _trace_rows(collect, result.plan)
+    segments = np.asarray(path.segment)[collect.stack("waypoint")][rows]
+    ee = collect.stack("ee_pos")[rows]
+    squared = []
+    for seg in np.unique(segments):
+        points = ee[segments == seg]
+        line = np.asarray(path.reference.boundaries[seg])
+        a, d = line, np.roll(line, -1, axis=0) - line  # closed loops: every vertex starts a segment
+        t = np.clip(np.einsum("ksj,sj->ks", points[:, None] - a[None], d) / np.einsum("sj,sj->s", d, d), 0, 1)
+        gap = points[:, None] - (a[None] + t[..., None] * d[None])
+        squared.append(np.einsum("ksj,ksj->ks", gap, gap).min(axis=1))
+    brute = np.sqrt(np.mean(np.concatenate(squared)))
+    assert summaries[0]["trace"]["rms_mm"] == pytest.approx(brute * 1e3, rel=1e-9)
+
+
 @pytest.mark.parametrize("name", ["circle", "coins", "membrane"])
 def test_trajectory_mode_tracks_within_bounds(name, request):
     result, collect = request.getfixturevalue(name)
@@ -250,14 +287,55 @@ def test_running_chunks_ahead_gives_the_one_thread_histories(tmp_path, monkeypat
     _, serial = _run("circle", tmp_path / "serial")
     monkeypatch.delenv("SAWYER_TRACE_SIM_PIPELINE")
     assert result.summary["ok"]
-    for name in ("time", "qpos", "qvel", "torque", "ee_pos", "q_ref"):
-        assert np.array_equal(slow.stack(name), serial.stack(name)), name
+    for name in ("time", "qpos", "qvel", "torque", "ee_pos", "q_ref", "ref_ee_pos", "ref_ee_quat"):
+        assert np.array_equal(slow.stack(name), serial.stack(name)), name  # chunks prepared in groups, or one by one
     failing = _Slow(fail_at=4)
     with pytest.raises(RuntimeError, match="a subscriber failed"):
         run_scenario(load_scenario("circle", off), tmp_path / "failing", progress=False, record=False,
                      extra_subscribers=[failing])
     assert not [t for t in threading.enumerate() if t.name.startswith("sawyer-trace-sim")]
     assert len(failing.chunks) == 4
+
+
+class _Cycle:
+    """An object in a reference cycle: only the garbage collector frees it."""
+
+    def __init__(self):
+        self.me = self
+
+
+def test_the_loop_leaves_the_objects_before_it_out_of_collections_and_still_collects_its_own(tmp_path):
+    """During the loop the objects alive before it are frozen (gc.freeze), a cycle made in the loop is still
+    collected, and afterwards nothing is left frozen; a caller's own frozen objects stay frozen."""
+    import gc
+    import weakref
+
+    class Probe(Collect):
+        def __init__(self):
+            super().__init__()
+            self.frozen, self.collected = [], []
+
+        def on_chunk(self, chunk):
+            super().on_chunk(chunk)
+            self.frozen.append(gc.get_freeze_count())
+            ref = weakref.ref(_Cycle())
+            gc.collect()
+            self.collected.append(ref() is None)
+
+    assert gc.get_freeze_count() == 0
+    off = ["output.mcap=false", "output.video=false", "output.plots=false", "trajectory.trace_speed=0.2"]
+    probe = Probe()
+    run_scenario(load_scenario("circle", off), tmp_path / "a", progress=False, record=False, extra_subscribers=[probe])
+    assert probe.frozen and min(probe.frozen) > 1000  # the model, the plan, the libraries
+    assert all(probe.collected)
+    assert gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        mine = gc.get_freeze_count()
+        run_scenario(load_scenario("circle", off), tmp_path / "b", progress=False, record=False)
+        assert gc.get_freeze_count() > 0.9 * mine  # not unfrozen (a frozen object freed meanwhile leaves the count)
+    finally:
+        gc.unfreeze()
 
 
 # ----------------------------------------------------------------------------- supervisor mode
