@@ -40,7 +40,6 @@ from foxglove.messages import (
     CylinderPrimitive,
     LinePrimitive,
     LinePrimitiveLineType,
-    Point3,
     Pose,
     Quaternion,
     SceneEntity,
@@ -73,11 +72,6 @@ def pose(position, quat_wxyz) -> Pose:
 def color(rgba) -> Color:
     r, g, b, a = (float(v) for v in rgba)
     return Color(r=r, g=g, b=b, a=a)
-
-
-def points(array: np.ndarray) -> list[Point3]:
-    """Foxglove points from an ``(N, 3)`` array (m)."""
-    return [Point3(x=x, y=y, z=z) for x, y, z in np.asarray(array, dtype=float).tolist()]
 
 
 # Geom types as plain ints. Never branch on ``model.geom_type[g]`` against the enum members: with
