@@ -58,7 +58,7 @@ Reference = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 #: How many prepared chunks the simulation thread may run ahead of the loop's thread (see Simulation._ahead).
-AHEAD = 3
+AHEAD = 8
 
 #: The most chunks of trajectory mode whose reference and its forward kinematics are computed in one call.
 PREPARE_GROUP = 8
@@ -421,15 +421,14 @@ class Simulation:
 
         starts = list(range(0, total, self.sim.chunk_steps))
 
-        def grouped_plans() -> Iterator[_ChunkPlan]:
-            """The chunks' plans, prepared in groups of 1, 2, 4, ... up to PREPARE_GROUP chunks (the first
-            group small, so that MuJoCo starts at once)."""
+        def grouped_plans() -> Iterator[list[_ChunkPlan]]:
+            """The chunks' plans in groups of 1, 2, 4, ... up to PREPARE_GROUP chunks (the first group small,
+            so that MuJoCo starts at once)."""
             n, size = 0, 1
             while n < len(starts):
                 firsts = starts[n:n + size]
                 counts = [min(self.sim.chunk_steps, total - f) for f in firsts]
-                yield from self.prepare_group(reference, firsts[0], counts,
-                                              [targets(f, c) for f, c in zip(firsts, counts)])
+                yield self.prepare_group(reference, firsts[0], counts, [targets(f, c) for f, c in zip(firsts, counts)])
                 n, size = n + len(firsts), min(2 * size, PREPARE_GROUP)
         pipelined = self.plant.law == "feedforward_pd" or not self.control.enabled
         events = _TrajectoryEvents(self, wp)
@@ -455,14 +454,16 @@ class Simulation:
                 current = following
         return self.reached
 
-    def _ahead(self, plans: Iterator[_ChunkPlan]) -> Iterator[tuple[_ChunkPlan, ChunkResult]]:
+    def _ahead(self, groups: Iterator[list[_ChunkPlan]]) -> Iterator[tuple[_ChunkPlan, ChunkResult]]:
         """Simulate prepared chunks one after another on a second thread, each from the last one's final
         state, and yield ``(plan, result)`` in order.
 
-        The thread runs up to :data:`AHEAD` chunks ahead of the caller: it takes the next prepared chunk as
-        soon as one ends, so a caller that spends longer on one chunk (a recorder writing several at once)
-        does not leave MuJoCo waiting. The next chunk is prepared before a result is yielded. When the
-        caller stops (a failed health check, an interrupt) the thread ends after its current chunk.
+        The thread runs at least :data:`AHEAD` chunks ahead of the caller: it takes the next prepared chunk
+        as soon as one ends, so a caller that spends longer on one chunk (a recorder writing several at
+        once) does not leave MuJoCo waiting. Chunks come prepared in groups; a group is handed over whole
+        (while fewer than AHEAD chunks are in flight, the next group is prepared before a result is
+        yielded), so MuJoCo has the rest of the group to step while the caller prepares the one after it.
+        When the caller stops (a failed health check, an interrupt) the thread ends after its current chunk.
         """
         todo: queue.Queue = queue.Queue()
         done: queue.Queue = queue.Queue()
@@ -486,11 +487,12 @@ class Simulation:
         def feed() -> None:
             nonlocal in_flight
             while in_flight < AHEAD:
-                plan = next(plans, None)
-                if plan is None:
+                group = next(groups, None)
+                if group is None:
                     return
-                todo.put(plan)
-                in_flight += 1
+                for plan in group:
+                    todo.put(plan)
+                in_flight += len(group)
 
         worker.start()  # it waits for the first chunk, simulates it while the next ones are prepared
         try:
