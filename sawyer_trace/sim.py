@@ -188,17 +188,23 @@ class _TrajectoryEvents:
         self.ends = {last: seg for seg, _, last in wp.trace_bounds()}
 
     def after(self, chunk: StateChunk) -> None:
+        """Emit the events of the waypoints whose planned time falls in ``chunk`` (times increase), each at
+        the chunk's first step not before it, with the end effector's distance from the waypoint then
+        (``sqrt(d·d)``, as ``np.linalg.norm`` computes it)."""
         wp = self.wp
-        while self.passed < len(wp.time) and wp.time[self.passed] <= chunk.time[-1] + 1e-12:
-            i = self.passed
-            k = int(np.searchsorted(chunk.time, wp.time[i] - 1e-12))
-            error = float(np.linalg.norm(chunk.ee_pos[k] - wp.position[i]))
+        first = self.passed
+        end = int(np.searchsorted(wp.time, chunk.time[-1] + 1e-12, side="right"))
+        if end <= first:
+            return
+        rows = np.searchsorted(chunk.time, wp.time[first:end] - 1e-12)
+        gaps = chunk.ee_pos[rows] - wp.position[first:end]
+        for i, t, gap, index in zip(range(first, end), chunk.time[rows].tolist(), gaps, wp.index[first:end].tolist()):
             if i in self.ends:
-                self.loop.emit(chunk.time[k], "segment_end", segment=self.ends[i])
-            self.loop.emit(chunk.time[k], "waypoint_reached", waypoint=int(wp.index[i]), error_mm=error * 1e3)
+                self.loop.emit(t, "segment_end", segment=self.ends[i])
+            self.loop.emit(t, "waypoint_reached", waypoint=index, error_mm=math.sqrt(gap.dot(gap)) * 1e3)
             self.loop.reached += 1
             if i in self.starts:
-                self.loop.emit(chunk.time[k], "segment_start", segment=self.starts[i])
+                self.loop.emit(t, "segment_start", segment=self.starts[i])
             self.passed += 1
 
 
