@@ -113,11 +113,12 @@ class _Feedforward:
         self._first = 0
         self._values: np.ndarray | None = None
 
-    def __call__(self, reference: Reference, t: np.ndarray, nq: int) -> np.ndarray:
-        if not self.enabled:
-            return np.zeros((len(t), nq))
-        lo = math.floor(t[0] / self.interval + 1e-9)
-        hi = math.ceil(t[-1] / self.interval - 1e-9)
+    def _span(self, t: np.ndarray) -> tuple[int, int]:
+        """The first and last knot the times ``t`` (increasing) are interpolated between."""
+        return math.floor(t[0] / self.interval + 1e-9), math.ceil(t[-1] / self.interval - 1e-9)
+
+    def _knots(self, reference: Reference, lo: int, hi: int, nq: int) -> np.ndarray:
+        """The values of knots ``lo`` … ``hi``, the missing ones computed (in one evaluation of the reference)."""
         values = self._values
         if values is None or not self._first <= lo <= self._first + len(values):
             self._first, values = lo, np.empty((0, nq))
@@ -128,7 +129,19 @@ class _Feedforward:
             q, qd, qdd = reference(missing * self.interval)
             values = np.concatenate([values, self.inverse(q, qd, qdd)])
         self._values = values
-        values = values[:hi + 1 - lo]
+        return values[:hi + 1 - lo]
+
+    def prefetch(self, reference: Reference, t: np.ndarray, nq: int) -> None:
+        """Compute now the knots of the steps ``t`` (several chunks) for the calls that follow: the same
+        values, with one evaluation of the reference instead of one per chunk."""
+        if self.enabled and len(t):
+            self._knots(reference, *self._span(t), nq)
+
+    def __call__(self, reference: Reference, t: np.ndarray, nq: int) -> np.ndarray:
+        if not self.enabled:
+            return np.zeros((len(t), nq))
+        lo, hi = self._span(t)
+        values = self._knots(reference, lo, hi, nq)
         if len(values) == 1:
             return np.repeat(values, len(t), axis=0)
         times = np.arange(lo, hi + 1) * self.interval
@@ -288,14 +301,16 @@ class Simulation:
                       targets: Sequence[np.ndarray]) -> list[_ChunkPlan]:
         """:meth:`prepare` for consecutive chunks of ``counts`` steps from ``first_step``, with the reference
         and its forward kinematics evaluated for all of them in one call each (numpy's overhead per call is
-        then paid once, not per chunk). Both are computed row by row, so every chunk gets the same bits as
-        prepared alone; the feed-forward and the controls are still computed chunk by chunk."""
+        then paid once, not per chunk), and so are the feed-forward's knots. All are computed row by row
+        (knot by knot), so every chunk gets the same bits as prepared alone; the interpolation of the
+        feed-forward and the controls are still computed chunk by chunk."""
         bounds = np.cumsum([0, *counts]).tolist()
         t = (first_step + np.arange(bounds[-1])) * self.h
         q_ref, qd_ref, qdd_ref = reference(t)
         pose = None
         if self.plant.reference_pose is None:  # the pen's traced point is left to prepare()
             pose = site_pose_quats(self.model, q_ref, self.ee_site)
+        self.feedforward.prefetch(reference, t, self.nq)
         plans = []
         for a, b, target in zip(bounds[:-1], bounds[1:], targets):
             rows = slice(a, b)

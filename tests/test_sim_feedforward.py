@@ -65,3 +65,31 @@ def test_inverse_dynamics_is_m_qdd_plus_bias_whichever_way_the_joints_are_addres
         mujoco.mj_fullM(model, data, mass)
         expected = mass @ qdd[k] + data.qfrc_bias - data.qfrc_passive
         np.testing.assert_allclose(tau[k], expected, rtol=1e-9, atol=1e-9)
+
+
+def test_knots_prefetched_for_several_chunks_give_the_same_torques_in_one_evaluation():
+    """prefetch() computes the knots of a group of chunks at once; the chunks' calls then evaluate nothing
+    more and return the bits they return without it."""
+    loaded = load_scenario("circle", [])
+    setup = prepare_run(loaded, progress=False)
+    plant, trajectory = setup.plant, setup.plan.trajectory
+    interval, h, nq = loaded.scenario.control.feedforward_interval, plant.timestep, plant.model.nq
+    evaluations = []
+
+    def reference(t):
+        evaluations.append(len(t))
+        sample = trajectory.evaluate(t)
+        return sample.q, sample.qd, sample.qdd
+
+    chunks = [(first + np.arange(count)) * h for first, count in [(0, 1000), (1000, 1000), (2000, 333), (2333, 667)]]
+    alone = _Feedforward(plant, interval, True)
+    expected = [alone(reference, t, nq) for t in chunks]
+    grouped = _Feedforward(plant, interval, True)
+    evaluations.clear()
+    grouped.prefetch(reference, np.concatenate(chunks[:3]), nq)
+    got = [grouped(reference, t, nq) for t in chunks[:3]]
+    assert len(evaluations) == 1  # the three chunks' knots in one evaluation
+    got.append(grouped(reference, chunks[3], nq))  # past the prefetched knots: computed as before
+    assert len(evaluations) == 2
+    for a, b in zip(got, expected):
+        assert np.array_equal(a, b)
