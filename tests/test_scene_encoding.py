@@ -165,3 +165,27 @@ def test_random_paths_encode_as_foxglove_sdk_does():
 
 
 EMPTY_MODEL = mujoco.MjSpec().compile()
+
+
+@pytest.mark.parametrize("ns", [0, 1, 999_999_999, 1_000_000_000, 1_500_000_000, 55_751_000_000, 2**40])
+def test_per_second_messages_stamped_by_hand_are_foxglove_sdks(ns):
+    """/tf_static and the camera calibration are encoded once without a timestamp and stamped every second
+    (wire.stamped): the bytes foxglove-sdk gives the whole message, at times with zero seconds, zero
+    nanoseconds, both and neither."""
+    from foxglove.messages import CameraCalibration, FrameTransform, FrameTransforms, Timestamp
+
+    from sawyer_trace.record import wire
+
+    stamp = Timestamp(sec=ns // 10**9, nsec=ns % 10**9)
+    parts = [("world", "base", [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]),
+             ("base", "cam", [0.1, -0.0, 2.5], [0.5, 0.5, -0.5, 0.5])]
+    transforms = [dict(parent_frame_id=p, child_frame_id=c, translation=Vector3(x=t[0], y=t[1], z=t[2]),
+                       rotation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])) for p, c, t, q in parts]
+    whole = FrameTransforms(transforms=[FrameTransform(timestamp=stamp, **t) for t in transforms]).encode()
+    by_hand = b"".join(wire.length_delimited(1, wire.stamped(ns, FrameTransform(**t).encode())) for t in transforms)
+    assert by_hand == whole
+    calibration = dict(frame_id="front_optical", width=640, height=480, distortion_model="plumb_bob", D=[0.0] * 5,
+                       K=[579.4, 0, 320, 0, 579.4, 240, 0, 0, 1], R=[1, 0, 0, 0, 1, 0, 0, 0, 1],
+                       P=[579.4, 0, 320, 0, 0, 579.4, 240, 0, 0, 0, 1, 0])
+    assert wire.stamped(ns, CameraCalibration(**calibration).encode()) == \
+        CameraCalibration(timestamp=stamp, **calibration).encode()

@@ -176,9 +176,10 @@ def _stamp(ns: int) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def _transform(ns: int, parent: str, child: str, t, q_wxyz) -> FrameTransform:
+def _transform(parent: str, child: str, t, q_wxyz) -> FrameTransform:
+    """A transform without a timestamp (see :func:`~sawyer_trace.record.wire.stamped`)."""
     w, x, y, z = q_wxyz
-    return FrameTransform(timestamp=scene.timestamp(ns), parent_frame_id=parent, child_frame_id=child,
+    return FrameTransform(parent_frame_id=parent, child_frame_id=child,
                           translation=Vector3(x=t[0], y=t[1], z=t[2]), rotation=Quaternion(x=x, y=y, z=z, w=w))
 
 
@@ -487,6 +488,7 @@ class McapRecorder(SimSubscriber):
         self._trace_strip = DecimatedStrip()  # the kept path so far, encoded, bounded in size
         self._trace_encoder = wire.LineStripUpdate("trace", WORLD_FRAME, 0.003, TRACE_COLOUR)
         self._static = self._static_transforms()
+        self._per_second: tuple[list[bytes], bytes | None] | None = None
         self._robot = scene.RobotDrawing(model, self._link_of_body)
         self._ghost = scene.RobotDrawing(model, self._link_of_body, prefix=GHOST_PREFIX, rgba=scene.GHOST_RGBA,
                                          entity_prefix="")
@@ -534,19 +536,30 @@ class McapRecorder(SimSubscriber):
     # ------------------------------------------------------------------ per chunk
 
     def _log_every_second(self, ns: int) -> None:
-        self._ch_tf_static.log(FrameTransforms(transforms=[_transform(ns, p, c, t.tolist(), q.tolist())
-                                                           for p, c, t, q in self._static]).encode(), ns)
-        if self.camera:
-            self._ch_calibration.log(self._calibration(ns).encode(), ns)
+        """/tf_static and the camera's calibration at ``ns``: messages that differ only in their timestamps,
+        encoded once without them (:meth:`_per_second_parts`), stamped here."""
+        if self._per_second is None:
+            self._per_second = self._per_second_parts()
+        transforms, calibration = self._per_second
+        self._ch_tf_static.log(b"".join(wire.length_delimited(1, wire.stamped(ns, t)) for t in transforms), ns)
+        if calibration is not None:
+            self._ch_calibration.log(wire.stamped(ns, calibration), ns)
 
-    def _calibration(self, ns: int) -> CameraCalibration:
-        """Pinhole model of the video camera: f = (height / 2) / tan(fovy / 2) pixels, square pixels."""
+    def _per_second_parts(self) -> tuple[list[bytes], bytes | None]:
+        """Each constant transform (a ``FrameTransform`` of ``/tf_static``) and the camera calibration,
+        encoded by foxglove-sdk without a timestamp (field 1 of both)."""
+        transforms = [_transform(p, c, t.tolist(), q.tolist()).encode() for p, c, t, q in self._static]
+        return transforms, (self._calibration().encode() if self.camera else None)
+
+    def _calibration(self) -> CameraCalibration:
+        """Pinhole model of the video camera, without a timestamp: f = (height / 2) / tan(fovy / 2) pixels,
+        square pixels."""
         cam = mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_CAMERA, self.camera)
         width, height = self.output.width, self.output.height
         f = 0.5 * height / math.tan(math.radians(float(self._model.cam_fovy[cam])) / 2)
         cx, cy = width / 2, height / 2
-        return CameraCalibration(timestamp=scene.timestamp(ns), frame_id=optical_frame(self.camera), width=width,
-                                 height=height, distortion_model="plumb_bob", D=[0.0] * 5,
+        return CameraCalibration(frame_id=optical_frame(self.camera), width=width, height=height,
+                                 distortion_model="plumb_bob", D=[0.0] * 5,
                                  K=[f, 0, cx, 0, f, cy, 0, 0, 1], R=[1, 0, 0, 0, 1, 0, 0, 0, 1],
                                  P=[f, 0, cx, 0, 0, f, cy, 0, 0, 0, 1, 0])
 

@@ -328,3 +328,13 @@ def double_messages(field_number: int, values: np.ndarray) -> memoryview:
     keep = np.ones(data.size, dtype=bool)
     keep[((row * width + start + 9 * column)[:, None] + np.arange(9)).ravel()] = False
     return memoryview(data.reshape(-1)[keep])
+
+
+def stamped(ns: int, rest: bytes) -> bytes:
+    """A message whose field 1 is a ``google.protobuf.Timestamp`` of ``ns`` (integer nanoseconds, >= 0)
+    and whose other fields are ``rest`` (the message encoded with no timestamp): seconds (1) and nanos
+    (2) left out where zero, the timestamp itself always present (as foxglove-sdk writes a message given
+    one), and first, in field-number order."""
+    sec, nsec = divmod(int(ns), NS_PER_S)
+    stamp = (key(1, WIRE_VARINT) + varint(sec) if sec else b"") + (key(2, WIRE_VARINT) + varint(nsec) if nsec else b"")
+    return b"".join((field_head(1, len(stamp)), stamp, rest))
