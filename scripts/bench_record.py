@@ -7,7 +7,8 @@ several trials:
   with the metrics plus :class:`~sawyer_trace.record.mcap.McapRecorder` (file closed inside the timing),
   recording where it records by default (``where="auto"``: a forked process where it can) and, for
   comparison, on the loop's thread (``"loop"``) and on a thread of its own (``"thread"``).
-  Printed: the medians and the ratios (target: MCAP on / off >= 0.90).
+  Printed: the medians and the ratios (target: MCAP on / off >= 0.90), and the median of the trials'
+  own on / off ratios.
 * Video: the states of one closed-loop run are kept; then frames/s, from the first state to the closed
   MP4, of
 
@@ -169,6 +170,9 @@ def main() -> int:
             print(f"closed loop, {labels[where]}: {median[where]:10.0f} steps/s (median), "
                   f"on / off {median[where] / median['off']:.3f}")
         print(f"MCAP on / off: {median['auto'] / median['off']:.3f}  (target >= 0.90)")
+        paired = statistics.median(on / off for on, off in zip(rates["auto"], rates["off"]))
+        print(f"MCAP on / off, the median of the {args.trials} trials' own ratios (each off run next to its on "
+              f"run; steadier when the host's speed drifts): {paired:.3f}")
         simulated = steps * plant.timestep
         cpu = {k: statistics.median(v[1:] if len(v) > 1 else v) for k, v in cpu_seconds.items()}
         print("CPU of this process (all threads; not the recording process) per simulated second: "
