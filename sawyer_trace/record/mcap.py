@@ -488,7 +488,7 @@ class McapRecorder(SimSubscriber):
         self._trace_strip = DecimatedStrip()  # the kept path so far, encoded, bounded in size
         self._trace_encoder = wire.LineStripUpdate("trace", WORLD_FRAME, 0.003, TRACE_COLOUR)
         self._static = self._static_transforms()
-        self._per_second: tuple[list[bytes], bytes | None] | None = None
+        self._per_second: tuple[list[bytes], bytes | None, dict[int, list[bytes]]] | None = None
         self._robot = scene.RobotDrawing(model, self._link_of_body)
         self._ghost = scene.RobotDrawing(model, self._link_of_body, prefix=GHOST_PREFIX, rgba=scene.GHOST_RGBA,
                                          entity_prefix="")
@@ -540,16 +540,19 @@ class McapRecorder(SimSubscriber):
         encoded once without them (:meth:`_per_second_parts`), stamped here."""
         if self._per_second is None:
             self._per_second = self._per_second_parts()
-        transforms, calibration = self._per_second
-        self._ch_tf_static.log(b"".join(wire.length_delimited(1, wire.stamped(ns, t)) for t in transforms), ns)
+        transforms, calibration, heads = self._per_second
+        stamp = wire.timestamp_field(ns)
+        if len(stamp) not in heads:  # each transform's key and length, for stamps of this length
+            heads[len(stamp)] = [wire.field_head(1, len(stamp) + len(t)) for t in transforms]
+        self._ch_tf_static.log(b"".join(chain.from_iterable(zip(heads[len(stamp)], repeat(stamp), transforms))), ns)
         if calibration is not None:
-            self._ch_calibration.log(wire.stamped(ns, calibration), ns)
+            self._ch_calibration.log(stamp + calibration, ns)
 
-    def _per_second_parts(self) -> tuple[list[bytes], bytes | None]:
+    def _per_second_parts(self) -> tuple[list[bytes], bytes | None, dict[int, list[bytes]]]:
         """Each constant transform (a ``FrameTransform`` of ``/tf_static``) and the camera calibration,
-        encoded by foxglove-sdk without a timestamp (field 1 of both)."""
+        encoded by foxglove-sdk without a timestamp (field 1 of both), and room for the transforms' heads."""
         transforms = [_transform(p, c, t.tolist(), q.tolist()).encode() for p, c, t, q in self._static]
-        return transforms, (self._calibration().encode() if self.camera else None)
+        return transforms, (self._calibration().encode() if self.camera else None), {}
 
     def _calibration(self) -> CameraCalibration:
         """Pinhole model of the video camera, without a timestamp: f = (height / 2) / tan(fovy / 2) pixels,

@@ -330,11 +330,16 @@ def double_messages(field_number: int, values: np.ndarray) -> memoryview:
     return memoryview(data.reshape(-1)[keep])
 
 
-def stamped(ns: int, rest: bytes) -> bytes:
-    """A message whose field 1 is a ``google.protobuf.Timestamp`` of ``ns`` (integer nanoseconds, >= 0)
-    and whose other fields are ``rest`` (the message encoded with no timestamp): seconds (1) and nanos
-    (2) left out where zero, the timestamp itself always present (as foxglove-sdk writes a message given
-    one), and first, in field-number order."""
+def timestamp_field(ns: int) -> bytes:
+    """Field 1 holding a ``google.protobuf.Timestamp`` of ``ns`` (integer nanoseconds, >= 0), as foxglove-sdk
+    writes a message's timestamp: seconds (1) and nanos (2) left out where zero, the field itself always
+    there."""
     sec, nsec = divmod(int(ns), NS_PER_S)
     stamp = (key(1, WIRE_VARINT) + varint(sec) if sec else b"") + (key(2, WIRE_VARINT) + varint(nsec) if nsec else b"")
-    return b"".join((field_head(1, len(stamp)), stamp, rest))
+    return field_head(1, len(stamp)) + stamp
+
+
+def stamped(ns: int, rest: bytes) -> bytes:
+    """A message whose field 1 is the timestamp ``ns`` (:func:`timestamp_field`) and whose other fields are
+    ``rest`` (the message encoded with no timestamp; field 1 goes first, in field-number order)."""
+    return timestamp_field(ns) + rest
