@@ -202,8 +202,10 @@ class _Worker:
     while MuJoCo steps the following chunks on the other core (:mod:`sawyer_trace.sim` runs ahead). On a
     thread of its own, the FIFO queue and the one thread keep the same order; with two cores already busy
     (the rollout and the loop's thread), its share of the GIL delays the loop more than recording in place
-    does. Either way the file's bytes are the same. Messages of a job are collected in :attr:`pending` and
-    handed to foxglove-sdk in one loop at its end (:meth:`flush`).
+    does. Either way the file's bytes are the same. Messages are collected in :attr:`pending` and handed to
+    foxglove-sdk in one loop (:meth:`flush`) after each batch in place, after each job on the thread, and
+    before anything is written to the file directly (an attachment, a channel of its own), so they reach
+    it in the order they were logged.
 
     At most ``depth`` jobs wait on the thread; then the loop waits for the recorder. An error in a job is
     raised by :meth:`run` in place, by the next :meth:`submit` or :meth:`drain` on the thread.
@@ -227,7 +229,8 @@ class _Worker:
 
     def _job(self, fn, args) -> None:
         fn(*args)
-        self.flush()
+        if self._thread is not None:  # in place, the batch's messages are handed over together (run())
+            self.flush()
 
     def _run(self) -> None:
         while True:
@@ -261,6 +264,7 @@ class _Worker:
             jobs, self._jobs = self._jobs, []
             for fn, args in jobs:
                 self._job(fn, args)
+        self.flush()
 
     def drain(self) -> None:
         """Wait for every job submitted (before any other write to the file)."""
