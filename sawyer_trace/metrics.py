@@ -45,9 +45,9 @@ from sawyer_trace.plan import Plan, trace_steps
 from sawyer_trace.rotations import quat_angles
 from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
-#: Chunks whose traced rows are measured against the shape in one query per boundary (see
-#: RunMetrics._reduce_held): numpy's and the k-d tree's overhead per call is then paid once per batch.
-TRACE_BATCH = 8
+#: Chunks reduced together (see RunMetrics._reduce_held): numpy's and the k-d tree's overhead per call is then
+#: paid once per batch.
+BATCH = 8
 
 
 @dataclass
@@ -98,9 +98,8 @@ class RunMetrics(SimSubscriber):
     boundary_to_traced: dict[int, np.ndarray] = field(default_factory=dict)
     mode: str = "trajectory"
     contact: ContactMetrics | None = None
-    #: traced rows not measured yet, (boundary, traced points, their reference points), and of how many chunks
-    _held: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list, init=False, repr=False)
-    _held_chunks: int = field(default=0, init=False, repr=False)
+    #: chunks not reduced yet
+    _held: list[StateChunk] = field(default_factory=list, init=False, repr=False)
 
     # ------------------------------------------------------------------ subscriber
     def on_start(self, context: SimContext) -> None:
@@ -114,50 +113,66 @@ class RunMetrics(SimSubscriber):
         self.joint_sum_sq = np.zeros(n)
         self.joint_max = np.zeros(n)
         self.torque_peak = np.zeros(n)
-        self._held, self._held_chunks = [], 0
+        self._held = []
         if getattr(getattr(context.scenario, "tool", None), "kind", "none") == "pen":
             self.contact = ContactMetrics(context)
 
     def on_chunk(self, chunk: StateChunk) -> None:
-        ref_pos = chunk.ref_ee_pos
-        self.tracking.add(np.linalg.norm(chunk.ee_pos - ref_pos, axis=1))
-        self.orientation.add(quat_angles(chunk.ee_quat, chunk.ref_ee_quat))
-        joint_error = np.abs(chunk.q_ref - chunk.qpos)
-        self.joint_sum_sq += np.sum(joint_error ** 2, axis=0)
-        self.joint_max = np.maximum(self.joint_max, joint_error.max(axis=0))
-        self.torque_peak = np.maximum(self.torque_peak, np.abs(chunk.torque).max(axis=0))
-        self.steps += len(chunk)
-        self.saturated_steps += int(chunk.saturated.sum())
-        self._trace_rows(chunk, ref_pos)
+        self._held.append(chunk)
+        if len(self._held) >= BATCH:
+            self._reduce_held()
         if self.contact is not None:
             self.contact.on_chunk(chunk)
 
-    def _trace_rows(self, chunk: StateChunk, ref_pos: np.ndarray) -> None:
-        target = chunk.waypoint
-        on_trace = trace_steps(self.plan, target)
-        if not on_trace.any() or self._reference is None:
-            return
-        self.trace_orientation.add(quat_angles(chunk.ee_quat[on_trace], chunk.target_quat[on_trace]))
-        segments = self._segment[target]
-        for seg in np.unique(segments[on_trace]):
-            rows = on_trace & (segments == seg)
-            self._held.append((int(seg), chunk.ee_pos[rows], ref_pos[rows]))
-        self._held_chunks += 1
-        if self._held_chunks >= TRACE_BATCH:
-            self._reduce_held()
-
     def _reduce_held(self) -> None:
-        """The shape error of the traced rows held (per chunk and boundary, in order), in one distance query
-        per boundary for all of them.
+        """Reduce the chunks held, :data:`BATCH` at a time: every per-step quantity computed once for all of
+        them, the shape error in one distance query per boundary; the statistics still added chunk by chunk.
 
-        Every distance is that of one point to its nearest segment, whatever else is in the query, and the
-        statistics are still added chunk by chunk, in order; the boundary's vertices are measured against
-        the chunks' stretches joined into one polyline, which has exactly the segments of the stretches
-        one by one. So the numbers are bit for bit those of reducing each chunk as it comes.
+        Every per-step value is computed row by row (a distance is that of one point to its nearest segment,
+        whatever else is in the query) and the sums are added per chunk, in order; the boundary's vertices
+        are measured against the chunks' stretches joined into one polyline, which has exactly the segments
+        of the stretches one by one. So the numbers are bit for bit those of reducing each chunk as it comes.
         """
-        held, self._held, self._held_chunks = self._held, [], 0
-        if not held:
+        chunks, self._held = self._held, []
+        if not chunks:
             return
+        bounds = np.cumsum([0, *map(len, chunks)]).tolist()
+        spans = list(zip(bounds[:-1], bounds[1:]))
+
+        def stack(name: str) -> np.ndarray:
+            return np.concatenate([getattr(c, name) for c in chunks])
+
+        ee_pos, ref_pos, ee_quat = stack("ee_pos"), stack("ref_ee_pos"), stack("ee_quat")
+        tracking = np.linalg.norm(ee_pos - ref_pos, axis=1)
+        orientation = quat_angles(ee_quat, stack("ref_ee_quat"))
+        joint_error = np.abs(stack("q_ref") - stack("qpos"))
+        for a, b in spans:  # sums in the order of the chunks (a chunk's own array, as it came)
+            self.tracking.add(tracking[a:b].copy())
+            self.orientation.add(orientation[a:b].copy())
+            self.joint_sum_sq += np.sum(joint_error[a:b] ** 2, axis=0)
+        self.joint_max = np.maximum(self.joint_max, joint_error.max(axis=0))
+        self.torque_peak = np.maximum(self.torque_peak, np.abs(stack("torque")).max(axis=0))
+        self.steps += bounds[-1]
+        self.saturated_steps += int(stack("saturated").sum())
+        if self._reference is not None:
+            self._trace_rows(spans, stack("waypoint"), ee_pos, ref_pos, ee_quat, stack("target_quat"))
+
+    def _trace_rows(self, spans: list[tuple[int, int]], target: np.ndarray, ee_pos: np.ndarray,
+                    ref_pos: np.ndarray, ee_quat: np.ndarray, target_quat: np.ndarray) -> None:
+        """The shape error and the orientation error on the trace steps of the chunks ``spans`` (rows)."""
+        on_trace = trace_steps(self.plan, target)
+        if not on_trace.any():
+            return
+        angles = quat_angles(ee_quat[on_trace], target_quat[on_trace])
+        counts = np.cumsum([0, *(int(on_trace[a:b].sum()) for a, b in spans)]).tolist()
+        segments = self._segment[target]
+        held = []  # (boundary, traced points, their reference), per chunk and boundary, in order
+        for (a, b), first, last in zip(spans, counts[:-1], counts[1:]):
+            self.trace_orientation.add(angles[first:last].copy())
+            on, seg_of = on_trace[a:b], segments[a:b]
+            for seg in np.unique(seg_of[on]):
+                rows = on & (seg_of == seg)
+                held.append((int(seg), ee_pos[a:b][rows], ref_pos[a:b][rows]))
         measured: dict[int, np.ndarray] = {}
         planned: dict[int, np.ndarray] = {}
         for seg in dict.fromkeys(seg for seg, _, _ in held):

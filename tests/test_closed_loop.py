@@ -86,18 +86,19 @@ def test_the_hausdorff_kept_during_the_run_is_that_of_the_whole_traced_path(coin
     assert result.summary["trace"]["hausdorff_mm"] == pytest.approx(whole * 1e3, rel=1e-12)
 
 
-def test_shape_error_reduced_in_batches_is_that_of_chunk_by_chunk(coins, monkeypatch):
-    """The traced rows are measured against the boundaries a batch of chunks at a time: every summary number is
-    bit for bit what chunk-by-chunk reduction gives (batch 1), for batches that divide the run's chunks and
-    ones that do not; and the trace RMS is that of brute-force distances to every boundary segment."""
+@pytest.mark.parametrize("name", ["coins", "membrane"])
+def test_metrics_reduced_in_batches_are_those_of_chunk_by_chunk(name, request, monkeypatch):
+    """The metrics reduce a batch of chunks at a time: every summary number is bit for bit what chunk-by-chunk
+    reduction gives (batch 1), for batches that divide the run's chunks and ones that do not; and on the
+    coins the trace RMS is that of brute-force distances to every boundary segment."""
     from sawyer_trace import metrics as metrics_module
     from sawyer_trace.metrics import RunMetrics
 
-    result, collect = coins
+    result, collect = request.getfixturevalue(name)
     robot = collect.context.robot
     summaries = []
-    for batch in (1, 3, metrics_module.TRACE_BATCH):
-        monkeypatch.setattr(metrics_module, "TRACE_BATCH", batch)
+    for batch in (1, 3, metrics_module.BATCH):
+        monkeypatch.setattr(metrics_module, "BATCH", batch)
         metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
         metrics.on_start(collect.context)
         for chunk in collect.chunks:
@@ -106,6 +107,9 @@ def test_shape_error_reduced_in_batches_is_that_of_chunk_by_chunk(coins, monkeyp
         summaries.append(metrics.summary(0.0))
     assert summaries[1] == summaries[0] and summaries[2] == summaries[0]
     assert summaries[0]["trace"] == result.summary["trace"]
+    assert summaries[0]["tracking"] == result.summary["tracking"]
+    if name != "coins":
+        return
 
     path = result.plan.task_path
     rows = _trace_rows(collect, result.plan)
