@@ -57,11 +57,15 @@ __all__ = ["ChunkResult", "Reference", "Simulation", "SimulationError", "Waypoin
 Reference = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
-#: How many prepared chunks the simulation thread may run ahead of the loop's thread (see Simulation._ahead).
-AHEAD = 8
+#: The fewest prepared chunks the simulation thread may run ahead of the loop's thread (see Simulation._ahead);
+#: it may run a whole group ahead, where a group holds more.
+AHEAD = 3
 
-#: The most chunks of trajectory mode whose reference and its forward kinematics are computed in one call.
+#: The most chunks of trajectory mode prepared together (their reference, its forward kinematics and the
+#: feed-forward's knots computed in one call each), and the most steps they may hold: eight chunks of the
+#: default 1000 steps, one chunk where chunks are longer (the memory held stays bounded).
 PREPARE_GROUP = 8
+PREPARE_ROWS = 8000
 
 
 def pipelining_enabled() -> bool:
@@ -441,16 +445,18 @@ class Simulation:
             return self.prepare(reference, first, count, targets(first, count))
 
         starts = list(range(0, total, self.sim.chunk_steps))
+        most = max(1, min(PREPARE_GROUP, PREPARE_ROWS // self.sim.chunk_steps))  # chunks in a group
 
         def grouped_plans() -> Iterator[list[_ChunkPlan]]:
-            """The chunks' plans in groups of 1, 2, 4, ... up to PREPARE_GROUP chunks (the first group small,
-            so that MuJoCo starts at once)."""
+            """The chunks' plans in groups of 1, 2, 4, ... up to ``most`` chunks (the first group small, so
+            that MuJoCo starts at once)."""
             n, size = 0, 1
             while n < len(starts):
                 firsts = starts[n:n + size]
                 counts = [min(self.sim.chunk_steps, total - f) for f in firsts]
                 yield self.prepare_group(reference, firsts[0], counts, [targets(f, c) for f, c in zip(firsts, counts)])
-                n, size = n + len(firsts), min(2 * size, PREPARE_GROUP)
+                n, size = n + len(firsts), min(2 * size, most)
+
         pipelined = self.plant.law == "feedforward_pd" or not self.control.enabled
         events = _TrajectoryEvents(self, wp)
         if not pipelining_enabled():  # one thread: the same chunks in the same order
@@ -459,7 +465,7 @@ class Simulation:
                 events.after(self.finish(current, self.execute(current, self.state)))
             return self.reached
         if pipelined:  # closed on the way out, whatever stops the loop: its thread ends then
-            with contextlib.closing(self._ahead(grouped_plans())) as results:
+            with contextlib.closing(self._ahead(grouped_plans(), max(AHEAD, most))) as results:
                 for current, result in results:
                     events.after(self.finish(current, result))
             return self.reached
@@ -475,16 +481,17 @@ class Simulation:
                 current = following
         return self.reached
 
-    def _ahead(self, groups: Iterator[list[_ChunkPlan]]) -> Iterator[tuple[_ChunkPlan, ChunkResult]]:
+    def _ahead(self, groups: Iterator[list[_ChunkPlan]], ahead: int) -> Iterator[tuple[_ChunkPlan, ChunkResult]]:
         """Simulate prepared chunks one after another on a second thread, each from the last one's final
         state, and yield ``(plan, result)`` in order.
 
-        The thread runs at least :data:`AHEAD` chunks ahead of the caller: it takes the next prepared chunk
-        as soon as one ends, so a caller that spends longer on one chunk (a recorder writing several at
-        once) does not leave MuJoCo waiting. Chunks come prepared in groups; a group is handed over whole
-        (while fewer than AHEAD chunks are in flight, the next group is prepared before a result is
-        yielded), so MuJoCo has the rest of the group to step while the caller prepares the one after it.
-        When the caller stops (a failed health check, an interrupt) the thread ends after its current chunk.
+        The thread may run ``ahead`` chunks ahead of the caller: it takes the next prepared chunk as soon
+        as one ends, so a caller that spends longer on one chunk (a recorder writing several at once) does
+        not leave MuJoCo waiting. Chunks come prepared in groups, and a group is handed over whole: while
+        fewer than ``ahead`` chunks are in flight, the next group is prepared before a result is yielded, so
+        MuJoCo has the rest of the last group to step while the caller prepares the next (with groups of 8
+        and 3 ahead it waited 30-55 ms a run on coins). When the caller stops (a failed health check, an
+        interrupt) the thread ends after its current chunk.
         """
         todo: queue.Queue = queue.Queue()
         done: queue.Queue = queue.Queue()
@@ -507,7 +514,7 @@ class Simulation:
 
         def feed() -> None:
             nonlocal in_flight
-            while in_flight < AHEAD:
+            while in_flight < ahead:
                 group = next(groups, None)
                 if group is None:
                     return

@@ -301,6 +301,33 @@ def test_running_chunks_ahead_gives_the_one_thread_histories(tmp_path, monkeypat
     assert len(failing.chunks) == 4
 
 
+@pytest.mark.parametrize("chunk_steps", [1000, 3000, 20000])
+def test_chunks_are_prepared_in_doubling_groups_of_bounded_size(chunk_steps, tmp_path, monkeypatch):
+    """Trajectory mode prepares its chunks in groups of 1, 2, 4, ... chunks, at most PREPARE_GROUP of them and
+    at most PREPARE_ROWS steps (one chunk where chunks are longer), every chunk once, in order."""
+    from sawyer_trace import sim as sim_module
+
+    calls = []
+    original = sim_module.Simulation.prepare_group
+
+    def spy(self, reference, first_step, counts, targets):
+        calls.append((first_step, list(counts)))
+        return original(self, reference, first_step, counts, targets)
+
+    monkeypatch.setattr(sim_module.Simulation, "prepare_group", spy)
+    result, collect = _run("circle", tmp_path, f"sim.chunk_steps={chunk_steps}")
+    assert result.summary["ok"]
+    most = max(1, min(sim_module.PREPARE_GROUP, sim_module.PREPARE_ROWS // chunk_steps))
+    sizes = [len(counts) for _, counts in calls]
+    expected = []
+    while sum(expected) < len(collect.chunks):
+        expected.append(min(2 ** len(expected), most, len(collect.chunks) - sum(expected)))
+    assert sizes == expected
+    assert all(sum(counts) <= max(sim_module.PREPARE_ROWS, chunk_steps) for _, counts in calls)
+    firsts = [first + sum(counts[:k]) for first, counts in calls for k in range(len(counts))]
+    assert firsts == [int(round(c.time[0] / collect.context.timestep)) for c in collect.chunks]
+
+
 class _Cycle:
     """An object in a reference cycle: only the garbage collector frees it."""
 
