@@ -224,7 +224,7 @@ class InverseDynamics:
         """:meth:`__call__` for joints that are not consecutive in MjData (indexed one sample at a time)."""
         out = np.empty_like(q)
         model, data, qpos, dof = self._model, self._data, self._qpos, self._dof
-        compression, wrench = self._contact.states(q, qd) if self._contact is not None else (None, 0.0)
+        compression, wrench = self._contact.states(q, qd) if self._contact is not None else (None, None)
         for k in range(len(q)):
             data.qpos[qpos] = q[k]
             data.qvel[dof] = qd[k]
@@ -233,7 +233,7 @@ class InverseDynamics:
                 data.qpos[self._slide] = compression[k]
             mujoco.mj_inverse(model, data)
             out[k] = data.qfrc_inverse[dof]
-        return out + wrench
+        return out if wrench is None else out + wrench
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:
