@@ -18,8 +18,9 @@ A step counts as tracing when the waypoint being approached and the reachable
 waypoint before it in the plan are trace waypoints of the same boundary
 (:func:`sawyer_trace.plan.trace_steps`).
 
-:class:`RunMetrics` is a simulation subscriber: it reduces each chunk as it
-arrives (nothing is kept per step except the traced points for Hausdorff)
+:class:`RunMetrics` is a simulation subscriber: it reduces the chunks as they
+arrive, :data:`BATCH` at a time (nothing is kept per step beyond the batch but
+each boundary's last traced point and its vertices' distances for Hausdorff),
 and :meth:`RunMetrics.summary` returns the nested dict written to
 ``summary.json`` (every key is documented in docs/control.md).
 
