@@ -196,44 +196,28 @@ class InverseDynamics:
         q, qd, qdd = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd)
         out = np.empty_like(q)
         model, data, inverse = self._model, self._data, mujoco.mj_inverse
-        if not (isinstance(self._qpos, slice) and isinstance(self._dof, slice)):
-            return self._scattered(q, qd, qdd)
-        # views into MjData, made once: a thousand samples a second pass through here
-        qpos, qvel, qacc = data.qpos[self._qpos], data.qvel[self._dof], data.qacc[self._dof]
-        force = data.qfrc_inverse[self._dof]
+        # MjData's arrays fetched once (each attribute read makes a new view): a thousand samples a second
+        # pass through here; the joints' addresses are slices where they are consecutive (see _as_slice)
+        qpos, qvel, qacc, force = data.qpos, data.qvel, data.qacc, data.qfrc_inverse
+        joints, dofs = self._qpos, self._dof
         if self._contact is None:
             for q_k, qd_k, qdd_k, out_k in zip(q, qd, qdd, out):
-                qpos[:] = q_k
-                qvel[:] = qd_k
-                qacc[:] = qdd_k
+                qpos[joints] = q_k
+                qvel[dofs] = qd_k
+                qacc[dofs] = qdd_k
                 inverse(model, data)
-                out_k[:] = force
+                out_k[:] = force[dofs]
             return out
         compression, wrench = self._contact.states(q, qd)  # the pen at its planned compression
-        slide = data.qpos[self._slide:self._slide + 1]
+        slide = self._slide
         for q_k, qd_k, qdd_k, c_k, out_k in zip(q, qd, qdd, compression, out):
-            qpos[:] = q_k
-            qvel[:] = qd_k
-            qacc[:] = qdd_k
-            slide[0] = c_k
+            qpos[joints] = q_k
+            qvel[dofs] = qd_k
+            qacc[dofs] = qdd_k
+            qpos[slide] = c_k
             inverse(model, data)
-            out_k[:] = force
+            out_k[:] = force[dofs]
         return out + wrench  # and its contact force on the arm
-
-    def _scattered(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """:meth:`__call__` for joints that are not consecutive in MjData (indexed one sample at a time)."""
-        out = np.empty_like(q)
-        model, data, qpos, dof = self._model, self._data, self._qpos, self._dof
-        compression, wrench = self._contact.states(q, qd) if self._contact is not None else (None, None)
-        for k in range(len(q)):
-            data.qpos[qpos] = q[k]
-            data.qvel[dof] = qd[k]
-            data.qacc[dof] = qdd[k]
-            if compression is not None:
-                data.qpos[self._slide] = compression[k]
-            mujoco.mj_inverse(model, data)
-            out[k] = data.qfrc_inverse[dof]
-        return out if wrench is None else out + wrench
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:

@@ -43,8 +43,8 @@ def test_chunked_feedforward_equals_interp_of_inverse_dynamics_at_the_knots():
 
 
 def test_inverse_dynamics_is_m_qdd_plus_bias_whichever_way_the_joints_are_addressed():
-    """InverseDynamics writes consecutive joints through views into MjData, scattered ones (an index array)
-    sample by sample: the same torques, and both are M(q) q̈ + c(q, q̇) − passive(q̇) from mj_fullM."""
+    """InverseDynamics addresses consecutive joints with a slice, scattered ones with an index array: the same
+    torques, and both are M(q) q̈ + c(q, q̇) − passive(q̇) from mj_fullM."""
     from sawyer_trace.control import InverseDynamics
 
     setup = prepare_run(load_scenario("circle", []), progress=False)
