@@ -63,14 +63,10 @@ def _legacy_grid_triangles(rows: int, cols: int) -> list[int]:
 
 
 def _legacy_image_plane(model, g):
-    mat = model.geom_matid[g]
-    if mat < 0:
+    data = scene.geom_texture(model, g)  # the texture read as before; the objects below are what is timed
+    if data is None or data.shape[2] < 3:
         return None
-    tex = model.mat_texid[mat, mujoco.mjtTextureRole.mjTEXROLE_RGB]
-    if tex < 0 or model.tex_nchannel[tex] < 3:
-        return None
-    h, w, nch = int(model.tex_height[tex]), int(model.tex_width[tex]), int(model.tex_nchannel[tex])
-    data = model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * nch].reshape(h, w, nch)
+    h, w = data.shape[:2]
     image = np.flipud(data[:, :, :3])
     scale = scene.SURFACE_GRID / max(h, w)
     rows, cols = max(2, int(round(h * scale))), max(2, int(round(w * scale)))

@@ -788,12 +788,10 @@ def annotated_source_image(model: mujoco.MjModel, task_path, mapping) -> bytes |
     boundaries = getattr(reference, "boundaries", None)
     if g < 0 or not boundaries:
         return None
-    mat = int(model.geom_matid[g])
-    tex = int(model.mat_texid[mat, mujoco.mjtTextureRole.mjTEXROLE_RGB]) if mat >= 0 else -1
-    if tex < 0 or int(model.tex_nchannel[tex]) != 3:
+    texture = scene.geom_texture(model, g)
+    if texture is None or texture.shape[2] != 3:
         return None
-    h, w = int(model.tex_height[tex]), int(model.tex_width[tex])
-    rgb = np.flipud(model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * 3].reshape(h, w, 3))
+    rgb = np.flipud(texture)
     image = np.ascontiguousarray(rgb[:, :, ::-1])  # BGR for OpenCV
     axes = np.array([mapping.u_axis, mapping.v_axis], dtype=float)  # world = origin + scale * [col, row] @ axes
     to_pixels = np.linalg.pinv(axes)

@@ -223,16 +223,23 @@ class SurfaceGrid(NamedTuple):
     indices: np.ndarray
 
 
-def _image_plane(model: mujoco.MjModel, g: int) -> SurfaceGrid | None:
-    """The picture on the top face of the ``image_plane`` box (column -> local +x, row -> local -y)."""
-    mat = model.geom_matid[g]
-    if mat < 0:
-        return None
-    tex = model.mat_texid[mat, mujoco.mjtTextureRole.mjTEXROLE_RGB]
-    if tex < 0 or model.tex_nchannel[tex] < 3:
+def geom_texture(model: mujoco.MjModel, g: int) -> np.ndarray | None:
+    """The RGB texture of geom ``g``'s material as MuJoCo stores it, ``(height, width, channels)`` uint8 with
+    its rows bottom-up, or None when the geom has no material or the material no RGB texture."""
+    mat = int(model.geom_matid[g])
+    tex = int(model.mat_texid[mat, mujoco.mjtTextureRole.mjTEXROLE_RGB]) if mat >= 0 else -1
+    if tex < 0:
         return None
     h, w, nch = int(model.tex_height[tex]), int(model.tex_width[tex]), int(model.tex_nchannel[tex])
-    data = model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * nch].reshape(h, w, nch)
+    return model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * nch].reshape(h, w, nch)
+
+
+def _image_plane(model: mujoco.MjModel, g: int) -> SurfaceGrid | None:
+    """The picture on the top face of the ``image_plane`` box (column -> local +x, row -> local -y)."""
+    data = geom_texture(model, g)
+    if data is None or data.shape[2] < 3:
+        return None
+    h, w = data.shape[:2]
     scale = SURFACE_GRID / max(h, w)
     rows, cols = max(2, int(round(h * scale))), max(2, int(round(w * scale)))
     sx, sy, thickness = model.geom_size[g]
