@@ -95,7 +95,7 @@ class RunMetrics(SimSubscriber):
     #: per traced boundary, the largest distance of a traced point to it so far (m): one half of the Hausdorff
     traced_to_boundary: dict[int, float] = field(default_factory=dict)
     #: per traced boundary, the distance of each of its vertices to the path traced along it so far (m): the
-    #: other half, kept chunk by chunk (the new stretch, joined to the last point before it)
+    #: other half, kept batch by batch (the new stretch, joined to the last point before it)
     boundary_to_traced: dict[int, np.ndarray] = field(default_factory=dict)
     mode: str = "trajectory"
     contact: ContactMetrics | None = None
@@ -194,7 +194,7 @@ class RunMetrics(SimSubscriber):
             self.trace_plan.add(planned[seg][a:b].copy())
 
     def _keep_traced(self, seg: int, points: np.ndarray, distances: np.ndarray) -> None:
-        """Both halves of boundary ``seg``'s Hausdorff distance, with the traced ``points`` of a chunk added."""
+        """Both halves of boundary ``seg``'s Hausdorff distance, with the traced ``points`` of a batch added."""
         last = self.traced_last.get(seg)
         stretch = points if last is None else np.vstack([last[None], points])  # joined to the path before
         self.traced_last[seg] = points[-1].copy()

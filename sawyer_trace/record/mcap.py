@@ -275,8 +275,7 @@ class _Worker:
                 if not self._thread.is_alive():
                     break
         else:
-            self.run()
-            self.flush()
+            self.run()  # and hands their messages over
         self._raise()
 
     def stop(self) -> None:
