@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import gc
+import itertools
 import math
 import os
 import queue
@@ -440,10 +441,6 @@ class Simulation:
             t = (first + np.arange(count)) * self.h
             return np.minimum(np.searchsorted(wp.time, t, side="right"), len(wp.time) - 1)
 
-        def plan_at(first: int) -> _ChunkPlan:
-            count = min(self.sim.chunk_steps, total - first)
-            return self.prepare(reference, first, count, targets(first, count))
-
         starts = list(range(0, total, self.sim.chunk_steps))
         most = max(1, min(PREPARE_GROUP, PREPARE_ROWS // self.sim.chunk_steps))  # chunks in a group
 
@@ -459,23 +456,22 @@ class Simulation:
 
         pipelined = self.plant.law == "feedforward_pd" or not self.control.enabled
         events = _TrajectoryEvents(self, wp)
-        if not pipelining_enabled():  # one thread: the same chunks in the same order
-            for first in starts:
-                current = plan_at(first)
-                events.after(self.finish(current, self.execute(current, self.state)))
-            return self.reached
-        if pipelined:  # closed on the way out, whatever stops the loop: its thread ends then
+        if pipelined and pipelining_enabled():  # closed on the way out, whatever stops the loop: its thread ends then
             with contextlib.closing(self._ahead(grouped_plans(), max(AHEAD, most))) as results:
                 for current, result in results:
                     events.after(self.finish(current, result))
             return self.reached
+        plans = itertools.chain.from_iterable(grouped_plans())
+        if not pipelining_enabled():  # one thread: the same chunks in the same order
+            for current in plans:
+                events.after(self.finish(current, self.execute(current, self.state)))
+            return self.reached
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sawyer-trace-sim") as pool:
-            current = plan_at(starts[0])  # computed torque: a chunk starts where the last one was finished
+            current = next(plans)  # computed torque: a chunk starts where the last one was finished
             future = pool.submit(self.execute, current, self.state)
-            for n in range(len(starts)):
-                following = plan_at(starts[n + 1]) if n + 1 < len(starts) else None
-                chunk = self.finish(current, future.result())
-                events.after(chunk)
+            while current is not None:
+                following = next(plans, None)  # prepared while the current chunk is simulated
+                events.after(self.finish(current, future.result()))
                 if following is not None:
                     future = pool.submit(self.execute, following, self.state)
                 current = following

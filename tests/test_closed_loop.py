@@ -279,17 +279,21 @@ class _Slow(Collect):
 
 
 def test_running_chunks_ahead_gives_the_one_thread_histories(tmp_path, monkeypatch):
-    """The simulation thread runs ahead of a slow subscriber and the history is that of stepping chunk after
-    chunk on one thread (SAWYER_TRACE_SIM_PIPELINE=0); a subscriber that raises stops the run and its thread."""
+    """The simulation thread runs ahead of a slow subscriber, with chunks prepared in groups, and the history is
+    that of stepping chunk after chunk on one thread (SAWYER_TRACE_SIM_PIPELINE=0), each chunk prepared alone;
+    a subscriber that raises stops the run and its thread."""
     import threading
+
+    from sawyer_trace import sim as sim_module
 
     off = ["output.mcap=false", "output.video=false", "output.plots=false"]
     slow = _Slow()
     result = run_scenario(load_scenario("circle", off), tmp_path / "slow", progress=False, record=False,
                           extra_subscribers=[slow])
     monkeypatch.setenv("SAWYER_TRACE_SIM_PIPELINE", "0")
+    monkeypatch.setattr(sim_module, "PREPARE_GROUP", 1)
     _, serial = _run("circle", tmp_path / "serial")
-    monkeypatch.delenv("SAWYER_TRACE_SIM_PIPELINE")
+    monkeypatch.undo()
     assert result.summary["ok"]
     for name in ("time", "qpos", "qvel", "torque", "ee_pos", "q_ref", "ref_ee_pos", "ref_ee_quat"):
         assert np.array_equal(slow.stack(name), serial.stack(name)), name  # chunks prepared in groups, or one by one
