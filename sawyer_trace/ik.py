@@ -54,6 +54,7 @@ import daqp
 import mujoco
 import numpy as np
 
+from sawyer_trace import ik_compiled
 from sawyer_trace._compat import se3_frame_pose, se3_jlog_tb, se3_rminus
 from sawyer_trace.errors import UserError
 from sawyer_trace.kinematics import site_chain
@@ -64,6 +65,8 @@ Orientation = Literal["full", "axis"]
 
 #: Contact screens (:class:`ContactScreen`) per model and values of its joints other than the arm's.
 _SCREENS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+#: Arm chains (:class:`ArmChain`) per model, site and arm joints.
+_CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 #: Batched solver (:meth:`PathIK.solve_path_batched`): backbone spacing (waypoints; divided by ``BATCH_SPLIT``
 #: each pass, a power of it), QP steps per pass, and the pose step that makes a jump (both ends go into the
@@ -363,11 +366,17 @@ class PathIK:
     # ------------------------------------------------------------------ batched: many waypoints at once
 
     def _arm_chain(self) -> ArmChain | None:
+        """The arm's :class:`ArmChain` (kept per model, site and arm joints, as the contact screens are), or None
+        where the arm is not a chain of hinges."""
         if not hasattr(self, "_chain"):
-            try:
-                self._chain = ArmChain(self.model, self.site_id, self.arm_joint_ids)
-            except ValueError:
-                self._chain = None
+            chains = _CHAINS.setdefault(self.model, {})
+            key = (self.site_id, *self.arm_joint_ids.tolist())
+            if key not in chains:
+                try:
+                    chains[key] = ArmChain(self.model, self.site_id, self.arm_joint_ids)
+                except ValueError:
+                    chains[key] = None
+            self._chain = chains[key]
         return self._chain
 
     def batch_residuals(self, pos, rot, target_pos, target_rot, direction) -> tuple[np.ndarray, np.ndarray]:
@@ -439,21 +448,98 @@ class PathIK:
         return q, converged, steps, pos_err, ori_err
 
     def solve_path(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray,
-                   progress: Callable[[int], None] | None = None, *, batched: bool | None = None) -> IKResult:
+                   progress: Callable[[int], None] | None = None, *, batched: bool | None = None,
+                   compiled: bool | None = None) -> IKResult:
         """Solve every pose of a path, each on the branch of the previous reachable solution.
 
         ``position`` (N, 3) m, ``quat`` (N, 4) w, x, y, z; ``q_start`` (nq,) the configuration the first
         waypoint starts from (its ``head_pan`` is kept throughout). ``progress(k)`` is called with the number
-        of waypoints done. ``batched`` (default: ``ik.batched``) solves the path in vectorised passes
+        of waypoints done. ``compiled`` (default: ``ik.compiled``) runs the sequential solver's loop compiled
+        (:meth:`solve_path_compiled`; numba), ahead of ``batched``. ``batched`` (default: ``ik.batched``) solves the path in vectorised passes
         (:meth:`solve_path_batched`; short paths and arms that are not a chain of hinges are solved in turn
         anyway); else every waypoint is warm-started from the previous solution in turn
         (:meth:`solve_path_sequential`).
         """
+        if compiled is None:
+            compiled = self.config.compiled
+        if compiled:
+            if not ik_compiled.available():
+                raise UserError("true needs numba, which is not installed: pip install 'sawyer-trace[fast]' (or set "
+                                "ik.compiled = false)", field="ik.compiled")
+            if self._arm_chain() is not None:
+                return self.solve_path_compiled(position, quat, q_start, progress)
         if batched is None:
             batched = self.config.batched
         if batched and self._arm_chain() is not None and len(position) > 2 * BATCH_STRIDE:
             return self.solve_path_batched(position, quat, q_start, progress)
         return self.solve_path_sequential(position, quat, q_start, progress)
+
+    def solve_path_compiled(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray,
+                            progress: Callable[[int], None] | None = None) -> IKResult:
+        """:meth:`solve_path_sequential` with the per-waypoint loop compiled (:mod:`sawyer_trace.ik_compiled`,
+        numba): the same warm starts, steps and stopping rule, the numbers equal to rounding.
+
+        The loop takes every converged solution as the next warm start; then the collision check of all of
+        them at once (:class:`ContactScreen`, MuJoCo where it cannot rule a contact out) finds the first one in
+        collision, which is no warm start, and the loop runs again from the waypoint after it, until no new
+        one turns up. The figures of the report are :meth:`solve_path_batched`'s (``jacobian_figures``).
+        """
+        chain = self._arm_chain()
+        if chain is None:
+            raise ValueError("the compiled solver needs an arm that is a chain of hinges (see ArmChain)")
+        position = np.asarray(position, dtype=float)
+        quat = np.asarray(quat, dtype=float)
+        n = len(position)
+        targets, target_mats, directions = pose_targets(position, quat)
+        target_rot = np.ascontiguousarray(target_mats.reshape(n, 3, 3))
+        target_pos = np.ascontiguousarray(targets[:, 4:])
+        constants = chain.compiled_constants()
+        n_steps, n_arm = len(chain.steps), len(self.arm)
+        q_all = np.empty((n, self.model.nq))
+        iterations = np.zeros(n, dtype=np.int64)
+        pos_err = np.empty(n)
+        ori_err = np.empty(n)
+        jacobians = np.empty((n, 6, n_arm))
+        frames_pos = np.empty((n_steps, 3, n))
+        frames_rot = np.empty((n_steps, 3, 3, n))
+        blocked = np.zeros(n, dtype=np.bool_)
+        collision = [""] * n
+        params = np.concatenate([self._frame_cost, [self.axis_cost, self.lm_damping, self._base_damping,
+                                                    self._posture2, self.limit_gain]])
+        arm_adr = np.ascontiguousarray(self.model.jnt_qposadr[self.arm], dtype=np.int64)
+        first, warm = 0, np.array(q_start, dtype=float)
+        converged = np.zeros(n, dtype=bool)
+        while first < n:
+            failed = ik_compiled.solve_path(
+                *constants, arm_adr, target_pos, target_rot, directions, params, self._gain_lower, self._gain_upper,
+                self.orientation == "axis", self.position_tolerance, self.orientation_tolerance,
+                self.max_iterations, blocked, first, warm, q_all, iterations, pos_err, ori_err, jacobians,
+                frames_pos, frames_rot)
+            if failed >= 0:
+                raise RuntimeError(f"the box QP found no step at waypoint {failed}")  # a bug: H is positive definite
+            converged = (pos_err <= self.position_tolerance) & (ori_err <= self.orientation_tolerance)
+            if not self.check_collisions:
+                break
+            frames = [(frames_pos[s], frames_rot[s]) for s in range(n_steps)]
+            suspects = np.flatnonzero(converged & self._screen(q_start).may_touch(frames))
+            hit = -1
+            for i in suspects[suspects >= first]:
+                collision[i] = self._contacts(q_all[i])
+                if collision[i]:
+                    hit = int(i)
+                    break
+            if hit < 0:
+                break
+            blocked[hit] = True  # no warm start: from the one after it again, from the solution before it
+            earlier = np.flatnonzero(converged[:hit] & ~blocked[:hit])
+            first, warm = hit + 1, (q_all[earlier[-1]].copy() if len(earlier) else np.array(q_start, dtype=float))
+            collision[first:] = [""] * (n - first)
+        report = self._report(position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
+                              tuple(collision), fast=True, figures=ik_compiled.jacobian_figures)
+        if progress is not None:
+            progress(n)
+        keep = report.reachable
+        return IKResult(q=q_all[keep], index=np.nonzero(keep)[0], report=report)
 
     def solve_path_batched(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray,
                            progress: Callable[[int], None] | None = None) -> IKResult:
@@ -672,20 +758,21 @@ class PathIK:
         return self._jac[:, self.arm]
 
     def _report(self, position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
-                collision, fast: bool = False) -> IKReport:
-        """The path figures. ``fast`` (the batched solver): the same figures from :func:`jacobian_figures`
-        (linear solves, and an eigenproblem only where the smallest singular value may be); else from one
-        eigendecomposition of J Jᵀ per waypoint (the sequential solver's figures, unchanged)."""
+                collision, fast: bool = False, figures: Callable = None) -> IKReport:
+        """The path figures. ``fast`` (the batched and compiled solvers): the same figures from ``figures``
+        (default :func:`jacobian_figures`: linear solves, and an eigenproblem only where the smallest singular
+        value may be); else from one eigendecomposition of J Jᵀ per waypoint (the sequential solver's figures,
+        unchanged)."""
         reachable = converged & np.array([not c for c in collision], dtype=bool)
         index = np.nonzero(reachable)[0]
         flips = np.zeros(0, dtype=int)
         max_step = max_unexplained = 0.0
         limit_distance, limit_joint, limit_index = math.inf, "", -1
         sigma, sigma_index = math.inf, -1
-        figures = None
+        figures, compute = None, figures
         if len(index) > 1 and fast:
             q = q_all[index][:, self.arm]
-            figures = jacobian_figures(jacobians[index], pose_steps(position[index], quat[index]))
+            figures = (compute or jacobian_figures)(jacobians[index], pose_steps(position[index], quat[index]))
         if figures is not None:
             predicted, k, sigma = figures
             unexplained = np.abs(np.diff(q, axis=0) - predicted).max(axis=1)
@@ -761,7 +848,7 @@ def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, in
     upper = np.sqrt(np.sqrt(np.sqrt(np.einsum("nij,nij->n", fourth, fourth))))  # ||X⁴||_F^¼ >= λmax(X)
     if not (np.isfinite(upper).all() and (rayleigh > 0).all()):
         return None
-    candidates = np.flatnonzero(upper >= rayleigh.max())
+    candidates = np.flatnonzero(upper >= rayleigh.max() * (1.0 - 1e-12))  # upper >= rayleigh but for rounding
     smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(a[candidates])[:, 0], 0.0))
     k = int(np.argmin(smallest))
     return predicted, int(candidates[k]), float(smallest[k])
@@ -932,6 +1019,19 @@ class ArmChain:
         self.columns = [order.index(a) for a in adrs]
         self.site_offset = previous.T @ model.site_pos[site_id]
         self.site_rotation = previous.T @ _quat_matrix(model.site_quat[site_id])
+
+    def compiled_constants(self) -> tuple:
+        """The chain as arrays for :func:`sawyer_trace.ik_compiled.chain_site`: per step the constant rotation
+        (S, 3, 3) and offset (S, 3) and the qpos address of its hinge (S,; −1 none), then the site's offset (3,)
+        and rotation (3, 3) in the last hinge's frame, and the arm column of each hinge (in chain order)."""
+        if not hasattr(self, "_compiled"):
+            self._compiled = (np.ascontiguousarray([s[0] for s in self.steps], dtype=float),
+                              np.ascontiguousarray([s[1] for s in self.steps], dtype=float),
+                              np.array([s[2] for s in self.steps], dtype=np.int64),
+                              np.ascontiguousarray(self.site_offset, dtype=float),
+                              np.ascontiguousarray(self.site_rotation, dtype=float),
+                              np.array(self.columns, dtype=np.int64))
+        return self._compiled
 
     def site(self, qpos: np.ndarray, jacobian: bool = True, frames: list | None = None):
         """Site position (N, 3), rotation (N, 3, 3) and world Jacobian (N, 6, n_arm) or None. ``frames``, a

@@ -265,6 +265,10 @@ class IKConfig:
         False, "Solve the path in vectorised passes (faster on long paths; the same branch and tolerances, the "
                "redundant joint may settle up to a few hundredths of a radian differently) instead of waypoint by "
                "waypoint.")
+    compiled: bool = option(
+        False, "Run the waypoint-by-waypoint solver's loop compiled with numba (the fast extra: pip install "
+               "'sawyer-trace[fast]'): the same solutions to rounding, several times faster; the first run on a "
+               "machine compiles it (seconds). Takes precedence over batched.")
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ import mink
 import mujoco
 import numpy as np
 
+from sawyer_trace import ik_compiled
 from sawyer_trace.ik import ORIENTATION_TOLERANCE, POSITION_TOLERANCE, PathIK
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import build_task_path
@@ -45,6 +46,11 @@ from sawyer_trace.scenario import load_scenario
 
 def run_batched(robot, position, quat) -> np.ndarray:
     result = PathIK(robot).solve_path(position, quat, robot.neutral_q, batched=True)
+    return _scatter(robot, len(position), result.index, result.q)
+
+
+def run_compiled(robot, position, quat) -> np.ndarray:
+    result = PathIK(robot).solve_path(position, quat, robot.neutral_q, compiled=True)
     return _scatter(robot, len(position), result.index, result.q)
 
 
@@ -282,6 +288,14 @@ def main() -> int:
         arm = None
         print("roboticstoolbox-python not installed (pip install -e '.[bench]'): no RTB figures")
     runs = {"batched": run_batched, "sequential": run_sequential, "DLS": run_dls}
+    if ik_compiled.available():
+        runs = {"compiled": run_compiled, **runs}
+        start = time.perf_counter()
+        run_compiled(robot, *(a[:80] for a in paths[f"{args.scenario} path"]))  # compiles or loads from the cache
+        print(f"compiled solver: first call {time.perf_counter() - start:.2f} s (numba compiles the loop once per "
+              f"machine, then loads it from its cache)")
+    else:
+        print("numba not installed (pip install -e '.[fast]'): no compiled figures")
     if arm is not None:
         runs["RTB ik_LM"] = lambda r, p, w: run_rtb(r, p, w, arm)
     runs["mink.solve_ik"] = run_mink
@@ -305,6 +319,11 @@ def main() -> int:
         print(f"{label}: {len(position)} waypoints")
         for name in med:
             print(f"  {name + ':':16s} {med[name]:9.0f} converged waypoints/s ({converged[name]}/{len(position)})")
+        if "compiled" in med:
+            print(f"  ratio compiled / sequential: {med['compiled'] / med['sequential']:.2f}")
+            print(f"  ratio compiled / DLS:        {med['compiled'] / med['DLS']:.2f}  (target >= 1.5)")
+            if "RTB ik_LM" in med:
+                print(f"  ratio compiled / RTB ik_LM:  {med['compiled'] / med['RTB ik_LM']:.2f}  (target >= 3)")
         print(f"  ratio batched / sequential: {med['batched'] / med['sequential']:.2f}")
         print(f"  ratio batched / DLS:        {med['batched'] / med['DLS']:.2f}  (target >= 1.5)")
         if "RTB ik_LM" in med:
