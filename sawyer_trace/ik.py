@@ -44,6 +44,7 @@ Quaternions are w, x, y, z (MuJoCo order).
 
 from __future__ import annotations
 
+import functools
 import math
 import weakref
 from collections.abc import Callable
@@ -202,7 +203,6 @@ class PathIK:
         self.robot = robot
         self.config = config
         self.model: mujoco.MjModel = robot.model
-        self.data = mujoco.MjData(self.model)
         self.site_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, robot.ee_site)
         if self.site_id < 0:
             raise ValueError(f"the model has no site {robot.ee_site!r}")
@@ -241,6 +241,11 @@ class PathIK:
         self._base_damping = damping + posture_cost ** 2
         self._gain_upper = limit_gain * self.upper
         self._gain_lower = limit_gain * self.lower
+
+    @functools.cached_property
+    def data(self) -> mujoco.MjData:
+        """The MjData of the MuJoCo calls (made on first use: the compiled solver needs it only for collisions)."""
+        return mujoco.MjData(self.model)
 
     # ------------------------------------------------------------------ one QP step
 
@@ -454,8 +459,9 @@ class PathIK:
 
         ``position`` (N, 3) m, ``quat`` (N, 4) w, x, y, z; ``q_start`` (nq,) the configuration the first
         waypoint starts from (its ``head_pan`` is kept throughout). ``progress(k)`` is called with the number
-        of waypoints done. ``compiled`` (default: ``ik.compiled``) runs the sequential solver's loop compiled
-        (:meth:`solve_path_compiled`; numba), ahead of ``batched``. ``batched`` (default: ``ik.batched``) solves the path in vectorised passes
+        of waypoints done. ``compiled`` (default: ``ik.compiled``) runs the sequential solver's loop
+        compiled (:meth:`solve_path_compiled`; numba), ahead of ``batched``. ``batched`` (default:
+        ``ik.batched``) solves the path in vectorised passes
         (:meth:`solve_path_batched`; short paths and arms that are not a chain of hinges are solved in turn
         anyway); else every waypoint is warm-started from the previous solution in turn
         (:meth:`solve_path_sequential`).
@@ -463,9 +469,7 @@ class PathIK:
         if compiled is None:
             compiled = self.config.compiled
         if compiled:
-            if not ik_compiled.available():
-                raise UserError("true needs numba, which is not installed: pip install 'sawyer-trace[fast]' (or set "
-                                "ik.compiled = false)", field="ik.compiled")
+            ik_compiled.require()
             if self._arm_chain() is not None:
                 return self.solve_path_compiled(position, quat, q_start, progress)
         if batched is None:
@@ -484,62 +488,38 @@ class PathIK:
         collision, which is no warm start, and the loop runs again from the waypoint after it, until no new
         one turns up. The figures of the report are :meth:`solve_path_batched`'s (``jacobian_figures``).
         """
-        chain = self._arm_chain()
-        if chain is None:
-            raise ValueError("the compiled solver needs an arm that is a chain of hinges (see ArmChain)")
         position = np.asarray(position, dtype=float)
         quat = np.asarray(quat, dtype=float)
         n = len(position)
         targets, target_mats, directions = pose_targets(position, quat)
-        target_rot = np.ascontiguousarray(target_mats.reshape(n, 3, 3))
-        target_pos = np.ascontiguousarray(targets[:, 4:])
-        constants = chain.compiled_constants()
-        n_steps, n_arm = len(chain.steps), len(self.arm)
-        q_all = np.empty((n, self.model.nq))
-        iterations = np.zeros(n, dtype=np.int64)
-        pos_err = np.empty(n)
-        ori_err = np.empty(n)
-        jacobians = np.empty((n, 6, n_arm))
-        frames_pos = np.empty((n_steps, 3, n))
-        frames_rot = np.empty((n_steps, 3, 3, n))
-        blocked = np.zeros(n, dtype=np.bool_)
+        loop = CompiledLoop(self, targets[:, 4:], target_mats.reshape(n, 3, 3), directions)
         collision = [""] * n
-        params = np.concatenate([self._frame_cost, [self.axis_cost, self.lm_damping, self._base_damping,
-                                                    self._posture2, self.limit_gain]])
-        arm_adr = np.ascontiguousarray(self.model.jnt_qposadr[self.arm], dtype=np.int64)
         first, warm = 0, np.array(q_start, dtype=float)
         converged = np.zeros(n, dtype=bool)
         while first < n:
-            failed = ik_compiled.solve_path(
-                *constants, arm_adr, target_pos, target_rot, directions, params, self._gain_lower, self._gain_upper,
-                self.orientation == "axis", self.position_tolerance, self.orientation_tolerance,
-                self.max_iterations, blocked, first, warm, q_all, iterations, pos_err, ori_err, jacobians,
-                frames_pos, frames_rot)
-            if failed >= 0:
-                raise RuntimeError(f"the box QP found no step at waypoint {failed}")  # a bug: H is positive definite
-            converged = (pos_err <= self.position_tolerance) & (ori_err <= self.orientation_tolerance)
+            loop.run(first, warm)
+            converged = (loop.pos_err <= self.position_tolerance) & (loop.ori_err <= self.orientation_tolerance)
             if not self.check_collisions:
                 break
-            frames = [(frames_pos[s], frames_rot[s]) for s in range(n_steps)]
-            suspects = np.flatnonzero(converged & self._screen(q_start).may_touch(frames))
+            suspects = np.flatnonzero(converged & self._screen(q_start).may_touch(loop.frames()))
             hit = -1
             for i in suspects[suspects >= first]:
-                collision[i] = self._contacts(q_all[i])
+                collision[i] = self._contacts(loop.q[i])
                 if collision[i]:
                     hit = int(i)
                     break
             if hit < 0:
                 break
-            blocked[hit] = True  # no warm start: from the one after it again, from the solution before it
-            earlier = np.flatnonzero(converged[:hit] & ~blocked[:hit])
-            first, warm = hit + 1, (q_all[earlier[-1]].copy() if len(earlier) else np.array(q_start, dtype=float))
+            loop.blocked[hit] = True  # no warm start: from the one after it again, from the solution before it
+            earlier = np.flatnonzero(converged[:hit] & ~loop.blocked[:hit])
+            first, warm = hit + 1, (loop.q[earlier[-1]].copy() if len(earlier) else np.array(q_start, dtype=float))
             collision[first:] = [""] * (n - first)
-        report = self._report(position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
-                              tuple(collision), fast=True, figures=ik_compiled.jacobian_figures)
+        report = self._report(position, quat, loop.q, loop.jacobians, converged, loop.pos_err, loop.ori_err,
+                              loop.iterations, tuple(collision), fast=True, figures=ik_compiled.jacobian_figures)
         if progress is not None:
             progress(n)
         keep = report.reachable
-        return IKResult(q=q_all[keep], index=np.nonzero(keep)[0], report=report)
+        return IKResult(q=loop.q[keep], index=np.nonzero(keep)[0], report=report)
 
     def solve_path_batched(self, position: np.ndarray, quat: np.ndarray, q_start: np.ndarray,
                            progress: Callable[[int], None] | None = None) -> IKResult:
@@ -981,6 +961,53 @@ def se3_rminus_jlog(target_rot, target_pos, rot, pos) -> tuple[np.ndarray, np.nd
     jlog[:, 3:, 3:] = jr_inv
     jlog[:, :3, 3:] = -jr_inv @ q @ jr_inv
     return error, jlog
+
+
+class CompiledLoop:
+    """The arrays of :func:`sawyer_trace.ik_compiled.solve_path` for one path of ``ik`` (a :class:`PathIK`) and its
+    targets (positions (N, 3), rotations (N, 3, 3), tool-axis directions (N, 3)); :meth:`run` fills them.
+
+    Per waypoint: ``q`` (N, nq), ``iterations``, ``pos_err``, ``ori_err``, the world Jacobian of the arm at the
+    solution ``jacobians`` (N, 6, n_arm) and the chain's frames there (:meth:`frames`); ``blocked`` (N,) marks
+    converged waypoints that are no warm start (in collision)."""
+
+    def __init__(self, ik: PathIK, target_pos: np.ndarray, target_rot: np.ndarray, directions: np.ndarray,
+                 max_iterations: int | None = None):
+        chain = ik._arm_chain()
+        if chain is None:
+            raise ValueError("the compiled solver needs an arm that is a chain of hinges (see ArmChain)")
+        self.ik, self.chain = ik, chain
+        self.max_iterations = ik.max_iterations if max_iterations is None else max_iterations
+        n, n_steps, n_arm = len(target_pos), len(chain.steps), len(ik.arm)
+        self.targets = (np.ascontiguousarray(target_pos, dtype=float), np.ascontiguousarray(target_rot, dtype=float),
+                        np.ascontiguousarray(directions, dtype=float))
+        self.q = np.empty((n, ik.model.nq))
+        self.iterations = np.zeros(n, dtype=np.int64)
+        self.pos_err = np.empty(n)
+        self.ori_err = np.empty(n)
+        self.jacobians = np.empty((n, 6, n_arm))
+        self.frames_pos = np.empty((n_steps, 3, n))
+        self.frames_rot = np.empty((n_steps, 3, 3, n))
+        self.blocked = np.zeros(n, dtype=np.bool_)
+        self.params = np.concatenate([ik._frame_cost, [ik.axis_cost, ik.lm_damping, ik._base_damping, ik._posture2,
+                                                       ik.limit_gain]])
+        self.arm_adr = np.ascontiguousarray(ik.model.jnt_qposadr[ik.arm], dtype=np.int64)
+
+    def run(self, first: int, warm: np.ndarray) -> None:
+        """Waypoints ``first`` on, the first warm-started from ``warm`` (full qpos), each next one from the
+        previous converged solution that is not ``blocked``."""
+        ik = self.ik
+        failed = ik_compiled.solve_path(
+            *self.chain.compiled_constants(), self.arm_adr, *self.targets, self.params, ik._gain_lower,
+            ik._gain_upper, ik.orientation == "axis", ik.position_tolerance, ik.orientation_tolerance,
+            self.max_iterations, self.blocked, first, np.array(warm, dtype=float), self.q, self.iterations,
+            self.pos_err, self.ori_err, self.jacobians, self.frames_pos, self.frames_rot)
+        if failed >= 0:
+            raise RuntimeError(f"the box QP found no step at waypoint {failed}")  # a bug: H is positive definite
+
+    def frames(self) -> list:
+        """The chain's frames at the solutions, as :meth:`ArmChain.site` gives them (for :class:`ContactScreen`)."""
+        return [(self.frames_pos[s], self.frames_rot[s]) for s in range(len(self.frames_pos))]
 
 
 class ArmChain:

@@ -31,6 +31,8 @@ import math
 
 import numpy as np
 
+from sawyer_trace.errors import UserError
+
 try:
     import numba
 except ImportError:  # the ``fast`` extra is not installed: :func:`available` says so
@@ -43,6 +45,19 @@ BOX_ITERATIONS = 64
 def available() -> bool:
     """Whether numba is installed (``pip install 'sawyer-trace[fast]'``)."""
     return numba is not None
+
+
+def require(file: str | None = None) -> None:
+    """Raise the :class:`~sawyer_trace.errors.UserError` of ``ik.compiled = true`` without numba."""
+    if not available():
+        raise UserError("true needs numba, which is not installed: pip install 'sawyer-trace[fast]' (or set "
+                        "ik.compiled = false)", file=file, field="ik.compiled")
+
+
+def loaded() -> bool:
+    """Whether this process has the compiled loop already (else its first call loads it from numba's cache, or
+    compiles it: about half a minute, once per machine and version)."""
+    return available() and bool(solve_path.signatures)
 
 
 def _jit(function=None, *, inline: bool = False):
@@ -540,7 +555,6 @@ def _figures(jac, steps, predicted, rayleigh, upper):
     inverse = np.empty((rows, rows))
     x = np.empty((rows, rows))
     square = np.empty((rows, rows))
-    fourth = np.empty((rows, rows))
     v = np.empty(rows)
     u = np.empty(rows)
     image = np.empty(n)
@@ -573,12 +587,13 @@ def _figures(jac, steps, predicted, rayleigh, upper):
                 for k in range(c, r):
                     total += lower[r, k] * inverse[k, c]
                 inverse[r, c] = -total / lower[r, r]
-        for r in range(rows):  # X = L⁻ᵀ L⁻¹
-            for s in range(rows):
+        for r in range(rows):  # X = L⁻ᵀ L⁻¹ (symmetric)
+            for s in range(r + 1):
                 total = 0.0
-                for k in range(max(r, s), rows):
+                for k in range(r, rows):
                     total += inverse[k, r] * inverse[k, s]
                 x[r, s] = total
+                x[s, r] = total
         for side in range(2):  # J⁺Δx = Jᵀ X Δx for the step before (side 0) and after (side 1) waypoint t
             step = t - 1 if side == 0 else t
             if step < 0 or step >= m - 1:
@@ -617,11 +632,13 @@ def _figures(jac, steps, predicted, rayleigh, upper):
                 total += v[r] * x[r, s] * v[s]
         rayleigh[t] = total
         _square(x, square)
-        _square(square, fourth)
-        total = 0.0
+        total = 0.0  # ||X⁴||_F² from the upper triangle of the symmetric X⁴ = (X²)²
         for r in range(rows):
-            for s in range(rows):
-                total += fourth[r, s] * fourth[r, s]
+            for s in range(r, rows):
+                entry = 0.0
+                for k in range(rows):
+                    entry += square[r, k] * square[k, s]
+                total += entry * entry if s == r else 2.0 * entry * entry
         upper[t] = math.sqrt(math.sqrt(math.sqrt(total)))
         if not (math.isfinite(upper[t]) and rayleigh[t] > 0.0):
             return False
@@ -630,13 +647,15 @@ def _figures(jac, steps, predicted, rayleigh, upper):
 
 @_jit(inline=True)
 def _square(a, out):
+    """out = a a for a symmetric ``a``."""
     rows = a.shape[0]
     for r in range(rows):
-        for s in range(rows):
+        for s in range(r + 1):
             total = 0.0
             for k in range(rows):
                 total += a[r, k] * a[k, s]
             out[r, s] = total
+            out[s, r] = total
 
 
 def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, int, float] | None:

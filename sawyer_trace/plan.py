@@ -22,12 +22,14 @@ q, qd, qdd         (K, n)       joint positions (rad), velocities (rad/s), accel
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sawyer_trace import ik_compiled
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.errors import UserError
 from sawyer_trace.ik import IKResult, PathIK, UnreachableWaypoints
@@ -179,6 +181,11 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
     """
     solver = PathIK(robot, ik_config)
     q_start = start_configuration(robot, ik_config)
+    if ik_config.compiled:
+        ik_compiled.require(source)
+        if progress and not ik_compiled.loaded():
+            print("IK: loading the compiled loop (numba compiles it on a machine's first use: about half a minute)",
+                  file=sys.stderr)
     with Progress(len(task_path.position), "IK solve", unit="waypoints", enabled=progress) as bar:
         result = solver.solve_path(task_path.position, task_path.quat, q_start, progress=bar.set)
     report = result.report
