@@ -566,27 +566,28 @@ def _figures(jac, steps, predicted, rayleigh, upper):
                 for k in range(n):
                     total += j[r, k] * j[s, k]
                 a[r, s] = total
-        for c in range(rows):  # Cholesky, a = L Lᵀ
+        for c in range(rows):  # Cholesky, a = L Lᵀ; ``inverse`` gets 1 / L_cc on its diagonal
             total = a[c, c]
             for k in range(c):
                 total -= lower[c, k] * lower[c, k]
             if not total > 0.0:
                 return False
             lower[c, c] = math.sqrt(total)
+            reciprocal = 1.0 / lower[c, c]
+            inverse[c, c] = reciprocal
             for r in range(c + 1, rows):
                 total = a[r, c]
                 for k in range(c):
                     total -= lower[r, k] * lower[c, k]
-                lower[r, c] = total / lower[c, c]
+                lower[r, c] = total * reciprocal
         for c in range(rows):  # L⁻¹ by forward substitution
-            for r in range(rows):
+            for r in range(c):
                 inverse[r, c] = 0.0
-            inverse[c, c] = 1.0 / lower[c, c]
             for r in range(c + 1, rows):
                 total = 0.0
                 for k in range(c, r):
                     total += lower[r, k] * inverse[k, c]
-                inverse[r, c] = -total / lower[r, r]
+                inverse[r, c] = -total * inverse[r, r]
         for r in range(rows):  # X = L⁻ᵀ L⁻¹ (symmetric)
             for s in range(r + 1):
                 total = 0.0
@@ -623,9 +624,9 @@ def _figures(jac, steps, predicted, rayleigh, upper):
                     total += x[r, s] * v[s]
                 u[r] = total
                 norm += total * total
-            norm = math.sqrt(norm)
+            scale = 1.0 / math.sqrt(norm)
             for r in range(rows):
-                v[r] = u[r] / norm
+                v[r] = u[r] * scale
         total = 0.0
         for r in range(rows):
             for s in range(rows):
