@@ -266,6 +266,8 @@ def first_self_collision(robot, plan: PlanSamples, limit_index: int | None = Non
     bodies penetrate, as ``(index, message)``; None if there is none."""
     import mujoco
 
+    from sawyer_trace.ik import CONTACT_TOLERANCE
+
     model = robot.model
     data = mujoco.MjData(model)
     names = list(robot.joint_names)
@@ -285,7 +287,7 @@ def first_self_collision(robot, plan: PlanSamples, limit_index: int | None = Non
         mujoco.mj_collision(model, data)
         for c in data.contact[: data.ncon]:
             b1, b2 = int(model.geom_bodyid[c.geom1]), int(model.geom_bodyid[c.geom2])
-            if c.dist < 0 and b1 != 0 and b2 != 0:
+            if c.dist < -CONTACT_TOLERANCE and b1 != 0 and b2 != 0:
                 return int(k), (f"the robot collides with itself: {model.body(b1).name} / {model.body(b2).name} "
                                 f"{-c.dist * 1e3:.1f} mm deep")
     return None

@@ -37,7 +37,7 @@ position residual ‖p − p*‖ (m) and the orientation residual (rotation angl
 between the site frame and its target, or, in axis mode, the angle between
 the tool axis and its target direction; rad) are within tolerance, or the
 iteration cap is hit. A converged configuration in which the robot touches
-itself or the scene (any contact with negative distance) is unreachable too.
+itself or the scene (a contact deeper than ``CONTACT_TOLERANCE``, 1 µm) is unreachable too.
 
 Quaternions are w, x, y, z (MuJoCo order).
 """
@@ -77,6 +77,11 @@ BATCH_ITERATIONS = 4
 BATCH_SPLIT = 4
 JUMP_POSITION = 0.01  # m
 JUMP_ANGLE = math.radians(5.0)
+
+#: A contact is a collision when deeper than this (m). Shallower ones are geoms that touch by construction, their
+#: distance zero but for rounding: MuJoCo 4.2 puts a sphere of the official URDF's ``right_l0`` resting on the
+#: pedestal's cylinder at −5.6e-17 m in some arm configurations and not in others.
+CONTACT_TOLERANCE = 1e-6
 
 #: Default tolerances (the schema's, ``ik.position_tolerance`` and ``ik.orientation_tolerance_deg``).
 POSITION_TOLERANCE = IKConfig().position_tolerance
@@ -711,12 +716,13 @@ class PathIK:
         return screens[key]
 
     def _contacts(self, q: np.ndarray) -> str:
-        """'' when collision-free at ``q``, else the deepest contact as 'body1/body2 N mm'."""
+        """'' when collision-free at ``q`` (no contact deeper than :data:`CONTACT_TOLERANCE`), else the deepest
+        contact as 'body1/body2 N mm'."""
         model, data = self.model, self.data
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
-        deepest, pair = 0.0, ""
+        deepest, pair = -CONTACT_TOLERANCE, ""
         for k in range(data.ncon):
             contact = data.contact[k]
             if contact.dist < deepest:
