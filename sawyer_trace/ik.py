@@ -520,7 +520,8 @@ class PathIK:
             first, warm = hit + 1, (loop.q[earlier[-1]].copy() if len(earlier) else np.array(q_start, dtype=float))
             collision[first:] = [""] * (n - first)
         report = self._report(position, quat, loop.q, loop.jacobians, converged, loop.pos_err, loop.ori_err,
-                              loop.iterations, tuple(collision), fast=True, figures=ik_compiled.jacobian_figures)
+                              loop.iterations, tuple(collision), fast=True,
+                              compute_figures=ik_compiled.jacobian_figures)
         if progress is not None:
             progress(n)
         keep = report.reachable
@@ -744,21 +745,21 @@ class PathIK:
         return self._jac[:, self.arm]
 
     def _report(self, position, quat, q_all, jacobians, converged, pos_err, ori_err, iterations,
-                collision, fast: bool = False, figures: Callable = None) -> IKReport:
-        """The path figures. ``fast`` (the batched and compiled solvers): the same figures from ``figures``
-        (default :func:`jacobian_figures`: linear solves, and an eigenproblem only where the smallest singular
-        value may be); else from one eigendecomposition of J Jᵀ per waypoint (the sequential solver's figures,
-        unchanged)."""
+                collision, fast: bool = False, compute_figures: Callable | None = None) -> IKReport:
+        """The path figures. ``fast`` (the batched and compiled solvers): the same figures from
+        ``compute_figures`` (default :func:`jacobian_figures`: linear solves, and an eigenproblem only where the
+        smallest singular value may be); else from one eigendecomposition of J Jᵀ per waypoint (the sequential
+        solver's figures, unchanged)."""
         reachable = converged & np.array([not c for c in collision], dtype=bool)
         index = np.nonzero(reachable)[0]
         flips = np.zeros(0, dtype=int)
         max_step = max_unexplained = 0.0
         limit_distance, limit_joint, limit_index = math.inf, "", -1
         sigma, sigma_index = math.inf, -1
-        figures, compute = None, figures
+        figures = None
         if len(index) > 1 and fast:
             q = q_all[index][:, self.arm]
-            figures = (compute or jacobian_figures)(jacobians[index], pose_steps(position[index], quat[index]))
+            figures = (compute_figures or jacobian_figures)(jacobians[index], pose_steps(position[index], quat[index]))
         if figures is not None:
             predicted, k, sigma = figures
             unexplained = np.abs(np.diff(q, axis=0) - predicted).max(axis=1)

@@ -21,8 +21,8 @@ sequential solver). Collisions are checked after the loop, for all solutions at 
 (:class:`~sawyer_trace.ik.ContactScreen`, then MuJoCo where the screen cannot rule a contact out); a solution in
 collision is no warm start, so the loop runs again from the waypoint after it, as often as new ones turn up.
 
-numba compiles the loop on first use (a few seconds) and caches it next to this file (``NUMBA_CACHE_DIR``
-elsewhere).
+numba compiles the loop on a machine's first use (about half a minute on 2 cores) and caches it next to this
+file, or in ``NUMBA_CACHE_DIR``; later processes load it in a third of a second.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ try:
 except ImportError:  # the ``fast`` extra is not installed: :func:`available` says so
     numba = None
 
-#: The step in which the active-set method gives up (it ends in at most a few steps on a 7-joint box).
+#: Steps after which the active-set method gives up (on a 7-joint box it ends in a few).
 BOX_ITERATIONS = 64
 
 
@@ -61,8 +61,9 @@ def loaded() -> bool:
 
 
 def _jit(function=None, *, inline: bool = False):
-    """numba.njit (cached, no GIL, numpy's float rules); ``inline``: inlined into its callers (the small helpers:
-    a call between compiled functions passes every array with a reference count)."""
+    """numba.njit (cached, no GIL, numpy's float rules); ``inline``: inlined into its callers (every helper of
+    :func:`solve_path` is: a call between compiled functions passes each array with a reference count, which
+    cost the loop a third of its time; the inlining doubles the compile time)."""
     if function is None:
         return lambda f: _jit(f, inline=inline)
     if numba is None:

@@ -66,6 +66,24 @@ def test_box_qp_equals_daqp():
     assert status == -2  # an empty box
 
 
+@pytest.mark.parametrize("scale", [1e-3, 0.05, 0.6, 2.0])
+def test_se3_error_and_jacobian_equal_the_numpy_ones(scale):
+    """mink's SE(3) error and log Jacobian, one frame at a time, against the batched numpy version (itself checked
+    against mink in tests/test_ik_batched.py): small angles (the series), large ones, and near π."""
+    rng = np.random.default_rng(12)
+    frame_rot = Rotation.random(8, random_state=3).as_matrix()
+    frame_pos = rng.normal(size=(8, 3))
+    target_rot = frame_rot @ Rotation.from_rotvec(rng.normal(size=(8, 3)) * scale).as_matrix()
+    target_pos = frame_pos + rng.normal(size=(8, 3)) * scale
+    expected_error, expected_jlog = ik_module.se3_rminus_jlog(target_rot, target_pos, frame_rot, frame_pos)
+    for i in range(8):
+        error, jlog = np.empty(6), np.empty((6, 6))
+        ik_compiled.se3_error_jlog(target_rot[i], target_pos[i], frame_rot[i], frame_pos[i], error, jlog,
+                                   np.empty((14, 3, 3)))
+        np.testing.assert_allclose(error, expected_error[i], atol=1e-12)
+        np.testing.assert_allclose(jlog, expected_jlog[i], atol=1e-10)
+
+
 def _random_poses(robot, ik, n, seed):
     rng = np.random.default_rng(seed)
     model = robot.model
