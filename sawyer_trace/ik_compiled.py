@@ -561,12 +561,7 @@ def _figures(jac, steps, predicted, rayleigh, upper):
     image = np.empty(n)
     for t in range(m):
         j = jac[t]
-        for r in range(rows):
-            for s in range(r + 1):
-                total = 0.0
-                for k in range(n):
-                    total += j[r, k] * j[s, k]
-                a[r, s] = total
+        _gram(j, a)
         for c in range(rows):  # Cholesky, a = L Lᵀ; ``inverse`` gets 1 / L_cc on its diagonal
             total = a[c, c]
             for k in range(c):
@@ -633,7 +628,7 @@ def _figures(jac, steps, predicted, rayleigh, upper):
             for s in range(rows):
                 total += v[r] * x[r, s] * v[s]
         rayleigh[t] = total
-        _square(x, square)
+        _gram(x, square)  # X² (X symmetric)
         total = 0.0  # ||X⁴||_F² from the upper triangle of the symmetric X⁴ = (X²)²
         for r in range(rows):
             for s in range(r, rows):
@@ -648,14 +643,14 @@ def _figures(jac, steps, predicted, rayleigh, upper):
 
 
 @_jit(inline=True)
-def _square(a, out):
-    """out = a a for a symmetric ``a``."""
-    rows = a.shape[0]
+def _gram(m, out):
+    """out = m mᵀ (symmetric: each entry computed once)."""
+    rows, columns = m.shape
     for r in range(rows):
         for s in range(r + 1):
             total = 0.0
-            for k in range(rows):
-                total += a[r, k] * a[k, s]
+            for k in range(columns):
+                total += m[r, k] * m[s, k]
             out[r, s] = total
             out[s, r] = total
 

@@ -6,12 +6,11 @@ little differently: both are least-motion solutions, from different warm starts)
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 import pytest
 from conftest import tool_down_quat
+from ik_paths import assert_on_target, flip_path, head_contact_path, random_poses, wrist_limit_path
 from mink.lie import SE3
 from scipy.spatial.transform import Rotation
 
@@ -56,18 +55,11 @@ def _so3(matrix):
 def test_batched_kinematics_and_step_equal_mujoco_and_the_sequential_step(robot):
     ik = PathIK(robot)
     model = robot.model
-    rng = np.random.default_rng(5)
     n = 24
-    q = np.clip(robot.neutral_q + rng.normal(0, 0.5, (n, model.nq)), robot.lower + 0.01, robot.upper - 0.01)
-    q[:8, ik.arm[5]] = robot.upper[ik.arm[5]] - 1e-3  # near a limit: the box binds, daqp takes those
+    q, positions, quats = random_poses(robot, ik, n, seed=5)  # a third near a limit: the box binds, daqp takes those
     pos, rot, jac = ik._arm_chain().site(q)
-    positions = pos + rng.normal(0, 0.05, (n, 3))
-    quats = Rotation.from_matrix(rot @ Rotation.from_rotvec(rng.normal(0, 0.2, (n, 3))).as_matrix()).as_quat()[:, [3,
-                                                                                                                   0,
-                                                                                                                   1,
-                                                                                                                   2]]
     targets, mats, directions = pose_targets(positions, quats)
-    posture = q[:, ik.arm] + rng.normal(0, 0.01, (n, len(ik.arm)))
+    posture = q[:, ik.arm] + np.random.default_rng(5).normal(0, 0.01, (n, len(ik.arm)))
     batch = ik.batch_step(q, pos, rot, jac, targets[:, 4:], mats.reshape(n, 3, 3), directions, posture)
     bound = 0
     for i in range(n):
@@ -91,15 +83,7 @@ def _compare(robot, ik, position, quat, q_start):
     np.testing.assert_array_equal(b.unreachable_indices, s.unreachable_indices)
     np.testing.assert_array_equal(b.branch_flips, s.branch_flips)
     np.testing.assert_array_equal(batched.index, sequential.index)
-    data = mujoco.MjData(robot.model)
-    targets, mats, directions = pose_targets(position[batched.index], quat[batched.index])
-    for q, target, mat in zip(batched.q, targets, mats):  # on target, by MuJoCo's own FK
-        data.qpos[:] = q
-        mujoco.mj_kinematics(robot.model, data)
-        assert np.linalg.norm(data.site_xpos[ik.site_id] - target[4:]) <= ik.position_tolerance
-        chord = np.linalg.norm(data.site_xmat[ik.site_id] - mat) / (2 * math.sqrt(2))
-        assert 2 * math.asin(min(chord, 1.0)) <= ik.orientation_tolerance
-        assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
+    assert_on_target(robot, ik, batched, position, quat)
     difference = np.abs(batched.q - sequential.q).max() if len(batched.q) else 0.0
     assert difference < 0.25 * ik.flip_threshold
     return sequential, batched
@@ -118,21 +102,14 @@ def test_batched_equals_sequential_on_the_embedded_paths(robot, name):
 
 def test_batched_reports_the_same_branch_flip(robot, start):
     """Two dense lines with a jump between them that swings the wrist: the flip is found at the jump by both."""
-    n = 150
-    first = np.stack([np.full(n, 0.6), np.linspace(-0.35, -0.15, n), np.full(n, 0.3)], axis=1)
-    second = np.stack([np.full(n, 0.55), np.linspace(0.45, 0.65, n), np.full(n, 0.25)], axis=1)
-    position = np.vstack([first, second])
-    quat = np.array([tool_down_quat(0.0)] * n + [tool_down_quat(2.5)] * n)
-    sequential, batched = _compare(robot, PathIK(robot), position, quat, start)
-    assert list(sequential.report.branch_flips) == [n]
+    sequential, batched = _compare(robot, PathIK(robot), *flip_path(150), start)
+    assert list(sequential.report.branch_flips) == [150]
 
 
 def test_batched_reports_the_same_unreachable_waypoints(robot, start):
     """The tool turned about its axis until the wrist roll meets its limit: the rest is unreachable, for both."""
     n = 300
-    yaw = -np.linspace(0, 2 * math.pi, n)
-    position = np.array([0.6, 0.0, 0.35]) + np.stack([0.1 * np.sin(yaw / 2), 0 * yaw, 0 * yaw], axis=1)
-    quat = np.array([tool_down_quat(y) for y in yaw])
+    position, quat = wrist_limit_path(n)
     ik = PathIK(robot)
     sequential = ik.solve_path(position, quat, start, batched=False)
     batched = ik.solve_path(position, quat, start, batched=True)
@@ -194,11 +171,7 @@ def test_batched_reports_the_same_collisions(robot, start):
     """Out to a pose where the forearm touches the head and back: the waypoints in collision are those of the
     sequential solver, but where the sequential contact is under 0.5 mm deep at the edges (the redundant joint
     settles a little differently); every waypoint the batched solver keeps is free of contact by mj_collision."""
-    m = 150
-    a = np.linspace(0.0, 1.0, m)[:, None]
-    near, far = np.array([0.6, 0.0, 0.35]), np.array([0.2, -0.2, 0.3])
-    position = np.vstack([near * (1 - a) + far * a, far * (1 - a) + near * a])
-    quat = np.tile(tool_down_quat(), (2 * m, 1))
+    position, quat = head_contact_path(150)
     ik = PathIK(robot)
     sequential = ik.solve_path(position, quat, start, batched=False)
     batched = ik.solve_path(position, quat, start, batched=True)

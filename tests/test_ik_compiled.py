@@ -5,13 +5,12 @@ the joint solutions to rounding."""
 
 from __future__ import annotations
 
-import math
-
 import daqp
 import mujoco
 import numpy as np
 import pytest
 from conftest import tool_down_quat
+from ik_paths import assert_on_target, flip_path, head_contact_path, random_poses, wrist_limit_path
 from scipy.spatial.transform import Rotation
 
 from sawyer_trace import ik as ik_module
@@ -84,18 +83,6 @@ def test_se3_error_and_jacobian_equal_the_numpy_ones(scale):
         np.testing.assert_allclose(jlog, expected_jlog[i], atol=1e-10)
 
 
-def _random_poses(robot, ik, n, seed):
-    rng = np.random.default_rng(seed)
-    model = robot.model
-    q = np.clip(robot.neutral_q + rng.normal(0, 0.5, (n, model.nq)), robot.lower + 0.01, robot.upper - 0.01)
-    q[: n // 3, ik.arm[5]] = robot.upper[ik.arm[5]] - 1e-3  # near a limit: the box binds
-    pos, rot, _ = ik._arm_chain().site(q)
-    positions = pos + rng.normal(0, 0.05, (n, 3))
-    turned = rot @ Rotation.from_rotvec(rng.normal(0, 0.2, (n, 3))).as_matrix()
-    quats = Rotation.from_matrix(turned).as_quat()[:, [3, 0, 1, 2]]
-    return q, positions, quats
-
-
 def _one_waypoint(ik, q, position, quat, max_iterations):
     targets, mats, directions = pose_targets(position[None], quat[None])
     loop = CompiledLoop(ik, targets[:, 4:], mats.reshape(1, 3, 3), directions, max_iterations=max_iterations)
@@ -106,7 +93,7 @@ def _one_waypoint(ik, q, position, quat, max_iterations):
 def test_chain_kinematics_equal_mujoco(robot):
     """With no iteration the loop evaluates the warm start: its Jacobian and frames are MuJoCo's."""
     ik = PathIK(robot)
-    q, positions, quats = _random_poses(robot, ik, 20, seed=6)
+    q, positions, quats = random_poses(robot, ik, 20, seed=6)
     data = mujoco.MjData(robot.model)
     chain = ik._arm_chain()
     for i in range(len(q)):
@@ -128,7 +115,7 @@ def test_step_equals_the_python_step(robot, orientation):
     """One iteration from q: q + Δq with Δq the Python solver's step (itself equal to mink.solve_ik to 1e-9,
     tests/test_ik.py), in both orientation modes, with the joint-limit box binding in some samples."""
     ik = PathIK(robot, IKConfig(orientation=orientation))
-    q, positions, quats = _random_poses(robot, ik, 24, seed=9)
+    q, positions, quats = random_poses(robot, ik, 24, seed=9)
     targets, _, directions = pose_targets(positions, quats)
     bound = 0
     for i in range(len(q)):
@@ -158,16 +145,7 @@ def _compare(robot, ik, position, quat, q_start):
         # a joint step less its prediction: off by at most twice the solutions' difference (and rounding)
         apart = float(np.abs(compiled.q - sequential.q).max())
         assert c.max_unexplained_step == pytest.approx(s.max_unexplained_step, abs=2 * apart + 1e-9)
-    data = mujoco.MjData(robot.model)
-    targets, mats, _ = pose_targets(position[compiled.index], quat[compiled.index])
-    for q, target, mat in zip(compiled.q, targets, mats):  # on target, by MuJoCo's own FK
-        data.qpos[:] = q
-        mujoco.mj_kinematics(robot.model, data)
-        assert np.linalg.norm(data.site_xpos[ik.site_id] - target[4:]) <= ik.position_tolerance
-        if ik.orientation == "full":
-            chord = np.linalg.norm(data.site_xmat[ik.site_id] - mat) / (2 * math.sqrt(2))
-            assert 2 * math.asin(min(chord, 1.0)) <= ik.orientation_tolerance
-        assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
+    assert_on_target(robot, ik, compiled, position, quat)
     return sequential, compiled
 
 
@@ -182,21 +160,14 @@ def test_compiled_equals_sequential_on_the_embedded_paths(robot, name):
 
 def test_compiled_reports_the_same_branch_flip(robot, start):
     """Two dense lines with a jump between them that swings the wrist: the flip is found at the jump by both."""
-    n = 150
-    first = np.stack([np.full(n, 0.6), np.linspace(-0.35, -0.15, n), np.full(n, 0.3)], axis=1)
-    second = np.stack([np.full(n, 0.55), np.linspace(0.45, 0.65, n), np.full(n, 0.25)], axis=1)
-    quat = np.array([tool_down_quat(0.0)] * n + [tool_down_quat(2.5)] * n)
-    sequential, _ = _compare(robot, PathIK(robot), np.vstack([first, second]), quat, start)
-    assert list(sequential.report.branch_flips) == [n]
+    sequential, _ = _compare(robot, PathIK(robot), *flip_path(150), start)
+    assert list(sequential.report.branch_flips) == [150]
 
 
 def test_compiled_reports_the_same_unreachable_waypoints(robot, start):
     """The tool turned about its axis until the wrist roll meets its limit: the rest is unreachable, for both."""
     n = 300
-    yaw = -np.linspace(0, 2 * math.pi, n)
-    position = np.array([0.6, 0.0, 0.35]) + np.stack([0.1 * np.sin(yaw / 2), 0 * yaw, 0 * yaw], axis=1)
-    quat = np.array([tool_down_quat(y) for y in yaw])
-    sequential, _ = _compare(robot, PathIK(robot), position, quat, start)
+    sequential, _ = _compare(robot, PathIK(robot), *wrist_limit_path(n), start)
     unreachable = sequential.report.unreachable_indices
     assert 10 < len(unreachable) < n // 2 and np.array_equal(unreachable, np.arange(unreachable[0], n))
 
@@ -204,12 +175,7 @@ def test_compiled_reports_the_same_unreachable_waypoints(robot, start):
 def test_compiled_reports_the_same_collisions(robot, start):
     """Out to a pose where the forearm touches the head and back: the waypoints in collision are the sequential
     solver's, each no warm start for the next (the loop runs again after each one it finds)."""
-    m = 150
-    a = np.linspace(0.0, 1.0, m)[:, None]
-    near, far = np.array([0.6, 0.0, 0.35]), np.array([0.2, -0.2, 0.3])
-    position = np.vstack([near * (1 - a) + far * a, far * (1 - a) + near * a])
-    quat = np.tile(tool_down_quat(), (2 * m, 1))
-    sequential, compiled = _compare(robot, PathIK(robot), position, quat, start)
+    sequential, compiled = _compare(robot, PathIK(robot), *head_contact_path(150), start)
     in_collision = sequential.report.unreachable_indices
     assert len(in_collision) > 5 and all(sequential.report.collision[i] for i in in_collision)
     def pairs(report):  # the bodies in contact at each waypoint ('' where none)
