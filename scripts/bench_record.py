@@ -7,8 +7,9 @@ several trials:
   with the metrics plus :class:`~sawyer_trace.record.mcap.McapRecorder` (file closed inside the timing),
   recording where it records by default (``where="auto"``: a forked process where it can) and, for
   comparison, on the loop's thread (``"loop"``) and on a thread of its own (``"thread"``).
-  Printed: the medians and the ratios (target: MCAP on / off >= 0.90), and the median of the trials'
-  own on / off ratios.
+  Printed: the medians and the ratios (target: MCAP on / off >= 0.90), the median of the trials'
+  own on / off ratios, and how long each run goes on after MuJoCo's last chunk (the loop's backlog of
+  metrics and recording).
 * Video: the states of one closed-loop run are kept; then frames/s, from the first state to the closed
   MP4, of
 
@@ -58,7 +59,7 @@ from sawyer_trace.record.video import (
 )
 from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.sim import simulate
+from sawyer_trace.sim import Simulation, simulate
 
 
 class _Keep:
@@ -146,11 +147,25 @@ def main() -> int:
         outcome = simulate(plant, plan, scenario.control, scenario.sim, context, subscribers)
         if recorder is not None:
             recorder.close(metrics.summary(0.0))
+        end = time.perf_counter()
         cpu_seconds[where if with_mcap else "off"].append(time.process_time() - cpu)
-        return time.perf_counter() - start, outcome.steps
+        tails[where if with_mcap else "off"].append(end - last_chunk_end[0])
+        return end - start, outcome.steps
+
+    # when MuJoCo ended its last chunk: what the run takes after it is the caller's backlog (metrics, recording)
+    last_chunk_end = [0.0]
+    execute = Simulation.execute
+
+    def timed_execute(self, chunk_plan, initial):
+        result = execute(self, chunk_plan, initial)
+        last_chunk_end[0] = time.perf_counter()
+        return result
+
+    Simulation.execute = timed_execute
 
     places = ("auto", "loop", "thread", "process")
     cpu_seconds: dict[str, list[float]] = {where: [] for where in ("off", *places)}
+    tails: dict[str, list[float]] = {where: [] for where in ("off", *places)}
     if not args.skip_mcap:
         closed_loop(True)  # warm-up (imports, first-call costs)
         rates: dict[str, list[float]] = {where: [] for where in ("off", *places)}
@@ -177,6 +192,9 @@ def main() -> int:
         cpu = {k: statistics.median(v[1:] if len(v) > 1 else v) for k, v in cpu_seconds.items()}
         print("CPU of this process (all threads; not the recording process) per simulated second: "
               + ", ".join(f"{where} {1e3 * cpu[where] / simulated:.1f} ms" for where in cpu))
+        print("after MuJoCo's last chunk, until the file is closed (median; the loop's backlog): "
+              + ", ".join(f"{where} {1e3 * statistics.median(v[1:] if len(v) > 1 else v):.0f} ms"
+                          for where, v in tails.items() if v))
         if args.spare_core:
             spare_core(closed_loop, args.trials)
     if args.no_video:
