@@ -5,6 +5,8 @@ solver starts from the neutral pose and warm-starts each waypoint from the previ
 tolerance (0.01 mm, 0.01 deg); a waypoint counts as converged when MuJoCo's ``mj_kinematics`` at the
 returned configuration puts the site within that tolerance (checked after the timing, the same for all):
 
+* compiled: ``PathIK.solve_path(compiled=True)`` (the sequential solver's loop compiled with numba; needs the
+  ``fast`` extra), including the collision check and the path report;
 * batched: ``sawyer_trace.ik.PathIK.solve_path(batched=True)`` (the vectorised passes; mink's tasks and limits),
   including the collision check and the path report;
 * sequential: ``PathIK.solve_path(batched=False)`` (mink's QP assembled in place, daqp, waypoint by waypoint);
@@ -15,13 +17,16 @@ returned configuration puts the site within that tolerance (checked after the ti
   an ETS of the arm built from the MuJoCo model (joints numbered 0-6); needs the ``bench`` extra;
 * mink: ``mink.solve_ik`` called in the obvious way (same tasks, daqp), for reference (coins only).
 
-Figures are medians over trials of (converged waypoints) / (wall time). Printed: batched / RTB (target >= 3)
-and batched / DLS (target >= 1.5) per path. ``--stages`` prints instead where the batched solver's time goes
-(CPU ms per solve, median of the trials: the sequential solves of the backbone and repairs, the batched Newton
-passes with their FK and Jacobians, the contact screen and MuJoCo's collision checks, the report).
+Figures are medians over trials of (converged waypoints) / (wall time). Printed: compiled and batched / RTB
+(target >= 3) and / DLS (target >= 1.5) per path. ``--stages`` prints instead where the batched solver's time
+goes (CPU ms per solve, median of the trials: the sequential solves of the backbone and repairs, the batched
+Newton passes with their FK and Jacobians, the contact screen and MuJoCo's collision checks, the report).
+
+``--scenarios`` prints instead, for every embedded scenario as a run plans it, the compiled solver's CPU time
+against the sequential one's and whether their solutions agree.
 
     python scripts/bench_ik.py [--trials 7] [--mink-trials 3] [--scenario coins] [--circle-points 2000]
-                               [--clock cpu] [--stages]
+                               [--clock cpu] [--stages | --scenarios]
 """
 
 from __future__ import annotations
@@ -207,6 +212,42 @@ def fk_converged(robot, position, quat, q: np.ndarray) -> int:
     return count
 
 
+def scenario_agreement(trials: int) -> None:
+    """For every embedded scenario, its own robot (the pen's tip where it has one), path and ``[ik]`` section as a
+    run plans them: the compiled solver against the sequential one (CPU ms, best of ``trials``), and whether they
+    agree: the same unreachable waypoints, branch flips and iterations, the largest joint difference."""
+    from sawyer_trace.model import load_robot
+    from sawyer_trace.plan import start_configuration
+    from sawyer_trace.scenario import embedded_scenarios
+    from sawyer_trace.tool import setup_pen
+
+    print(f"compiled against sequential on the embedded scenarios (CPU ms, best of {trials}):")
+    for name in embedded_scenarios():
+        scenario = load_scenario(name).scenario
+        task_path = build_task_path(scenario)
+        robot = load_robot(scenario.robot, scenario.sim)
+        pen = setup_pen(scenario, robot, task_path, name)
+        if pen is not None:
+            robot, task_path = pen.robot, pen.task_path
+        ik = PathIK(robot, scenario.ik)
+        position, quat = np.asarray(task_path.position), np.asarray(task_path.quat)
+        q_start = start_configuration(robot, scenario.ik)
+        results, cpu = {}, {}
+        for compiled in (False, True):
+            for _ in range(trials):
+                start = time.process_time()
+                results[compiled] = ik.solve_path(position, quat, q_start, batched=False, compiled=compiled)
+                cpu[compiled] = min(cpu.get(compiled, math.inf), time.process_time() - start)
+        s, c = results[False], results[True]
+        agree = (np.array_equal(s.report.unreachable_indices, c.report.unreachable_indices)
+                 and np.array_equal(s.report.branch_flips, c.report.branch_flips)
+                 and np.array_equal(s.report.iterations, c.report.iterations))
+        apart = float(np.abs(s.q - c.q).max()) if np.array_equal(s.index, c.index) and len(s.q) else math.nan
+        print(f"  {name:14s} {len(position):5d} waypoints: sequential {1e3 * cpu[False]:6.1f} ms, compiled "
+              f"{1e3 * cpu[True]:5.1f} ms ({cpu[False] / cpu[True]:4.1f}x); same unreachable, flips and "
+              f"iterations: {agree}; joints apart at most {apart:.1e} rad")
+
+
 def stage_profile(robot, paths: dict, trials: int) -> None:
     """CPU ms per batched solve spent in each stage (wrapped methods; nested stages are also in their callers)."""
     import sawyer_trace.ik as ik_module
@@ -272,7 +313,12 @@ def main() -> int:
     parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                         help="time with the wall clock (default) or this process's CPU time (a loaded machine)")
     parser.add_argument("--stages", action="store_true", help="print the batched solver's time per stage")
+    parser.add_argument("--scenarios", action="store_true",
+                        help="print instead the compiled solver against the sequential one on every embedded scenario")
     args = parser.parse_args()
+    if args.scenarios:
+        scenario_agreement(args.trials)
+        return 0
     clock = time.perf_counter if args.clock == "wall" else time.process_time
     loaded = load_scenario(args.scenario)
     path = build_task_path(loaded.scenario)
