@@ -267,8 +267,8 @@ class IKConfig:
                "waypoint.")
     compiled: bool = option(
         False, "Run the waypoint-by-waypoint solver's loop compiled with numba (the fast extra: pip install "
-               "'sawyer-trace[fast]'): the same solutions to rounding, several times faster; the first run on a "
-               "machine compiles it (seconds). Takes precedence over batched.")
+               "'sawyer-trace[fast]'): the same solutions to rounding, 15-25 times faster; the first run on a "
+               "machine compiles it (about half a minute). Takes precedence over batched.")
 
 
 @dataclass(frozen=True)
