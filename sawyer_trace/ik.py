@@ -835,10 +835,19 @@ def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, in
     upper = np.sqrt(np.sqrt(np.sqrt(np.einsum("nij,nij->n", fourth, fourth))))  # ||X⁴||_F^¼ >= λmax(X)
     if not (np.isfinite(upper).all() and (rayleigh > 0).all()):
         return None
+    return (predicted, *smallest_singular_value(jac, rayleigh, upper))
+
+
+def smallest_singular_value(jac: np.ndarray, rayleigh: np.ndarray, upper: np.ndarray) -> tuple[int, float]:
+    """Where the smallest singular value of the Jacobians ``jac`` (M, 6, n) is, and its value, from bounds on
+    λmax(X) per waypoint, X = (J Jᵀ)⁻¹ (``rayleigh`` <= λmax <= ``upper``, see :func:`jacobian_figures`): only
+    the waypoints whose upper bound reaches the largest lower bound can hold it, and get an exact eigenvalue
+    solve of J Jᵀ."""
     candidates = np.flatnonzero(upper >= rayleigh.max() * (1.0 - 1e-12))  # upper >= rayleigh but for rounding
-    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(a[candidates])[:, 0], 0.0))
+    chosen = jac[candidates]
+    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(chosen @ chosen.transpose(0, 2, 1))[:, 0], 0.0))
     k = int(np.argmin(smallest))
-    return predicted, int(candidates[k]), float(smallest[k])
+    return int(candidates[k]), float(smallest[k])
 
 
 def _lower_inverse(lower: np.ndarray) -> np.ndarray:

@@ -410,7 +410,7 @@ def _residuals(site_pos, site_rot, target_pos, target_rot, direction, axis_mode)
 def _workspace(n, steps):
     """Scratch arrays for :func:`qp_step` and :func:`chain_site` (n arm joints, ``steps`` chain steps)."""
     return (np.empty((6, n)), np.empty(9), np.empty((6, 6)), np.empty((9, n)), np.empty(9), np.empty((n, n)),
-            np.empty((4, n)), np.empty((14, 3, 3)), np.empty((2, n)), np.empty(n, dtype=np.int64),
+            np.empty((3, n)), np.empty((14, 3, 3)), np.empty((2, n)), np.empty(n, dtype=np.int64),
             np.empty(n, dtype=np.int64), np.empty((n, n)), np.empty((n, 3)), np.empty((3, 3)))
 
 
@@ -664,8 +664,6 @@ def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, in
     if not _figures(np.ascontiguousarray(jac, dtype=float), np.ascontiguousarray(steps, dtype=float), predicted,
                     rayleigh, upper):
         return None
-    candidates = np.flatnonzero(upper >= rayleigh.max() * (1.0 - 1e-12))  # upper >= rayleigh but for rounding
-    chosen = jac[candidates]
-    smallest = np.sqrt(np.maximum(np.linalg.eigvalsh(chosen @ chosen.transpose(0, 2, 1))[:, 0], 0.0))
-    k = int(np.argmin(smallest))
-    return predicted, int(candidates[k]), float(smallest[k])
+    from sawyer_trace.ik import smallest_singular_value  # ik imports this module
+
+    return (predicted, *smallest_singular_value(jac, rayleigh, upper))
