@@ -87,31 +87,11 @@ _EXPORTS: dict[str, str] = {
 __all__ = ["__version__", *_EXPORTS]
 
 
-def _read_version() -> str:
-    """The installed distribution's version; in a source tree that is not installed, pyproject.toml's."""
-    from importlib import metadata
-
-    try:
-        return metadata.version("sawyer-trace")
-    except metadata.PackageNotFoundError:
-        pass
-    from pathlib import Path
-
-    pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
-    try:
-        try:
-            import tomllib
-        except ModuleNotFoundError:  # Python 3.10
-            import tomli as tomllib
-        project = tomllib.loads(pyproject.read_text(encoding="utf-8")).get("project", {})
-    except (OSError, ValueError, ModuleNotFoundError):
-        return "0+unknown"
-    return str(project.get("version", "0+unknown")) if project.get("name") == "sawyer-trace" else "0+unknown"
-
-
 def __getattr__(name: str) -> Any:
     if name == "__version__":
-        value: Any = _read_version()
+        from sawyer_trace.version import package_version
+
+        value: Any = package_version()
     elif name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
     else:
