@@ -43,7 +43,7 @@ from sawyer_trace.errors import UserError
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
-from sawyer_trace.scene import add_tracing_surface
+from sawyer_trace.world import add_tracing_surface
 from sawyer_trace.sim import (
     ChunkResult,
     Simulation,

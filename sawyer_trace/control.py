@@ -43,6 +43,7 @@ import numpy as np
 
 from sawyer_trace.names import EE_POS_SENSOR, EE_QUAT_SENSOR, SERVO_PREFIX, TORQUE_SENSOR_PREFIX
 from sawyer_trace.scenario import ControlConfig
+from sawyer_trace.tool import SLIDE_JOINT
 
 
 @dataclass(frozen=True)
@@ -188,8 +189,6 @@ class InverseDynamics:
         self._dof = _as_slice(plant.dof_index)
         self._contact = plant.contact
         if plant.contact is not None:
-            from sawyer_trace.tool import SLIDE_JOINT
-
             self._slide = int(self._model.jnt_qposadr[self._model.joint(SLIDE_JOINT).id])
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:

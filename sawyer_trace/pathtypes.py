@@ -23,15 +23,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
-from pathlib import Path
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-if TYPE_CHECKING:
-    from sawyer_trace.paths.reference import PolylineReference, SurfaceReference
+from sawyer_trace.reference import PolylineReference, SurfaceReference
 
-    Reference = PolylineReference | SurfaceReference
+#: The exact shape a path traces, for fidelity metrics.
+Reference = PolylineReference | SurfaceReference
 
 
 class Kind(IntEnum):
@@ -66,8 +63,8 @@ class TaskPath:
         segment: ``(N,)`` int64, boundary index of trace points and of the hover points
             belonging to that boundary; ``-1`` for the approach.
         reference: the shape itself, for fidelity metrics: a
-            :class:`~sawyer_trace.paths.reference.PolylineReference` (image, parametric and CSV
-            shapes) or a :class:`~sawyer_trace.paths.reference.SurfaceReference` (membrane);
+            :class:`~sawyer_trace.reference.PolylineReference` (image, parametric, SVG, text and CSV
+            shapes) or a :class:`~sawyer_trace.reference.SurfaceReference` (membrane);
             ``None`` for a path read back from a CSV file.
     """
 
@@ -120,16 +117,3 @@ class TaskPath:
         if trace_only:
             steps = steps[trace_segments(self.kind, self.segment)]
         return float(steps.sum())
-
-    def to_csv(self, path: str | Path) -> Path:
-        """Write ``x,y,z,qw,qx,qy,qz,kind,segment`` (atomically); see :mod:`sawyer_trace.paths.csvfile`."""
-        from sawyer_trace.paths.csvfile import write_task_path_csv
-
-        return write_task_path_csv(self, path)
-
-    @classmethod
-    def from_csv(cls, path: str | Path) -> TaskPath:
-        """Read a file written by :meth:`to_csv` (``reference`` is ``None``)."""
-        from sawyer_trace.paths.csvfile import read_task_path_csv
-
-        return read_task_path_csv(path)

@@ -36,7 +36,7 @@ from sawyer_trace.plan import Plan, plan_path, write_plan
 from sawyer_trace.progress import Progress
 from sawyer_trace.record import make_recorders
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
-from sawyer_trace.scene import add_tracing_surface
+from sawyer_trace.world import add_tracing_surface
 from sawyer_trace.sim import simulate
 from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber, StateChunk
 from sawyer_trace.tool import TIP_SITE, add_pen, setup_pen

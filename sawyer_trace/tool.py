@@ -6,7 +6,7 @@ Geometry (tool frame = the ``right_hand`` site frame, z along the tool axis, poi
 * the **pen**, a body on a slide joint ``pen:slide`` along the tool axis (positive = pushed into the holder),
   range ``[0, travel]``; a capsule barrel (visual) and the **tip**, a sphere of ``tip_radius`` whose lowest
   point (the site ``pen:tip``) is ``length`` from the flange with the spring at its stop. The tip is the only
-  part that collides, and only with the drawing surface (contact bit 2, :data:`CONTACT_BIT`);
+  part that collides, and only with the drawing surface (contact bit 2, :data:`~sawyer_trace.surface.CONTACT_BIT`);
 * the **spring**: force ``preload + stiffness * c`` at compression ``c`` (a joint spring with its reference
   at ``-preload / stiffness``), viscous ``damping``; the stop at ``c = 0`` is the joint limit.
 
@@ -30,14 +30,17 @@ dynamics, which runs with the pen at that compression.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from sawyer_trace.errors import UserError
+from sawyer_trace.kinematics import site_poses
 from sawyer_trace.pathtypes import Kind, TaskPath
+from sawyer_trace.rotations import matrices_to_quats
 from sawyer_trace.scenario import ControlConfig, ToolConfig
+from sawyer_trace.surface import CONTACT_BIT, contact_surface
 
 #: Names of the pen's elements in the model.
 SLIDE_JOINT = "pen:slide"
@@ -49,8 +52,6 @@ TOUCH_SITE = "pen:touch"
 TOUCH_SENSOR = "pen:force"
 CONTACT_SENSOR = "pen:contact"
 SLIDE_SENSOR = "pen:compression"
-#: The collision bit the tip and the drawing surface share (the robot's geoms use bit 1).
-CONTACT_BIT = 2
 GRAVITY = 9.81
 #: The touch-down and lift-off ramps start and end with the tip this far clear of the surface (m): the pen's
 #: preload (a step from 0 to preload + weight the instant the pen leaves its stop) is crossed mid-ramp.
@@ -180,57 +181,6 @@ def ik_robot(robot, config: ToolConfig):
     model = spec.compile()
     profile = dataclasses.replace(robot.profile, ee_site=REST_SITE)
     return dataclasses.replace(robot, model=model, spec=spec, profile=profile)
-
-
-# ------------------------------------------------------------------------------- surfaces
-
-
-@dataclass(frozen=True)
-class PlaneSurface:
-    """A flat board: the plane through ``point`` with unit ``normal`` (m, world)."""
-
-    point: np.ndarray
-    normal: np.ndarray
-
-    def normals(self, points: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(self.normal, np.shape(points)).copy()
-
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Distance (m) of each point above the plane (negative below)."""
-        return (np.asarray(points, dtype=float) - self.point) @ self.normal
-
-
-@dataclass(frozen=True)
-class HeightSurface:
-    """A surface ``z = height(x, y)`` (the membrane); normals from one-sided differences of ``height``."""
-
-    height: Callable[[np.ndarray, np.ndarray], np.ndarray]
-    step: float = 0.0005  # m: about the tip's radius, the scale the tip feels the surface at
-
-    def gradient(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The surface slope: of the one-sided differences along each axis, the smaller in size. Where the
-        surface is smooth they agree (to ``step`` times its curvature); on a crease (the membrane's boundary,
-        where it meets the flat) this is the flatter side, the face a tip coming down from above rests on."""
-        h = self.step
-        z = self.height(x, y)
-
-        def smaller(ahead, behind):
-            return np.where(np.abs(ahead) <= np.abs(behind), ahead, behind)
-
-        gx = smaller((self.height(x + h, y) - z) / h, (z - self.height(x - h, y)) / h)
-        gy = smaller((self.height(x, y + h) - z) / h, (z - self.height(x, y - h)) / h)
-        return gx, gy
-
-    def normals(self, points: np.ndarray) -> np.ndarray:
-        p = np.atleast_2d(np.asarray(points, dtype=float))
-        gx, gy = self.gradient(p[:, 0], p[:, 1])
-        n = np.column_stack([-gx, -gy, np.ones(len(p))])
-        return n / np.linalg.norm(n, axis=1, keepdims=True)
-
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Distance (m) above the surface, to first order: the height above it times the normal's z."""
-        p = np.atleast_2d(np.asarray(points, dtype=float))
-        return (p[:, 2] - self.height(p[:, 0], p[:, 1])) * self.normals(p)[:, 2]
 
 
 def sphere_compression(surface, pole: np.ndarray, axis: np.ndarray, radius: float) -> np.ndarray:
@@ -412,8 +362,6 @@ class PenSetup:
         """Rest tip positions (K, 3), rotations (K, 3, 3) and how far each must slide back onto the surface (K,)
         (≤ 0 clear of it), for reference configurations; the last call's answer is kept (the simulation asks
         for the reference pose and the contact patch of the same chunk)."""
-        from sawyer_trace.kinematics import site_poses
-
         cache = self.__dict__.get("_last")
         if cache is not None and cache[0] is q_ref:
             return cache[1]
@@ -425,8 +373,6 @@ class PenSetup:
     def reference_pose(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Where the tip should be at each reference configuration: the rest tip, pushed back along the pen's
         axis onto the surface by the planned compression (K, 3) m, and its orientation (K, 4) w, x, y, z."""
-        from sawyer_trace.kinematics import matrices_to_quats
-
         pos, rot, slide = self._rest_tips(q_ref)
         c = np.clip(slide, 0.0, self.pen.config.travel)
         return pos - c[:, None] * rot[:, :, 2], matrices_to_quats(rot)
@@ -445,8 +391,6 @@ class PenSetup:
     def patch_pose(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pose of the membrane's contact patch at each reference configuration: its top face's centre at the
         planned contact point, its z along the surface normal there: positions (K, 3), quaternions (K, 4)."""
-        from sawyer_trace.kinematics import matrices_to_quats
-
         point, normal = self.contact_points(q_ref)
         helper = np.broadcast_to([1.0, 0.0, 0.0], normal.shape)
         x = helper - np.einsum("ij,ij->i", helper, normal)[:, None] * normal
@@ -464,19 +408,13 @@ def setup_pen(scenario, robot, task_path: TaskPath, source: str | None = None) -
     if scenario.tool.kind != "pen":
         return None
     if scenario.source.kind == "membrane" and not scenario.source.membrane.follow_surface:
-        from sawyer_trace.errors import UserError
-
         raise UserError("the pen draws on the membrane only along it: MATLAB's chords cut through the surface; "
                         "set source.membrane.follow_surface = true", file=source,
                         field="source.membrane.follow_surface")
     if scenario.control.mode == "supervisor":
-        from sawyer_trace.errors import UserError
-
         raise UserError("the pen draws in trajectory mode only: the supervisor's tolerance would be measured at a "
                         "tip that rests in the felt, deeper than the tolerance; use control.mode = \"trajectory\"",
                         file=source, field="control.mode")
-    from sawyer_trace.scene import contact_surface
-
     surface = contact_surface(scenario, task_path)
     pen = Pen(scenario.tool)
     path = contact_path(task_path, surface, pen, scenario.control, scenario.trajectory.trace_speed)

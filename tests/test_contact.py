@@ -15,7 +15,7 @@ import pytest
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths.image import find_boundaries
-from sawyer_trace.paths.reference import point_polyline_distance
+from sawyer_trace.reference import point_polyline_distance
 from sawyer_trace.plan import trace_steps
 from sawyer_trace.runner import prepare_run, run_scenario
 from sawyer_trace.scenario import load_scenario
@@ -220,7 +220,7 @@ def test_membrane_contact_patch_lies_on_the_analytic_surface_where_the_tip_is(sm
     membrane at the tip's actual x, y on every trace step: second-order close (curvature x tracking error^2)
     where the surface is smooth."""
     from sawyer_trace.rotations import quat_to_mat
-    from sawyer_trace.scene import surface_height
+    from sawyer_trace.world import surface_height
 
     result, collect = small_membrane
     setup = prepare_run(load_scenario("draw-membrane", SMALL_MEMBRANE))
@@ -237,7 +237,7 @@ def test_membrane_contact_patch_lies_on_the_analytic_surface_where_the_tip_is(sm
 
 def test_membrane_height_field_matches_the_analytic_surface():
     """MuJoCo's own ray casts onto the compiled height field against the analytic surface (docs/drawing.md)."""
-    from sawyer_trace.scene import hfield_gap
+    from sawyer_trace.world import hfield_gap
 
     setup = prepare_run(load_scenario("draw-membrane", SMALL_MEMBRANE))
     worst, rms = hfield_gap(setup.plant.model, setup.plan.task_path.reference, spacing=0.001)

@@ -11,6 +11,7 @@ from conftest import run_cli
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths import Kind, TaskPath, build_task_path, symmetric_hausdorff
+from sawyer_trace.paths.csvfile import read_task_path_csv, write_task_path_csv
 from sawyer_trace.paths.resample import resample
 from sawyer_trace.scenario import load_scenario, scenario_from_dict
 
@@ -136,11 +137,11 @@ def test_rectangle_and_spiral():
 
 
 def test_csv_round_trip_is_exact(coins, tmp_path):
-    file = coins.to_csv(tmp_path / "coins.csv")
+    file = write_task_path_csv(coins, tmp_path / "coins.csv")
     with open(file, newline="") as handle:
         header = next(csv.reader(handle))
     assert header == ["x", "y", "z", "qw", "qx", "qy", "qz", "kind", "segment"]
-    back = TaskPath.from_csv(file)
+    back = read_task_path_csv(file)
     for name in ("position", "quat", "kind", "segment"):
         assert np.array_equal(getattr(back, name), getattr(coins, name)), name
     # the file as a source: a complete path is taken as it is
@@ -184,7 +185,7 @@ def test_waypoints_command(tmp_path):
     result = run_cli("waypoints", "coins", "-o", str(out), timeout=120)
     assert result.returncode == 0, result.stderr
     assert "100 approach" in result.stdout and "20 travel" in result.stdout and "10 boundaries" in result.stdout
-    path = TaskPath.from_csv(out)
+    path = read_task_path_csv(out)
     assert path.n_segments == 10 and path.counts()[Kind.APPROACH] == 100
     assert f"path length {path.length():.3f} m" in result.stdout
     # --set overrides any key; a wrong key is one line naming the valid ones, exit 2
@@ -199,7 +200,7 @@ def test_waypoints_command(tmp_path):
 def test_nearest_segment_index_equals_brute_force():
     """PolylineIndex (k-d tree over segment midpoints, candidates grown until settled) against the distance
     to every segment of every polyline, computed one point at a time by projection."""
-    from sawyer_trace.paths.reference import PolylineIndex
+    from sawyer_trace.reference import PolylineIndex
 
     rng = np.random.default_rng(7)
     for _ in range(6):

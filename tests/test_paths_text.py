@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sawyer_trace.cli import main
-from sawyer_trace.paths.reference import PolylineIndex
+from sawyer_trace.reference import PolylineIndex
 from sawyer_trace.paths.text import text_strokes
 from sawyer_trace.scenario import FontConfig, MappingConfig
 

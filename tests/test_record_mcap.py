@@ -341,7 +341,7 @@ def test_image_scenario_records_the_source_image_and_the_surface(tmp_path, monke
     from sawyer_trace.paths import build_task_path
     from sawyer_trace.plan import plan_path
     from sawyer_trace.scenario import load_scenario
-    from sawyer_trace.scene import add_tracing_surface
+    from sawyer_trace.world import add_tracing_surface
 
     picture = np.full((160, 200, 3), 40, np.uint8)
     cv2.circle(picture, (60, 80), 30, (230, 230, 230), -1)

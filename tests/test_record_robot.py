@@ -307,7 +307,8 @@ def test_unhandled_visual_geom_is_an_error_when_strict(capsys):
 def test_scene_holds_the_surface_and_the_path(tmp_path):
     """/scene on a model with a height field: every surface-group geom drawn once, its vertices in the world
     on the heights handed to the model (float32 storage), the desired path on the task path's waypoints."""
-    from sawyer_trace.model import GEOM_GROUP_SURFACE, add_height_field
+    from sawyer_trace.names import GEOM_GROUP_SURFACE
+    from sawyer_trace.world import add_height_field
 
     loaded, plan = circle_plan()
     output = dataclasses.replace(loaded.scenario.output, video=False, plots=False)

@@ -20,7 +20,7 @@ from sawyer_trace.paths import build_task_path
 from sawyer_trace.paths.mapping import pixels_to_world
 from sawyer_trace.resources import resolve_data_path
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.scene import add_tracing_surface
+from sawyer_trace.world import add_tracing_surface
 
 
 def _project(model, data, camera: str, points: np.ndarray, width: int, height: int) -> np.ndarray:

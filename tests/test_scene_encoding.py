@@ -29,7 +29,7 @@ from sawyer_trace.paths import build_task_path
 from sawyer_trace.record import scene
 from sawyer_trace.record.frames import WORLD_FRAME
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.scene import add_tracing_surface
+from sawyer_trace.world import add_tracing_surface
 
 # ---------------------------------------------------------------- the second method: foxglove-sdk objects
 

@@ -11,7 +11,7 @@
   (:func:`write_scene`);
 * :func:`load_robot`: the robot a scenario's ``[robot]`` section names.
 
-The world around the robot (floor, lights, cameras, tracing surfaces) is :mod:`sawyer_trace.scene`.
+The world around the robot (floor, lights, cameras, tracing surfaces) is :mod:`sawyer_trace.world`.
 """
 
 from __future__ import annotations
@@ -23,8 +23,6 @@ from sawyer_trace.model.profile import CameraPlacement, RobotProfile, WristCamer
 from sawyer_trace.model.repair import contact_body_pairs, sample_configurations
 from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, velocity_limits_from_model
 from sawyer_trace.model.urdf import MeshWarning, UrdfJoint, convert_urdf, load_sawyer, parse_package_args, urdf_joints
-from sawyer_trace.names import GEOM_GROUP_COLLISION, GEOM_GROUP_SURFACE, GEOM_GROUP_VISUAL
-from sawyer_trace.scene import add_height_field, add_image_plane
 
 if TYPE_CHECKING:
     from sawyer_trace.scenario import RobotConfig, SimConfig
@@ -47,9 +45,8 @@ def load_robot(config: RobotConfig, sim: SimConfig, *, source: str | None = None
 
 
 __all__ = [
-    "CameraPlacement", "ConversionReport", "ConvertOptions", "GEOM_GROUP_COLLISION", "GEOM_GROUP_SURFACE",
-    "GEOM_GROUP_VISUAL", "MeshWarning", "Robot", "RobotProfile", "UrdfJoint", "WristCamera", "add_height_field",
-    "add_image_plane", "contact_body_pairs", "convert_urdf", "load_mjcf", "load_profile", "load_robot",
+    "CameraPlacement", "ConversionReport", "ConvertOptions", "MeshWarning", "Robot", "RobotProfile", "UrdfJoint",
+    "WristCamera", "contact_body_pairs", "convert_urdf", "load_mjcf", "load_profile", "load_robot",
     "load_robot_file", "load_sawyer", "parse_package_args", "sample_configurations", "sawyer_profile",
     "urdf_joints", "velocity_limits_from_model", "write_scene",
 ]

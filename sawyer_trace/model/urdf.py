@@ -17,7 +17,7 @@ other, e.g. Rethink's official one with its STL meshes) into a compiled
    effort; joint damping and armature as asked; 1 ms timestep; the
    ``implicitfast`` integrator (implicit in velocity-dependent forces, so
    actuator damping and joint damping stay stable at 1 ms).
-5. The world around the robot (:func:`sawyer_trace.scene.add_world`): floor
+5. The world around the robot (:func:`sawyer_trace.world.add_world`): floor
    under the lowest point of the robot, lights, the cameras of the profile;
    the profile's home pose as the keyframe ``home``.
 6. Collision pairs that overlap in every sampled configuration become excludes.
@@ -45,6 +45,7 @@ from sawyer_trace.model.profile import RobotProfile, sawyer_profile
 from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, add_torque_actuators, joint_ranges
 from sawyer_trace.names import HOME_KEYFRAME, VELOCITY_LIMIT_PREFIX
 from sawyer_trace.resources import embedded_urdf_path
+from sawyer_trace.world import add_world
 
 #: Mesh formats MuJoCo reads.
 READABLE_MESH_SUFFIXES = (".stl", ".obj", ".msh")
@@ -228,8 +229,6 @@ def finish_robot(spec: mujoco.MjSpec, model: mujoco.MjModel, path: Path, options
     ``profile`` must fit the model (a UserError naming the robot.* key otherwise); ``None`` takes the Sawyer's
     where it fits, else :func:`fitted_profile`.
     """
-    from sawyer_trace.scene import add_world
-
     names = tuple(model.joint(i).name for i in range(model.njnt))
     asked = profile is not None
     if profile is None:  # no profile asked for: the Sawyer's where it fits, else one made from the model

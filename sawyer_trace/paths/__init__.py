@@ -9,12 +9,12 @@
 * :mod:`~sawyer_trace.paths.csvfile`: waypoint CSV files;
 * :mod:`~sawyer_trace.paths.resample`: arc-length resampling and orientation;
 * :mod:`~sawyer_trace.paths.compose`: order, approach, hover points;
-* :mod:`~sawyer_trace.paths.reference`: the traced shape, for fidelity metrics;
+* :mod:`~sawyer_trace.reference`: the traced shape, for fidelity metrics;
 * :class:`TaskPath` and :class:`Kind` live in :mod:`sawyer_trace.pathtypes` (re-exported here).
 """
 
 from sawyer_trace.paths.build import build_task_path, summary
-from sawyer_trace.paths.reference import PolylineReference, SurfaceReference, symmetric_hausdorff
+from sawyer_trace.reference import PolylineReference, SurfaceReference, symmetric_hausdorff
 from sawyer_trace.pathtypes import Kind, TaskPath
 
 __all__ = ["build_task_path", "summary", "Kind", "TaskPath", "PolylineReference", "SurfaceReference",

@@ -29,7 +29,7 @@ import numpy as np
 
 from sawyer_trace.atomic import atomic_open
 from sawyer_trace.errors import UserError, read_input
-from sawyer_trace.paths.waypoints import Kind, TaskPath
+from sawyer_trace.pathtypes import Kind, TaskPath
 
 COLUMNS = ("x", "y", "z", "qw", "qx", "qy", "qz", "kind", "segment")
 _QUAT = ("qw", "qx", "qy", "qz")

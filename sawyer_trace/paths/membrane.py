@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize, special
 
-from sawyer_trace.paths.reference import SurfaceReference
+from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.scenario import MembraneConfig
 
 EIGENVALUE_TERMS = 24  # basis functions for the eigenvalue itself (exponential convergence)

@@ -225,7 +225,7 @@ class PlotRecorder(SimSubscriber):
         data = self.arrays()
         name = self.scenario.name
         figures = {}
-        from sawyer_trace.paths.reference import PolylineReference, SurfaceReference
+        from sawyer_trace.reference import PolylineReference, SurfaceReference
 
         reference = self._task_path.reference
         if isinstance(reference, PolylineReference) and reference.boundaries:

@@ -917,7 +917,8 @@ class VideoRecorder(SimSubscriber):
         self._ink = None  # the pen's ink strokes (the contact-drawing tool), drawn on the surface
         tool = getattr(context.scenario, "tool", None)
         if getattr(tool, "kind", "none") == "pen":
-            from sawyer_trace.record.ink import INK_VIDEO_RGBA, InkTrace
+            from sawyer_trace.metrics.ink import InkTrace
+            from sawyer_trace.record.ink import INK_VIDEO_RGBA
 
             self._ink = InkTrace(tool.ink_threshold, spacing=out.trace_spacing / 2)
             self._ink_seen = [0, 0]  # strokes finished, points of the current stroke, handed to the overlay

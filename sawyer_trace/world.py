@@ -15,7 +15,7 @@ keeps ``scene.xml`` apart from ``sawyer.xml``:
 Without a pen (``tool.kind = "none"``) the surface never collides
 (``contype = conaffinity = 0``): the tool traces *on* it without contact
 forces. With the pen it is a real surface the tip touches (contact bit
-:data:`~sawyer_trace.tool.CONTACT_BIT`, which nothing of the robot has):
+:data:`~sawyer_trace.surface.CONTACT_BIT`, which nothing of the robot has):
 
 * image sources: the photo on a 1 cm board (a box whose top face is the image plane);
 * parametric shapes and CSV paths: a white board in the mapping plane under the shape;
@@ -28,23 +28,26 @@ forces. With the pen it is a real surface the tip touches (contact bit
   cell by cell and the cell edges drag a sliding tip (docs/drawing.md); with
   ``"hfield"`` the tip collides with the height field itself.
 
-:func:`contact_surface` is the same surface as geometry for the planner
-(:class:`~sawyer_trace.tool.PlaneSurface` or :class:`~sawyer_trace.tool.HeightSurface`).
+:func:`sawyer_trace.surface.contact_surface` is the same surface as geometry for the planner
+(:class:`~sawyer_trace.surface.PlaneSurface` or :class:`~sawyer_trace.surface.HeightSurface`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from sawyer_trace.errors import UserError
+from sawyer_trace.model.profile import RobotProfile
 from sawyer_trace.names import FLOOR, GEOM_GROUP_SURFACE, IMAGE_PLANE, SURFACE, WRIST_CAMERA
+from sawyer_trace.pathtypes import Kind, TaskPath
+from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.rotations import look_at_quat, mat_to_quat, quat_to_mat
-from sawyer_trace.tool import CONTACT_BIT, HeightSurface, PlaneSurface
+from sawyer_trace.scenario import Scenario
+from sawyer_trace.surface import CONTACT_BIT, contact_surface, plane_frame, surface_height
 
 #: Grid spacing of the membrane's height field when the pen draws on it (m).
 HFIELD_SPACING = 0.001
@@ -55,12 +58,6 @@ BOARD_THICKNESS = 0.01
 #: Name of the membrane's contact patch (a mocap body and its box) and the box's half sizes (m).
 PATCH = "surface:patch"
 PATCH_HALF = (0.01, 0.01, 0.001)
-
-if TYPE_CHECKING:
-    from sawyer_trace.model.profile import RobotProfile
-    from sawyer_trace.pathtypes import TaskPath
-    from sawyer_trace.scenario import Scenario
-
 
 # ------------------------------------------------------------------------------- the world
 
@@ -173,18 +170,11 @@ def _collide(geom) -> None:
     geom.condim = 3
 
 
-def _plane_frame(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    u = np.asarray(scenario.mapping.u_axis, dtype=float)
-    v = np.asarray(scenario.mapping.v_axis, dtype=float)
-    rotation = np.column_stack([u, v, np.cross(u, v)])
-    return rotation, mat_to_quat(rotation)
-
-
 def _add_board(spec: mujoco.MjSpec, scenario: Scenario, task_path) -> str:
     """A white board in the mapping plane under the shape, 2 cm beyond the trace points on every side."""
-    rotation, quat = _plane_frame(scenario)
+    rotation, quat = plane_frame(scenario.mapping)
     anchor = contact_surface(scenario, task_path).point  # a point of the board's top face
-    local = (np.asarray(task_path.position)[np.asarray(task_path.kind) == 2] - anchor) @ rotation
+    local = (np.asarray(task_path.position)[np.asarray(task_path.kind) == Kind.TRACE] - anchor) @ rotation
     lo, hi = local.min(axis=0)[:2] - 0.02, local.max(axis=0)[:2] + 0.02
     centre = anchor + rotation @ np.r_[(lo + hi) / 2, -BOARD_THICKNESS / 2]
     board = spec.worldbody.add_geom(name="board", type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -206,21 +196,6 @@ def membrane_hfield(reference, spacing: float = HFIELD_SPACING,
     return gx, gy, surface_height(reference)(gx, gy)
 
 
-def surface_height(reference):
-    """The membrane's height, extended beyond its footprint by its boundary value (the box floor)."""
-    floor = float(np.nanmin(reference.grid_z))
-    x0, x1 = float(reference.grid_x.min()), float(reference.grid_x.max())
-    y0, y1 = float(reference.grid_y.min()), float(reference.grid_y.max())
-
-    def height(x, y):
-        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-        inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
-        z = reference.height(np.clip(x, x0, x1), np.clip(y, y0, y1))
-        return np.where(inside, np.nan_to_num(z, nan=floor), floor)
-
-    return height
-
-
 def add_contact_patch(spec: mujoco.MjSpec) -> None:
     """The membrane as the tip feels it: a thin box on a mocap body whose top face the run keeps tangent to the
     analytic surface at the planned contact point, every step (:meth:`sawyer_trace.tool.PenSetup.patch_pose`).
@@ -231,24 +206,6 @@ def add_contact_patch(spec: mujoco.MjSpec) -> None:
     _collide(box)
 
 
-def contact_surface(scenario: Scenario, task_path):
-    """The surface the pen draws on, as geometry for the planner (matches :func:`add_tracing_surface`)."""
-    from sawyer_trace.paths.reference import SurfaceReference
-
-    kind = scenario.source.kind
-    reference = getattr(task_path, "reference", None)
-    if kind == "membrane" and isinstance(reference, SurfaceReference):
-        return HeightSurface(surface_height(reference))
-    rotation, _ = _plane_frame(scenario)
-    if kind == "image":
-        point = np.asarray(scenario.mapping.origin, dtype=float)
-    elif kind in ("circle", "rectangle", "spiral"):
-        point = np.asarray(scenario.source.shape.centre, dtype=float)
-    else:  # CSV, SVG, text: the board lies under the path's first trace point, in the mapping plane
-        point = np.asarray(task_path.position)[np.asarray(task_path.kind) == 2][0]
-    return PlaneSurface(point=point, normal=rotation[:, 2].copy())
-
-
 def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: TaskPath,
                         image_file: str | Path | None = None) -> str | None:
     """Add the scenario's surface to ``spec``; returns the geom name (``image_plane``, ``surface``, ``board``)
@@ -256,8 +213,6 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
 
     The image is ``image_file`` (default: ``scenario.source.image``, already absolute after validation).
     """
-    from sawyer_trace.paths.reference import SurfaceReference
-
     kind = scenario.source.kind
     pen = scenario.tool.kind == "pen"
     if kind == "image":

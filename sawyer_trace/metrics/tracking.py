@@ -28,7 +28,7 @@ With the pen (``tool.kind = "pen"``) :class:`ContactMetrics` adds the
 ``contact`` keys of ``summary.json`` (documented in docs/drawing.md): the
 normal force against ``control.contact_force`` on trace steps (the touch-down
 and lift-off ramps lie outside them), steps over ``tool.max_force``, the ink
-(:class:`~sawyer_trace.record.ink.InkTrace`) against the reference shape
+(:class:`~sawyer_trace.metrics.ink.InkTrace`) against the reference shape
 (coverage, gaps and spill within :data:`INK_TOLERANCE`), touch-downs and
 lift-offs against the plan, and the tracking error split into its part along
 the surface (tangential) and across it (normal).
@@ -41,8 +41,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sawyer_trace.paths.reference import PolylineIndex, PolylineReference
+from sawyer_trace.metrics.contact import ContactMetrics
+from sawyer_trace.metrics.stats import Stat
 from sawyer_trace.plan import Plan, trace_steps
+from sawyer_trace.reference import PolylineReference
 from sawyer_trace.rotations import quat_angles
 from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
@@ -52,36 +54,17 @@ BATCH = 8
 
 
 @dataclass
-class _Stat:
-    """Running sum of squares, count and maximum of a non-negative quantity."""
-
-    sum_sq: float = 0.0
-    count: int = 0
-    max: float = 0.0
-
-    def add(self, values: np.ndarray) -> None:
-        if len(values):
-            self.sum_sq += float(np.dot(values, values))
-            self.count += len(values)
-            self.max = max(self.max, float(values.max()))
-
-    @property
-    def rms(self) -> float:
-        return math.sqrt(self.sum_sq / self.count) if self.count else 0.0
-
-
-@dataclass
 class RunMetrics(SimSubscriber):
     """Accumulates the fidelity metrics of a run (a :class:`~sawyer_trace.simtypes.SimSubscriber`)."""
 
     joint_names: tuple[str, ...]
     effort_limits: np.ndarray
     plan: Plan | None = None
-    tracking: _Stat = field(default_factory=_Stat)
-    orientation: _Stat = field(default_factory=_Stat)
-    trace: _Stat = field(default_factory=_Stat)
-    trace_plan: _Stat = field(default_factory=_Stat)
-    trace_orientation: _Stat = field(default_factory=_Stat)
+    tracking: Stat = field(default_factory=Stat)
+    orientation: Stat = field(default_factory=Stat)
+    trace: Stat = field(default_factory=Stat)
+    trace_plan: Stat = field(default_factory=Stat)
+    trace_orientation: Stat = field(default_factory=Stat)
     joint_sum_sq: np.ndarray | None = None
     joint_max: np.ndarray | None = None
     torque_peak: np.ndarray | None = None
@@ -221,7 +204,7 @@ class RunMetrics(SimSubscriber):
         """The largest symmetric Hausdorff distance (m) between a traced boundary and its shape, or None.
 
         Per boundary, the symmetric Hausdorff distance of the traced path (an open polyline) and the boundary
-        (:meth:`~sawyer_trace.paths.reference.PolylineReference.hausdorff`), from its two halves kept while
+        (:meth:`~sawyer_trace.reference.PolylineReference.hausdorff`), from its two halves kept while
         the run went: the largest distance of a traced point to the boundary, and of a boundary vertex to the
         traced path.
         """
@@ -281,144 +264,3 @@ class RunMetrics(SimSubscriber):
                                      # the reached waypoints are the plan's, in plan order, none skipped
                                      "in_order": self.reached == planned[:len(self.reached)]}
         return summary
-
-
-#: Ink within this distance of the reference covers it; farther, it is spill (m).
-INK_TOLERANCE = 0.0005
-#: The reference and the ink are judged at points this far apart along them (m).
-JUDGE_SPACING = 0.0001
-
-
-def densify(polyline: np.ndarray, closed: bool, spacing: float = JUDGE_SPACING) -> tuple[np.ndarray, np.ndarray]:
-    """Points along a polyline at most ``spacing`` apart (its vertices included) and the length each stands for
-    (half of each neighbouring piece): ``(points (P, 3), weights (P,))``."""
-    line = np.asarray(polyline, dtype=float)
-    if closed:
-        line = np.vstack([line, line[:1]])
-    if len(line) < 2:
-        return line, np.zeros(len(line))
-    lengths = np.linalg.norm(np.diff(line, axis=0), axis=1)
-    counts = np.maximum(1, np.ceil(lengths / spacing).astype(np.int64))  # pieces per segment
-    segment = np.repeat(np.arange(len(counts)), counts)
-    fraction = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) / counts[segment]
-    points = np.vstack([line[segment] + (line[segment + 1] - line[segment]) * fraction[:, None], line[-1:]])
-    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    weights = np.r_[steps, 0.0] / 2 + np.r_[0.0, steps] / 2
-    if closed:  # the last point is the first again
-        weights[0] += weights[-1]
-        points, weights = points[:-1], weights[:-1]
-    return points, weights
-
-
-def uncovered_runs(covered: np.ndarray, weights: np.ndarray, closed: bool) -> list[float]:
-    """Lengths (m) of the maximal stretches of uncovered points along a densified curve (wrapping if closed)."""
-    if covered.all():
-        return []
-    if closed and not covered.any():
-        return [float(weights.sum())]
-    if closed:  # start the walk at a covered point so no run is cut in two by the wrap
-        start = int(np.flatnonzero(covered)[0])
-        covered, weights = np.roll(covered, -start), np.roll(weights, -start)
-    runs, current, inside = [], 0.0, False
-    for c, w in zip(covered, weights):
-        if not c:
-            current += w
-            inside = True
-        elif inside:
-            runs.append(current)
-            current, inside = 0.0, False
-    if inside:
-        runs.append(current)
-    return runs
-
-
-class ContactMetrics:
-    """Force, ink and contact events of a run with the pen (fed by :class:`RunMetrics`)."""
-
-    def __init__(self, context: SimContext):
-        from sawyer_trace.record.ink import InkTrace
-
-        scenario = context.scenario
-        self.plan = context.plan
-        self.setpoint = float(scenario.control.contact_force)
-        self.max_force = float(scenario.tool.max_force)
-        self.ink = InkTrace(scenario.tool.ink_threshold)
-        self.force_error = _Stat()
-        self.over_limit = 0
-        self.tangential = _Stat()
-        self.normal = _Stat()
-        self.peak_force = 0.0
-        path = self.plan.task_path
-        from sawyer_trace.scene import contact_surface
-
-        self.surface = contact_surface(scenario, path)
-        self.curves, self.closed = self._reference_curves(path)
-        index = np.asarray(self.plan.ik.index)
-        trace = np.asarray(path.kind)[index] == 2
-        self.planned_touchdowns = len(np.unique(np.asarray(path.segment)[index][trace]))
-
-    @staticmethod
-    def _reference_curves(path) -> tuple[list[np.ndarray], list[bool]]:
-        """The curves the ink should cover: the boundaries of a polyline reference; on a surface the traced
-        paths themselves (the contact points of each boundary's trace waypoints)."""
-        reference = path.reference
-        if isinstance(reference, PolylineReference):
-            return [np.asarray(b) for b in reference.boundaries], list(reference.closed)
-        kind, seg = np.asarray(path.kind), np.asarray(path.segment)
-        contact = np.asarray(getattr(path, "contact", path.position))
-        curves = [contact[(kind == 2) & (seg == b)] for b in np.unique(seg[kind == 2])]
-        return curves, [False] * len(curves)
-
-    def on_chunk(self, chunk: StateChunk) -> None:
-        force = chunk.contact_force
-        if force is None:
-            return
-        self.ink.on_chunk(chunk)
-        self.over_limit += int(np.count_nonzero(force > self.max_force))
-        self.peak_force = max(self.peak_force, float(force.max(initial=0.0)))
-        on_trace = trace_steps(self.plan, chunk.waypoint)
-        if not on_trace.any():
-            return
-        self.force_error.add(np.abs(force[on_trace] - self.setpoint))
-        error = chunk.ee_pos[on_trace] - chunk.ref_ee_pos[on_trace]
-        normals = self.surface.normals(chunk.ref_ee_pos[on_trace])
-        along = np.einsum("ij,ij->i", error, normals)
-        self.normal.add(np.abs(along))
-        self.tangential.add(np.linalg.norm(error - along[:, None] * normals, axis=1))
-
-    def ink_against_reference(self) -> dict:
-        """Coverage, gaps and spill of the ink against the reference curves (see the module docstring)."""
-        strokes = [s for s in self.ink.strokes if len(s)]
-        total = covered_length = 0.0
-        runs: list[float] = []
-        ink_index = PolylineIndex(strokes, [False] * len(strokes)) if strokes else None
-        for curve, closed in zip(self.curves, self.closed):
-            points, weights = densify(curve, closed)
-            total += float(weights.sum())
-            if ink_index is None:
-                covered = np.zeros(len(points), dtype=bool)
-            else:
-                covered = ink_index.distance(points) <= INK_TOLERANCE
-            covered_length += float(weights[covered].sum())
-            runs.extend(uncovered_runs(covered, weights, closed))
-        spill_length = ink_length = 0.0
-        if strokes:
-            reference_index = PolylineIndex(self.curves, self.closed)
-            for stroke in strokes:
-                points, weights = densify(stroke, False)
-                ink_length += float(weights.sum())
-                spill_length += float(weights[reference_index.distance(points) > INK_TOLERANCE].sum())
-        return {"coverage": covered_length / total if total > 0 else 0.0, "gaps": len(runs),
-                "longest_gap_mm": max(runs, default=0.0) * 1e3,
-                "spill": spill_length / ink_length if ink_length > 0 else 0.0, "ink_length_mm": ink_length * 1e3}
-
-    def summary(self) -> dict:
-        out = {"setpoint_n": self.setpoint, "force_rms_error_n": self.force_error.rms,
-               "force_max_error_n": self.force_error.max, "force_samples": self.force_error.count,
-               "peak_force_n": self.peak_force, "over_limit_steps": self.over_limit,
-               "touchdowns": self.ink.touchdowns, "liftoffs": self.ink.liftoffs,
-               "planned_touchdowns": self.planned_touchdowns,
-               "tangential_rms_mm": self.tangential.rms * 1e3, "tangential_max_mm": self.tangential.max * 1e3,
-               "normal_rms_mm": self.normal.rms * 1e3}
-        out.update(self.ink_against_reference())
-        return out
