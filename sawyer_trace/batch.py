@@ -43,7 +43,6 @@ from sawyer_trace.errors import UserError
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
-from sawyer_trace.world import add_tracing_surface
 from sawyer_trace.sim import (
     ChunkResult,
     Simulation,
@@ -52,6 +51,7 @@ from sawyer_trace.sim import (
     _TrajectoryEvents,
 )
 from sawyer_trace.simtypes import SimContext, SimOutcome
+from sawyer_trace.world import add_tracing_surface
 
 
 class _Member:

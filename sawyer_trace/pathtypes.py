@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
+
 import numpy as np
 
 from sawyer_trace.reference import PolylineReference, SurfaceReference

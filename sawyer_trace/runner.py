@@ -28,6 +28,7 @@ from pathlib import Path
 
 from sawyer_trace.atomic import atomic_open, prepare_folder, remove_stale_temporaries
 from sawyer_trace.control import Plant, build_plant
+from sawyer_trace.cores import Parallelism
 from sawyer_trace.errors import UserError
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.model import Robot, load_robot
@@ -36,10 +37,10 @@ from sawyer_trace.plan import Plan, plan_path, write_plan
 from sawyer_trace.progress import Progress
 from sawyer_trace.record import make_recorders
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
-from sawyer_trace.world import add_tracing_surface
 from sawyer_trace.sim import simulate
 from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber, StateChunk
 from sawyer_trace.tool import TIP_SITE, add_pen, setup_pen
+from sawyer_trace.world import add_tracing_surface
 
 
 @dataclass
@@ -110,14 +111,16 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
 
 
 def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool = True, record: bool = True,
-                 extra_subscribers: Sequence[SimSubscriber] = (), live=None) -> RunResult:
+                 extra_subscribers: Sequence[SimSubscriber] = (), live=None,
+                 parallel: Parallelism = Parallelism()) -> RunResult:
     """Plan and simulate ``loaded.scenario``; write the summary, resolved scenario and recordings to ``out_dir``.
 
     Everything from opening the recorders to the last file is one guarded region: whatever fails
     there (a full disk, an interrupt, a bug) closes every recorder, leaves complete files or none
     and no temporary files, and propagates (a failed write as :class:`~sawyer_trace.errors.WriteFailed`).
     ``summary.json`` is written last, so a folder holding one holds the whole run. ``live``: a
-    :class:`~sawyer_trace.record.live.LiveServer` that serves the recording's channels meanwhile.
+    :class:`~sawyer_trace.record.live.LiveServer` that serves the recording's channels meanwhile. ``parallel``:
+    how the run may use the cores (a second simulation thread, render workers); the outputs do not depend on it.
     """
     scenario = loaded.scenario
     out_dir = Path(out_dir)

@@ -14,8 +14,8 @@
 """
 
 from sawyer_trace.paths.build import build_task_path, summary
-from sawyer_trace.reference import PolylineReference, SurfaceReference, symmetric_hausdorff
 from sawyer_trace.pathtypes import Kind, TaskPath
+from sawyer_trace.reference import PolylineReference, SurfaceReference, symmetric_hausdorff
 
 __all__ = ["build_task_path", "summary", "Kind", "TaskPath", "PolylineReference", "SurfaceReference",
            "symmetric_hausdorff"]

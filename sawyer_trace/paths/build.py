@@ -40,9 +40,9 @@ from sawyer_trace.paths.order import (
     joint_time_order,
     nearest_order,
 )
-from sawyer_trace.reference import PolylineReference
 from sawyer_trace.paths.resample import orient, resample
 from sawyer_trace.pathtypes import Kind, TaskPath
+from sawyer_trace.reference import PolylineReference
 from sawyer_trace.resources import resolve_data_path
 from sawyer_trace.scenario import Scenario
 

@@ -25,9 +25,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sawyer_trace.reference import PolylineReference, SurfaceReference
 from sawyer_trace.paths.resample import rotate_to_start
 from sawyer_trace.pathtypes import Kind, TaskPath
+from sawyer_trace.reference import PolylineReference, SurfaceReference
 from sawyer_trace.scenario import MappingConfig
 
 
