@@ -2,8 +2,8 @@
 
 Pipeline (each stage takes and returns plain data)::
 
-    load_scenario -> build_task_path -> plan_path -> simulate -> summary.json, run.mcap, video.mp4, plots/
-      Scenario        TaskPath           Plan         StateChunk / SimEvent -> subscribers
+    load_scenario -> plan_scenario (robot, path, order, IK, trajectory) -> simulate -> summary.json, run.mcap, ...
+      Scenario       PlannedRun (.plan: Plan)                              StateChunk / SimEvent -> subscribers
 
 From Python, the whole run in two calls::
 
@@ -12,8 +12,8 @@ From Python, the whole run in two calls::
     result = st.run_scenario(loaded, "runs/circle")
     result.summary["tracking"]["rms_mm"]
 
-or stage by stage: :func:`build_task_path`, :func:`load_robot`, :func:`plan_path`,
-:func:`prepare_run`, :func:`simulate` (see ``docs/api.md``).
+or stage by stage: :func:`build_task_path` (or :func:`plan_task_path` for orders that need the robot),
+:func:`load_robot`, :func:`plan_path`, :func:`prepare_run`, :func:`simulate` (see ``docs/api.md``).
 
 Conventions: SI units (m, rad, s, N*m); quaternions in MuJoCo order (w, x, y, z);
 joint vectors in MuJoCo ``qpos`` order. Bad input raises :class:`UserError`
@@ -52,7 +52,10 @@ _EXPORTS: dict[str, str] = {
     "RobotProfile": "sawyer_trace.model",
     # planning: IK and trajectory
     "plan_path": "sawyer_trace.plan",
-    "plan_scenario": "sawyer_trace.plan",
+    "plan_scenario": "sawyer_trace.pipeline",
+    "plan_task_path": "sawyer_trace.pipeline",
+    "PlannedRun": "sawyer_trace.pipeline",
+    "PlannedPath": "sawyer_trace.pipeline",
     "write_plan": "sawyer_trace.plan",
     "Plan": "sawyer_trace.plan",
     "Waypoints": "sawyer_trace.plan",
@@ -121,7 +124,8 @@ if TYPE_CHECKING:  # static checkers and IDEs see the real objects
     )
     from sawyer_trace.paths import build_task_path
     from sawyer_trace.pathtypes import Kind, TaskPath
-    from sawyer_trace.plan import Plan, Waypoints, plan_path, plan_scenario, write_plan
+    from sawyer_trace.pipeline import PlannedPath, PlannedRun, plan_scenario, plan_task_path
+    from sawyer_trace.plan import Plan, Waypoints, plan_path, write_plan
     from sawyer_trace.record import make_recorders
     from sawyer_trace.record.reader import Recording, load_recording
     from sawyer_trace.runner import RunResult, RunSetup, format_summary, prepare_run, run_scenario

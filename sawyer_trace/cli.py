@@ -142,14 +142,16 @@ def _add_waypoints(sub) -> argparse.ArgumentParser:
 
 def _cmd_waypoints(args: argparse.Namespace) -> int:
     from sawyer_trace.paths import summary
-    from sawyer_trace.paths.build import build_task_path_ordered
+    from sawyer_trace.paths.csvfile import write_task_path_csv
+    from sawyer_trace.pipeline import plan_task_path
     from sawyer_trace.scenario import load_scenario
 
     loaded = load_scenario(args.scenario, args.overrides)
-    path, order = build_task_path_ordered(loaded.scenario, loaded.base_dir)
-    out = path.to_csv(args.output)
+    planned = plan_task_path(loaded.scenario, source=loaded.source)
+    path, order = planned.task_path, planned.order
+    out = write_task_path_csv(path, args.output)
     print(f"wrote {out}: {summary(path)}")
-    if order is not None and order.method == "joint_time" and len(order.order) > 1:
+    if order.method == "joint_time" and len(order.order) > 1:
         print(order.describe())
     return 0
 
@@ -171,11 +173,12 @@ def _add_plan(sub) -> argparse.ArgumentParser:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from sawyer_trace.plan import plan_scenario, write_plan
+    from sawyer_trace.pipeline import plan_scenario
+    from sawyer_trace.plan import write_plan
     from sawyer_trace.scenario import load_scenario
 
     loaded = load_scenario(args.scenario, args.overrides)
-    plan = plan_scenario(loaded.scenario, loaded.base_dir, source=loaded.source)
+    plan = plan_scenario(loaded.scenario, source=loaded.source).plan
     sample = plan.sample()
     print(plan.summary(sample))
     out = write_plan(plan, args.output, sample)

@@ -46,10 +46,14 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from sawyer_trace.atomic import atomic_open
 from sawyer_trace.errors import UserError
+from sawyer_trace.ik import CONTACT_TOLERANCE
+from sawyer_trace.model import load_robot, load_sawyer
+from sawyer_trace.scenario import load_scenario, read_toml
 
 FORMATS = ("intera", "ros2", "csv")
 ARM_JOINTS = tuple(f"right_j{i}" for i in range(7))
@@ -173,8 +177,6 @@ def read_plan(source: str | Path) -> PlanSamples:
 def _scenario_acceleration(scenario_file: Path | None) -> float | None:
     if scenario_file is None:
         return None
-    from sawyer_trace.scenario import read_toml
-
     value = read_toml(scenario_file).get("trajectory", {}).get("acceleration_limit")
     return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
@@ -212,11 +214,7 @@ def _first(mask: np.ndarray) -> tuple[int, int] | None:
 def plan_robot(plan: PlanSamples):
     """The robot to check against: the run's own when its scenario.toml names a URDF or MJCF in ``[robot]``,
     else the embedded Sawyer."""
-    from sawyer_trace.model import load_robot, load_sawyer
-
     if plan.scenario_file is not None:
-        from sawyer_trace.scenario import load_scenario, read_toml
-
         robot_table = read_toml(plan.scenario_file).get("robot", {})
         if isinstance(robot_table, dict) and (robot_table.get("urdf") or robot_table.get("mjcf")):
             scenario = load_scenario(plan.scenario_file).scenario
@@ -264,10 +262,6 @@ def check_trajectory(plan: PlanSamples, acceleration_limit: float, robot=None) -
 def first_self_collision(robot, plan: PlanSamples, limit_index: int | None = None) -> tuple[int, str] | None:
     """The first plan sample (every :data:`COLLISION_INTERVAL` s, and up to ``limit_index``) where two robot
     bodies penetrate, as ``(index, message)``; None if there is none."""
-    import mujoco
-
-    from sawyer_trace.ik import CONTACT_TOLERANCE
-
     model = robot.model
     data = mujoco.MjData(model)
     names = list(robot.joint_names)

@@ -1,7 +1,5 @@
 """Plan a scenario: task-space path → IK → timed joint trajectory, as one plain :class:`Plan`.
 
-``trace_segments`` is re-exported from :mod:`sawyer_trace.pathtypes`.
-
 The closed-loop stage consumes the :class:`Plan` directly (its trajectory is
 evaluable at any time); ``sawyer-trace plan`` writes it as ``plan.npz``:
 
@@ -25,7 +23,6 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,14 +30,13 @@ from sawyer_trace import ik_compiled
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.errors import UserError
 from sawyer_trace.ik import IKResult, PathIK, UnreachableWaypoints
+from sawyer_trace.model import Robot
 from sawyer_trace.names import HEAD_PAN
 from sawyer_trace.pathtypes import Kind, TaskPath, trace_segments
 from sawyer_trace.progress import Progress
-from sawyer_trace.scenario import IKConfig, Scenario, TrajectoryConfig
+from sawyer_trace.scenario import IKConfig, TrajectoryConfig
+from sawyer_trace.tool import ContactPath
 from sawyer_trace.trajectory import JointTrajectory, TrajectorySample, time_path
-
-if TYPE_CHECKING:
-    from sawyer_trace.model import Robot
 
 
 @dataclass(frozen=True)
@@ -59,11 +55,6 @@ class Waypoints:
     kind: np.ndarray
     segment: np.ndarray
     time: np.ndarray
-
-    @classmethod
-    def from_plan(cls, plan: Plan) -> Waypoints:
-        """Same as :meth:`Plan.waypoints`."""
-        return plan.waypoints()
 
     def trace_bounds(self) -> list[tuple[int, int, int]]:
         """``(segment, first, last)`` plan positions of each traced boundary's trace waypoints."""
@@ -141,21 +132,16 @@ def trace_steps(plan: Plan, waypoint: np.ndarray) -> np.ndarray:
     return along[np.asarray(waypoint, dtype=np.int64)]
 
 
-def _contact_timing(task_path, index: np.ndarray) -> dict:
+def _contact_timing(task_path: TaskPath, index: np.ndarray) -> dict:
     """The pen's force ramps (a :class:`sawyer_trace.tool.ContactPath`): segment minimum durations and rests,
     over the reachable waypoints ``index``."""
-    min_time = getattr(task_path, "min_time", None)
-    if min_time is None:
+    if not isinstance(task_path, ContactPath) or task_path.min_time is None:
         return {}
+    min_time = task_path.min_time
     # a segment between reachable waypoints spans the path's segments in between: the longest minimum counts
     spans = np.maximum.reduceat(np.r_[np.asarray(min_time, dtype=float), 0.0], index)[:-1] if len(index) > 1 \
         else np.zeros(0)
     return {"min_durations": spans, "rests": np.asarray(task_path.rest)[index]}
-
-
-def path_ik(robot: Robot, config: IKConfig) -> PathIK:
-    """The IK solver a scenario's ``[ik]`` section describes (same as ``PathIK(robot, config)``)."""
-    return PathIK(robot, config)
 
 
 def start_configuration(robot: Robot, ik_config: IKConfig) -> np.ndarray:
@@ -210,23 +196,6 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
     return Plan(task_path=task_path, ik=result, trajectory=trajectory, joint_names=tuple(robot.joint_names),
                 velocity_limits=vmax, acceleration_limits=amax,
                 sample_rate=trajectory_config.sample_rate or 1.0 / float(robot.model.opt.timestep))
-
-
-def plan_scenario(scenario: Scenario, base_dir: str | Path | None = None, *, source: str | None = None,
-                  progress: bool = True) -> Plan:
-    """Build the scenario's task path and plan it on the scenario's robot (``[robot]``, with the joint
-    damping, armature and timestep of ``[sim]``); ``source`` names the scenario file in error messages.
-    ``base_dir`` is accepted for compatibility: a validated scenario's paths are absolute already."""
-    from sawyer_trace.model import load_robot
-    from sawyer_trace.paths import build_task_path
-    from sawyer_trace.tool import setup_pen
-
-    task_path = build_task_path(scenario, base_dir)
-    robot = load_robot(scenario.robot, scenario.sim, source=source)
-    pen = setup_pen(scenario, robot, task_path, source)  # with the pen: its rest tip is planned, pressing
-    if pen is not None:
-        robot, task_path = pen.robot, pen.task_path
-    return plan_path(robot, task_path, scenario.ik, scenario.trajectory, progress=progress, source=source)
 
 
 def write_plan(plan: Plan, destination: str | Path, sample: TrajectorySample | None = None) -> Path:

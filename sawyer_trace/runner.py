@@ -31,15 +31,15 @@ from sawyer_trace.control import Plant, build_plant
 from sawyer_trace.cores import Parallelism
 from sawyer_trace.errors import UserError
 from sawyer_trace.metrics import RunMetrics
-from sawyer_trace.model import Robot, load_robot
-from sawyer_trace.paths import build_task_path
-from sawyer_trace.plan import Plan, plan_path, write_plan
+from sawyer_trace.model import Robot
+from sawyer_trace.pipeline import plan_scenario
+from sawyer_trace.plan import Plan, write_plan
 from sawyer_trace.progress import Progress
 from sawyer_trace.record import make_recorders
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
 from sawyer_trace.sim import simulate
 from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber, StateChunk
-from sawyer_trace.tool import TIP_SITE, add_pen, setup_pen
+from sawyer_trace.tool import TIP_SITE, add_pen
 from sawyer_trace.world import add_tracing_surface
 
 
@@ -87,22 +87,18 @@ class RunSetup:
 
 
 def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
-    """Robot (``[robot]``, with the joint damping, armature, timestep of ``[sim]``), path, plan, scene with
-    the tracing surface, and the plant, for ``loaded.scenario``. Bad input raises UserError."""
+    """The scenario planned by the one pipeline (:func:`sawyer_trace.pipeline.plan_scenario`: robot, path, plan),
+    the scene with the tracing surface (and the pen), and the plant, for ``loaded.scenario``. Bad input raises
+    UserError."""
     scenario = loaded.scenario
-    robot = load_robot(scenario.robot, scenario.sim, source=loaded.source)
-    task_path = build_task_path(scenario)
-    pen = setup_pen(scenario, robot, task_path, loaded.source)  # the pen: its tip is the end effector, the path presses
-    hand = robot.ee_site
-    if pen is not None:
-        robot, task_path = pen.robot, pen.task_path
-    plan = plan_path(robot, task_path, scenario.ik, scenario.trajectory, progress=progress, source=loaded.source)
+    planned = plan_scenario(scenario, source=loaded.source, progress=progress)
+    robot, plan, pen = planned.plan_robot, planned.plan, planned.path.pen
     spec = robot.spec.copy()
-    add_tracing_surface(spec, scenario, task_path)
+    add_tracing_surface(spec, scenario, plan.task_path)
     if pen is None:
         plant = build_plant(spec, robot.ee_site, robot.effort_limits, plan.waypoint_q[0], scenario.control)
-    else:
-        add_pen(spec, hand, scenario.tool)
+    else:  # the pen hangs at the hand; its tip is the end effector
+        add_pen(spec, planned.robot.ee_site, scenario.tool)
         plant = build_plant(spec, TIP_SITE, robot.effort_limits, plan.waypoint_q[0], scenario.control,
                             contact=pen.feedforward(), reference_pose=pen.reference_pose, patch_pose=pen.patch_pose)
     context = SimContext(robot=robot, model=plant.model, plan=plan, scenario=scenario, timestep=plant.timestep,

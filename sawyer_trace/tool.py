@@ -35,12 +35,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sawyer_trace.errors import UserError
 from sawyer_trace.kinematics import site_poses
+from sawyer_trace.model import Robot
 from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.rotations import matrices_to_quats
 from sawyer_trace.scenario import ControlConfig, ToolConfig
-from sawyer_trace.surface import CONTACT_BIT, contact_surface
+from sawyer_trace.surface import CONTACT_BIT, HeightSurface, PlaneSurface
 
 #: Names of the pen's elements in the model.
 SLIDE_JOINT = "pen:slide"
@@ -174,7 +174,7 @@ def add_pen(spec: mujoco.MjSpec, ee_site: str, config: ToolConfig) -> None:
                     objtype=mujoco.mjtObj.mjOBJ_JOINT)
 
 
-def ik_robot(robot, config: ToolConfig):
+def ik_robot(robot: Robot, config: ToolConfig) -> Robot:
     """The robot the IK and the trajectory plan with: the same joints, ``pen:tip_rest`` as its end effector."""
     spec = robot.spec.copy()
     add_rest_site(spec, robot.ee_site, config)
@@ -353,10 +353,10 @@ class PenSetup:
     """What a run with the pen plans and simulates with: ``robot`` for the IK (end effector ``pen:tip_rest``),
     the drawing ``task_path`` (a :class:`ContactPath`), the ``pen`` and the ``surface`` geometry."""
 
-    robot: object
+    robot: Robot
     task_path: ContactPath
     pen: Pen
-    surface: object
+    surface: PlaneSurface | HeightSurface
 
     def _rest_tips(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rest tip positions (K, 3), rotations (K, 3, 3) and how far each must slide back onto the surface (K,)
@@ -402,20 +402,11 @@ class PenSetup:
         return ContactFeedforward(self.pen, self.surface, self.robot.model)
 
 
-def setup_pen(scenario, robot, task_path: TaskPath, source: str | None = None) -> PenSetup | None:
-    """The pen of ``scenario`` (None for ``tool.kind = "none"``): the IK robot and the drawing path; ``source``
-    names the scenario file in errors."""
-    if scenario.tool.kind != "pen":
-        return None
-    if scenario.source.kind == "membrane" and not scenario.source.membrane.follow_surface:
-        raise UserError("the pen draws on the membrane only along it: MATLAB's chords cut through the surface; "
-                        "set source.membrane.follow_surface = true", file=source,
-                        field="source.membrane.follow_surface")
-    if scenario.control.mode == "supervisor":
-        raise UserError("the pen draws in trajectory mode only: the supervisor's tolerance would be measured at a "
-                        "tip that rests in the felt, deeper than the tolerance; use control.mode = \"trajectory\"",
-                        file=source, field="control.mode")
-    surface = contact_surface(scenario, task_path)
-    pen = Pen(scenario.tool)
-    path = contact_path(task_path, surface, pen, scenario.control, scenario.trajectory.trace_speed)
-    return PenSetup(robot=ik_robot(robot, scenario.tool), task_path=path, pen=pen, surface=surface)
+def setup_pen(tool: ToolConfig, control: ControlConfig, trace_speed: float, surface: PlaneSurface | HeightSurface,
+              robot: Robot, task_path: TaskPath) -> PenSetup:
+    """The pen of a run: ``robot`` the robot the IK plans with (:func:`ik_robot`: the pen's rest tip as its end
+    effector), the drawing path pressing ``task_path``'s trace points on ``surface`` (:func:`contact_path`) with
+    the force of ``control`` at ``trace_speed`` (m/s)."""
+    pen = Pen(tool)
+    path = contact_path(task_path, surface, pen, control, trace_speed)
+    return PenSetup(robot=robot, task_path=path, pen=pen, surface=surface)

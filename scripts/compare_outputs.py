@@ -9,7 +9,8 @@ Each commit is checked out into a temporary git worktree and run from there with
 - ``plan.npz``, ``video.mp4``, ``ink.png`` and ``plots/*.png`` byte for byte,
 - ``run.mcap`` message by message (channel topic, schema, log and publish time, data) and attachment by
   attachment (name, media type, data), read back with the ``mcap`` package's own reader; its metadata
-  records with the wall-clock keys left out.
+  records with the wall-clock keys left out and the checkout's folder (in the resolved scenario's file
+  names) written as ``<ROOT>``.
 
 ``HEAD`` may be ``WORKTREE`` (the default): the checkout as it stands, uncommitted changes included.
 Prints one line a scene and exits 0 when every scene is identical, 1 otherwise.
@@ -42,8 +43,9 @@ def _strip_wall(obj):
     return obj
 
 
-def _mcap_digest(path: Path) -> dict[str, str]:
-    """One digest for the messages, one for the attachments, one for the metadata (wall clock aside)."""
+def _mcap_digest(path: Path, root: str) -> dict[str, str]:
+    """One digest for the messages, one for the attachments, one for the metadata (wall clock aside; the
+    checkout's folder ``root``, which the resolved scenario's file names hold, written as ``<ROOT>``)."""
     messages, attachments, metadata = hashlib.sha256(), hashlib.sha256(), hashlib.sha256()
     count = 0
     with open(path, "rb") as f:
@@ -61,12 +63,12 @@ def _mcap_digest(path: Path) -> dict[str, str]:
             clean = {k: v for k, v in meta.metadata.items() if not k.endswith(WALL_CLOCK_SUFFIXES)}
             if meta.name == "summary":
                 clean = {k: v for k, v in clean.items() if "wall" not in k}
-            metadata.update(json.dumps([meta.name, clean], sort_keys=True).encode())
+            metadata.update(json.dumps([meta.name, clean], sort_keys=True).replace(root, "<ROOT>").encode())
     return {"messages": f"{count}:{messages.hexdigest()}", "attachments": attachments.hexdigest(),
             "metadata": metadata.hexdigest()}
 
 
-def digest_run(folder: Path) -> dict[str, object]:
+def digest_run(folder: Path, root: str) -> dict[str, object]:
     out: dict[str, object] = {}
     summary = folder / "summary.json"
     if summary.exists():
@@ -78,7 +80,7 @@ def digest_run(folder: Path) -> dict[str, object]:
     for p in sorted((folder / "plots").glob("*.png")) if (folder / "plots").is_dir() else []:
         out[f"plots/{p.name}"] = hashlib.sha256(p.read_bytes()).hexdigest()
     if (folder / "run.mcap").exists():
-        out["run.mcap"] = _mcap_digest(folder / "run.mcap")
+        out["run.mcap"] = _mcap_digest(folder / "run.mcap", root)
     return out
 
 
@@ -100,7 +102,7 @@ def run_commit(rev: str, scenes: list[str], dest: Path) -> dict[str, dict[str, o
                                        "--quiet"], cwd=src, env=env, capture_output=True, text=True)
                 if proc.returncode != 0:
                     print(f"{rev} {scene}: exit {proc.returncode}: {proc.stderr.strip()[-400:]}", file=sys.stderr)
-                results[scene] = digest_run(out)
+                results[scene] = digest_run(out, str(src))
             return results
         finally:
             if rev != "WORKTREE":

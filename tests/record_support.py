@@ -15,7 +15,7 @@ from functools import lru_cache
 import mujoco
 import numpy as np
 
-from sawyer_trace.plan import plan_scenario
+from sawyer_trace.pipeline import plan_scenario
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
 
@@ -23,7 +23,7 @@ from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
 @lru_cache(maxsize=4)
 def circle_plan():
     loaded = load_scenario("circle")
-    return loaded, plan_scenario(loaded.scenario, loaded.base_dir, progress=False)
+    return loaded, plan_scenario(loaded.scenario, progress=False).plan
 
 
 @dataclass

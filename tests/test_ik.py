@@ -12,7 +12,6 @@ from conftest import tool_down_quat
 
 from sawyer_trace.ik import PathIK, UnreachableWaypoints, pose_steps, pose_targets, unexplained_joint_steps
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.plan import path_ik
 from sawyer_trace.scenario import IKConfig
 
 
@@ -110,7 +109,7 @@ def test_step_equals_mink_solve_ik(robot, orientation):
 
 
 def test_membrane_grid_converges_with_fk_on_target(robot, start):
-    ik = path_ik(robot, IKConfig())
+    ik = PathIK(robot, IKConfig())
     points = membrane_grid()
     quat = np.tile(tool_down_quat(), (len(points), 1))
     q_start = start.copy()

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.paths.order import joint_time_order, nearest_order, search
+from sawyer_trace.paths.order import nearest_order
+from sawyer_trace.stroke_order import joint_time_order, search
 from sawyer_trace.scenario import IKConfig
 
 TOOL_DOWN = np.array([0.0, 0.0, 1.0, 0.0])  # w, x, y, z: tool z axis along world -z

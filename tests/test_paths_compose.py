@@ -85,10 +85,10 @@ def test_clockwise_option_reverses_loops():
 def test_ordering_shortens_travel(coins):
     # greedy order: each next boundary starts at its point nearest the previous end; compare with
     # the travel of the same loops in image-contour order
-    from sawyer_trace.paths.build import image_loops
+    from sawyer_trace.paths import build_strokes
 
     loaded = load_scenario("coins")
-    loops, _ = image_loops(loaded.scenario, loaded.base_dir)
+    loops = build_strokes(loaded.scenario, loaded.base_dir).traces
     naive = sum(np.linalg.norm(b[0] - a[0]) for a, b in zip(loops[:-1], loops[1:]))
     ordered = sum(np.linalg.norm(coins.trace(b + 1)[0] - coins.trace(b)[-1]) for b in range(9))
     assert ordered < naive

@@ -12,13 +12,15 @@ from conftest import run_cli
 from sawyer_trace.ik import UnreachableWaypoints
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import Kind, build_task_path
-from sawyer_trace.plan import plan_path, plan_scenario, trace_segments
+from sawyer_trace.pathtypes import trace_segments
+from sawyer_trace.pipeline import plan_scenario
+from sawyer_trace.plan import plan_path
 from sawyer_trace.scenario import IKConfig, load_scenario
 
 
 def loaded_plan(name: str, *overrides: str):
     loaded = load_scenario(name, overrides)
-    return plan_scenario(loaded.scenario, loaded.base_dir, source=loaded.source, progress=False)
+    return plan_scenario(loaded.scenario, source=loaded.source, progress=False).plan
 
 
 @pytest.fixture(scope="module")

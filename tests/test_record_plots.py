@@ -18,7 +18,7 @@ from matplotlib.image import imread
 from record_support import circle_plan, feed, planned_run
 
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.plan import plan_scenario
+from sawyer_trace.pipeline import plan_scenario
 from sawyer_trace.record.plots import TRACED_COLOUR, PlotRecorder, save_figure
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.simtypes import StateChunk
@@ -112,7 +112,7 @@ def test_torque_panels_show_the_rows_and_the_limits(tmp_path):
 
 def test_membrane_run_plots_the_path_through_the_surface_points(tmp_path):
     loaded = load_scenario("membrane", ["mapping.approach_points=5"])
-    plan = plan_scenario(loaded.scenario, loaded.base_dir, progress=False)
+    plan = plan_scenario(loaded.scenario, progress=False).plan
     run = planned_run(loaded.scenario, plan, load_sawyer(), plan.trajectory.duration, chunk_steps=1000)
     recorder = _recorder(loaded.scenario, run, tmp_path)
     figures = recorder.figures()

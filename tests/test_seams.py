@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sawyer_trace.metrics import RunMetrics
-from sawyer_trace.plan import plan_scenario
+from sawyer_trace.pipeline import plan_scenario
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.simtypes import EVENT_KINDS, SimContext, SimEvent, SimOutcome, SimSubscriber
 
@@ -33,7 +33,7 @@ def test_a_subscriber_overrides_only_what_it_needs():
 @pytest.mark.parametrize("order, expected", [("plan", True), ("swapped", False), ("skipped", False)])
 def test_supervisor_in_order_compares_with_the_plan(order, expected):
     loaded = load_scenario("circle", ["control.mode=supervisor"])
-    plan = plan_scenario(loaded.scenario, progress=False)
+    plan = plan_scenario(loaded.scenario, progress=False).plan
     metrics = RunMetrics(joint_names=plan.joint_names, effort_limits=np.ones(len(plan.joint_names)))
     metrics.on_start(SimContext(robot=None, model=None, plan=plan, scenario=loaded.scenario, timestep=0.001,
                                 mode="supervisor"))
@@ -49,8 +49,8 @@ def test_supervisor_in_order_compares_with_the_plan(order, expected):
 
 
 def test_plan_sample_rate_follows_the_timestep_unless_set():
-    plan = plan_scenario(load_scenario("circle", ["sim.timestep=0.002"]).scenario, progress=False)
+    plan = plan_scenario(load_scenario("circle", ["sim.timestep=0.002"]).scenario, progress=False).plan
     assert plan.sample_rate == 500.0
     assert np.allclose(np.diff(plan.sample().t), 0.002)
-    plan = plan_scenario(load_scenario("circle", ["trajectory.sample_rate=250"]).scenario, progress=False)
+    plan = plan_scenario(load_scenario("circle", ["trajectory.sample_rate=250"]).scenario, progress=False).plan
     assert plan.sample_rate == 250.0

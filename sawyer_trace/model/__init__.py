@@ -16,16 +16,12 @@ The world around the robot (floor, lights, cameras, tracing surfaces) is :mod:`s
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from sawyer_trace.model.mjcf import load_mjcf, load_robot_file, write_scene
 from sawyer_trace.model.profile import CameraPlacement, RobotProfile, WristCamera, load_profile, sawyer_profile
 from sawyer_trace.model.repair import contact_body_pairs, sample_configurations
 from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, velocity_limits_from_model
 from sawyer_trace.model.urdf import MeshWarning, UrdfJoint, convert_urdf, load_sawyer, parse_package_args, urdf_joints
-
-if TYPE_CHECKING:
-    from sawyer_trace.scenario import RobotConfig, SimConfig
+from sawyer_trace.scenario import RobotConfig, SimConfig
 
 
 def load_robot(config: RobotConfig, sim: SimConfig, *, source: str | None = None) -> Robot:

@@ -33,7 +33,7 @@ from sawyer_trace.errors import UserError, read_xml
 from sawyer_trace.model import repair
 from sawyer_trace.model.profile import RobotProfile, sawyer_profile
 from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, add_torque_actuators
-from sawyer_trace.model.urdf import finish_robot
+from sawyer_trace.model.urdf import convert_urdf, finish_robot
 from sawyer_trace.names import FLOOR, VELOCITY_LIMIT_PREFIX
 
 # ------------------------------------------------------------------------------- reading MJCF
@@ -137,8 +137,6 @@ def kinematic_urdf(model: mujoco.MjModel) -> str:
 def load_robot_file(path: str | os.PathLike, options: ConvertOptions = ConvertOptions(),
                     profile: RobotProfile | None = None) -> Robot:
     """A robot from a URDF or an MJCF file, told apart by the root element (``<robot>`` / ``<mujoco>``)."""
-    from sawyer_trace.model.urdf import convert_urdf
-
     path = Path(path)
     _, element = read_xml(path, "robot")
     if element.tag == "mujoco":

@@ -1,53 +1,106 @@
-"""Scenario -> :class:`~sawyer_trace.pathtypes.TaskPath`: runs the configured shape source.
+"""Scenario -> strokes -> :class:`~sawyer_trace.pathtypes.TaskPath`: runs the configured shape source. No robot.
 
-``build_task_path(scenario, base_dir)`` reads ``scenario.source`` and ``scenario.mapping``:
+Three steps, each plain data in and out:
 
-* ``image``: boundaries found in ``source.image`` (:mod:`~sawyer_trace.paths.image`), mapped to
-  the world (:mod:`~sawyer_trace.paths.mapping`), oriented (``source.direction`` about the plane
-  normal), resampled every ``source.spacing`` metres and ordered to shorten travel. The
-  reference is each full-resolution sub-pixel boundary in world metres (the trace points lie on it).
-* ``membrane``: the segments across MATLAB's membrane (:mod:`~sawyer_trace.paths.membrane`),
-  following the surface every ``source.spacing`` (or MATLAB's sparse chords with
-  ``source.membrane.follow_surface = false``), hovering along world +z; the reference is the surface.
-* ``csv``: waypoints from ``source.csv`` (:mod:`~sawyer_trace.paths.csvfile`).
-* ``circle``, ``rectangle``, ``spiral``: :mod:`~sawyer_trace.paths.parametric`.
-* ``svg``: the strokes of ``source.svg`` (:mod:`~sawyer_trace.paths.svg`); the reference is the
-  exact curves, densely sampled.
-* ``text``: ``source.text`` in a Hershey font (:mod:`~sawyer_trace.paths.text`).
+1. :func:`build_strokes` reads ``scenario.source`` and ``scenario.mapping`` into :class:`ShapeStrokes`, the
+   source's strokes in world metres, oriented but not ordered, with their reference shape:
 
-``source.order`` then orders the strokes (:mod:`~sawyer_trace.paths.order`; default joint_time for
-svg and text, the kind's own order for the others, so their paths are unchanged), and
-:mod:`~sawyer_trace.paths.compose` adds the approach and hover points. Strokes may be open or
-closed: each is pen-down at its first point and pen-up at its last.
+   * ``image``: boundaries found in ``source.image`` (:mod:`~sawyer_trace.paths.image`), mapped to the world
+     (:mod:`~sawyer_trace.paths.mapping`), oriented (``source.direction`` about the plane normal) and resampled
+     every ``source.spacing`` metres; the reference is each full-resolution sub-pixel boundary;
+   * ``membrane``: the segments across MATLAB's membrane (:mod:`~sawyer_trace.paths.membrane`), following the
+     surface every ``source.spacing`` (or MATLAB's sparse chords with ``source.membrane.follow_surface =
+     false``), hovering along world +z; the reference is the surface;
+   * ``csv``: waypoints from ``source.csv`` (:mod:`~sawyer_trace.paths.csvfile`); a file with a kind column is
+     a whole path already (:attr:`ShapeStrokes.path`: nothing to order or compose);
+   * ``circle``, ``rectangle``, ``spiral``: :mod:`~sawyer_trace.paths.parametric`;
+   * ``svg`` and ``text``: the strokes of ``source.svg`` (:mod:`~sawyer_trace.paths.svg`) or of ``source.text``
+     in a Hershey font (:mod:`~sawyer_trace.paths.text`); the reference is the exact curves, densely sampled.
+
+2. An order (:class:`~sawyer_trace.paths.order.StrokeOrder`): ``source.order``, or the kind's own
+   (:attr:`ShapeStrokes.default_order`: ``joint_time`` for svg and text, ``nearest`` for images, ``input`` for
+   the others). :func:`task_space_order` gives ``input`` and ``nearest``; ``joint_time`` needs the robot and
+   is the planning layer's (:mod:`sawyer_trace.stroke_order`).
+3. :func:`compose_strokes` puts the strokes in that order and adds the approach and hover points
+   (:mod:`~sawyer_trace.paths.compose`). Strokes may be open or closed: each is pen-down at its first point and
+   pen-up at its last.
+
+:func:`build_task_path` does all three for the orders that need no robot.
 """
 
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths import csvfile, parametric
-from sawyer_trace.paths.compose import approach_start, compose_path, order_loops
+from sawyer_trace.paths.compose import approach_start, compose_path
 from sawyer_trace.paths.image import find_boundaries, plausibility_warning
 from sawyer_trace.paths.mapping import pixels_to_world, plane_normal, tool_quaternion
 from sawyer_trace.paths.membrane import membrane_segments
-from sawyer_trace.paths.order import (
-    StrokeOrder,
-    input_order,
-    joint_time_order,
-    nearest_order,
-)
+from sawyer_trace.paths.order import StrokeOrder, input_order, nearest_order
 from sawyer_trace.paths.resample import orient, resample
+from sawyer_trace.paths.svg import Strokes, svg_strokes
+from sawyer_trace.paths.text import text_strokes
 from sawyer_trace.pathtypes import Kind, TaskPath
-from sawyer_trace.reference import PolylineReference
+from sawyer_trace.reference import PolylineReference, SurfaceReference
 from sawyer_trace.resources import resolve_data_path
-from sawyer_trace.scenario import Scenario
+from sawyer_trace.scenario import MappingConfig, Scenario
+
+#: Orders a stroke source accepts (``source.order``); ``joint_time`` is planned with the robot.
+TASK_SPACE_ORDERS = ("input", "nearest")
 
 
-def image_loops(scenario: Scenario, base_dir: str | Path | None = None) -> tuple[list[np.ndarray], list[np.ndarray]]:
+@dataclass(frozen=True, eq=False)
+class ShapeStrokes:
+    """A shape source's strokes, before they are ordered.
+
+    ``traces[k]`` ``(M_k, 3)`` world m, the points of stroke k (a closed stroke does not repeat its first
+    point); ``closed[k]``; ``references[k]`` the exact curve of stroke k for the metrics, and
+    ``reference_closed[k]`` whether it is a loop; ``surface`` instead, for the membrane; ``quats`` per-point tool
+    orientations (w, x, y, z) of each stroke where the source gives them (CSV), else ``quat`` for every point;
+    ``up`` the unit hover direction; ``default_order`` the kind's own order; ``path`` a whole task path where
+    the source is one already (a CSV with a kind column: no strokes).
+    """
+
+    traces: tuple[np.ndarray, ...]
+    closed: tuple[bool, ...]
+    references: tuple[np.ndarray, ...]
+    reference_closed: tuple[bool, ...]
+    up: np.ndarray
+    quat: np.ndarray
+    default_order: str
+    surface: SurfaceReference | None = None
+    quats: tuple[np.ndarray, ...] | None = None
+    path: TaskPath | None = None
+
+    def __len__(self) -> int:
+        return len(self.traces)
+
+    def order_method(self, asked: str | None) -> str:
+        """The order to use: ``asked`` (``source.order``), else the kind's own."""
+        return asked or self.default_order
+
+
+def order_start(mapping: MappingConfig) -> np.ndarray:
+    """Where stroke orders start from (m): the approach start above the mapping origin."""
+    return approach_start(mapping, np.asarray(mapping.origin, dtype=float), plane_normal(mapping))
+
+
+def task_space_order(strokes: ShapeStrokes, method: str, mapping: MappingConfig) -> StrokeOrder:
+    """The order of ``strokes`` for ``method`` = input | nearest (module docstring)."""
+    if method not in TASK_SPACE_ORDERS:
+        raise ValueError(f"task_space_order orders by {TASK_SPACE_ORDERS}, not {method!r}")
+    if method == "input" or len(strokes) == 0:
+        return input_order(len(strokes))
+    return nearest_order(strokes.traces, strokes.closed, order_start(mapping))
+
+
+def _image_loops(scenario: Scenario, base_dir: str | Path | None = None) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """World boundaries of the image source: ``(trace loops, reference loops)``, oriented and
     resampled but not yet ordered (metres)."""
     source, mapping = scenario.source, scenario.mapping
@@ -67,67 +120,111 @@ def image_loops(scenario: Scenario, base_dir: str | Path | None = None) -> tuple
     return traces, references
 
 
-def _from_csv(scenario: Scenario, base_dir: str | Path | None) -> tuple[TaskPath, StrokeOrder | None]:
+def _from_csv(scenario: Scenario, base_dir: str | Path | None) -> ShapeStrokes:
     if scenario.source.csv is None:
         raise UserError("source.kind is csv but no file is given; set source.csv = \"waypoints.csv\"",
                         field="source.csv")
+    mapping = scenario.mapping
     file = resolve_data_path(scenario.source.csv, base_dir)
     table = csvfile.read_waypoint_table(file)
-    if table.kind is not None:
+    if table.kind is not None:  # a whole path: its trace points are its reference
         path = csvfile.task_path_from_table(table, file)
         traces = [path.trace(s) for s in range(path.n_segments)]
-        return TaskPath(position=path.position, quat=path.quat, kind=path.kind, segment=path.segment,
-                        reference=PolylineReference(tuple(traces), tuple(False for _ in traces))), None
+        whole = TaskPath(position=path.position, quat=path.quat, kind=path.kind, segment=path.segment,
+                         reference=PolylineReference(tuple(traces), tuple(False for _ in traces)))
+        return ShapeStrokes(traces=(), closed=(), references=(), reference_closed=(), up=plane_normal(mapping),
+                            quat=tool_quaternion(mapping), default_order="input", path=whole)
     slices = csvfile.split_segments(table)
-    lines = [table.position[s] for s in slices]
-    quats = None if table.quat is None else [table.quat[s] for s in slices]
-    order = order_strokes(lines, [False] * len(lines), scenario, scenario.source.order or "input")
-    reference = PolylineReference(tuple(lines[i] for i in order.order), tuple(False for _ in lines))
-    if quats is not None:
-        quats = order.apply(quats)
-    return compose_path(order.apply(lines), [False] * len(lines), scenario.mapping, plane_normal(scenario.mapping),
-                        tool_quaternion(scenario.mapping), reference, quats=quats), order
+    lines = tuple(table.position[s] for s in slices)
+    quats = None if table.quat is None else tuple(table.quat[s] for s in slices)
+    return ShapeStrokes(traces=lines, closed=(False,) * len(lines), references=lines,
+                        reference_closed=(False,) * len(lines), up=plane_normal(mapping),
+                        quat=tool_quaternion(mapping), default_order="input", quats=quats)
 
 
-def order_strokes(strokes: list[np.ndarray], closed: list[bool], scenario: Scenario, method: str) -> StrokeOrder:
-    """The order of ``strokes`` (world m) for ``method`` = input | nearest | joint_time."""
-    mapping = scenario.mapping
+def _drawing(strokes: Strokes, scenario: Scenario) -> ShapeStrokes:
+    """The strokes of an SVG or text source, the closed ones oriented by ``source.direction``."""
+    mapping, direction = scenario.mapping, scenario.source.direction
     normal = plane_normal(mapping)
-    start = approach_start(mapping, np.asarray(mapping.origin, dtype=float), normal)
-    if method == "input" or len(strokes) == 0:
-        return input_order(len(strokes))
-    if method == "nearest":
-        return nearest_order(strokes, closed, start)
-    from sawyer_trace.model import load_robot
-
-    robot = load_robot(scenario.robot, scenario.sim)
-    arm = [robot.joint_names.index(n) for n in robot.arm_joint_names]
-    vmax = np.asarray(robot.velocity_limits, dtype=float)[arm] * scenario.trajectory.velocity_fraction
-    approach_from_start = start if mapping.approach_from == "origin" and mapping.approach_points > 0 else None
-    return joint_time_order(robot, strokes, closed, tool_quaternion(mapping), scenario.ik, vmax,
-                            approach_from_start, start)
+    closed = tuple(strokes.closed)
+    traces = tuple(orient(t, normal, direction) if c else t for t, c in zip(strokes.traces, closed))
+    references = tuple(orient(r, normal, direction) if c else r for r, c in zip(strokes.references, closed))
+    # the reference curves are sampled to the end (a closed one repeats its start): open polylines, all
+    return ShapeStrokes(traces=traces, closed=closed, references=references, reference_closed=(False,) * len(closed),
+                        up=normal, quat=tool_quaternion(mapping), default_order="joint_time")
 
 
-def _drawing_path(strokes, scenario: Scenario) -> tuple[TaskPath, StrokeOrder]:
-    """Orient the closed strokes of an SVG or text source, order them all, compose the path."""
-    source, mapping = scenario.source, scenario.mapping
-    normal = plane_normal(mapping)
-    traces = [orient(t, normal, source.direction) if c else t for t, c in zip(strokes.traces, strokes.closed)]
-    references = [orient(r, normal, source.direction) if c else r for r, c in zip(strokes.references, strokes.closed)]
-    order = order_strokes(traces, list(strokes.closed), scenario, source.order or "joint_time")
-    ordered = order.apply(traces)
-    closed = [strokes.closed[i] for i in order.order]
-    reference = PolylineReference(tuple(references[i] for i in order.order), tuple(False for _ in order.order))
-    return compose_path(ordered, closed, mapping, normal, tool_quaternion(mapping), reference), order
-
-
-def build_task_path_ordered(scenario: Scenario,
-                            base_dir: str | Path | None = None) -> tuple[TaskPath, StrokeOrder | None]:
-    """:func:`build_task_path` and the stroke order it used (None where the kind has no strokes to order:
-    a CSV with a kind column). A path of more than :data:`MAX_WAYPOINTS` points, or one reaching
-    farther than :data:`MAX_DISTANCE`, is a UserError naming the keys that place it."""
+def build_strokes(scenario: Scenario, base_dir: str | Path | None = None) -> ShapeStrokes:
+    """The scenario's strokes (module docstring, step 1). ``base_dir`` resolves relative file names (the
+    scenario's folder; default the working directory), with the package's ``assets/`` as fallback. A path of
+    more than :data:`MAX_WAYPOINTS` points is a UserError naming the key that sizes it, raised before any
+    array is made."""
     _check_sizes(scenario)
-    path, order = _build_ordered(scenario, base_dir)
+    source, mapping = scenario.source, scenario.mapping
+    quat = tool_quaternion(mapping)
+    if source.kind == "svg":
+        if source.svg is None:
+            raise UserError("source.kind is svg but no file is given; set source.svg = \"drawing.svg\"",
+                            field="source.svg")
+        return _drawing(svg_strokes(resolve_data_path(source.svg, base_dir), source.spacing, source.tolerance,
+                                    mapping), scenario)
+    if source.kind == "text":
+        return _drawing(text_strokes(source.text, source.font, source.spacing, mapping), scenario)
+    if source.kind == "image":
+        traces, references = _image_loops(scenario, base_dir)
+        return ShapeStrokes(traces=tuple(traces), closed=(True,) * len(traces), references=tuple(references),
+                            reference_closed=(True,) * len(traces), up=plane_normal(mapping), quat=quat,
+                            default_order="nearest")
+    if source.kind == "membrane":
+        segments, surface = membrane_segments(source.membrane, source.spacing, source.tolerance)
+        return ShapeStrokes(traces=tuple(segments), closed=(False,) * len(segments), references=(),
+                            reference_closed=(), up=np.array([0.0, 0.0, 1.0]), quat=quat, default_order="input",
+                            surface=surface)
+    if source.kind == "csv":
+        return _from_csv(scenario, base_dir)
+    shape = parametric.SHAPES[source.kind](source.shape, mapping, source.spacing, source.direction)
+    return ShapeStrokes(traces=(shape.trace,), closed=(shape.closed,), references=(shape.reference,),
+                        reference_closed=(shape.closed,), up=plane_normal(mapping), quat=quat, default_order="input")
+
+
+def compose_strokes(strokes: ShapeStrokes, order: StrokeOrder, scenario: Scenario) -> TaskPath:
+    """The task path of ``strokes`` traced in ``order`` (module docstring, step 3), its reference in the same
+    order. A path reaching farther than :data:`MAX_DISTANCE` along a world axis is a UserError naming the keys
+    that place it."""
+    if strokes.path is not None:
+        path = strokes.path
+    else:
+        chosen = [int(i) for i in order.order]
+        reference: PolylineReference | SurfaceReference
+        if strokes.surface is not None:
+            reference = strokes.surface
+        else:
+            reference = PolylineReference(tuple(strokes.references[i] for i in chosen),
+                                          tuple(strokes.reference_closed[i] for i in chosen))
+        quats = None if strokes.quats is None else order.apply(strokes.quats)
+        path = compose_path(order.apply(strokes.traces), [strokes.closed[i] for i in chosen], scenario.mapping,
+                            strokes.up, strokes.quat, reference, quats=quats)
+    _check_reach(path, scenario)
+    return path
+
+
+def build_task_path(scenario: Scenario, base_dir: str | Path | None = None,
+                    order: StrokeOrder | None = None) -> TaskPath:
+    """The task-space path of a scenario whose strokes are ordered in task space (``source.order`` input or
+    nearest), or in the given ``order``. A ``joint_time`` order needs the robot:
+    :func:`sawyer_trace.pipeline.plan_task_path` plans it."""
+    strokes = build_strokes(scenario, base_dir)
+    if order is None:
+        method = strokes.order_method(scenario.source.order)
+        if method == "joint_time" and len(strokes):
+            raise UserError("source.order = \"joint_time\" orders the strokes with the robot's IK: plan the path "
+                            "with sawyer_trace.pipeline.plan_task_path, or set source.order = \"nearest\"",
+                            field="source.order")
+        order = task_space_order(strokes, "input" if method == "joint_time" else method, scenario.mapping)
+    return compose_strokes(strokes, order, scenario)
+
+
+def _check_reach(path: TaskPath, scenario: Scenario) -> None:
     far = float(np.max(np.abs(path.position), initial=0.0))  # largest coordinate: no overflow on the way
     if not far <= MAX_DISTANCE:  # also inf and nan
         keys = _PLACING_KEYS.get(scenario.source.kind, "source.shape.centre, source.shape size")
@@ -135,49 +232,6 @@ def build_task_path_ordered(scenario: Scenario,
         raise UserError(f"the path reaches {far:.3g} m along a world axis (more than {MAX_DISTANCE:g} m; the "
                         f"Sawyer reaches about 1.3 m): check {keys}", field="mapping" if scenario.source.kind == "image"
                         else "source")
-    return path, order
-
-
-def _build_ordered(scenario: Scenario, base_dir: str | Path | None = None) -> tuple[TaskPath, StrokeOrder | None]:
-    source, mapping = scenario.source, scenario.mapping
-    quat = tool_quaternion(mapping)
-    if source.kind == "svg":
-        if source.svg is None:
-            raise UserError("source.kind is svg but no file is given; set source.svg = \"drawing.svg\"",
-                            field="source.svg")
-        from sawyer_trace.paths.svg import svg_strokes
-
-        strokes = svg_strokes(resolve_data_path(source.svg, base_dir), source.spacing, source.tolerance, mapping)
-        return _drawing_path(strokes, scenario)
-    if source.kind == "text":
-        from sawyer_trace.paths.text import text_strokes
-
-        return _drawing_path(text_strokes(source.text, source.font, source.spacing, mapping), scenario)
-    if source.kind == "image":
-        traces, references = image_loops(scenario, base_dir)
-        normal = plane_normal(mapping)
-        if source.order in (None, "nearest"):  # the image's own order (unchanged): nearest loop first
-            start = approach_start(mapping, np.asarray(mapping.origin, dtype=float), normal)
-            traces, order_index = order_loops(traces, start)
-            order = StrokeOrder(order=np.asarray(order_index), reverse=np.zeros(len(traces), dtype=bool),
-                                rotation=np.zeros(len(traces), dtype=np.int64), method="nearest")
-        else:
-            order = order_strokes(traces, [True] * len(traces), scenario, source.order)
-            traces = order.apply(traces)
-        reference = PolylineReference(tuple(references[i] for i in order.order), tuple(True for _ in order.order))
-        return compose_path(traces, [True] * len(traces), mapping, normal, quat, reference), order
-    if source.kind == "membrane":
-        segments, surface = membrane_segments(source.membrane, source.spacing, source.tolerance)
-        order = order_strokes(segments, [False] * len(segments), scenario, source.order or "input")
-        return compose_path(order.apply(segments), [False] * len(segments), mapping, np.array([0.0, 0.0, 1.0]),
-                            quat, surface), order
-    if source.kind == "csv":
-        return _from_csv(scenario, base_dir)
-    shape = parametric.SHAPES[source.kind](source.shape, mapping, source.spacing, source.direction)
-    order = order_strokes([shape.trace], [shape.closed], scenario, source.order or "input")
-    reference = PolylineReference((shape.reference,), (shape.closed,))
-    return compose_path(order.apply([shape.trace]), [shape.closed], mapping, plane_normal(mapping), quat,
-                        reference), order
 
 
 #: The most points a path may have (a 10-minute drawing at 2 mm spacing has about 15 000).
@@ -202,7 +256,7 @@ def _check_sizes(scenario: Scenario, perimeter_m: float | None = None) -> None:
         membrane = source.membrane
         _check_count(membrane.num_samples ** 2, "source.membrane.num_samples", "the membrane's segments")
         _check_count((2 * membrane.grid + 1) ** 2, "source.membrane.grid", "the membrane's surface grid")
-        if getattr(membrane, "follow_surface", False):
+        if membrane.follow_surface:
             diagonal = float(np.linalg.norm(np.subtract(membrane.box_max, membrane.box_min)))
             length = 3 * membrane.num_samples * diagonal
     if length is not None:
@@ -214,12 +268,6 @@ MAX_DISTANCE = 100.0
 _PLACING_KEYS = {"image": "mapping.origin, mapping.scale", "membrane": "source.membrane.box_min, box_max",
                  "csv": "the x, y, z of source.csv", "svg": "mapping.origin, mapping.scale",
                  "text": "mapping.origin, mapping.scale"}
-
-
-def build_task_path(scenario: Scenario, base_dir: str | Path | None = None) -> TaskPath:
-    """The task-space path of a scenario. ``base_dir`` resolves relative file names (the scenario's
-    folder; default the working directory), with the package's ``assets/`` as fallback."""
-    return build_task_path_ordered(scenario, base_dir)[0]
 
 
 def summary(path: TaskPath) -> str:

@@ -1,4 +1,4 @@
-"""Boundaries -> a full task path: order, approach, hover (lift) points, trace.
+"""Ordered boundaries -> a full task path: approach, hover (lift) points, trace.
 
 Given world boundaries (strokes) ``B_0 .. B_{K-1}`` (closed loops or open polylines: every
 stroke is pen-down at its first point and pen-up at its last, so strokes need not be closed), an "up"
@@ -15,8 +15,7 @@ unit vector ``n``, hover height ``h`` and approach settings, the path is:
    last hover point to the next one's first is the travel between boundaries. With ``h = 0``
    there are no hover points.
 
-:func:`order_loops` orders closed boundaries greedily to shorten that travel: from the
-current position, the loop with the nearest vertex is next, rotated to start at that vertex.
+The order of the boundaries is decided before (:mod:`sawyer_trace.paths.order`).
 """
 
 from __future__ import annotations
@@ -25,27 +24,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sawyer_trace.paths.resample import rotate_to_start
 from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.reference import PolylineReference, SurfaceReference
 from sawyer_trace.scenario import MappingConfig
-
-
-def order_loops(loops: Sequence[np.ndarray], start: np.ndarray) -> tuple[list[np.ndarray], list[int]]:
-    """Greedy nearest-neighbour order of closed loops from ``start`` (m); returns the loops, each
-    rotated to begin at its vertex nearest the previous position, and their original indices."""
-    remaining = list(range(len(loops)))
-    position = np.asarray(start, dtype=float)
-    ordered, order = [], []
-    while remaining:
-        best = min(remaining, key=lambda i: (float(np.min(np.linalg.norm(loops[i] - position, axis=1))), i))
-        nearest = int(np.argmin(np.linalg.norm(loops[best] - position, axis=1)))
-        loop = rotate_to_start(loops[best], nearest)
-        ordered.append(loop)
-        order.append(best)
-        position = loop[0]  # a loop ends where it starts
-        remaining.remove(best)
-    return ordered, order
 
 
 def approach_start(mapping: MappingConfig, first_point: np.ndarray, up: np.ndarray) -> np.ndarray:

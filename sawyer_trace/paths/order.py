@@ -1,38 +1,15 @@
 """Stroke order: the order and direction in which the strokes of a drawing are traced.
 
-Between two strokes the arm lifts, travels and touches down again. How long that
-takes depends on the joint motion, not on the task-space distance: two points a few
-centimetres apart can ask for a large wrist turn. So the travel between the end of
-stroke ``a`` and the start of stroke ``b`` is estimated from the IK solutions
-``q_a``, ``q_b`` of those two points and the joint velocity limits:
+A :class:`StrokeOrder` says, for K strokes, which is traced k-th, whether backwards, and where each closed
+stroke starts. Two orders need no robot:
 
-    T(a, b) = max_j |q_b,j - q_a,j| / vmax_j                       [s]
+* :func:`input_order`: the strokes as given (``source.order = "input"``);
+* :func:`nearest_order`: task-space nearest neighbour (``source.order = "nearest"``): from the current
+  position the stroke with the nearest end (open strokes) or vertex (closed strokes, then rotated to start
+  there) is next.
 
-(the time the slowest joint needs at full speed: a lower bound of a timed move, and
-the measure :mod:`sawyer_trace.trajectory` starts from). The travel time of an order is
-the sum of ``T`` over consecutive strokes, plus the move from the start configuration
-(the IK of the approach start) to the first stroke.
-
-Search (:func:`search`), deterministic and bounded:
-
-1. candidate starts: the greedy tour in joint time (from the start configuration, the
-   untraced stroke end with the least ``T`` is next; the stroke is entered there and
-   left at its other end) and any tours given (the task-space nearest-neighbour
-   order); the cheapest is kept;
-2. local search, in passes, until a pass improves nothing or after ``max_passes``:
-   *2-opt*: reverse the run of strokes at positions ``i .. j`` (their order and each
-   one's direction; ``T`` is symmetric, so only the two edges at the ends of the run
-   change); *Or-opt*: move a run of 1 to 3 strokes elsewhere, forwards or reversed.
-   Each move is the best improving one for its ``i`` (ties: the lowest index), over
-   all ``j`` or insertion points at once (NumPy).
-
-Closed strokes are never reversed (their direction is ``source.direction``'s): their
-start and end are one point. The search works on configurations only, so it costs
-O(passes K²) for K strokes, independent of the IK.
-
-:func:`nearest_order` is the task-space nearest-neighbour order (``source.order =
-"nearest"``): from the current position the stroke with the nearest end (open
-strokes) or vertex (closed strokes, then rotated to start there) is next.
+The order by joint-space travel time (``"joint_time"``) needs the robot's IK at the stroke ends and is the
+planning layer's: :mod:`sawyer_trace.stroke_order`.
 """
 
 from __future__ import annotations
@@ -41,9 +18,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
-MAX_PASSES = 50
-_EPS = 1e-12
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,206 +97,3 @@ def nearest_order(strokes: Sequence[np.ndarray], closed: Sequence[bool], start: 
         alive[owner_all == best] = False
     return StrokeOrder(order=np.array(order, dtype=np.int64), reverse=np.array(reverse, dtype=bool),
                        rotation=rotation, method="nearest")
-
-
-# ------------------------------------------------------------------------------- joint space
-
-
-def travel_matrix(ends: np.ndarray, vmax: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
-    """``(2K+1, 2K+1)`` travel times between stroke ends: node ``2i + e`` is end ``e`` (0 start, 1 end) of
-    stroke ``i`` with configuration ``ends[i, e]``; node ``2K`` the start configuration (no cost from it
-    when ``start`` is None). ``T = max_j |Δq_j| / vmax_j``."""
-    ends = np.asarray(ends, dtype=float)
-    k, _, d = ends.shape
-    nodes = ends.reshape(2 * k, d)
-    nodes = np.vstack([nodes, np.zeros(d) if start is None else np.asarray(start, dtype=float)])
-    inv = 1.0 / np.asarray(vmax, dtype=float)
-    matrix = np.zeros((2 * k + 1, 2 * k + 1))
-    for row in range(0, 2 * k + 1, 64):  # in blocks: (64, 2K+1, d) at a time
-        block = np.abs(nodes[row:row + 64, None, :] - nodes[None, :, :]) * inv
-        matrix[row:row + 64] = block.max(axis=2)
-    if start is None:
-        matrix[2 * k, :] = 0.0
-        matrix[:, 2 * k] = 0.0
-    return matrix
-
-
-def tour_time(matrix: np.ndarray, order: np.ndarray, reverse: np.ndarray) -> float:
-    """Travel time of an order: from the start node to the first stroke, then stroke to stroke."""
-    k = (len(matrix) - 1) // 2
-    order = np.asarray(order, dtype=np.int64)
-    reverse = np.asarray(reverse, dtype=np.int64)
-    starts = 2 * order + reverse
-    ends = 2 * order + 1 - reverse
-    previous = np.concatenate([[2 * k], ends[:-1]])
-    return float(matrix[previous, starts].sum())
-
-
-def _greedy(matrix: np.ndarray, closed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    k = len(closed)
-    current = 2 * k
-    free = np.ones(2 * k, dtype=bool)
-    order, reverse = [], []
-    for _ in range(k):
-        costs = np.where(free, matrix[current, :2 * k], np.inf)
-        node = int(np.argmin(costs))
-        stroke, end = divmod(node, 2)
-        backwards = bool(end == 1 and not closed[stroke])
-        order.append(stroke)
-        reverse.append(backwards)
-        free[2 * stroke:2 * stroke + 2] = False
-        current = 2 * stroke + (0 if backwards else 1)
-    return np.array(order, dtype=np.int64), np.array(reverse, dtype=bool)
-
-
-def _two_opt_pass(matrix: np.ndarray, order: np.ndarray, reverse: np.ndarray, closed: np.ndarray) -> bool:
-    k = len(order)
-    start_node = 2 * k
-    improved = False
-    for i in range(k):
-        s = 2 * order + reverse
-        e = 2 * order + 1 - reverse
-        prev = e[i - 1] if i > 0 else start_node
-        j = np.arange(i, k)
-        nxt = np.where(j + 1 < k, s[np.minimum(j + 1, k - 1)], start_node)
-        has_next = j + 1 < k
-        old = matrix[prev, s[i]] + np.where(has_next, matrix[e[j], nxt], 0.0)
-        new = matrix[prev, e[j]] + np.where(has_next, matrix[s[i], nxt], 0.0)
-        delta = new - old
-        best = int(np.argmin(delta))
-        if delta[best] < -_EPS:
-            jj = i + best
-            order[i:jj + 1] = order[i:jj + 1][::-1].copy()
-            reverse[i:jj + 1] = ~reverse[i:jj + 1][::-1]
-            reverse[closed[order]] = False
-            improved = True
-    return improved
-
-
-def _or_opt_pass(matrix: np.ndarray, order: np.ndarray, reverse: np.ndarray, closed: np.ndarray) -> bool:
-    k = len(order)
-    start_node = 2 * k
-    improved = False
-    for length in (1, 2, 3):
-        i = 0
-        while i + length <= k and k > length:
-            s = 2 * order + reverse
-            e = 2 * order + 1 - reverse
-            prev = e[i - 1] if i > 0 else start_node
-            last = i + length - 1
-            has_next = last + 1 < k
-            nxt = s[last + 1] if has_next else start_node
-            removal = matrix[prev, s[i]] + (matrix[e[last], nxt] if has_next else 0.0) \
-                - (matrix[prev, nxt] if has_next else 0.0)
-            rest = np.r_[0:i, last + 1:k]  # positions left after taking the run out
-            # gap g sits before rest[g] (g = len(rest): at the end); its left node is the end before it
-            left = np.concatenate([[start_node], e[rest]])
-            right = np.concatenate([s[rest], [-1]])
-            has_right = right >= 0
-            right_safe = np.where(has_right, right, start_node)
-            base = np.where(has_right, matrix[left, right_safe], 0.0)
-            forward = matrix[left, s[i]] + np.where(has_right, matrix[e[last], right_safe], 0.0) - base
-            backward = matrix[left, e[last]] + np.where(has_right, matrix[s[i], right_safe], 0.0) - base
-            gap_same = i  # putting it back where it was is no move
-            forward[gap_same] = np.inf
-            if length == 1 and not closed[order[i]]:
-                pass  # reversing in place is a 2-opt move of one stroke; allowed here too
-            else:
-                backward[gap_same] = np.inf
-            best_f, best_b = int(np.argmin(forward)), int(np.argmin(backward))
-            gain_f, gain_b = removal - forward[best_f], removal - backward[best_b]
-            if max(gain_f, gain_b) > _EPS:
-                backwards = gain_b > gain_f
-                gap = best_b if backwards else best_f
-                run_order = order[i:last + 1].copy()
-                run_reverse = reverse[i:last + 1].copy()
-                if backwards:
-                    run_order = run_order[::-1]
-                    run_reverse = ~run_reverse[::-1]
-                rest_order, rest_reverse = order[rest], reverse[rest]
-                order[:] = np.concatenate([rest_order[:gap], run_order, rest_order[gap:]])
-                reverse[:] = np.concatenate([rest_reverse[:gap], run_reverse, rest_reverse[gap:]])
-                reverse[closed[order]] = False
-                improved = True
-            i += 1
-    return improved
-
-
-def search(ends: np.ndarray, closed: Sequence[bool], vmax: np.ndarray, start: np.ndarray | None = None,
-           candidates: Sequence[tuple[np.ndarray, np.ndarray]] = (), max_passes: int = MAX_PASSES
-           ) -> tuple[np.ndarray, np.ndarray, float]:
-    """The order and directions of the strokes with the least estimated travel time (module docstring).
-
-    ``ends`` ``(K, 2, n)`` joint configurations of each stroke's start and end (rad); ``closed`` (K,);
-    ``vmax`` (n,) rad/s; ``start`` (n,) the configuration before the first stroke (None: free start);
-    ``candidates`` further ``(order, reverse)`` starting tours. Returns ``(order, reverse, time)``.
-    """
-    closed = np.asarray(closed, dtype=bool)
-    matrix = travel_matrix(ends, vmax, start)
-    tours = [_greedy(matrix, closed)] + [(np.asarray(o, dtype=np.int64).copy(), np.asarray(r, dtype=bool).copy())
-                                         for o, r in candidates]
-    times = [tour_time(matrix, o, r) for o, r in tours]
-    best = int(np.argmin(times))
-    order, reverse = tours[best][0].copy(), tours[best][1].copy()
-    reverse[closed[order]] = False
-    for _ in range(max_passes):
-        changed = _two_opt_pass(matrix, order, reverse, closed)
-        changed = _or_opt_pass(matrix, order, reverse, closed) or changed
-        if not changed:
-            break
-    return order, reverse, tour_time(matrix, order, reverse)
-
-
-# ------------------------------------------------------------------------------- with IK
-
-
-def end_configurations(robot, strokes: Sequence[np.ndarray], quat: np.ndarray, ik_config,
-                       start_position: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    """IK of every stroke's first and last point: ``(ends (K, 2, 7), start (7,) or None, arm index)``.
-
-    All from one seed (the IK of the centroid of the strokes, itself from the IK of the start position,
-    which starts from the plan's start configuration, the robot's home pose), so that neighbouring points get
-    neighbouring solutions; the tool orientation ``quat`` (w, x, y, z) at every point; unconverged solutions are used
-    as they are (this is an estimate; the path's IK reports unreachable points).
-    """
-    from sawyer_trace.ik import PathIK
-    from sawyer_trace.plan import start_configuration
-
-    solver = PathIK(robot, ik_config)
-    arm = solver.arm
-    q0 = np.array(start_configuration(robot, ik_config), dtype=float)
-    quat = np.asarray(quat, dtype=float)
-    start = None
-    if start_position is not None:
-        q0 = solver.solve_pose(np.asarray(start_position, dtype=float), quat, q0.copy())[0].copy()
-        start = q0[arm].copy()
-    centroid = np.vstack([s for s in strokes]).mean(axis=0)
-    seed = solver.solve_pose(centroid, quat, q0.copy())[0].copy()
-    ends = np.empty((len(strokes), 2, len(arm)))
-    for i, points in enumerate(strokes):
-        for e, point in enumerate((points[0], points[-1])):
-            ends[i, e] = solver.solve_pose(point, quat, seed.copy())[0][arm]
-    return ends, start, arm
-
-
-def joint_time_order(robot, strokes: Sequence[np.ndarray], closed: Sequence[bool], quat: np.ndarray, ik_config,
-                     velocity_limits: np.ndarray, start_position: np.ndarray | None,
-                     nearest_from: np.ndarray) -> StrokeOrder:
-    """``source.order = "joint_time"``: closed strokes start where the nearest-neighbour order enters them,
-    then :func:`search` over the IK of the stroke ends, seeded with that order too (so never worse).
-
-    ``velocity_limits`` (7,) rad/s of the arm joints; ``start_position`` the approach start (m) or None
-    for a free start; ``nearest_from`` where the nearest-neighbour order starts (m). ``input_time`` is the
-    input order's travel with the same loop starts (closed strokes rotated as above)."""
-    nearest = nearest_order(strokes, closed, nearest_from)
-    rotated = [np.roll(s, -int(r), axis=0) for s, r in zip(strokes, nearest.rotation)]
-    ends, start, _ = end_configurations(robot, rotated, quat, ik_config, start_position)
-    closed_arr = np.asarray(closed, dtype=bool)
-    ends[closed_arr, 1] = ends[closed_arr, 0]  # a loop ends where it starts
-    order, reverse, time = search(ends, closed_arr, velocity_limits, start,
-                                  candidates=[(nearest.order, nearest.reverse)])
-    matrix = travel_matrix(ends, velocity_limits, start)
-    k = len(strokes)
-    input_time = tour_time(matrix, np.arange(k), np.zeros(k, dtype=bool))
-    return StrokeOrder(order=order, reverse=reverse, rotation=nearest.rotation, travel_time=time,
-                       input_time=input_time, method="joint_time", end_q=ends, start_q=start)
