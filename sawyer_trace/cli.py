@@ -100,7 +100,7 @@ def keys_markdown(rows: Sequence[tuple[str, str, str, str]]) -> str:
             c.replace("|", "\\|") for c in cells) + " |")
     lines = ["# Scenario keys", "",
              "Every key of a scenario file, with its default, type and meaning, generated from the schema in "
-             f"`sawyer_trace/scenario.py` by `{KEYS_MARKDOWN_COMMAND}` (do not edit by hand; "
+             f"`sawyer_trace/scenario/schema.py` by `{KEYS_MARKDOWN_COMMAND}` (do not edit by hand; "
              "`tests/test_docs.py` fails when this page and the schema disagree). Override any key with "
              "`--set KEY=VALUE`, e.g. `--set trajectory.trace_speed=0.02`."]
     for table, body in tables.items():

@@ -1,41 +1,21 @@
-"""Scenario files: the schema, loading from TOML, ``--set`` overrides, validation.
+"""The scenario schema: one frozen dataclass per ``[section]`` of a scenario file, every key with its
+default, type, valid range and one-line ``doc`` (:func:`option`), and the table of every key
+(:func:`describe_schema`, the source of ``sawyer-trace keys`` and ``docs/keys.md``).
 
-A scenario is a TOML file with one table per pipeline stage (``[source]``,
-``[mapping]``, ``[ik]``, ``[trajectory]``, ...). Each table is described by a
-frozen dataclass below; every field has a default, a type and a one-line
-``doc``. Loading checks every key against the schema: an unknown key, a value
-of the wrong type or outside its valid range is a :class:`~sawyer_trace.errors.UserError`
-naming the file, the dotted field and what would be valid.
-
-Relative file paths in a scenario (fields marked ``path=True``) are resolved
-against the folder of the scenario file; a bare name that does not exist there
-is looked up in the package's ``assets/`` (so ``image = "images/coins.png"``
-works from any scenario).
-
-``--set KEY=VALUE`` overrides a key by its dotted name; the value is read as a
-TOML value (``0.02``, ``true``, ``[0, 3.14, 0]``, ``"text"``) and, when that
-fails, taken as a plain string (``--set source.image=photo.jpg``). A relative
-file path given with ``--set`` names a file in the working folder when there is
-one there (otherwise it resolves like a path in the file).
+The fields' ``Optional[...]`` stay ``typing.Optional``: the validator dispatches on ``typing.Union``,
+which ``X | None`` (``types.UnionType``) is not.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import typing
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Literal, Optional, get_args, get_origin
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
-
-from sawyer_trace.errors import UserError, read_input
-from sawyer_trace.resources import resolve_data_path, scene_path
+from sawyer_trace.errors import UserError
+from sawyer_trace.scenario.toml import toml_value
 
 
 def option(default: Any, doc: str, *, min: float | None = None, max: float | None = None,
@@ -506,370 +486,24 @@ class Scenario:
     robot: RobotConfig = section(RobotConfig, "The robot: embedded Sawyer, your URDF or MJCF, its profile.")
 
 
+
 # --------------------------------------------------------------------------------------
-# Loading and validation
+# Documenting: every key as a row
 # --------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class LoadedScenario:
-    """A validated scenario with where it came from."""
-
-    scenario: Scenario
-    source: str  # file path, or "<embedded NAME>"
-    base_dir: Path  # folder that relative paths were resolved against
-
-
-def _type_name(tp: Any) -> str:
+def type_name(tp: Any) -> str:
+    """A schema type in words, as the validator's messages and the key table name it ("a list of numbers")."""
     origin = get_origin(tp)
     if origin is Literal:
         return "one of " + ", ".join(repr(a) for a in get_args(tp))
     if origin in (tuple,):
         args = get_args(tp)
         inner = args[0] if args else Any
-        return "a list of " + {float: "numbers", int: "integers", str: "strings"}.get(inner, _type_name(inner))
+        return "a list of " + {float: "numbers", int: "integers", str: "strings"}.get(inner, type_name(inner))
     if origin is typing.Union:
-        return " or ".join(_type_name(a) for a in get_args(tp) if a is not type(None))
+        return " or ".join(type_name(a) for a in get_args(tp) if a is not type(None))
     return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(tp, str(tp))
-
-
-class _Validator:
-    def __init__(self, file: str, base_dir: Path):
-        self.file = file
-        self.base_dir = base_dir
-
-    def fail(self, field_name: str, problem: str) -> None:
-        raise UserError(problem, file=self.file, field=field_name)
-
-    def build(self, cls: type, data: Any, prefix: str) -> Any:
-        if not isinstance(data, dict):
-            self.fail(prefix or "(top level)", f"expected a table, got {data!r}")
-        hints = typing.get_type_hints(cls)
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - set(fields))
-        if unknown:
-            name = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
-            self.fail(name, "unknown key; valid keys here: " + ", ".join(fields))
-        values = {}
-        for name, f in fields.items():  # default file paths resolve like given ones
-            if name not in data and f.metadata.get("path") and isinstance(f.default, str):
-                values[name] = str(self.resolve_path(f.default))
-        for name in [n for n, f in fields.items() if n not in data and f.metadata.get("section")]:
-            values[name] = self.build(hints[name], {}, f"{prefix}.{name}" if prefix else name)
-        for name, value in data.items():
-            f = fields[name]
-            dotted = f"{prefix}.{name}" if prefix else name
-            if f.metadata.get("section"):
-                values[name] = self.build(hints[name], value, dotted)
-            else:
-                values[name] = self.value(hints[name], value, dotted, f.metadata)
-        try:
-            return cls(**values)
-        except (ValueError, TypeError) as error:  # cross-field checks in __post_init__
-            self.fail(prefix or "(top level)", str(error))
-
-    def value(self, tp: Any, value: Any, dotted: str, meta: dict) -> Any:
-        origin = get_origin(tp)
-        if origin is typing.Union:
-            options = [a for a in get_args(tp) if a is not type(None)]
-            if value is None or (isinstance(value, str) and value.lower() == "none" and str not in options):
-                return None
-            if len(options) == 1:  # Optional[X]: X's own message
-                return self.value(options[0], value, dotted, meta)
-            for opt in options:
-                try:
-                    return self.value(opt, value, dotted, meta)
-                except UserError:
-                    continue
-            self.fail(dotted, f"expected {_type_name(tp)}, got {value!r}")
-        if origin is Literal:
-            choices = get_args(tp)
-            if value not in choices:
-                self.fail(dotted, f"{value!r} is not valid; valid: " + ", ".join(repr(c) for c in choices))
-            return value
-        if origin is tuple:
-            if meta.get("packages"):
-                return self.packages(value, dotted)
-            if not isinstance(value, (list, tuple)):
-                self.fail(dotted, f"expected {_type_name(tp)}, got {value!r}")
-            length = meta.get("length")
-            if length is not None and len(value) != length:
-                self.fail(dotted, f"expected a list of {length} values, got {len(value)}")
-            inner = get_args(tp)[0]
-            return tuple(self.value(inner, v, f"{dotted}[{i}]", meta) for i, v in enumerate(value))
-        if tp is bool:
-            if not isinstance(value, bool):
-                self.fail(dotted, f"expected true or false, got {value!r}")
-            return value
-        if tp is int:
-            if isinstance(value, bool) or not isinstance(value, int):
-                self.fail(dotted, f"expected an integer, got {value!r}")
-            self.check_range(dotted, value, meta)
-            return value
-        if tp is float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                self.fail(dotted, f"expected a number, got {value!r}")
-            value = float(value)
-            if not math.isfinite(value):
-                self.fail(dotted, f"expected a finite number, got {value!r}")
-            self.check_range(dotted, value, meta)
-            return value
-        if tp is str:
-            if not isinstance(value, str):
-                self.fail(dotted, f"expected a string, got {value!r}")
-            if meta.get("path"):
-                if "\x00" in value:
-                    self.fail(dotted, "a file name cannot contain a NUL character")
-                try:
-                    return str(self.resolve_path(value))
-                except (OSError, ValueError) as error:  # a name too long for the file system, ...
-                    self.fail(dotted, f"not a usable file name ({getattr(error, 'strerror', None) or error})")
-            return value
-        raise TypeError(f"scenario schema: unsupported type {tp!r} for {dotted}")  # a bug, not user input
-
-    def check_range(self, dotted: str, value: float, meta: dict) -> None:
-        lo, hi = meta.get("min"), meta.get("max")
-        if lo is not None and (value < lo or (meta.get("exclusive_min") and value == lo)):
-            relation = ">" if meta.get("exclusive_min") else ">="
-            upper = f" and <= {hi}" if hi is not None else ""
-            self.fail(dotted, f"{value!r} is out of range; valid: {relation} {lo}" + upper)
-        if hi is not None and value > hi:
-            self.fail(dotted, f"{value!r} is out of range; valid: <= {hi}")
-
-    def resolve_path(self, text: str) -> Path:
-        return resolve_data_path(text, self.base_dir)
-
-    def packages(self, value: Any, dotted: str) -> tuple[str, ...]:
-        """``NAME=DIR`` items (a list, or one comma-separated string) with DIR made absolute and checked."""
-        items = value.split(",") if isinstance(value, str) else value
-        if not isinstance(items, (list, tuple)) or not all(isinstance(i, str) for i in items):
-            self.fail(dotted, f"expected a list of NAME=DIR strings, got {value!r}")
-        out = []
-        for item in items:
-            name, sep, folder = item.strip().partition("=")
-            if not sep or not name or not folder:
-                self.fail(dotted, f"{item!r}: expected NAME=DIR, e.g. sawyer_description=/path/to/it")
-            resolved = Path(folder).expanduser()
-            resolved = resolved if resolved.is_absolute() else (self.base_dir / resolved).resolve()
-            if not resolved.is_dir():
-                self.fail(dotted, f"{item!r}: no such folder {resolved}")
-            out.append(f"{name}={resolved}")
-        return tuple(out)
-
-
-def parse_override(text: str) -> tuple[list[str], Any]:
-    """Split ``a.b.c=VALUE`` into its key path and a TOML-parsed value (a plain string as fallback)."""
-    if "=" not in text:
-        raise UserError(f"--set {text!r}: expected KEY=VALUE (e.g. --set trajectory.trace_speed=0.05)")
-    key, raw = text.split("=", 1)
-    key = key.strip()
-    if not key or any(not part for part in key.split(".")):
-        raise UserError(f"--set {text!r}: the key must be a dotted name such as source.kind")
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw
-    return key.split("."), value
-
-
-def apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
-    """Return a copy of the scenario table with each ``KEY=VALUE`` override set."""
-    import copy
-
-    data = copy.deepcopy(data)
-    for text in overrides:
-        keys, value = parse_override(text)
-        table = data
-        for depth, key in enumerate(keys[:-1]):
-            nxt = table.setdefault(key, {})
-            if not isinstance(nxt, dict):
-                raise UserError(f"--set {text!r}: {'.'.join(keys[:depth + 1])} is a value, not a table")
-            table = nxt
-        table[keys[-1]] = value
-    return data
-
-
-def read_toml(path: Path) -> dict:
-    """Read a TOML file; a missing, unreadable or malformed file is a one-line UserError."""
-    text = read_input(path, "scenario")
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise UserError(f"malformed TOML: {error}", file=path) from None
-
-
-def embedded_scenarios() -> list[str]:
-    """Names of the scenarios shipped with the package (``coins``, ``membrane``, ``circle``, ...)."""
-    folder = scene_path()
-    return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
-
-
-def locate_scenario(name_or_path: str | None, default: str = "coins") -> Path:
-    """A scenario argument is a file path or the name of an embedded scenario; ``None`` picks ``default``."""
-    if name_or_path is None:
-        name_or_path = default
-    candidate = Path(name_or_path)
-    if candidate.exists() or candidate.suffix == ".toml" or len(candidate.parts) > 1:
-        return candidate
-    embedded = scene_path(f"{name_or_path}.toml")
-    if embedded.exists():
-        return embedded
-    raise UserError(
-        f"no such scenario file or embedded scenario; embedded: {', '.join(embedded_scenarios()) or 'none'}",
-        file=name_or_path,
-    )
-
-
-def _path_keys(cls: type = Scenario, prefix: str = "") -> set[str]:
-    """Dotted names of every file-path field of the schema."""
-    keys = set()
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        dotted = f"{prefix}.{f.name}" if prefix else f.name
-        if f.metadata.get("section"):
-            keys |= _path_keys(hints[f.name], dotted)
-        elif f.metadata.get("path"):
-            keys.add(dotted)
-    return keys
-
-
-def _exists(path: Path) -> bool:
-    """``path.exists()``, False for a name the file system cannot hold (too long, a NUL in it)."""
-    try:
-        return path.exists()
-    except (OSError, ValueError):
-        return False
-
-
-def _package_keys(cls: type = Scenario, prefix: str = "") -> set[str]:
-    """Dotted names of the ``NAME=DIR`` list fields of the schema."""
-    keys = set()
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        dotted = f"{prefix}.{f.name}" if prefix else f.name
-        if f.metadata.get("section"):
-            keys |= _package_keys(hints[f.name], dotted)
-        elif f.metadata.get("packages"):
-            keys.add(dotted)
-    return keys
-
-
-def _paths_from_cwd(overrides: typing.Iterable[str]) -> list[str]:
-    """A relative file path given with ``--set`` names a file in the working folder when one is there."""
-    out = []
-    path_keys = _path_keys()
-    for text in overrides:
-        keys, value = parse_override(text)
-        dotted = ".".join(keys)
-        if dotted in path_keys and isinstance(value, str) and not Path(value).is_absolute() \
-                and _exists(Path.cwd() / value):
-            text = f"{dotted}={_toml_value(str((Path.cwd() / value).resolve()))}"
-        elif dotted in _package_keys() and isinstance(value, (str, list)):
-            items = value.split(",") if isinstance(value, str) else value
-            fixed = []
-            for item in items:
-                name, sep, folder = str(item).strip().partition("=")
-                if sep and folder and not Path(folder).expanduser().is_absolute() and (Path.cwd() / folder).is_dir():
-                    item = f"{name}={(Path.cwd() / folder).resolve()}"
-                fixed.append(item)
-            text = f"{dotted}={_toml_value(fixed)}"
-        out.append(text)
-    return out
-
-
-def override_texts(overrides: typing.Iterable[str] | typing.Mapping[str, Any]) -> list[str]:
-    """``--set`` texts from a list of them (``["ik.head_pan=0.1"]``) or from a mapping of dotted keys to
-    Python values (``{"ik.head_pan": 0.1, "source.shape.centre": (0.5, 0, 0.2)}``; nested tables such as
-    ``{"ik": {"head_pan": 0.1}}`` too). ``None`` as a value stands for the key's ``none``."""
-    if isinstance(overrides, str):
-        return [overrides]
-    if not isinstance(overrides, typing.Mapping):
-        return list(overrides)
-
-    def plain(value: Any) -> Any:
-        if hasattr(value, "tolist"):  # numpy arrays and scalars
-            value = value.tolist()
-        if isinstance(value, (list, tuple)):
-            return [plain(v) for v in value]
-        return str(value) if isinstance(value, Path) else value
-
-    texts = []
-    for key, value in overrides.items():
-        if isinstance(value, typing.Mapping):
-            texts += [f"{key}.{text}" for text in override_texts(value)]
-        else:
-            try:
-                texts.append(f"{key}=" + ("none" if value is None else _toml_value(plain(value))))
-            except TypeError:
-                raise UserError(f"override {key!r}: cannot use {value!r} as a scenario value") from None
-    return texts
-
-
-def load_scenario(name_or_path: str | Path | None = None,
-                  overrides: typing.Iterable[str] | typing.Mapping[str, Any] = (),
-                  default: str = "coins") -> LoadedScenario:
-    """Load, override and validate a scenario file (or an embedded one by name).
-
-    ``overrides`` are ``--set`` texts (``["ik.head_pan=0.1"]``) or a mapping (``{"ik.head_pan": 0.1}``),
-    see :func:`override_texts`."""
-    path = locate_scenario(None if name_or_path is None else str(name_or_path), default)
-    data = apply_overrides(read_toml(path), _paths_from_cwd(override_texts(overrides)))
-    validator = _Validator(str(path), path.resolve().parent)
-    scenario = validator.build(Scenario, data, "")
-    return LoadedScenario(scenario=scenario, source=str(path), base_dir=path.resolve().parent)
-
-
-def scenario_from_dict(data: dict, overrides: typing.Iterable[str] = (), *, file: str = "<scenario>",
-                       base_dir: Path | None = None) -> Scenario:
-    """Validate a scenario given as a dict (same rules as a file)."""
-    data = apply_overrides(data, override_texts(overrides))
-    return _Validator(file, base_dir or Path.cwd()).build(Scenario, data, "")
-
-
-# --------------------------------------------------------------------------------------
-# Writing back and documenting
-# --------------------------------------------------------------------------------------
-
-
-def scenario_to_dict(obj: Any) -> dict:
-    """The scenario as nested plain dicts/lists (tuples become lists; ``None`` fields are left out)."""
-    out = {}
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        if dataclasses.is_dataclass(value):
-            out[f.name] = scenario_to_dict(value)
-        elif value is None:
-            continue
-        elif isinstance(value, tuple):
-            out[f.name] = list(value)
-        else:
-            out[f.name] = value
-    return out
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    if isinstance(value, str):
-        escaped = value.replace("\\", "\\\\").replace('"', '\\"')
-        return f'"{escaped}"'
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {value!r} as TOML")
-
-
-def dumps_toml(data: dict, _prefix: str = "") -> str:
-    """Write nested dicts of scalars and lists as TOML (tables after the plain keys)."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
-    chunks = ["\n".join(lines)] if lines else []
-    for key, value in data.items():
-        if isinstance(value, dict):
-            name = f"{_prefix}.{key}" if _prefix else key
-            body = dumps_toml(value, name)
-            chunks.append(f"[{name}]\n{body}" if any(not isinstance(v, dict) for v in value.values()) else body)
-    return "\n\n".join(c for c in chunks if c) + ("\n" if not _prefix else "")
 
 
 def describe_schema(cls: type = Scenario, prefix: str = "") -> list[tuple[str, str, str, str]]:
@@ -882,7 +516,7 @@ def describe_schema(cls: type = Scenario, prefix: str = "") -> list[tuple[str, s
             rows.extend(describe_schema(hints[f.name], dotted))
             continue
         default = f.default
-        shown = "none" if default is None else _toml_value(list(default) if isinstance(default, tuple) else default)
+        shown = "none" if default is None else toml_value(list(default) if isinstance(default, tuple) else default)
         extra = []
         meta = f.metadata
         if meta.get("min") is not None:
@@ -890,5 +524,5 @@ def describe_schema(cls: type = Scenario, prefix: str = "") -> list[tuple[str, s
         if meta.get("max") is not None:
             extra.append(f"<= {meta['max']:g}")
         doc = meta.get("doc", "") + (f" ({', '.join(extra)})" if extra else "")
-        rows.append((dotted, _type_name(hints[f.name]), shown, doc))
+        rows.append((dotted, type_name(hints[f.name]), shown, doc))
     return rows
