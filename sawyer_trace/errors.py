@@ -10,6 +10,7 @@ import errno as _errno
 import xml.etree.ElementTree as ET
 from os import PathLike
 from pathlib import Path
+from typing import Literal, overload
 
 _MAX_PROBLEM = 400  # characters: a message quoting a 5000-character value stays one readable line
 
@@ -94,6 +95,18 @@ def output_error(file: str | PathLike, error: OSError) -> Exception:
     if error.errno in _PLACE_ERRNOS:
         return UserError(f"cannot write here: {describe_os_error(error)}", file=file)
     return WriteFailed.from_os_error(file, error)
+
+
+@overload
+def read_input(path: str | PathLike, kind: str, *, field: str | None = None, text: Literal[True] = True) -> str: ...
+
+
+@overload
+def read_input(path: str | PathLike, kind: str, *, field: str | None = None, text: Literal[False]) -> bytes: ...
+
+
+@overload
+def read_input(path: str | PathLike, kind: str, *, field: str | None = None, text: bool = True) -> str | bytes: ...
 
 
 def read_input(path: str | PathLike, kind: str, *, field: str | None = None, text: bool = True) -> str | bytes:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from sawyer_trace.model.mjcf import load_mjcf, load_robot_file, write_scene
+from sawyer_trace.model.mjcf import load_mjcf, write_scene
 from sawyer_trace.model.profile import CameraPlacement, RobotProfile, WristCamera, load_profile, sawyer_profile
 from sawyer_trace.model.repair import contact_body_pairs, sample_configurations
 from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, velocity_limits_from_model
@@ -37,19 +37,19 @@ def load_robot(config: RobotConfig, sim: SimConfig, *, source: str | None = None
     options = ConvertOptions(packages=dict(config.package_map()), damping=sim.joint_damping, armature=sim.armature,
                              timestep=sim.timestep)
     profile = config.profile(sawyer_profile(), source=source)
-    if config.urdf is None and config.mjcf is None:
-        if profile == sawyer_profile():
-            return load_sawyer(options)
-        return convert_urdf(None, options, profile)
     if config.urdf is not None:
         return convert_urdf(config.urdf, options, profile)
-    return load_mjcf(config.mjcf, options, profile)
+    if config.mjcf is not None:
+        return load_mjcf(config.mjcf, options, profile)
+    if profile == sawyer_profile():
+        return load_sawyer(options)
+    return convert_urdf(None, options, profile)
 
 
 __all__ = [
     "CameraPlacement", "ConversionReport", "ConvertOptions", "GEOM_GROUP_COLLISION", "GEOM_GROUP_SURFACE",
     "GEOM_GROUP_VISUAL", "MeshWarning", "Robot", "RobotProfile", "UrdfJoint", "WristCamera", "add_height_field",
     "add_image_plane", "contact_body_pairs", "convert_urdf", "load_mjcf", "load_profile", "load_robot",
-    "load_robot_file", "load_sawyer", "parse_package_args", "sample_configurations", "sawyer_profile",
+    "load_sawyer", "parse_package_args", "sample_configurations", "sawyer_profile",
     "urdf_joints", "velocity_limits_from_model", "write_scene",
 ]

@@ -84,7 +84,7 @@ def load_mjcf(mjcf: str | os.PathLike, options: ConvertOptions = ConvertOptions(
     if dressed:
         options = dataclasses.replace(options, scene=False)
     robot = finish_robot(spec, model, path, options, report, profile, velocity=velocity, effort=efforts,
-                         urdf_text=None)
+                         urdf_text="")  # no URDF yet: the kinematic one is made from the finished model
     return dataclasses.replace(robot, urdf_text=kinematic_urdf(robot.model))
 
 
@@ -132,18 +132,6 @@ def kinematic_urdf(model: mujoco.MjModel) -> str:
                               upper=repr(float(model.jnt_range[first, 1])), effort="0", velocity="0")
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
-
-
-def load_robot_file(path: str | os.PathLike, options: ConvertOptions = ConvertOptions(),
-                    profile: RobotProfile | None = None) -> Robot:
-    """A robot from a URDF or an MJCF file, told apart by the root element (``<robot>`` / ``<mujoco>``)."""
-    from sawyer_trace.model.urdf import convert_urdf
-
-    path = Path(path)
-    _, element = read_xml(path, "robot")
-    if element.tag == "mujoco":
-        return load_mjcf(path, options, profile)
-    return convert_urdf(path, options, profile)
 
 
 # ------------------------------------------------------------------------------- writing MJCF

@@ -87,7 +87,8 @@ class RobotProfile:
 def _triple(value, where: str, file: Path) -> tuple[float, float, float]:
     if not isinstance(value, list) or len(value) != 3 or not all(isinstance(v, (int, float)) for v in value):
         raise UserError(f"expected a list of 3 numbers, got {value!r}", file=file, field=where)
-    return tuple(float(v) for v in value)
+    x, y, z = (float(v) for v in value)
+    return x, y, z
 
 
 def _angles(table, where: str, file: Path) -> dict[str, float]:

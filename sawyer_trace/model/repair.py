@@ -149,6 +149,7 @@ def exclude_permanent_overlaps(spec: mujoco.MjSpec, model: mujoco.MjModel, optio
         common = pairs if common is None else {k: min(v, pairs[k]) for k, v in common.items() if k in pairs}
         if not common:
             return
+    assert common is not None  # samples holds the neutral pose at least
     for (a, b), depth in sorted(common.items()):
         spec.add_exclude(bodyname1=a, bodyname2=b)
         report.excludes.append((a, b, f"in contact in all {len(samples)} sampled configurations "

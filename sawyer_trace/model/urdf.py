@@ -74,12 +74,13 @@ def _read_urdf(path: Path) -> tuple[str, ET.Element]:
 
 
 def _float_attr(element: ET.Element | None, name: str, default: float, path: Path, where: str) -> float:
-    if element is None or element.get(name) is None:
+    text = None if element is None else element.get(name)
+    if text is None:
         return default
     try:
-        return float(element.get(name))
+        return float(text)
     except ValueError:
-        raise UserError(f"{name}={element.get(name)!r} is not a number", file=path, field=where) from None
+        raise UserError(f"{name}={text!r} is not a number", file=path, field=where) from None
 
 
 def urdf_joints(root: ET.Element, path: Path) -> list[UrdfJoint]:
@@ -88,12 +89,14 @@ def urdf_joints(root: ET.Element, path: Path) -> list[UrdfJoint]:
     for j in root.findall("joint"):
         name = j.get("name", "")
         parent, child = j.find("parent"), j.find("child")
-        if parent is None or child is None or not parent.get("link") or not child.get("link"):
+        parent_link = "" if parent is None else parent.get("link", "")
+        child_link = "" if child is None else child.get("link", "")
+        if not parent_link or not child_link:
             raise UserError("joint needs <parent link=...> and <child link=...>", file=path, field=f"joint {name!r}")
         limit = j.find("limit")
         where = f"joint {name!r} <limit>"
         joints.append(UrdfJoint(
-            name=name, type=j.get("type", ""), parent=parent.get("link"), child=child.get("link"),
+            name=name, type=j.get("type", ""), parent=parent_link, child=child_link,
             lower=_float_attr(limit, "lower", -np.inf, path, where),
             upper=_float_attr(limit, "upper", np.inf, path, where),
             velocity=_float_attr(limit, "velocity", np.inf, path, where),
@@ -221,7 +224,7 @@ def _set_compiler_options(root: ET.Element) -> None:
 
 def finish_robot(spec: mujoco.MjSpec, model: mujoco.MjModel, path: Path, options: ConvertOptions,
                  report: ConversionReport, profile: RobotProfile | None, velocity: Mapping[str, float],
-                 effort: Mapping[str, float], urdf_text: str | None) -> Robot:
+                 effort: Mapping[str, float], urdf_text: str) -> Robot:
     """The steps after the robot itself compiled: world dressing and home keyframe, excludes, the Robot.
 
     ``model`` is ``spec`` compiled; ``velocity`` and ``effort`` map joint names to their limits. A given

@@ -309,14 +309,15 @@ def _sample_profiles(excess: np.ndarray, contour: np.ndarray, normal: np.ndarray
     return values.reshape(len(contour), len(_PROFILE))
 
 
-def _refine(contour: np.ndarray, excess: np.ndarray, rim: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-            ) -> np.ndarray:
+def _refine(contour: np.ndarray, excess: np.ndarray,
+            rim: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Move each contour pixel along its normal to the zero crossing of ``excess`` (image minus
     level: positive on the object side) nearest half a pixel outwards, linearly interpolated.
 
-    ``rim`` = ``(work, object mean, background mean)``: where the object is much brighter right at
-    its edge than on average (a bright rim around a dim face), the level there moves towards half-way
-    between that rim and the background (see :data:`_RIM_ONSET`)."""
+    ``rim`` = ``(work, sharp, object mean, background mean)``, ``sharp`` the image smoothed less: where
+    the object is much brighter right at its edge than on average (a bright rim around a dim face), the
+    level there moves towards half-way between that rim and the background (see :data:`_RIM_ONSET` and
+    :func:`_rim_shift`)."""
     k = _TANGENT_REACH
     tangent = np.roll(contour, -k, axis=0) - np.roll(contour, k, axis=0)
     normal = np.column_stack([tangent[:, 1], -tangent[:, 0]])

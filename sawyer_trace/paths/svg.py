@@ -192,7 +192,8 @@ def sample_segment(segment, spacing: float, tolerance: float) -> tuple[np.ndarra
 
 def sample_subpath(segments: list, spacing: float, tolerance: float) -> _Stroke2D | None:
     """One stroke from the segments of a subpath; None when it has no length."""
-    pieces, dense = [], []
+    pieces: list[np.ndarray] = []
+    dense: list[np.ndarray] = []
     for segment in segments:
         samples, p_dense = sample_segment(segment, spacing, tolerance)
         if len(samples):
