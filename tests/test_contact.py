@@ -15,8 +15,8 @@ import pytest
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths.image import find_boundaries
-from sawyer_trace.reference import point_polyline_distance
 from sawyer_trace.plan import trace_steps
+from sawyer_trace.reference import point_polyline_distance
 from sawyer_trace.runner import prepare_run, run_scenario
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.tool import GRAVITY, SLIDE_JOINT, TIP_GEOM, Pen

@@ -8,6 +8,7 @@ import os
 import re
 import subprocess
 import sys
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
@@ -136,7 +137,7 @@ def test_architecture_page_lists_every_module_in_its_layer():
             continue
         tail = name.removeprefix("sawyer_trace.")
         assert tail in listed, f"docs/architecture.md does not name {tail}"
-    for module, reason in LAZY_IMPORTERS.items():
+    for module in LAZY_IMPORTERS:
         assert f"`{module.removeprefix('sawyer_trace.') or '__init__'}`" in page.split("## Imports inside functions")[1]
 
 

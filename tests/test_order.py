@@ -8,8 +8,8 @@ import pytest
 
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths.order import nearest_order
-from sawyer_trace.stroke_order import joint_time_order, search
 from sawyer_trace.scenario import IKConfig
+from sawyer_trace.stroke_order import joint_time_order, search
 
 TOOL_DOWN = np.array([0.0, 0.0, 1.0, 0.0])  # w, x, y, z: tool z axis along world -z
 START = np.array([0.6, 0.0, 0.3])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from sawyer_trace.cli import main
-from sawyer_trace.reference import PolylineIndex
 from sawyer_trace.paths.text import text_strokes
+from sawyer_trace.reference import PolylineIndex
 from sawyer_trace.scenario import FontConfig, MappingConfig
 
 # world = origin + s (x u_axis - y v_axis): with u = +x and v = +y, text runs along +x and its up is +y
