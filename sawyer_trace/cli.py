@@ -207,6 +207,9 @@ def _add_run(sub) -> argparse.ArgumentParser:
     p.add_argument("--live-speed", type=float, default=1.0, metavar="FACTOR",
                    help="with --live: simulated seconds per wall-clock second (default 1.0, real time; "
                         "0 = as fast as possible)")
+    p.add_argument("--video-workers", type=int, default=None, metavar="N",
+                   help="render processes for video.mp4, 1-64 (default: one per core but one, at most 16); the "
+                        "video's bytes do not depend on it")
     return p
 
 
@@ -229,17 +232,19 @@ def _start_live(args: argparse.Namespace, loaded):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from sawyer_trace.cores import Parallelism
     from sawyer_trace.record import MCAP_NAME, open_hint
     from sawyer_trace.runner import failure_hint, format_summary, run_scenario
     from sawyer_trace.scenario import load_scenario
 
+    parallel = Parallelism(video_workers=args.video_workers)  # a bad count: one line, before anything runs
     loaded = load_scenario(args.scenario, args.overrides)
     out = Path(args.out) if args.out else Path("runs") / loaded.scenario.name
     if out.exists() and not out.is_dir():  # before the planning and simulating, not after
         raise UserError("--out: exists and is not a folder", file=out)
     live = _start_live(args, loaded)
     try:
-        result = run_scenario(loaded, out, progress=not args.quiet, live=live)
+        result = run_scenario(loaded, out, progress=not args.quiet, live=live, parallel=parallel)
     finally:
         if live is not None:
             live.stop()

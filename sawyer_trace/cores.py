@@ -38,5 +38,5 @@ class Parallelism:
 
     def __post_init__(self) -> None:
         if self.video_workers is not None and not 1 <= self.video_workers <= MAX_VIDEO_WORKERS:
-            raise UserError(f"video workers: {self.video_workers} is not a whole number from 1 to "
-                            f"{MAX_VIDEO_WORKERS}", field="--video-workers")
+            raise UserError(f"expected a whole number of render workers from 1 to {MAX_VIDEO_WORKERS}, got "
+                            f"{self.video_workers}", field="--video-workers")

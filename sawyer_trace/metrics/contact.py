@@ -21,6 +21,7 @@ from sawyer_trace.plan import trace_steps
 from sawyer_trace.reference import PolylineIndex, PolylineReference
 from sawyer_trace.simtypes import SimContext, StateChunk
 from sawyer_trace.surface import contact_surface
+from sawyer_trace.tool import ContactPath
 
 #: Ink within this distance of the reference covers it; farther, it is spill (m).
 INK_TOLERANCE = 0.0005
@@ -100,7 +101,8 @@ class ContactMetrics:
         if isinstance(reference, PolylineReference):
             return [np.asarray(b) for b in reference.boundaries], list(reference.closed)
         kind, seg = np.asarray(path.kind), np.asarray(path.segment)
-        contact = np.asarray(getattr(path, "contact", path.position))
+        contact = np.asarray(path.contact if isinstance(path, ContactPath) and path.contact is not None
+                             else path.position)
         curves = [contact[(kind == Kind.TRACE) & (seg == b)] for b in np.unique(seg[kind == Kind.TRACE])]
         return curves, [False] * len(curves)
 

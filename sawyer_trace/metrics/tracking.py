@@ -98,7 +98,7 @@ class RunMetrics(SimSubscriber):
         self.joint_max = np.zeros(n)
         self.torque_peak = np.zeros(n)
         self._held = []
-        if getattr(getattr(context.scenario, "tool", None), "kind", "none") == "pen":
+        if context.scenario.tool.kind == "pen":
             self.contact = ContactMetrics(context)
 
     def on_chunk(self, chunk: StateChunk) -> None:
