@@ -24,9 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from sawyer_trace import stroke_order
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import build_task_path
-from sawyer_trace.paths import order as stroke_order
+from sawyer_trace.paths.order import nearest_order
+from sawyer_trace.pipeline import plan_task_path
 from sawyer_trace.resources import resolve_data_path
 from sawyer_trace.scenario import IKConfig, load_scenario
 
@@ -67,12 +69,12 @@ def bench_svg(repeat: int) -> None:
                         points.append(segment.npoint(np.linspace(0, 1, 64)))
         return points
 
-    path = build_task_path(loaded.scenario, loaded.base_dir)
+    path = plan_task_path(loaded.scenario).task_path
     t_base = _median_seconds(baseline, repeat)
-    t_full = _median_seconds(lambda: build_task_path(loaded.scenario, loaded.base_dir), repeat)
+    t_full = _median_seconds(lambda: plan_task_path(loaded.scenario), repeat)
     t_input = _median_seconds(lambda: build_task_path(input_scenario, loaded.base_dir), repeat)
     print(f"svg {svg.name} -> {len(path)} waypoints on {path.n_segments} strokes")
-    _line("build_task_path (order joint_time)", t_full, t_base, "svgelements parse + 64 points a segment")
+    _line("plan_task_path (order joint_time)", t_full, t_base, "svgelements parse + 64 points a segment")
     _line("build_task_path (order input)", t_input, t_base, "same")
 
 
@@ -89,11 +91,11 @@ def bench_text(repeat: int) -> None:
     def baseline():
         return list(font.strokes_for_text(source.text))
 
-    path = build_task_path(loaded.scenario, loaded.base_dir)
+    path = plan_task_path(loaded.scenario).task_path
     t_base = _median_seconds(baseline, repeat)
-    t_full = _median_seconds(lambda: build_task_path(loaded.scenario, loaded.base_dir), repeat)
+    t_full = _median_seconds(lambda: plan_task_path(loaded.scenario), repeat)
     print(f"text {source.text!r} ({source.font.name}) -> {len(path)} waypoints on {path.n_segments} strokes")
-    _line("build_task_path (order joint_time)", t_full, t_base, "hershey-fonts strokes_for_text")
+    _line("plan_task_path (order joint_time)", t_full, t_base, "hershey-fonts strokes_for_text")
 
 
 def random_strokes(count: int, seed: int = 0) -> list[np.ndarray]:
@@ -118,12 +120,12 @@ def bench_order(repeat: int, count: int = 200) -> None:
     started = time.perf_counter()
     ends, q_start, _ = stroke_order.end_configurations(robot, strokes, quat, IKConfig(), start)
     t_ik = time.perf_counter() - started
-    near = stroke_order.nearest_order(strokes, list(closed), start)
+    near = nearest_order(strokes, list(closed), start)
 
     def search():
         return stroke_order.search(ends, closed, vmax, q_start, candidates=[(near.order, near.reverse)])
 
-    t_base = _median_seconds(lambda: stroke_order.nearest_order(strokes, list(closed), start), max(3, repeat // 4))
+    t_base = _median_seconds(lambda: nearest_order(strokes, list(closed), start), max(3, repeat // 4))
     t_search = _median_seconds(search, max(3, repeat // 4))
     order, reverse, time_joint = search()
     matrix = stroke_order.travel_matrix(ends, vmax, q_start)
