@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import os
 
-import mujoco
 import numpy as np
 from mink.lie import SE3
+
+from sawyer_trace.rotations import mat_to_quat
 
 try:  # mink falls back to its Python Lie groups the same way
     if os.environ.get("MINK_DISABLE_NATIVE", ""):
@@ -49,9 +50,7 @@ def se3_frame_pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
     """A MuJoCo frame (row-major ``xmat`` (9,), ``xpos`` (3,)) as ``[w x y z, x y z]``."""
     if _se3 is not None:
         return _se3.xmat_xpos_to_wxyz_xyz(xmat, xpos)
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, xmat)
-    return np.concatenate([quat, xpos])
+    return np.concatenate([mat_to_quat(xmat), xpos])
 
 
 def channel_logger(channel):

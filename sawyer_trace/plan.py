@@ -29,10 +29,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sawyer_trace import ik_compiled
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.errors import UserError
-from sawyer_trace.ik import IKResult, PathIK, UnreachableWaypoints
+from sawyer_trace.ik import IKResult, PathIK, UnreachableWaypoints, compiled_loaded, require_compiled
 from sawyer_trace.names import HEAD_PAN
 from sawyer_trace.pathtypes import Kind, TaskPath, trace_segments
 from sawyer_trace.progress import Progress
@@ -182,8 +181,8 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
     solver = PathIK(robot, ik_config)
     q_start = start_configuration(robot, ik_config)
     if ik_config.compiled:
-        ik_compiled.require(source)
-        if progress and not ik_compiled.loaded():
+        require_compiled(source)
+        if progress and not compiled_loaded():
             print("IK: loading the compiled loop (numba compiles it on a machine's first use: about half a minute)",
                   file=sys.stderr)
     with Progress(len(task_path.position), "IK solve", unit="waypoints", enabled=progress) as bar:

@@ -43,7 +43,7 @@ def random_poses(robot, ik, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, 
     rng = np.random.default_rng(seed)
     q = np.clip(robot.neutral_q + rng.normal(0, 0.5, (n, robot.model.nq)), robot.lower + 0.01, robot.upper - 0.01)
     q[: n // 3, ik.arm[5]] = robot.upper[ik.arm[5]] - 1e-3
-    pos, rot, _ = ik._arm_chain().site(q)
+    pos, rot, _ = ik.chain.site(q)
     positions = pos + rng.normal(0, 0.05, (n, 3))
     turned = rot @ Rotation.from_rotvec(rng.normal(0, 0.2, (n, 3))).as_matrix()
     return q, positions, Rotation.from_matrix(turned).as_quat()[:, [3, 0, 1, 2]]
@@ -57,8 +57,8 @@ def assert_on_target(robot, ik, result, position: np.ndarray, quat: np.ndarray) 
     for q, target, mat in zip(result.q, targets, mats):
         data.qpos[:] = q
         mujoco.mj_kinematics(robot.model, data)
-        assert np.linalg.norm(data.site_xpos[ik.site_id] - target[4:]) <= ik.position_tolerance
-        if ik.orientation == "full":
-            chord = np.linalg.norm(data.site_xmat[ik.site_id] - mat) / (2 * math.sqrt(2))
-            assert 2 * math.asin(min(chord, 1.0)) <= ik.orientation_tolerance
+        assert np.linalg.norm(data.site_xpos[ik.problem.site_id] - target[4:]) <= ik.problem.position_tolerance
+        if ik.problem.orientation == "full":
+            chord = np.linalg.norm(data.site_xmat[ik.problem.site_id] - mat) / (2 * math.sqrt(2))
+            assert 2 * math.asin(min(chord, 1.0)) <= ik.problem.orientation_tolerance
         assert np.all(q >= robot.lower) and np.all(q <= robot.upper)

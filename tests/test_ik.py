@@ -79,9 +79,9 @@ def test_step_equals_mink_solve_ik(robot, orientation):
         position = np.array([0.6, 0.05, 0.3]) + rng.normal(0, 0.1, 3)
         targets, _, directions = pose_targets(position[None], tool_down_quat(rng.uniform(-3, 3))[None])
         target, direction = targets[0], directions[0]
-        ik.data.qpos[:] = q
-        mujoco.mj_kinematics(model, ik.data)
-        step = ik.step(q, target, direction, posture)
+        ik.waypoint.data.qpos[:] = q
+        mujoco.mj_kinematics(model, ik.waypoint.data)
+        step = ik.waypoint.step(q, target, direction, posture)
 
         configuration = mink.Configuration(model, q)
         if orientation == "full":
@@ -162,7 +162,7 @@ def test_branch_flip_is_a_joint_step_the_pose_change_does_not_explain(robot, sta
     quat = np.tile(tool_down_quat(), (len(points), 1))
     result = ik.solve_path(points, quat, start)
     q = result.q[:, ik.arm]
-    pinv = np.linalg.pinv(np.stack([ik.jacobian(x) for x in result.q]))
+    pinv = np.linalg.pinv(np.stack([ik.waypoint.jacobian(x) for x in result.q]))
     unexplained = unexplained_joint_steps(q, pinv, pose_steps(points, quat))
     raw = np.abs(np.diff(q, axis=0)).max(axis=1)
     assert len(result.report.branch_flips) == 0
@@ -178,7 +178,7 @@ def test_branch_flip_is_a_joint_step_the_pose_change_does_not_explain(robot, sta
     np.testing.assert_allclose(p1, p0, atol=1e-12)
     np.testing.assert_allclose(r1, r0, atol=1e-12)
     pair = np.stack([neutral, wrapped])
-    flip = unexplained_joint_steps(pair[:, ik.arm], np.linalg.pinv(np.stack([ik.jacobian(x) for x in pair])),
+    flip = unexplained_joint_steps(pair[:, ik.arm], np.linalg.pinv(np.stack([ik.waypoint.jacobian(x) for x in pair])),
                                    np.zeros((1, 6)))
     assert flip[0] == pytest.approx(2 * math.pi)
 

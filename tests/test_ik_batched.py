@@ -15,6 +15,8 @@ from mink.lie import SE3
 from scipy.spatial.transform import Rotation
 
 from sawyer_trace.ik import PathIK, pose_targets, se3_rminus_jlog
+from sawyer_trace.ik.batched import BatchedQP
+from sawyer_trace.ik.report import path_report
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import build_task_path
 from sawyer_trace.scenario import load_scenario
@@ -57,20 +59,21 @@ def test_batched_kinematics_and_step_equal_mujoco_and_the_sequential_step(robot)
     model = robot.model
     n = 24
     q, positions, quats = random_poses(robot, ik, n, seed=5)  # a third near a limit: the box binds, daqp takes those
-    pos, rot, jac = ik._arm_chain().site(q)
+    pos, rot, jac = ik.chain.site(q)
     targets, mats, directions = pose_targets(positions, quats)
     posture = q[:, ik.arm] + np.random.default_rng(5).normal(0, 0.01, (n, len(ik.arm)))
-    batch = ik.batch_step(q, pos, rot, jac, targets[:, 4:], mats.reshape(n, 3, 3), directions, posture)
+    batch = BatchedQP(ik.problem, ik.chain).step(q, pos, rot, jac, targets[:, 4:], mats.reshape(n, 3, 3), directions,
+                                                 posture)
     bound = 0
     for i in range(n):
-        ik.data.qpos[:] = q[i]
-        mujoco.mj_kinematics(model, ik.data)
-        np.testing.assert_allclose(pos[i], ik.data.site_xpos[ik.site_id], atol=1e-12)
-        np.testing.assert_allclose(rot[i].ravel(), ik.data.site_xmat[ik.site_id], atol=1e-12)
-        np.testing.assert_allclose(jac[i], ik.jacobian(q[i]), atol=1e-12)
-        ik.data.qpos[:] = q[i]
-        mujoco.mj_kinematics(model, ik.data)
-        step = ik.step(q[i], targets[i], directions[i], posture[i])
+        ik.waypoint.data.qpos[:] = q[i]
+        mujoco.mj_kinematics(model, ik.waypoint.data)
+        np.testing.assert_allclose(pos[i], ik.waypoint.data.site_xpos[ik.problem.site_id], atol=1e-12)
+        np.testing.assert_allclose(rot[i].ravel(), ik.waypoint.data.site_xmat[ik.problem.site_id], atol=1e-12)
+        np.testing.assert_allclose(jac[i], ik.waypoint.jacobian(q[i]), atol=1e-12)
+        ik.waypoint.data.qpos[:] = q[i]
+        mujoco.mj_kinematics(model, ik.waypoint.data)
+        step = ik.waypoint.step(q[i], targets[i], directions[i], posture[i])
         np.testing.assert_allclose(batch[i], step, atol=1e-9)
         bound += bool(np.isclose(q[i, ik.arm] + step, q[i, ik.arm] + 0.95 * (robot.upper[ik.arm] - q[i, ik.arm])).any())
     assert bound >= 1, "no sample exercised an active joint limit"
@@ -85,7 +88,7 @@ def _compare(robot, ik, position, quat, q_start):
     np.testing.assert_array_equal(batched.index, sequential.index)
     assert_on_target(robot, ik, batched, position, quat)
     difference = np.abs(batched.q - sequential.q).max() if len(batched.q) else 0.0
-    assert difference < 0.25 * ik.flip_threshold
+    assert difference < 0.25 * ik.problem.flip_threshold
     return sequential, batched
 
 
@@ -130,9 +133,8 @@ def test_contact_screen_never_clears_a_configuration_mujoco_finds_in_contact(rob
     q_start[robot.joint_names.index("head_pan")] = head_pan
     q = np.tile(q_start, (n, 1))
     q[:, ik.arm] = rng.uniform(robot.lower[ik.arm], robot.upper[ik.arm], (n, len(ik.arm)))
-    ik._arm_chain()
-    may_touch = ik._may_touch(q, q_start)
-    touching = np.array([bool(ik._contacts(x)) for x in q])
+    may_touch = ik.collisions.may_touch(q, q_start)
+    touching = np.array([bool(ik.collisions.contacts(x)) for x in q])
     assert touching.sum() > 100 and (~may_touch).sum() > 100  # both kinds are exercised
     assert not np.any(touching & ~may_touch)
 
@@ -154,10 +156,10 @@ def test_fast_report_figures_equal_the_eigendecomposition(robot, start):
         q_all = np.tile(q0, (len(position), 1))
         q_all[result.index] = result.q
         jacobians = np.zeros((len(position), 6, len(ik.arm)))
-        jacobians[result.index] = [ik.jacobian(q) for q in result.q]
+        jacobians[result.index] = [ik.waypoint.jacobian(q) for q in result.q]
         args = (position, quats, q_all, jacobians, r.converged, r.position_error, r.orientation_error,
                 r.iterations, r.collision)
-        slow, fast = ik._report(*args), ik._report(*args, fast=True)
+        slow, fast = path_report(ik.problem, *args), path_report(ik.problem, *args, fast=True)
         np.testing.assert_array_equal(fast.branch_flips, slow.branch_flips)
         assert fast.min_singular_index == slow.min_singular_index
         assert fast.min_limit_index == slow.min_limit_index and fast.min_limit_joint == slow.min_limit_joint
@@ -193,15 +195,14 @@ def test_contact_screen_geoms_are_where_mujoco_puts_them(robot):
     """The screen's geom centres, from the batched FK frames and offsets fixed at the start, equal MuJoCo's
     geom_xpos in random configurations (head turned)."""
     ik = PathIK(robot)
-    ik._arm_chain()
     q_start = robot.neutral_q.copy()
     q_start[robot.joint_names.index("head_pan")] = -0.4
     rng = np.random.default_rng(8)
     q = np.tile(q_start, (20, 1))
     q[:, ik.arm] = rng.uniform(robot.lower[ik.arm], robot.upper[ik.arm], (20, len(ik.arm)))
-    screen = ik._screen(q_start)
+    screen = ik.collisions.screen(q_start)
     frames: list = []
-    ik._chain.site(q, jacobian=False, frames=frames)
+    ik.chain.site(q, jacobian=False, frames=frames)
     centres = screen.centres(frames)
     assert len(screen.geoms) > 5
     data = mujoco.MjData(robot.model)

@@ -13,15 +13,14 @@ from conftest import tool_down_quat
 from ik_paths import assert_on_target, flip_path, head_contact_path, random_poses, wrist_limit_path
 from scipy.spatial.transform import Rotation
 
-from sawyer_trace import ik as ik_module
-from sawyer_trace import ik_compiled
 from sawyer_trace.errors import UserError
-from sawyer_trace.ik import CompiledLoop, PathIK, pose_targets
+from sawyer_trace.ik import CompiledLoop, PathIK, jacobian_figures, kernels, pose_targets, se3_rminus_jlog
+from sawyer_trace.ik.compiled import jacobian_figures as compiled_figures
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import build_task_path
 from sawyer_trace.scenario import IKConfig, load_scenario
 
-pytestmark = pytest.mark.skipif(not ik_compiled.available(), reason="numba not installed (the fast extra)")
+pytestmark = pytest.mark.skipif(not kernels.compiled_available(), reason="numba not installed (the fast extra)")
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +48,7 @@ def test_box_qp_equals_daqp():
         if trial % 5 == 0:  # the box does not hold 0
             shift = rng.uniform(0.1, 1.5) * rng.choice([-1, 1])
             lower, upper = lower + shift, upper + shift
-        x, status = ik_compiled.solve_box_qp(h, c, lower, upper)
+        x, status = kernels.solve_box_qp(h, c, lower, upper)
         expected, _, flag, _ = daqp.solve(h, c, np.zeros((0, n)), upper.copy(), lower.copy(), np.zeros(n, np.intc))
         assert status == 1 and flag >= 1
         np.testing.assert_allclose(x, expected, atol=1e-9 * max(1.0, np.abs(expected).max()))
@@ -61,7 +60,7 @@ def test_box_qp_equals_daqp():
         assert np.all(gradient[at_lower & ~at_upper] > -1e-8) and np.all(gradient[at_upper & ~at_lower] < 1e-8)
         bound += bool((at_lower | at_upper).any())
     assert bound > 200  # most trials exercised the active set
-    _, status = ik_compiled.solve_box_qp(np.eye(2), np.zeros(2), np.array([0.0, 1.0]), np.array([1.0, 0.5]))
+    _, status = kernels.solve_box_qp(np.eye(2), np.zeros(2), np.array([0.0, 1.0]), np.array([1.0, 0.5]))
     assert status == -2  # an empty box
 
 
@@ -74,10 +73,10 @@ def test_se3_error_and_jacobian_equal_the_numpy_ones(scale):
     frame_pos = rng.normal(size=(8, 3))
     target_rot = frame_rot @ Rotation.from_rotvec(rng.normal(size=(8, 3)) * scale).as_matrix()
     target_pos = frame_pos + rng.normal(size=(8, 3)) * scale
-    expected_error, expected_jlog = ik_module.se3_rminus_jlog(target_rot, target_pos, frame_rot, frame_pos)
+    expected_error, expected_jlog = se3_rminus_jlog(target_rot, target_pos, frame_rot, frame_pos)
     for i in range(8):
         error, jlog = np.empty(6), np.empty((6, 6))
-        ik_compiled.se3_error_jlog(target_rot[i], target_pos[i], frame_rot[i], frame_pos[i], error, jlog,
+        kernels.se3_error_jlog(target_rot[i], target_pos[i], frame_rot[i], frame_pos[i], error, jlog,
                                    np.empty((14, 3, 3)))
         np.testing.assert_allclose(error, expected_error[i], atol=1e-12)
         np.testing.assert_allclose(jlog, expected_jlog[i], atol=1e-10)
@@ -85,7 +84,8 @@ def test_se3_error_and_jacobian_equal_the_numpy_ones(scale):
 
 def _one_waypoint(ik, q, position, quat, max_iterations):
     targets, mats, directions = pose_targets(position[None], quat[None])
-    loop = CompiledLoop(ik, targets[:, 4:], mats.reshape(1, 3, 3), directions, max_iterations=max_iterations)
+    loop = CompiledLoop(ik.problem, ik.chain, ik.model.nq, targets[:, 4:], mats.reshape(1, 3, 3), directions,
+                        max_iterations=max_iterations)
     loop.run(0, q)
     return loop
 
@@ -95,13 +95,14 @@ def test_chain_kinematics_equal_mujoco(robot):
     ik = PathIK(robot)
     q, positions, quats = random_poses(robot, ik, 20, seed=6)
     data = mujoco.MjData(robot.model)
-    chain = ik._arm_chain()
+    chain = ik.chain
     for i in range(len(q)):
         loop = _one_waypoint(ik, q[i], positions[i], quats[i], max_iterations=0)
         data.qpos[:] = q[i]
         mujoco.mj_kinematics(robot.model, data)
-        np.testing.assert_allclose(loop.jacobians[0], ik.jacobian(q[i]), atol=1e-12)
-        assert loop.pos_err[0] == pytest.approx(np.linalg.norm(data.site_xpos[ik.site_id] - positions[i]), abs=1e-12)
+        np.testing.assert_allclose(loop.jacobians[0], ik.waypoint.jacobian(q[i]), atol=1e-12)
+        site = ik.problem.site_id
+        assert loop.pos_err[0] == pytest.approx(np.linalg.norm(data.site_xpos[site] - positions[i]), abs=1e-12)
         frames: list = []
         chain.site(q[i][None], jacobian=False, frames=frames)
         for (p, r), (p2, r2) in zip(frames, loop.frames()):
@@ -120,9 +121,9 @@ def test_step_equals_the_python_step(robot, orientation):
     bound = 0
     for i in range(len(q)):
         loop = _one_waypoint(ik, q[i], positions[i], quats[i], max_iterations=1)
-        ik.data.qpos[:] = q[i]
-        mujoco.mj_kinematics(robot.model, ik.data)
-        step = ik.step(q[i], targets[i], directions[i], q[i, ik.arm])
+        ik.waypoint.data.qpos[:] = q[i]
+        mujoco.mj_kinematics(robot.model, ik.waypoint.data)
+        step = ik.waypoint.step(q[i], targets[i], directions[i], q[i, ik.arm])
         assert loop.iterations[0] == 1
         np.testing.assert_allclose(loop.q[0, ik.arm] - q[i, ik.arm], step, atol=1e-9)
         bound += bool(np.isclose(step, 0.95 * (robot.upper[ik.arm] - q[i, ik.arm]), atol=1e-12).any())
@@ -185,19 +186,19 @@ def test_compiled_reports_the_same_collisions(robot, start):
 
 
 def test_compiled_report_figures_equal_numpys(robot):
-    """The compiled figures of the report equal ik.jacobian_figures' on random Jacobians (some near singular)."""
+    """The compiled figures of the report equal the numpy jacobian_figures' on random Jacobians (some near singular)."""
     rng = np.random.default_rng(1)
     jac = rng.normal(size=(300, 6, 7))
     steps = rng.normal(size=(299, 6)) * 1e-3
-    expected, got = ik_module.jacobian_figures(jac, steps), ik_compiled.jacobian_figures(jac, steps)
+    expected, got = jacobian_figures(jac, steps), compiled_figures(jac, steps)
     np.testing.assert_allclose(got[0], expected[0], rtol=1e-9, atol=1e-12)
     assert got[1] == expected[1] == int(np.argmin(np.linalg.svd(jac, compute_uv=False)[:, -1]))
     assert got[2] == pytest.approx(expected[2], rel=1e-12)
-    assert ik_compiled.jacobian_figures(np.zeros((3, 6, 7)), np.zeros((2, 6))) is None  # J Jᵀ singular
+    assert compiled_figures(np.zeros((3, 6, 7)), np.zeros((2, 6))) is None  # J Jᵀ singular
 
 
 def test_without_numba_the_key_names_the_extra(robot, monkeypatch):
-    monkeypatch.setattr(ik_compiled, "numba", None)
+    monkeypatch.setattr(kernels, "numba", None)
     with pytest.raises(UserError, match=r"ik\.compiled: .*sawyer-trace\[fast\]"):
         PathIK(robot).solve_path(np.array([[0.6, 0.0, 0.35]]), np.array([tool_down_quat()]), robot.neutral_q,
                                  compiled=True)

@@ -4,8 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from sawyer_trace.kinematics import body_poses, matrices_to_quats, quat_angles, site_pose_quats, site_poses
+from sawyer_trace.kinematics import site_pose_quats, site_poses
 from sawyer_trace.model import load_sawyer, sample_configurations
+from sawyer_trace.rotations import matrices_to_quats, quat_angles
 
 
 def _assert_site_poses_match_mujoco(model, qs, site):
@@ -19,18 +20,10 @@ def _assert_site_poses_match_mujoco(model, qs, site):
         np.testing.assert_allclose(rot[k].ravel(), data.site(site).xmat, atol=1e-12)
 
 
-def test_site_and_body_poses_match_mj_kinematics():
+def test_site_poses_match_mj_kinematics():
     robot = load_sawyer()
-    model = robot.model
-    qs = sample_configurations(model, 200, seed=7)
-    _assert_site_poses_match_mujoco(model, qs, "right_hand")
-    bpos, brot = body_poses(model, qs)
-    data = mujoco.MjData(model)
-    for k, q in enumerate(qs):
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        np.testing.assert_allclose(bpos[k], data.xpos, atol=1e-12)
-        np.testing.assert_allclose(brot[k].reshape(model.nbody, 9), data.xmat, atol=1e-12)
+    qs = sample_configurations(robot.model, 200, seed=7)
+    _assert_site_poses_match_mujoco(robot.model, qs, "right_hand")
 
 
 def test_quaternions_match_mujoco_on_every_branch():

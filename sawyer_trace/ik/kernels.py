@@ -1,28 +1,29 @@
-"""The sequential IK's per-waypoint loop compiled with numba (``ik.compiled = true``; the ``fast`` extra).
+"""The numba-compiled kernels of the IK (``ik.compiled = true``; the ``fast`` extra): the sequential solver's
+per-waypoint loop and the report's per-waypoint figures, written out in scalar loops.
 
-The same problem as :mod:`sawyer_trace.ik`, term for term (mink's FrameTask or AxisAlignTask, PostureTask with
-the warm start as its target, ConfigurationLimit as a box; Levenberg-Marquardt and global damping), and the
-same path semantics as :meth:`~sawyer_trace.ik.PathIK.solve_path_sequential`: every waypoint iterates from
-the previous reachable solution, with full steps, until both residuals are within tolerance or the iteration
-cap is hit. What changes is who does the arithmetic: one compiled loop over the whole path does, per
-iteration,
+The same problem as :mod:`sawyer_trace.ik.step`, term for term (mink's FrameTask or AxisAlignTask, PostureTask
+with the warm start as its target, ConfigurationLimit as a box; Levenberg-Marquardt and global damping), and
+the same path semantics as :meth:`~sawyer_trace.ik.solver.PathIK.solve_path_sequential`: every waypoint
+iterates from the previous reachable solution, with full steps, until both residuals are within tolerance or
+the iteration cap is hit. What changes is who does the arithmetic: one compiled loop over the whole path
+(:func:`solve_path`) does, per iteration,
 
-* the forward kinematics and world Jacobian of the arm's chain of hinges (:class:`~sawyer_trace.ik.ArmChain`'s
-  folded constants: one constant 3x3 product and one z rotation per body);
-* mink's SE(3) error e = log(T⁻¹ T*) and its Jacobian −Jlog(T*⁻¹ T)·ᵇJ (as
-  :func:`~sawyer_trace.ik.se3_rminus_jlog`);
+* the forward kinematics and world Jacobian of the arm's chain of hinges (the folded constants of
+  :class:`sawyer_trace.kinematics.HingeChain`: one constant 3x3 product and one z rotation per body;
+  :func:`chain_site`);
+* mink's SE(3) error e = log(T⁻¹ T*) and its Jacobian −Jlog(T*⁻¹ T)·ᵇJ (:func:`se3_error_jlog`, as
+  :func:`sawyer_trace.ik.se3.se3_rminus_jlog` for one frame);
 * the QP  min ½ Δqᵀ H Δq + cᵀ Δq  s.t.  l ≤ Δq ≤ u,  by Cholesky where the unconstrained minimiser lies in the
   box (almost always: it is then the QP's solution, H being positive definite), else by a primal active-set
   method on the box (:func:`box_qp`), which ends at the QP's unique minimiser as daqp does.
 
 The numbers equal the Python solver's to rounding (``tests/test_ik_compiled.py`` checks a step against
-:meth:`~sawyer_trace.ik.PathIK.step` to 1e-9, :func:`box_qp` against daqp, and whole paths against the
-sequential solver). Collisions are checked after the loop, for all solutions at once
-(:class:`~sawyer_trace.ik.ContactScreen`, then MuJoCo where the screen cannot rule a contact out); a solution in
-collision is no warm start, so the loop runs again from the waypoint after it, as often as new ones turn up.
+:meth:`~sawyer_trace.ik.step.WaypointIK.step` to 1e-9, :func:`box_qp` against daqp, and whole paths against
+the sequential solver). :mod:`sawyer_trace.ik.compiled` hands the kernels their arrays.
 
-numba compiles the loop on a machine's first use (about half a minute on 2 cores) and caches it next to this
-file, or in ``NUMBA_CACHE_DIR``; later processes load it in a third of a second.
+numba is an optional import, here only: without it the functions stay plain Python (:func:`compiled_available`
+says which). numba compiles the loop on a machine's first use (about half a minute on 2 cores) and caches it
+next to this file, or in ``NUMBA_CACHE_DIR``; later processes load it in a third of a second.
 """
 
 from __future__ import annotations
@@ -35,37 +36,37 @@ from sawyer_trace.errors import UserError
 
 try:
     import numba
-except ImportError:  # the ``fast`` extra is not installed: :func:`available` says so
+except ImportError:  # the ``fast`` extra is not installed: :func:`compiled_available` says so
     numba = None
 
 #: Steps after which the active-set method gives up (on a 7-joint box it ends in a few).
 BOX_ITERATIONS = 64
 
 
-def available() -> bool:
-    """Whether numba is installed (``pip install 'sawyer-trace[fast]'``)."""
+def compiled_available() -> bool:
+    """Whether numba is installed (``pip install 'sawyer-trace[fast]'``): the kernels are compiled."""
     return numba is not None
 
 
-def require(file: str | None = None) -> None:
+def require_compiled(file: str | None = None) -> None:
     """Raise the :class:`~sawyer_trace.errors.UserError` of ``ik.compiled = true`` without numba."""
-    if not available():
+    if not compiled_available():
         raise UserError("true needs numba, which is not installed: pip install 'sawyer-trace[fast]' (or set "
                         "ik.compiled = false)", file=file, field="ik.compiled")
 
 
-def loaded() -> bool:
+def compiled_loaded() -> bool:
     """Whether this process has the compiled loop already (else its first call loads it from numba's cache, or
     compiles it: about half a minute, once per machine and version)."""
-    return available() and bool(solve_path.signatures)
+    return compiled_available() and bool(solve_path.signatures)
 
 
-def _jit(function=None, *, inline: bool = False):
+def jit(function=None, *, inline: bool = False):
     """numba.njit (cached, no GIL, numpy's float rules); ``inline``: inlined into its callers (every helper of
     :func:`solve_path` is: a call between compiled functions passes each array with a reference count, which
     cost the loop a third of its time; the inlining doubles the compile time)."""
     if function is None:
-        return lambda f: _jit(f, inline=inline)
+        return lambda f: jit(f, inline=inline)
     if numba is None:
         return function
     return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always" if inline else "never")(function)
@@ -74,7 +75,7 @@ def _jit(function=None, *, inline: bool = False):
 # --------------------------------------------------------------------------------------------- small linear algebra
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def _cholesky_solve(a, b, free, count, out, lower):
     """Solve a[F, F] x = b[F] for the first ``count`` indices F of ``free`` (a symmetric positive definite) into
     out[F], the rest of ``out`` left alone; False if not positive definite. ``lower`` (>= count, >= count) is
@@ -110,7 +111,7 @@ def _cholesky_solve(a, b, free, count, out, lower):
     return True
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def box_qp(h, c, lower, upper, x, work, index, at, factor):
     """x = argmin ½ xᵀ h x + cᵀ x subject to lower ≤ x ≤ upper, h positive definite. Returns 1 when solved, 0
     when the active-set method hit :data:`BOX_ITERATIONS`, −1 when h is not positive definite, −2 when the box
@@ -213,9 +214,9 @@ def solve_box_qp(h: np.ndarray, c: np.ndarray, lower: np.ndarray, upper: np.ndar
 # --------------------------------------------------------------------------------------------- SE(3)
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def _series(theta, t2, small, c0, c1, c2, kind):
-    """The coefficient ``kind`` of :func:`sawyer_trace.ik.se3_rminus_jlog`: exact at θ >= ``small``, else its
+    """The coefficient ``kind`` of :func:`sawyer_trace.ik.se3.se3_rminus_jlog`: exact at θ >= ``small``, else its
     Taylor series c0 + c1 θ² + c2 θ⁴."""
     if theta < small:
         return c0 + c1 * t2 + c2 * t2 * t2
@@ -228,14 +229,14 @@ def _series(theta, t2, small, c0, c1, c2, kind):
     return (2.0 * theta - 3.0 * math.sin(theta) + theta * math.cos(theta)) / (2.0 * t2 * t2 * theta)
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def _skew(v, out):
     out[0, 0], out[0, 1], out[0, 2] = 0.0, -v[2], v[1]
     out[1, 0], out[1, 1], out[1, 2] = v[2], 0.0, -v[0]
     out[2, 0], out[2, 1], out[2, 2] = -v[1], v[0], 0.0
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def _so3_log(m, out):
     """Rotation vector of the rotation matrix ``m`` through its unit quaternion, w >= 0 (Shepperd's method, as
     :func:`sawyer_trace.rotations.matrices_to_quats`)."""
@@ -264,17 +265,17 @@ def _so3_log(m, out):
     out[0], out[1], out[2] = x * scale, y * scale, z * scale
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def _mat3(a, b, out):
     for i in range(3):
         for j in range(3):
             out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def se3_error_jlog(target_rot, target_pos, rot, pos, error, jlog, m3):
     """mink's ``target.minus(frame)`` = log(frame⁻¹ target) into ``error`` (6,), [v, ω], and jlog(target⁻¹ frame)
-    into ``jlog`` (6, 6): :func:`sawyer_trace.ik.se3_rminus_jlog` for one frame. ``m3`` (>= 14, 3, 3) is
+    into ``jlog`` (6, 6): :func:`sawyer_trace.ik.se3.se3_rminus_jlog` for one frame. ``m3`` (>= 14, 3, 3) is
     scratch space."""
     rel, big_phi, phi2, v_inv, p, fp, pf, fpf, ff, q = m3[0], m3[1], m3[2], m3[3], m3[4], m3[5], m3[6], m3[7], \
         m3[8], m3[9]
@@ -330,13 +331,14 @@ def se3_error_jlog(target_rot, target_pos, rot, pos, error, jlog, m3):
 # --------------------------------------------------------------------------------------------- the arm
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def chain_site(steps_rot, steps_pos, steps_adr, site_pos_offset, site_rot_offset, columns, q, site_pos, site_rot,
                jac, frames_pos, frames_rot, origins, turned):
     """Site position and rotation of the chain at ``q`` (full qpos) into ``site_pos`` (3,), ``site_rot`` (3, 3),
     the world Jacobian of the chain's joints into ``jac`` (6, n_arm; columns in arm order, ``columns``) and each
-    step's frame into ``frames_pos`` (S, 3) and ``frames_rot`` (S, 3, 3): :meth:`sawyer_trace.ik.ArmChain.site`
-    for one configuration. ``origins`` (n_arm, 3) and ``turned`` (3, 3) are scratch."""
+    step's frame into ``frames_pos`` (S, 3) and ``frames_rot`` (S, 3, 3):
+    :meth:`sawyer_trace.kinematics.HingeChain.site` for one configuration. ``origins`` (n_arm, 3) and ``turned``
+    (3, 3) are scratch."""
     joint = 0
     for s in range(len(steps_adr)):
         rot = frames_rot[s]
@@ -386,9 +388,9 @@ def chain_site(steps_rot, steps_pos, steps_adr, site_pos_offset, site_rot_offset
 # --------------------------------------------------------------------------------------------- one QP step, a path
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def _residuals(site_pos, site_rot, target_pos, target_rot, direction, axis_mode):
-    """Position (m) and orientation (rad) residuals, as :meth:`sawyer_trace.ik.PathIK._residuals`."""
+    """Position (m) and orientation (rad) residuals, as :meth:`sawyer_trace.ik.step.WaypointIK.residuals`."""
     dx, dy, dz = site_pos[0] - target_pos[0], site_pos[1] - target_pos[1], site_pos[2] - target_pos[2]
     position = math.sqrt(dx * dx + dy * dy + dz * dz)
     total = 0.0
@@ -406,7 +408,7 @@ def _residuals(site_pos, site_rot, target_pos, target_rot, direction, axis_mode)
     return position, 2.0 * math.asin(min(chord, 1.0))
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def _workspace(n, steps):
     """Scratch arrays for :func:`qp_step` and :func:`chain_site` (n arm joints, ``steps`` chain steps)."""
     return (np.empty((6, n)), np.empty(9), np.empty((6, 6)), np.empty((9, n)), np.empty(9), np.empty((n, n)),
@@ -414,13 +416,13 @@ def _workspace(n, steps):
             np.empty(n, dtype=np.int64), np.empty((n, n)), np.empty((n, 3)), np.empty((3, 3)))
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def qp_step(q_arm, posture, site_pos, site_rot, jac, target_pos, target_rot, direction, params, gain_lower,
             gain_upper, axis_mode, out, ws):
-    """The QP step Δq (arm joints) into ``out``: :meth:`sawyer_trace.ik.PathIK.step` from the site's pose and world
-    Jacobian ``jac`` (6, n). ``params``: position cost (3), orientation cost (3), axis cost, lm damping, base
-    damping (λ + posture cost²), posture cost², limit gain. ``ws``: :func:`_workspace`. Returns the box QP's
-    status (:func:`box_qp`)."""
+    """The QP step Δq (arm joints) into ``out``: :meth:`sawyer_trace.ik.step.WaypointIK.step` from the site's
+    pose and world Jacobian ``jac`` (6, n). ``params``: position cost (3), orientation cost (3), axis cost, lm
+    damping, base damping (λ + posture cost²), posture cost², limit gain. ``ws``: :func:`_workspace`. Returns the
+    box QP's status (:func:`box_qp`)."""
     n = len(q_arm)
     body, error, jlog, big_w, w, h, vectors, m3, work, index, at, factor = ws[0], ws[1], ws[2], ws[3], ws[4], \
         ws[5], ws[6], ws[7], ws[8], ws[9], ws[10], ws[11]
@@ -477,16 +479,16 @@ def qp_step(q_arm, posture, site_pos, site_rot, jac, target_pos, target_rot, dir
     return box_qp(h, c, lower, upper, out, work, index, at, factor)
 
 
-@_jit
+@jit
 def solve_path(steps_rot, steps_pos, steps_adr, site_pos_offset, site_rot_offset, columns, arm_adr,
                target_pos, target_rot, direction, params, gain_lower, gain_upper, axis_mode, position_tolerance,
                orientation_tolerance, max_iterations, blocked, first, warm,
                q_all, iterations, pos_err, ori_err, jacobians, frames_pos, frames_rot):
     """Waypoints ``first`` on, each from the previous reachable solution (the first from ``warm``, full qpos):
-    :meth:`sawyer_trace.ik.PathIK._solve` in turn, a converged waypoint the next one's warm start unless
+    :meth:`sawyer_trace.ik.step.WaypointIK.solve` in turn, a converged waypoint the next one's warm start unless
     ``blocked``. Writes, per waypoint i: ``q_all[i]``, ``iterations[i]``, the residuals, the world Jacobian of
     the arm at the solution ``jacobians[i]`` and the chain's frames there ``frames_pos[:, :, i]``,
-    ``frames_rot[:, :, :, i]`` (:meth:`sawyer_trace.ik.ArmChain.site`'s layout). Returns the first waypoint
+    ``frames_rot[:, :, :, i]`` (:meth:`sawyer_trace.kinematics.HingeChain.site`'s layout). Returns the first waypoint
     whose box QP failed, or −1."""
     n_arm = len(arm_adr)
     steps = len(steps_adr)
@@ -540,130 +542,3 @@ def solve_path(steps_rot, steps_pos, steps_adr, site_pos_offset, site_rot_offset
             for k in range(nq):
                 start[k] = q[k]
     return -1
-
-
-# --------------------------------------------------------------------------------------------- the path report
-
-
-@_jit
-def _figures(jac, steps, predicted, rayleigh, upper):
-    """Per waypoint: the pieces of :func:`sawyer_trace.ik.jacobian_figures`. ``predicted`` (M-1, n) gets the
-    trapezoidal joint steps ½(J⁺ᵢΔxᵢ + J⁺ᵢ₊₁Δxᵢ), ``rayleigh`` and ``upper`` (M,) the bounds on λmax(X), X =
-    (J Jᵀ)⁻¹. False where a J Jᵀ is not positive definite or a figure is not finite."""
-    m, rows, n = jac.shape
-    a = np.empty((rows, rows))
-    lower = np.empty((rows, rows))
-    inverse = np.empty((rows, rows))
-    x = np.empty((rows, rows))
-    square = np.empty((rows, rows))
-    v = np.empty(rows)
-    u = np.empty(rows)
-    image = np.empty(n)
-    for t in range(m):
-        j = jac[t]
-        _gram(j, a)
-        for c in range(rows):  # Cholesky, a = L Lᵀ; ``inverse`` gets 1 / L_cc on its diagonal
-            total = a[c, c]
-            for k in range(c):
-                total -= lower[c, k] * lower[c, k]
-            if not total > 0.0:
-                return False
-            lower[c, c] = math.sqrt(total)
-            reciprocal = 1.0 / lower[c, c]
-            inverse[c, c] = reciprocal
-            for r in range(c + 1, rows):
-                total = a[r, c]
-                for k in range(c):
-                    total -= lower[r, k] * lower[c, k]
-                lower[r, c] = total * reciprocal
-        for c in range(rows):  # L⁻¹ by forward substitution
-            for r in range(c):
-                inverse[r, c] = 0.0
-            for r in range(c + 1, rows):
-                total = 0.0
-                for k in range(c, r):
-                    total += lower[r, k] * inverse[k, c]
-                inverse[r, c] = -total * inverse[r, r]
-        for r in range(rows):  # X = L⁻ᵀ L⁻¹ (symmetric)
-            for s in range(r + 1):
-                total = 0.0
-                for k in range(r, rows):
-                    total += inverse[k, r] * inverse[k, s]
-                x[r, s] = total
-                x[s, r] = total
-        for side in range(2):  # J⁺Δx = Jᵀ X Δx for the step before (side 0) and after (side 1) waypoint t
-            step = t - 1 if side == 0 else t
-            if step < 0 or step >= m - 1:
-                continue
-            for r in range(rows):
-                total = 0.0
-                for s in range(rows):
-                    total += x[r, s] * steps[step, s]
-                u[r] = total
-            for k in range(n):
-                total = 0.0
-                for r in range(rows):
-                    total += j[r, k] * u[r]
-                image[k] = total
-            for k in range(n):
-                if side == 1:
-                    predicted[step, k] = image[k]
-                else:
-                    predicted[step, k] = 0.5 * (predicted[step, k] + image[k])
-        for r in range(rows):
-            v[r] = 1.0
-        for _ in range(4):  # power steps
-            norm = 0.0
-            for r in range(rows):
-                total = 0.0
-                for s in range(rows):
-                    total += x[r, s] * v[s]
-                u[r] = total
-                norm += total * total
-            scale = 1.0 / math.sqrt(norm)
-            for r in range(rows):
-                v[r] = u[r] * scale
-        total = 0.0
-        for r in range(rows):
-            for s in range(rows):
-                total += v[r] * x[r, s] * v[s]
-        rayleigh[t] = total
-        _gram(x, square)  # X² (X symmetric)
-        total = 0.0  # ||X⁴||_F² from the upper triangle of the symmetric X⁴ = (X²)²
-        for r in range(rows):
-            for s in range(r, rows):
-                entry = 0.0
-                for k in range(rows):
-                    entry += square[r, k] * square[k, s]
-                total += entry * entry if s == r else 2.0 * entry * entry
-        upper[t] = math.sqrt(math.sqrt(math.sqrt(total)))
-        if not (math.isfinite(upper[t]) and rayleigh[t] > 0.0):
-            return False
-    return True
-
-
-@_jit(inline=True)
-def _gram(m, out):
-    """out = m mᵀ (symmetric: each entry computed once)."""
-    rows, columns = m.shape
-    for r in range(rows):
-        for s in range(r + 1):
-            total = 0.0
-            for k in range(columns):
-                total += m[r, k] * m[s, k]
-            out[r, s] = total
-            out[s, r] = total
-
-
-def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, int, float] | None:
-    """:func:`sawyer_trace.ik.jacobian_figures`, the per-waypoint work compiled: the same figures to rounding."""
-    m, rows, n = jac.shape
-    predicted = np.empty((m - 1, n))
-    rayleigh = np.empty(m)
-    upper = np.empty(m)
-    if not _figures(np.ascontiguousarray(jac, dtype=float), np.ascontiguousarray(steps, dtype=float), predicted,
-                    rayleigh, upper):
-        return None
-    from sawyer_trace.ik import smallest_singular_value  # ik imports this module
-
-    return (predicted, *smallest_singular_value(jac, rayleigh, upper))
