@@ -15,12 +15,14 @@
 from __future__ import annotations
 
 import os
+from types import ModuleType
 
 import numpy as np
 from mink.lie import SE3
 
 from sawyer_trace.rotations import mat_to_quat
 
+_se3: ModuleType | None
 try:  # mink falls back to its Python Lie groups the same way
     if os.environ.get("MINK_DISABLE_NATIVE", ""):
         raise ImportError

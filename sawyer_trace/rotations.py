@@ -14,9 +14,6 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-IDENTITY_QUAT = (1.0, 0.0, 0.0, 0.0)
-
-
 # ------------------------------------------------------------------ single rotations (MuJoCo)
 
 

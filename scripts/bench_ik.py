@@ -41,8 +41,7 @@ import mink
 import mujoco
 import numpy as np
 
-from sawyer_trace import ik_compiled
-from sawyer_trace.ik import ORIENTATION_TOLERANCE, POSITION_TOLERANCE, PathIK
+from sawyer_trace.ik import ORIENTATION_TOLERANCE, POSITION_TOLERANCE, ContactScreen, PathIK, compiled_available
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import build_task_path
 from sawyer_trace.rotations import frame_with_z
@@ -250,10 +249,9 @@ def scenario_agreement(trials: int) -> None:
 
 def stage_profile(robot, paths: dict, trials: int) -> None:
     """CPU ms per batched solve spent in each stage (wrapped methods; nested stages are also in their callers)."""
-    import sawyer_trace.ik as ik_module
+    from sawyer_trace.ik import batched
 
     ik = PathIK(robot)
-    ik._arm_chain()
     spent: dict[str, float] = {}
     calls: dict[str, int] = {}
 
@@ -270,14 +268,14 @@ def stage_profile(robot, paths: dict, trials: int) -> None:
 
         setattr(owner, name, timed)
 
-    stages = [(ik, "_solve", "sequential solves (backbone, repairs)"),
-              (ik, "_newton", "batched Newton passes (with their FK)"),
-              (ik._chain, "site", "  FK + Jacobians (ArmChain.site, all calls)"),
-              (ik, "batch_step", "  QP steps (batch_step)"),
-              (ik_module.ContactScreen, "may_touch", "contact screen (numpy)"),
-              (ik, "_contacts", "MuJoCo collision checks"),
-              (ik, "_report", "report"),
-              (ik, "_solve_path_batched", "total")]
+    stages = [(ik.waypoint, "solve", "sequential solves (backbone, repairs)"),
+              (batched.BatchedQP, "newton", "batched Newton passes (with their FK)"),
+              (ik.chain, "site", "  FK + Jacobians (HingeChain.site, all calls)"),
+              (batched.BatchedQP, "step", "  QP steps (BatchedQP.step)"),
+              (ContactScreen, "may_touch", "contact screen (numpy)"),
+              (ik.collisions, "contacts", "MuJoCo collision checks"),
+              (batched, "path_report", "report"),
+              (batched, "_solve", "total")]
     for owner, name, label in stages:
         wrap(owner, name, label)
     for label, (position, quat) in paths.items():
@@ -334,7 +332,7 @@ def main() -> int:
         arm = None
         print("roboticstoolbox-python not installed (pip install -e '.[bench]'): no RTB figures")
     runs = {"batched": run_batched, "sequential": run_sequential, "DLS": run_dls}
-    if ik_compiled.available():
+    if compiled_available():
         runs = {"compiled": run_compiled, **runs}
         start = time.perf_counter()
         run_compiled(robot, *(a[:80] for a in paths[f"{args.scenario} path"]))  # compiles or loads from the cache

@@ -49,6 +49,17 @@ def random_poses(robot, ik, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, 
     return q, positions, Rotation.from_matrix(turned).as_quat()[:, [3, 0, 1, 2]]
 
 
+def site_jacobian(robot, ik, q: np.ndarray) -> np.ndarray:
+    """MuJoCo's world-frame site Jacobian of the arm joints at ``q``: (6, n_arm), rows [linear; angular]."""
+    data = mujoco.MjData(robot.model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(robot.model, data)
+    mujoco.mj_comPos(robot.model, data)
+    jac = np.zeros((6, robot.model.nv))
+    mujoco.mj_jacSite(robot.model, data, jac[:3], jac[3:], ik.problem.site_id)
+    return jac[:, ik.arm]
+
+
 def assert_on_target(robot, ik, result, position: np.ndarray, quat: np.ndarray) -> None:
     """Every solution of ``result`` (an IKResult) puts the site on its pose within the tolerances by MuJoCo's own
     FK (the orientation in full mode), within the joint limits."""

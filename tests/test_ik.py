@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import tool_down_quat
+from ik_paths import site_jacobian
 
 from sawyer_trace.ik import PathIK, UnreachableWaypoints, pose_steps, pose_targets, unexplained_joint_steps
 from sawyer_trace.model import load_sawyer
@@ -162,7 +163,7 @@ def test_branch_flip_is_a_joint_step_the_pose_change_does_not_explain(robot, sta
     quat = np.tile(tool_down_quat(), (len(points), 1))
     result = ik.solve_path(points, quat, start)
     q = result.q[:, ik.arm]
-    pinv = np.linalg.pinv(np.stack([ik.waypoint.jacobian(x) for x in result.q]))
+    pinv = np.linalg.pinv(np.stack([site_jacobian(robot, ik, x) for x in result.q]))
     unexplained = unexplained_joint_steps(q, pinv, pose_steps(points, quat))
     raw = np.abs(np.diff(q, axis=0)).max(axis=1)
     assert len(result.report.branch_flips) == 0
@@ -178,8 +179,8 @@ def test_branch_flip_is_a_joint_step_the_pose_change_does_not_explain(robot, sta
     np.testing.assert_allclose(p1, p0, atol=1e-12)
     np.testing.assert_allclose(r1, r0, atol=1e-12)
     pair = np.stack([neutral, wrapped])
-    flip = unexplained_joint_steps(pair[:, ik.arm], np.linalg.pinv(np.stack([ik.waypoint.jacobian(x) for x in pair])),
-                                   np.zeros((1, 6)))
+    pinv = np.linalg.pinv(np.stack([site_jacobian(robot, ik, x) for x in pair]))
+    flip = unexplained_joint_steps(pair[:, ik.arm], pinv, np.zeros((1, 6)))
     assert flip[0] == pytest.approx(2 * math.pi)
 
 

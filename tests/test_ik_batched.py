@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import tool_down_quat
-from ik_paths import assert_on_target, flip_path, head_contact_path, random_poses, wrist_limit_path
+from ik_paths import assert_on_target, flip_path, head_contact_path, random_poses, site_jacobian, wrist_limit_path
 from mink.lie import SE3
 from scipy.spatial.transform import Rotation
 
@@ -70,7 +70,7 @@ def test_batched_kinematics_and_step_equal_mujoco_and_the_sequential_step(robot)
         mujoco.mj_kinematics(model, ik.waypoint.data)
         np.testing.assert_allclose(pos[i], ik.waypoint.data.site_xpos[ik.problem.site_id], atol=1e-12)
         np.testing.assert_allclose(rot[i].ravel(), ik.waypoint.data.site_xmat[ik.problem.site_id], atol=1e-12)
-        np.testing.assert_allclose(jac[i], ik.waypoint.jacobian(q[i]), atol=1e-12)
+        np.testing.assert_allclose(jac[i], site_jacobian(robot, ik, q[i]), atol=1e-12)
         ik.waypoint.data.qpos[:] = q[i]
         mujoco.mj_kinematics(model, ik.waypoint.data)
         step = ik.waypoint.step(q[i], targets[i], directions[i], posture[i])
@@ -156,7 +156,7 @@ def test_fast_report_figures_equal_the_eigendecomposition(robot, start):
         q_all = np.tile(q0, (len(position), 1))
         q_all[result.index] = result.q
         jacobians = np.zeros((len(position), 6, len(ik.arm)))
-        jacobians[result.index] = [ik.waypoint.jacobian(q) for q in result.q]
+        jacobians[result.index] = [site_jacobian(robot, ik, q) for q in result.q]
         args = (position, quats, q_all, jacobians, r.converged, r.position_error, r.orientation_error,
                 r.iterations, r.collision)
         slow, fast = path_report(ik.problem, *args), path_report(ik.problem, *args, fast=True)

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import tool_down_quat
-from ik_paths import assert_on_target, flip_path, head_contact_path, random_poses, wrist_limit_path
+from ik_paths import assert_on_target, flip_path, head_contact_path, random_poses, site_jacobian, wrist_limit_path
 from scipy.spatial.transform import Rotation
 
 from sawyer_trace.errors import UserError
@@ -34,6 +34,17 @@ def start(robot):
     return q
 
 
+def _solve_box_qp(h, c, lower, upper):
+    """kernels.box_qp with its scratch allocated: (x, status)."""
+    n = len(c)
+    x = np.zeros(n)
+    status = kernels.box_qp(np.ascontiguousarray(h, dtype=float), np.ascontiguousarray(c, dtype=float),
+                            np.ascontiguousarray(lower, dtype=float), np.ascontiguousarray(upper, dtype=float), x,
+                            np.empty((2, n)), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
+                            np.empty((n, n)))
+    return x, int(status)
+
+
 def test_box_qp_equals_daqp():
     """Random positive definite 7x7 problems with boxes that bind a few variables, and boxes that do not hold
     0 (a joint past its limit): the active-set solution is daqp's, and it satisfies the KKT conditions."""
@@ -48,7 +59,7 @@ def test_box_qp_equals_daqp():
         if trial % 5 == 0:  # the box does not hold 0
             shift = rng.uniform(0.1, 1.5) * rng.choice([-1, 1])
             lower, upper = lower + shift, upper + shift
-        x, status = kernels.solve_box_qp(h, c, lower, upper)
+        x, status = _solve_box_qp(h, c, lower, upper)
         expected, _, flag, _ = daqp.solve(h, c, np.zeros((0, n)), upper.copy(), lower.copy(), np.zeros(n, np.intc))
         assert status == 1 and flag >= 1
         np.testing.assert_allclose(x, expected, atol=1e-9 * max(1.0, np.abs(expected).max()))
@@ -60,7 +71,7 @@ def test_box_qp_equals_daqp():
         assert np.all(gradient[at_lower & ~at_upper] > -1e-8) and np.all(gradient[at_upper & ~at_lower] < 1e-8)
         bound += bool((at_lower | at_upper).any())
     assert bound > 200  # most trials exercised the active set
-    _, status = kernels.solve_box_qp(np.eye(2), np.zeros(2), np.array([0.0, 1.0]), np.array([1.0, 0.5]))
+    _, status = _solve_box_qp(np.eye(2), np.zeros(2), np.array([0.0, 1.0]), np.array([1.0, 0.5]))
     assert status == -2  # an empty box
 
 
@@ -100,7 +111,7 @@ def test_chain_kinematics_equal_mujoco(robot):
         loop = _one_waypoint(ik, q[i], positions[i], quats[i], max_iterations=0)
         data.qpos[:] = q[i]
         mujoco.mj_kinematics(robot.model, data)
-        np.testing.assert_allclose(loop.jacobians[0], ik.waypoint.jacobian(q[i]), atol=1e-12)
+        np.testing.assert_allclose(loop.jacobians[0], site_jacobian(robot, ik, q[i]), atol=1e-12)
         site = ik.problem.site_id
         assert loop.pos_err[0] == pytest.approx(np.linalg.norm(data.site_xpos[site] - positions[i]), abs=1e-12)
         frames: list = []

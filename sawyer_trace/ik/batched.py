@@ -121,7 +121,7 @@ class BatchedQP:
             pos, rot, jac = self.chain.site(q[active], jacobian=k < iterations)
             pe, oe = self.residuals(pos, rot, target_pos[active], target_rot[active], direction[active])
             pos_err[active], ori_err[active] = pe, oe
-            done = (pe <= problem.position_tolerance) & (oe <= problem.orientation_tolerance)
+            done = problem.converged(pe, oe)
             keep = ~done
             if k == iterations or not keep.any():
                 break
@@ -132,7 +132,7 @@ class BatchedQP:
                 posture[moving])
             steps[moving] += 1
             active = moving
-        converged = (pos_err <= problem.position_tolerance) & (ori_err <= problem.orientation_tolerance)
+        converged = problem.converged(pos_err, ori_err)
         return q, converged, steps, pos_err, ori_err
 
 
@@ -201,7 +201,7 @@ def _solve(waypoint: WaypointIK, chain: HingeChain, collisions: Collisions, posi
                 q, iterations[i], pos_err[i], ori_err[i] = waypoint.solve(targets[i], target_mats[i], directions[i],
                                                                           warm)
                 q_all[i] = q
-                converged[i] = pos_err[i] <= problem.position_tolerance and ori_err[i] <= problem.orientation_tolerance
+                converged[i] = problem.converged(pos_err[i], ori_err[i])
                 collision[i] = ""
                 reachable[i] = finish(i)
                 same = float(np.abs(q - before).max()) <= 1e-6
@@ -233,7 +233,7 @@ def _solve(waypoint: WaypointIK, chain: HingeChain, collisions: Collisions, posi
             q, iterations[i], pos_err[i], ori_err[i] = waypoint.solve(targets[i], target_mats[i], directions[i],
                                                                       warm.copy())
             q_all[i] = q
-            converged[i] = pos_err[i] <= problem.position_tolerance and ori_err[i] <= problem.orientation_tolerance
+            converged[i] = problem.converged(pos_err[i], ori_err[i])
             solved[i] = True
             collision[i] = ""
             ok = finish(i) if check else bool(converged[i])

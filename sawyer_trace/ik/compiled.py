@@ -104,7 +104,7 @@ def solve_path_compiled(problem: IKProblem, chain: HingeChain, collisions: Colli
     converged = np.zeros(n, dtype=bool)
     while first < n:
         loop.run(first, warm)
-        converged = (loop.pos_err <= problem.position_tolerance) & (loop.ori_err <= problem.orientation_tolerance)
+        converged = problem.converged(loop.pos_err, loop.ori_err)
         if not problem.check_collisions:
             break
         suspects = np.flatnonzero(converged & collisions.screen(q_start).may_touch(loop.frames()))

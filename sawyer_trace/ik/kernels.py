@@ -29,11 +29,13 @@ next to this file, or in ``NUMBA_CACHE_DIR``; later processes load it in a third
 from __future__ import annotations
 
 import math
+from types import ModuleType
 
 import numpy as np
 
 from sawyer_trace.errors import UserError
 
+numba: ModuleType | None
 try:
     import numba
 except ImportError:  # the ``fast`` extra is not installed: :func:`compiled_available` says so
@@ -199,16 +201,6 @@ def box_qp(h, c, lower, upper, x, work, index, at, factor):
             return 1
         at[drop] = 0
     return 0
-
-
-def solve_box_qp(h: np.ndarray, c: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, int]:
-    """:func:`box_qp` with its scratch allocated: (x, status)."""
-    n = len(c)
-    x = np.zeros(n)
-    status = box_qp(np.ascontiguousarray(h, dtype=float), np.ascontiguousarray(c, dtype=float),
-                    np.ascontiguousarray(lower, dtype=float), np.ascontiguousarray(upper, dtype=float), x,
-                    np.empty((2, n)), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, n)))
-    return x, int(status)
 
 
 # --------------------------------------------------------------------------------------------- SE(3)

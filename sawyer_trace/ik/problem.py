@@ -149,7 +149,7 @@ class IKProblem:
         return self.limit_gain * self.upper
 
     def converged(self, position_error, orientation_error):
-        """Whether residuals (m, rad; scalars or arrays) are within the tolerances."""
+        """Whether residuals (m, rad; scalars or arrays) are within the tolerances: the waypoint has converged."""
         return (position_error <= self.position_tolerance) & (orientation_error <= self.orientation_tolerance)
 
 

@@ -78,8 +78,9 @@ def path_report(problem: IKProblem, position: np.ndarray, quat: np.ndarray, q_al
             max_step = float(np.abs(np.diff(q, axis=0)).max())
             max_unexplained = float(unexplained.max())
         distance = np.minimum(q - problem.lower, problem.upper - q)
-        k, j = np.unravel_index(np.argmin(distance), distance.shape)
-        limit_distance, limit_joint, limit_index = float(distance[k, j]), problem.arm_names[j], int(index[k])
+        k_limit, j = np.unravel_index(np.argmin(distance), distance.shape)
+        limit_distance, limit_joint, limit_index = float(distance[k_limit, j]), problem.arm_names[j], \
+            int(index[k_limit])
         smallest = singular[:, -1]
         k = int(np.argmin(smallest))
         sigma, sigma_index = float(smallest[k]), int(index[k])

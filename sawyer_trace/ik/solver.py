@@ -131,7 +131,7 @@ class PathIK:
                                                                       warm.copy())
             q_all[i] = q
             jacobians[i] = waypoint.jacobian_here()
-            converged[i] = pos_err[i] <= problem.position_tolerance and ori_err[i] <= problem.orientation_tolerance
+            converged[i] = problem.converged(pos_err[i], ori_err[i])
             if converged[i] and problem.check_collisions:
                 collision[i] = self.collisions.contacts(q)
             if converged[i] and not collision[i]:

@@ -113,8 +113,7 @@ class WaypointIK:
             data.qpos[:] = q
             mujoco.mj_kinematics(model, data)
             position_error, orientation_error = self.residuals(target, target_mat, direction)
-            if (position_error <= problem.position_tolerance
-                    and orientation_error <= problem.orientation_tolerance) or iterations == problem.max_iterations:
+            if problem.converged(position_error, orientation_error) or iterations == problem.max_iterations:
                 return q, iterations, position_error, orientation_error
             q[arm] += self.step(q, target, direction, posture)
             iterations += 1
@@ -128,14 +127,9 @@ class WaypointIK:
         target, target_mat, direction = pose_targets(np.atleast_2d(position), np.atleast_2d(quat))
         return self.solve(target[0], target_mat[0], direction[0], np.array(q_start, dtype=float))
 
-    def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """World-frame site Jacobian of the arm joints at ``q``: (6, 7), rows [linear m/rad; angular rad/rad]."""
-        self.data.qpos[:] = q
-        mujoco.mj_kinematics(self.model, self.data)
-        return self.jacobian_here()
-
     def jacobian_here(self) -> np.ndarray:
-        """:meth:`jacobian` at the configuration whose kinematics were computed last."""
+        """World-frame site Jacobian of the arm joints (6, n), rows [linear m/rad; angular rad/rad], at the
+        configuration whose kinematics were computed last."""
         mujoco.mj_comPos(self.model, self.data)
         mujoco.mj_jacSite(self.model, self.data, self._jac[:3], self._jac[3:], self.problem.site_id)
         return self._jac[:, self.problem.arm]
