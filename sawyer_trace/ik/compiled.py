@@ -20,10 +20,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from sawyer_trace.ik import kernels, report_kernels
 from sawyer_trace.ik.collision import Collisions
+from sawyer_trace.ik.kernels import solve_path
 from sawyer_trace.ik.problem import IKProblem, pose_targets
 from sawyer_trace.ik.report import path_report, smallest_singular_value
+from sawyer_trace.ik.report_kernels import figures
 from sawyer_trace.ik.result import IKResult
 from sawyer_trace.kinematics import HingeChain
 
@@ -62,7 +63,7 @@ class CompiledLoop:
         """Waypoints ``first`` on, the first warm-started from ``warm`` (full qpos), each next one from the
         previous converged solution that is not ``blocked``."""
         problem = self.problem
-        failed = kernels.solve_path(
+        failed = solve_path(
             *self.chain.arrays, problem.arm_qpos, *self.targets, self.params, problem.gain_lower,
             problem.gain_upper, problem.orientation == "axis", problem.position_tolerance,
             problem.orientation_tolerance, self.max_iterations, self.blocked, first, np.array(warm, dtype=float),
@@ -82,7 +83,7 @@ def jacobian_figures(jac: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, in
     predicted = np.empty((m - 1, n))
     rayleigh = np.empty(m)
     upper = np.empty(m)
-    if not report_kernels.figures(np.ascontiguousarray(jac, dtype=float), np.ascontiguousarray(steps, dtype=float),
+    if not figures(np.ascontiguousarray(jac, dtype=float), np.ascontiguousarray(steps, dtype=float),
                                   predicted, rayleigh, upper):
         return None
     return (predicted, *smallest_singular_value(jac, rayleigh, upper))

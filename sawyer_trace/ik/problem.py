@@ -39,16 +39,14 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 import mujoco
 import numpy as np
 
+from sawyer_trace.model import Robot
 from sawyer_trace.rotations import quats_to_matrices
 from sawyer_trace.scenario import IKConfig
-
-if TYPE_CHECKING:
-    from sawyer_trace.model import Robot
 
 Orientation = Literal["full", "axis"]
 

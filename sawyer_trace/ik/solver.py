@@ -11,16 +11,16 @@ these solutions:
   vectorised passes, repaired where a pass fell off the branch;
 * **compiled** (``ik.compiled``, :mod:`~sawyer_trace.ik.compiled`): the sequential loop in numba.
 
-The batched and compiled ways need the arm to be a chain of hinges (:class:`~sawyer_trace.kinematics.HingeChain`);
-elsewhere, and on short paths, the path is solved in turn. The report (:mod:`~sawyer_trace.ik.report`) is the
-same in all three, to rounding.
+The compiled solutions equal the sequential ones to rounding; the batched ones reach the same waypoints on
+the same branch, the redundant joint settling up to a few hundredths of a radian differently. Both need the
+arm to be a chain of hinges (:class:`~sawyer_trace.kinematics.HingeChain`); elsewhere, and on short paths, the
+path is solved in turn. All three report the same figures (:mod:`~sawyer_trace.ik.report`).
 """
 
 from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -34,10 +34,8 @@ from sawyer_trace.ik.report import path_report
 from sawyer_trace.ik.result import IKResult
 from sawyer_trace.ik.step import WaypointIK
 from sawyer_trace.kinematics import HingeChain, hinge_chain
+from sawyer_trace.model import Robot
 from sawyer_trace.scenario import IKConfig
-
-if TYPE_CHECKING:
-    from sawyer_trace.model import Robot
 
 
 class PathIK:
