@@ -38,7 +38,7 @@ import numpy as np
 from sawyer_trace.kinematics import site_poses
 from sawyer_trace.model import Robot
 from sawyer_trace.pathtypes import Kind, TaskPath
-from sawyer_trace.rotations import matrices_to_quats
+from sawyer_trace.rotations import matrices_to_quats, quat_to_mat
 from sawyer_trace.scenario import ControlConfig, ToolConfig
 from sawyer_trace.surface import CONTACT_BIT, HeightSurface, PlaneSurface
 
@@ -59,12 +59,6 @@ CLEARANCE = 0.0005
 #: The expected friction force of the feed-forward grows linearly from 0 at rest to mu N at this tip speed (m/s).
 FRICTION_TAPER = 0.01
 GEOM_GROUP_TOOL = 1
-
-
-def _quat_mat(quat) -> np.ndarray:
-    out = np.zeros(9)
-    mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
-    return out.reshape(3, 3)
 
 
 @dataclass(frozen=True)
@@ -111,7 +105,7 @@ def _ee_frame(spec: mujoco.MjSpec, ee_site: str):
 def add_rest_site(spec: mujoco.MjSpec, ee_site: str, config: ToolConfig) -> None:
     """Add ``pen:tip_rest`` (the tip with the spring at its stop) on the end-effector's body."""
     site, body = _ee_frame(spec, ee_site)
-    rot = _quat_mat(site.quat)
+    rot = quat_to_mat(site.quat, normalize=False)
     pos = np.asarray(site.pos, dtype=float) + rot @ np.array([0.0, 0.0, config.length])
     body.add_site(name=REST_SITE, pos=pos.tolist(), quat=list(site.quat), group=4)
 
@@ -125,7 +119,7 @@ def add_pen(spec: mujoco.MjSpec, ee_site: str, config: ToolConfig) -> None:
     if spec.site(REST_SITE) is None:
         add_rest_site(spec, ee_site, config)
     quat = list(site.quat)
-    rot = _quat_mat(site.quat)
+    rot = quat_to_mat(site.quat, normalize=False)
     origin = np.asarray(site.pos, dtype=float)
 
     def at(z: float) -> list[float]:
@@ -260,7 +254,7 @@ def contact_path(path: TaskPath, surface, pen: Pen, control: ControlConfig, spee
             j += 1
         points = np.asarray(path.position[i:j], dtype=float)
         quats = np.asarray(path.quat[i:j], dtype=float)
-        axes = -np.array([_quat_mat(q)[:, 2] for q in quats])  # tip -> holder
+        axes = -np.array([quat_to_mat(q, normalize=False)[:, 2] for q in quats])  # tip -> holder
         normals = surface.normals(points)
         n_dot_a = np.einsum("ij,ij->i", normals, axes)
         motion = _motion_directions(points, normals)

@@ -43,7 +43,7 @@ import numpy as np
 
 from sawyer_trace.ik import ORIENTATION_TOLERANCE, POSITION_TOLERANCE, ContactScreen, PathIK, compiled_available
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.paths import build_task_path
+from sawyer_trace.pipeline import plan_task_path
 from sawyer_trace.rotations import frame_with_z
 from sawyer_trace.scenario import load_scenario
 
@@ -215,19 +215,15 @@ def scenario_agreement(trials: int) -> None:
     """For every embedded scenario, its own robot (the pen's tip where it has one), path and ``[ik]`` section as a
     run plans them: the compiled solver against the sequential one (CPU ms, best of ``trials``), and whether they
     agree: the same unreachable waypoints, branch flips and iterations, the largest joint difference."""
-    from sawyer_trace.model import load_robot
+    from sawyer_trace.pipeline import load_scenario_robot, plan_task_path
     from sawyer_trace.plan import start_configuration
     from sawyer_trace.scenario import embedded_scenarios
-    from sawyer_trace.tool import setup_pen
 
     print(f"compiled against sequential on the embedded scenarios (CPU ms, best of {trials}):")
     for name in embedded_scenarios():
         scenario = load_scenario(name).scenario
-        task_path = build_task_path(scenario)
-        robot = load_robot(scenario.robot, scenario.sim)
-        pen = setup_pen(scenario, robot, task_path, name)
-        if pen is not None:
-            robot, task_path = pen.robot, pen.task_path
+        planned = plan_task_path(scenario, load_scenario_robot(scenario), source=name)
+        robot, task_path = planned.plan_robot, planned.planned_path
         ik = PathIK(robot, scenario.ik)
         position, quat = np.asarray(task_path.position), np.asarray(task_path.quat)
         q_start = start_configuration(robot, scenario.ik)
@@ -319,7 +315,7 @@ def main() -> int:
         return 0
     clock = time.perf_counter if args.clock == "wall" else time.process_time
     loaded = load_scenario(args.scenario)
-    path = build_task_path(loaded.scenario)
+    path = plan_task_path(loaded.scenario).task_path
     robot = load_sawyer()
     paths = {f"{args.scenario} path": (np.asarray(path.position), np.asarray(path.quat)),
              f"{args.circle_points}-point circle": circle_path(args.circle_points)}
