@@ -45,13 +45,13 @@ import numpy as np
 
 from sawyer_trace.cores import available_cores
 from sawyer_trace.metrics import RunMetrics
+from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
 from sawyer_trace.record.video import (
     MAX_TRAIL_SEGMENTS,
     TARGET_RADIUS,
     TARGET_RGBA,
-    TRAIL_RGBA,
     H264Writer,
     OffscreenRenderer,
     VideoRecorder,

@@ -35,13 +35,13 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.record import video as video_module
 from sawyer_trace.record.video import (
     TRAIL,
     FrameRenderer,
     H264Writer,
     OffscreenRenderer,
     RenderSettings,
+    compositor,
     gl_backend,
     to_yuv420p,
 )
@@ -98,15 +98,15 @@ def main() -> int:
 
         def mjr(i):
             draw(i)
-            mujoco.mjr_render(r._rect, r.scene, r._context)  # noqa: B023
-            mujoco.mjr_readPixels(rgb, None, r._rect, r._context)  # noqa: B023
+            mujoco.mjr_render(r.rect, r.scene, r.context)  # noqa: B023
+            mujoco.mjr_readPixels(rgb, None, r.rect, r.context)  # noqa: B023
 
         def rgba(i):
             draw(i)
             r.render_rgba()  # noqa: B023
 
         def with_pbo(i):
-            mujoco.mjr_render(r._rect, r.scene, r._context)  # noqa: B023
+            mujoco.mjr_render(r.rect, r.scene, r.context)  # noqa: B023
             GL.glBindBuffer(GL.GL_PIXEL_PACK_BUFFER, pbo)  # noqa: B023
             GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, ctypes.c_void_p(0))
             draw(i + 1)  # the next frame's scene while the read completes
@@ -165,14 +165,14 @@ def _layer_rows(model, w, h, n, q, tips, trail) -> dict[str, tuple[float, float]
     """The static layer against the full render (numstacks 8) and the full render at numstacks 16,
     interleaved frame by frame: (CPU ms, wall ms) per frame, scene + render + read-back."""
     settings = RenderSettings(w, h, "front")
-    saved = video_module.RENDER_STACKS
+    saved = compositor.RENDER_STACKS
     try:
         made = {"static layer, numstacks 8 (default)": FrameRenderer(model, settings),
                 "full render, numstacks 8": FrameRenderer(model, settings, static_layer=False)}
-        video_module.RENDER_STACKS = None  # the model's own: 16
+        compositor.RENDER_STACKS = None  # the model's own: 16
         made["full render, numstacks 16 (before)"] = FrameRenderer(model, settings, static_layer=False)
     finally:
-        video_module.RENDER_STACKS = saved
+        compositor.RENDER_STACKS = saved
     assert next(iter(made.values())).layered
     spent = {name: [0.0, 0.0] for name in made}
     frames: dict[str, list[np.ndarray]] = {name: [] for name in made}

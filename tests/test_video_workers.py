@@ -17,16 +17,19 @@ import numpy as np
 import pytest
 from record_support import circle_plan, planned_run
 
+from sawyer_trace.cores import available_cores
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.record import video as video_module
+from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.record.video import (
-    TRAIL_RGBA,
+    RENDER_STACKS,
     FrameRenderer,
+    OffscreenRenderer,
     Overlay,
     RenderSettings,
     VideoRecorder,
     VideoWorkerError,
 )
+from sawyer_trace.record.video import recorder as recorder_module
 
 WIDTH, HEIGHT, FPS, DURATION = 160, 120, 10.0, 3.0
 #: A short segment cap, so that the trail's stride changes within the run (the slot cache is reset then).
@@ -62,7 +65,7 @@ def test_one_and_two_workers_write_the_same_bytes(run, tmp_path, monkeypatch, gh
     """... and hand the listeners the same units at the same points of the run (a short lag here, so that
     most arrive while the chunks are still coming); with the ghost (the full render) and without (each
     worker makes its own static layer)."""
-    monkeypatch.setattr(video_module, "LAG_FRAMES", 4)
+    monkeypatch.setattr(recorder_module, "LAG_FRAMES", 4)
     planned, output = run
     output = dataclasses.replace(output, ghost=ghost)
     one, units_one = _record(planned, output, tmp_path / "one.mp4", 1)
@@ -77,6 +80,18 @@ def test_one_and_two_workers_write_the_same_bytes(run, tmp_path, monkeypatch, gh
     with av.open(str(tmp_path / "two.mp4")) as container:
         packets = [bytes(p) for p in container.demux(video=0) if p.size]
     assert len(packets) == frames  # every frame there, none lost between the workers
+
+
+def test_the_number_of_workers_is_a_parameter(run, tmp_path, monkeypatch):
+    """None: one per core but one (1 to 16); the environment no longer says (SAWYER_TRACE_VIDEO_WORKERS is
+    gone: a run passes --video-workers N down as Parallelism.video_workers)."""
+    _, output = run
+    monkeypatch.setenv("SAWYER_TRACE_VIDEO_WORKERS", "7")
+    assert VideoRecorder(tmp_path / "a.mp4", output).workers == min(16, max(1, available_cores() - 1))
+    assert VideoRecorder(tmp_path / "b.mp4", output, workers=3).workers == 3
+    with pytest.raises(ValueError, match="workers"):
+        VideoRecorder(tmp_path / "c.mp4", output, workers=0)
+    assert list(tmp_path.iterdir()) == []  # nothing is started or written before on_start
 
 
 def test_a_killed_worker_fails_the_video_and_leaves_no_file(run, tmp_path):
@@ -101,8 +116,6 @@ def renderers(gl):
 def test_overlay_strips_cover_what_mujocos_own_line_geoms_cover(renderers, gl):
     """The overlays are drawn as OpenGL line strips after mjr_render; the reference here draws the same
     polyline as one MuJoCo mjGEOM_LINE geom per segment (OffscreenRenderer.add_line): the same pixels."""
-    from sawyer_trace.record.video import OffscreenRenderer
-
     model, _ = renderers
     robot = load_sawyer()
     q = robot.neutral_q
@@ -115,7 +128,7 @@ def test_overlay_strips_cover_what_mujocos_own_line_geoms_cover(renderers, gl):
     points = tool + np.stack([0.12 * np.cos(angle), 0.12 * np.sin(angle), -0.1 + 0.02 * np.sin(5 * angle)], axis=1)
     points[150] = np.nan  # a pen-up break: the segments on either side are not drawn
     strips = FrameRenderer(model, RenderSettings(WIDTH, HEIGHT, "front", overlays=(Overlay("trail", TRAIL_RGBA),)))
-    reference = OffscreenRenderer(model, WIDTH, HEIGHT, "front", reflections=False, stacks=video_module.RENDER_STACKS)
+    reference = OffscreenRenderer(model, WIDTH, HEIGHT, "front", reflections=False, stacks=RENDER_STACKS)
     try:
         strips.extend({"trail": points})
         strips.draw(q, None, None, {"trail": len(points)}, {})

@@ -101,6 +101,16 @@ class InkTrace:
         return self.strokes + [np.array(self._current + ([self._pending] if self._pending is not None else []))]
 
     @property
+    def drawing(self) -> list[np.ndarray]:
+        """The kept points of the stroke being drawn, in order (empty with the pen up)."""
+        return self._current
+
+    @property
+    def unkept(self) -> np.ndarray | None:
+        """The newest contact point of the stroke being drawn where it is not kept (yet), else None."""
+        return self._pending
+
+    @property
     def length(self) -> float:
         """Total ink length (m)."""
         return float(sum(np.linalg.norm(np.diff(s, axis=0), axis=1).sum() for s in self.strokes if len(s) > 1))
