@@ -130,7 +130,7 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
     prepare_folder(out_dir)
     report_stale_temporaries(out_dir)
     metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
-    recorders = list(make_recorders(scenario, out_dir, progress=progress, live=live)) if record else []
+    recorders = make_recorders(scenario, out_dir, parallel=parallel, progress=progress, live=live) if record else []
     bar = _SimProgress(plan.trajectory.duration + scenario.sim.settle_time, progress)
     subscribers = [metrics, *recorders, *extra_subscribers, bar]
     files: list[Path] = []

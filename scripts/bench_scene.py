@@ -4,7 +4,7 @@ For each scenario (default: coins and membrane) the plant is prepared once (``pr
 interleaved over the trials, the ``foxglove.SceneUpdate`` that ``McapRecorder._record_start`` logs on
 ``/scene`` (the tracing surface, the desired path, the reference) is built
 
-* as the recorder builds it now (``scene.scene_update``: the bytes written in numpy, see
+* as the recorder builds it now (``scene_update.scene_update``: the bytes written in numpy, see
   ``record/wire.py``), and
 * as it was built before (``legacy``, re-implemented here: a foxglove-sdk ``Point3`` per vertex, a
   ``Color`` per vertex and per waypoint, then ``SceneUpdate.encode()``).
@@ -41,9 +41,9 @@ from foxglove.messages import (
 
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.names import IMAGE_PLANE, SURFACE
-from sawyer_trace.record import scene
-from sawyer_trace.record.frames import WORLD_FRAME
+from sawyer_trace.record import scene_update
 from sawyer_trace.record.mcap import McapRecorder
+from sawyer_trace.record.tf import WORLD_FRAME
 from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.sim import simulate
@@ -63,12 +63,12 @@ def _legacy_grid_triangles(rows: int, cols: int) -> list[int]:
 
 
 def _legacy_image_plane(model, g):
-    data = scene.geom_texture(model, g)  # the texture read as before; the objects below are what is timed
+    data = scene_update.geom_texture(model, g)  # the texture read as before; the objects below are what is timed
     if data is None or data.shape[2] < 3:
         return None
     h, w = data.shape[:2]
     image = np.flipud(data[:, :, :3])
-    scale = scene.SURFACE_GRID / max(h, w)
+    scale = scene_update.SURFACE_GRID / max(h, w)
     rows, cols = max(2, int(round(h * scale))), max(2, int(round(w * scale)))
     sx, sy, thickness = model.geom_size[g]
     uu, vv = np.meshgrid(np.linspace(0.0, 1.0, cols), np.linspace(0.0, 1.0, rows))
@@ -76,7 +76,7 @@ def _legacy_image_plane(model, g):
                              np.full(uu.size, thickness + 2e-4)])
     pix = image[np.round(vv * (h - 1)).astype(int), np.round(uu * (w - 1)).astype(int)].reshape(-1, 3) / 255.0
     colours = [Color(r=r, g=gg, b=b, a=1.0) for r, gg, b in pix.tolist()]
-    return TriangleListPrimitive(pose=scene.pose(model.geom_pos[g], model.geom_quat[g]), points=_points(local),
+    return TriangleListPrimitive(pose=scene_update.pose(model.geom_pos[g], model.geom_quat[g]), points=_points(local),
                                  colors=colours, indices=_legacy_grid_triangles(rows, cols))
 
 
@@ -87,31 +87,33 @@ def _legacy_height_field(model, g):
     data = model.hfield_data[model.hfield_adr[hf]:model.hfield_adr[hf] + nrow * ncol].reshape(nrow, ncol)
     xx, yy = np.meshgrid(np.linspace(-sx, sx, ncol), np.linspace(-sy, sy, nrow))
     local = np.column_stack([xx.ravel(), yy.ravel(), (data * sz).ravel()])
-    base = scene.geom_rgba(model, g)
+    base = scene_update.geom_rgba(model, g)
     shade = 0.55 + 0.45 * data.ravel()
     colours = [Color(r=base[0] * s, g=base[1] * s, b=base[2] * s, a=float(base[3])) for s in shade.tolist()]
-    return TriangleListPrimitive(pose=scene.pose(model.geom_pos[g], model.geom_quat[g]), points=_points(local),
+    return TriangleListPrimitive(pose=scene_update.pose(model.geom_pos[g], model.geom_quat[g]), points=_points(local),
                                  colors=colours, indices=_legacy_grid_triangles(nrow, ncol))
 
 
 def legacy_scene(model, task_path, ns: int = 0) -> bytes:
     """The /scene message as ``_record_start`` built it before: foxglove-sdk objects, then one encode."""
-    stamp = scene.timestamp(ns)
+    stamp = scene_update.timestamp(ns)
     triangles = []
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, IMAGE_PLANE)
     if g >= 0 and (plane := _legacy_image_plane(model, g)) is not None:
         triangles.append(plane)
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, SURFACE)
-    if g >= 0 and scene.geom_type(model, g) == scene.GEOM_HFIELD:
+    if g >= 0 and scene_update.geom_type(model, g) == scene_update.GEOM_HFIELD:
         triangles.append(_legacy_height_field(model, g))
     kinds = np.asarray(task_path.kind).tolist()
     path = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.002, points=_points(task_path.position),
-                         colors=[scene.color(scene.PATH_COLOURS.get(k, scene.PATH_COLOURS[0])) for k in kinds])
+                         colors=[scene_update.color(scene_update.PATH_COLOURS.get(k, scene_update.PATH_COLOURS[0]))
+                                 for k in kinds])
     entities = [SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id="path/desired", lines=[path])]
     reference = getattr(task_path, "reference", None)
     if getattr(reference, "boundaries", None):
         lines = [LinePrimitive(type=LinePrimitiveLineType.LineLoop if closed else LinePrimitiveLineType.LineStrip,
-                               thickness=0.0015, points=_points(b), color=scene.color(scene.REFERENCE_COLOUR))
+                               thickness=0.0015, points=_points(b),
+                               color=scene_update.color(scene_update.REFERENCE_COLOUR))
                  for b, closed in zip(reference.boundaries, reference.closed)]
         entities.append(SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id="path/reference", lines=lines))
     if triangles:
@@ -119,7 +121,7 @@ def legacy_scene(model, task_path, ns: int = 0) -> bytes:
     return SceneUpdate(entities=entities).encode()
 
 
-def current_scene(model, task_path, ns: int = 0, *, _build=scene.scene_update) -> bytes:
+def current_scene(model, task_path, ns: int = 0, *, _build=scene_update.scene_update) -> bytes:
     """The /scene message as ``McapRecorder._record_start`` builds it now (the function itself, even while
     :func:`in_run` has put a timer in its place)."""
     return _build(model, task_path, ns)
@@ -148,12 +150,12 @@ def in_run(setup, build, where: str) -> tuple[float, float, bytes]:
     with tempfile.TemporaryDirectory(prefix="bench_scene_") as tmp:
         metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
         recorder = McapRecorder(Path(tmp) / "run.mcap", output, scenario, where=where)
-        original, scene.scene_update = scene.scene_update, timed  # what _record_start calls
+        original, scene_update.scene_update = scene_update.scene_update, timed  # what _record_start calls
         try:
             simulate(setup.plant, setup.plan, scenario.control, scenario.sim, setup.context, [metrics, recorder])
             recorder.close(metrics.summary(0.0))
         finally:
-            scene.scene_update = original
+            scene_update.scene_update = original
     (wall, cpu, out), = seen
     return wall, cpu, out
 

@@ -37,7 +37,8 @@ from record_support import circle_plan, feed, planned_run
 
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.record import layout_path, make_recorders, wire
-from sawyer_trace.record.mcap import McapRecorder, flatten_summary
+from sawyer_trace.record.mcap import McapRecorder
+from sawyer_trace.record.mcap.metadata import summary_record
 from sawyer_trace.record.reader import JsonDecoderFactory, load_recording
 
 DURATION = 1.5  # s of the planned circle fed to the recorder
@@ -220,7 +221,7 @@ def test_metadata_holds_scenario_versions_and_summary_without_wall_clock(recordi
     assert 'kind = "circle"' in rec.metadata["scenario"]["toml"]
     assert set(rec.metadata["versions"]) >= {"sawyer-trace", "mujoco", "mink"}
     assert rec.summary == {"ok": True, "tracking": {"rms_mm": 0.02, "max_mm": 0.05}, "sim": {"steps": 1500}}
-    assert flatten_summary({"a": {"b_wall_s": 1.0, "c": [1, 2]}}) == {"a.c": "[1, 2]"}
+    assert summary_record({"a": {"b_wall_s": 1.0, "c": [1, 2]}, "real_time_factor": 3.0}) == {"a.c": "[1, 2]"}
 
 
 def test_identical_input_gives_identical_bytes(planned, recording, tmp_path):

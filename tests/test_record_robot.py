@@ -22,13 +22,9 @@ from mcap_protobuf.decoder import DecoderFactory
 from record_support import circle_plan, feed, planned_run
 from scipy.spatial.transform import Rotation
 
-from sawyer_trace.model import (
-    GEOM_GROUP_VISUAL,
-    ConvertOptions,
-    convert_urdf,
-    load_sawyer,
-)
-from sawyer_trace.record import scene as drawing
+from sawyer_trace.model import ConvertOptions, convert_urdf, load_sawyer
+from sawyer_trace.names import GEOM_GROUP_VISUAL
+from sawyer_trace.record import scene_update as drawing
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.reader import load_recording
 
@@ -352,7 +348,7 @@ def test_scene_holds_the_surface_and_the_path(tmp_path):
 def test_ghost_is_the_plan_at_the_recorded_times(tmp_path):
     """/reference/tf poses the reference/ frames at the plan's q_d(t), while /tf follows the measured state
     (here lagging by a known offset); /reference/robot is /robot under reference/ frames, translucent."""
-    from sawyer_trace.record.frames import LinkFrames
+    from sawyer_trace.record.tf import LinkFrames
 
     loaded, plan = circle_plan()
     output = dataclasses.replace(loaded.scenario.output, video=False, plots=False)

@@ -1,4 +1,4 @@
-"""The t = 0 ``/scene`` message, encoded in numpy (``record/scene.py``, ``record/wire.py``), against
+"""The t = 0 ``/scene`` message, encoded in numpy (``record/scene_update.py``, ``record/wire.py``), against
 foxglove-sdk's own encoder: byte equality on the real coins picture and membrane height field, and on
 random inputs full of the values proto3 treats specially (0.0, -0.0, NaN) and of extremes."""
 
@@ -26,8 +26,9 @@ from foxglove.messages import (
 )
 
 from sawyer_trace.paths import build_task_path
-from sawyer_trace.record import scene
-from sawyer_trace.record.frames import WORLD_FRAME
+from sawyer_trace.record import scene_update
+from sawyer_trace.record.tf import WORLD_FRAME
+from sawyer_trace.reference import PolylineReference
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.world import add_tracing_surface
 
@@ -42,31 +43,32 @@ def sdk_colours(array) -> list[Color]:
     return [Color(r=r, g=g, b=b, a=a) for r, g, b, a in np.asarray(array, dtype=float).reshape(-1, 4).tolist()]
 
 
-def sdk_triangles(grid: scene.SurfaceGrid) -> TriangleListPrimitive:
+def sdk_triangles(grid: scene_update.SurfaceGrid) -> TriangleListPrimitive:
     return TriangleListPrimitive(pose=grid.pose, points=sdk_points(grid.points), colors=sdk_colours(grid.colors),
                                  indices=np.asarray(grid.indices).tolist())
 
 
 def sdk_surface(grids, ns: int) -> SceneEntity:
-    return SceneEntity(timestamp=scene.timestamp(ns), frame_id=WORLD_FRAME, id="surface",
+    return SceneEntity(timestamp=scene_update.timestamp(ns), frame_id=WORLD_FRAME, id="surface",
                        triangles=[sdk_triangles(g) for g in grids])
 
 
 def sdk_path_entities(task_path, ns: int) -> list[SceneEntity]:
     """The desired path and the reference, one foxglove-sdk object per point and colour."""
     kinds = np.asarray(task_path.kind).tolist()
-    colours = [Color(**dict(zip("rgba", map(float, scene.PATH_COLOURS.get(k, scene.PATH_COLOURS[0])))))
+    colours = [Color(**dict(zip("rgba", map(float, scene_update.PATH_COLOURS.get(k, scene_update.PATH_COLOURS[0])))))
                for k in kinds]
     path = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.002, points=sdk_points(task_path.position),
                          colors=colours)
-    entities = [SceneEntity(timestamp=scene.timestamp(ns), frame_id=WORLD_FRAME, id="path/desired", lines=[path])]
+    entities = [SceneEntity(timestamp=scene_update.timestamp(ns), frame_id=WORLD_FRAME, id="path/desired",
+                            lines=[path])]
     reference = getattr(task_path, "reference", None)
     if getattr(reference, "boundaries", None):
-        yellow = Color(**dict(zip("rgba", scene.REFERENCE_COLOUR)))
+        yellow = Color(**dict(zip("rgba", scene_update.REFERENCE_COLOUR)))
         lines = [LinePrimitive(type=LinePrimitiveLineType.LineLoop if closed else LinePrimitiveLineType.LineStrip,
                                thickness=0.0015, points=sdk_points(b), color=yellow)
                  for b, closed in zip(reference.boundaries, reference.closed)]
-        entities.append(SceneEntity(timestamp=scene.timestamp(ns), frame_id=WORLD_FRAME, id="path/reference",
+        entities.append(SceneEntity(timestamp=scene_update.timestamp(ns), frame_id=WORLD_FRAME, id="path/reference",
                                     lines=lines))
     return entities
 
@@ -87,15 +89,15 @@ def surface_scene(name: str):
 @pytest.mark.parametrize("name", ["coins", "membrane"])
 def test_the_real_surface_and_path_encode_as_foxglove_sdk_does(name):
     _, model, task_path = surface_scene(name)
-    grids = scene.surface_grids(model)
+    grids = scene_update.surface_grids(model)
     assert len(grids) == 1 and len(grids[0].points) > 900  # the picture or the height field, a full grid
     for ns in (0, 1_500_000_123):
-        ours = scene.surface_entity(model, ns)
+        ours = scene_update.surface_entity(model, ns)
         assert ours == sdk_surface(grids, ns).encode()
-        paths = scene.path_entities(task_path, ns)
+        paths = scene_update.path_entities(task_path, ns)
         reference = sdk_path_entities(task_path, ns)
         assert paths == [e.encode() for e in reference]
-        assert scene.scene_update(model, task_path, ns) == SceneUpdate(entities=[sdk_surface(grids, ns),
+        assert scene_update.scene_update(model, task_path, ns) == SceneUpdate(entities=[sdk_surface(grids, ns),
                                                                                  *reference]).encode()
 
 
@@ -104,7 +106,7 @@ def test_the_picture_grid_corners_are_the_picture_corners():
     bottom-right one at (+sx, -sy), both just above the plate's top face."""
     scenario, model, _ = surface_scene("coins")
     rgb = cv2.cvtColor(cv2.imread(str(scenario.source.image), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-    grid, = scene.surface_grids(model)
+    grid, = scene_update.surface_grids(model)
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "image_plane")
     sx, sy, half_thickness = model.geom_size[g]
     np.testing.assert_array_equal(np.round(grid.colors[[0, -1], :3] * 255), rgb[[0, -1], [0, -1]])
@@ -138,10 +140,11 @@ def test_random_triangle_lists_encode_as_foxglove_sdk_does():
             indices = rng.integers(0, 2**32, size=int(rng.integers(0, 10)) * 3, dtype=np.uint64).astype(np.uint32)
             if len(indices):
                 indices[0], indices[-1] = 0, 2**32 - 1
-            grid = scene.SurfaceGrid(pose, awkward(rng, (n, 3)), awkward(rng, (n, 4)), indices)
-            assert scene.triangle_list(grid) == sdk_triangles(grid).encode()
-    zero = scene.SurfaceGrid(Pose(), np.zeros((2, 3)), -np.zeros((2, 4)), np.zeros(0, np.uint32))  # empty elements
-    assert scene.triangle_list(zero) == sdk_triangles(zero).encode()
+            grid = scene_update.SurfaceGrid(pose, awkward(rng, (n, 3)), awkward(rng, (n, 4)), indices)
+            assert scene_update.triangle_list(grid) == sdk_triangles(grid).encode()
+    # empty elements
+    zero = scene_update.SurfaceGrid(Pose(), np.zeros((2, 3)), -np.zeros((2, 4)), np.zeros(0, np.uint32))
+    assert scene_update.triangle_list(zero) == sdk_triangles(zero).encode()
 
 
 def test_random_paths_encode_as_foxglove_sdk_does():
@@ -152,16 +155,16 @@ def test_random_paths_encode_as_foxglove_sdk_does():
         for case in range(4):
             kinds = rng.choice([0, 1, 2, 3, 7, -1], size=n)
             sizes = rng.choice([0, 1, 2, 25], size=int(rng.integers(1, 4)))
-            reference = (None if case == 0 else SimpleNamespace(boundaries=[] if case == 1 else
-                                                                [awkward(rng, (s, 3)) for s in sizes],
-                                                                closed=rng.random(len(sizes)) < 0.5))
+            reference = (None if case == 0 else PolylineReference(boundaries=() if case == 1 else
+                                                                  tuple(awkward(rng, (s, 3)) for s in sizes),
+                                                                  closed=tuple(rng.random(len(sizes)) < 0.5)))
             task_path = SimpleNamespace(position=awkward(rng, (n, 3)), kind=kinds, reference=reference)
             ns = int(rng.integers(0, 10**12))
             reference = sdk_path_entities(task_path, ns)
-            assert scene.path_entities(task_path, ns) == [e.encode() for e in reference]
+            assert scene_update.path_entities(task_path, ns) == [e.encode() for e in reference]
             # a model without a tracing surface: the path entities alone
-            assert scene.scene_update(EMPTY_MODEL, task_path, ns) == SceneUpdate(entities=reference).encode()
-    assert scene.surface_entity(EMPTY_MODEL, 0) is None
+            assert scene_update.scene_update(EMPTY_MODEL, task_path, ns) == SceneUpdate(entities=reference).encode()
+    assert scene_update.surface_entity(EMPTY_MODEL, 0) is None
 
 
 EMPTY_MODEL = mujoco.MjSpec().compile()

@@ -36,16 +36,25 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import pickle
 import queue
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from multiprocessing.connection import Connection
+from multiprocessing.context import ForkContext, ForkProcess
 from multiprocessing.reduction import ForkingPickler
 from pathlib import Path
+from typing import Any
 
 from sawyer_trace.atomic import remove_stale_temporaries
 from sawyer_trace.errors import RunFailed
+from sawyer_trace.record import Recorder
+from sawyer_trace.simtypes import SimContext
+
+#: A call handed to the child: the recorder's method and its arguments.
+Call = tuple[str, tuple[Any, ...]]
 
 #: Cores a process-recorded run wants: the loop's two threads (MuJoCo stepping, the loop's Python) and the
 #: recording process. With fewer, the recorder only takes CPU time from the loop (measured: on 2 cores the
@@ -69,15 +78,15 @@ class ForkedRecorder:
     ``path``: the file the recorder writes (its folder is cleaned of the child's temporary if it dies).
     """
 
-    def __init__(self, make: Callable[[], object], path: str | os.PathLike):
+    def __init__(self, make: Callable[[], Recorder], path: str | os.PathLike[str]):
         self._make = make
         self.path = Path(path)
-        self._conn = None
-        self._process = None
+        self._conn: _Channel | None = None
+        self._process: ForkProcess | None = None
         self._failed = False
-        self._outbox: list[tuple[str, tuple]] = []  # calls not sent yet
+        self._outbox: list[Call] = []  # calls not sent yet
 
-    def start(self, context) -> None:
+    def start(self, context: SimContext) -> None:
         """Fork the child and start its recorder with the run's ``context``."""
         fork = multiprocessing.get_context("fork")
         parent, child = _pipes(fork)
@@ -85,10 +94,10 @@ class ForkedRecorder:
                                      name="sawyer-trace-mcap")
         self._process.start()
         child.close()
-        parent._send = _Sender(parent._send)  # after the fork: the child has no copy of the thread
+        parent.start_sending()  # after the fork: the child has no copy of the thread
         self._conn = parent
 
-    def call(self, method: str, *args) -> None:
+    def call(self, method: str, *args: Any) -> None:
         """Hand ``recorder.method(*args)`` to the child: calls are sent together with the next ``on_chunk``
         (one message, one pickling pass); then an error the child reported since is raised."""
         if self._conn is None or self._failed:
@@ -100,12 +109,14 @@ class ForkedRecorder:
     def _send(self) -> None:
         outbox, self._outbox = self._outbox, []
         self._check()
+        if self._conn is None:  # pragma: no cover - _check raises when the child is gone
+            return
         try:
             self._conn.send(outbox)
         except (BrokenPipeError, ConnectionResetError, EOFError):
             self._died()
 
-    def close(self, summary: dict | None) -> list[Path]:
+    def close(self, summary: Mapping[str, Any] | None) -> list[Path]:
         """Close the child's recorder (``summary`` as for ``close`` in place) and wait for it; the files written."""
         conn, self._conn = self._conn, None
         if conn is None:
@@ -134,7 +145,7 @@ class ForkedRecorder:
         return []  # pragma: no cover - _died raises
 
     def _check(self) -> None:
-        while self._conn.poll():
+        while self._conn is not None and self._conn.poll():
             try:
                 kind, (error, _closing) = self._conn.recv()
             except (EOFError, OSError):
@@ -145,8 +156,10 @@ class ForkedRecorder:
 
     def _died(self) -> None:
         process = self._process
-        process.join(5)
-        code = process.exitcode
+        code = None
+        if process is not None:
+            process.join(5)
+            code = process.exitcode
         with contextlib.suppress(OSError):
             remove_stale_temporaries(self.path.parent)
         conn, self._conn = self._conn, None
@@ -174,9 +187,9 @@ class _Sender:
     only this thread waits when the pipe is full (while the child is busy); at most ``depth`` messages wait.
     A failed write (the child is gone) is raised by the next :meth:`send`."""
 
-    def __init__(self, connection, depth: int = 32):
+    def __init__(self, connection: Connection, depth: int = 32):
         self._connection = connection
-        self._queue: queue.Queue = queue.Queue(maxsize=depth)
+        self._queue: queue.Queue[memoryview | None] = queue.Queue(maxsize=depth)
         self._error: OSError | None = None
         self._thread = threading.Thread(target=self._run, name="sawyer-trace-mcap-send", daemon=True)
         self._thread.start()
@@ -189,7 +202,7 @@ class _Sender:
                 except OSError as error:  # the child is gone: raised on the loop's thread
                     self._error = error
 
-    def send(self, obj) -> None:
+    def send(self, obj: object) -> None:
         if self._error is not None:
             raise self._error
         self._queue.put(ForkingPickler.dumps(obj))
@@ -203,16 +216,22 @@ class _Sender:
 
 
 class _Channel:
-    """Two one-way pipes as one connection: ``send`` into one (directly, or through a :class:`_Sender`),
-    ``recv`` and ``poll`` from the other."""
+    """Two one-way pipes as one connection: ``send`` into one (directly, or through a :class:`_Sender` once
+    :meth:`start_sending` was called), ``recv`` and ``poll`` from the other."""
 
-    def __init__(self, receive, send):
-        self._receive, self._send = receive, send
+    def __init__(self, receive: Connection, send: Connection):
+        self._receive: Connection = receive
+        self._send: Connection | _Sender = send
 
-    def send(self, obj) -> None:
+    def start_sending(self) -> None:
+        """Send through a :class:`_Sender` from now on (a thread: start it after the fork)."""
+        if isinstance(self._send, Connection):
+            self._send = _Sender(self._send)
+
+    def send(self, obj: object) -> None:
         self._send.send(obj)
 
-    def recv(self):
+    def recv(self) -> Any:
         return self._receive.recv()
 
     def poll(self) -> bool:
@@ -223,14 +242,14 @@ class _Channel:
         self._send.close()
 
 
-def _pipes(fork) -> tuple[_Channel, _Channel]:
+def _pipes(fork: ForkContext) -> tuple[_Channel, _Channel]:
     """The parent's and the child's end. The pipe down to the child is made to hold :data:`PIPE_BYTES`
     where Linux allows it (a socket pair's buffer is capped lower), so the loop never waits on a send while
     the recorder is busy."""
     down_receive, down_send = fork.Pipe(duplex=False)
     up_receive, up_send = fork.Pipe(duplex=False)
     with contextlib.suppress(ImportError, AttributeError, OSError):
-        import fcntl
+        import fcntl  # POSIX only (Linux's F_SETPIPE_SZ): elsewhere the pipe keeps its size
 
         fcntl.fcntl(down_send.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
     return _Channel(up_receive, down_send), _Channel(down_receive, up_send)
@@ -238,8 +257,6 @@ def _pipes(fork) -> tuple[_Channel, _Channel]:
 
 def _portable(error: BaseException) -> BaseException:
     """``error`` if it survives pickling, else a RuntimeError with its text (one line)."""
-    import pickle
-
     try:
         pickle.loads(pickle.dumps(error))
     except Exception:
@@ -247,13 +264,13 @@ def _portable(error: BaseException) -> BaseException:
     return error
 
 
-def _serve(conn, parent_end, make: Callable[[], object], context) -> None:
+def _serve(conn: _Channel, parent_end: _Channel, make: Callable[[], Recorder], context: SimContext) -> None:
     """The child: build the recorder, feed it what the parent sends, close it when told (or end when the
     parent is gone)."""
     parent_end.close()  # the fork's copy: the pipe must end when the parent does
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when the recording ends
     sys.setswitchinterval(5e-4)  # the pipe's reader gets the GIL soon after a chunk arrives
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    inbox: queue.SimpleQueue[list[Call] | None] = queue.SimpleQueue()
 
     def read() -> None:  # the pipe is drained while the recorder works: the parent never waits on a send
         try:
@@ -269,7 +286,7 @@ def _serve(conn, parent_end, make: Callable[[], object], context) -> None:
         with contextlib.suppress(OSError):
             conn.send(("error", (_portable(error), closing)))
 
-    recorder = None
+    recorder: Recorder | None = None
     try:
         recorder = make()
         recorder.on_start(context)

@@ -19,14 +19,32 @@ anti-aliasing so that the same run gives the same bytes):
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import cv2
+import foxglove
 import numpy as np
+from foxglove.channels import SceneUpdateChannel
+from foxglove.messages import (
+    Color,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Point3,
+    SceneEntity,
+    SceneUpdate,
+    Timestamp,
+)
 
 from sawyer_trace.atomic import atomic_open
 from sawyer_trace.metrics.ink import InkTrace
+from sawyer_trace.pathtypes import Kind, TaskPath
+from sawyer_trace.plan import trace_steps
+from sawyer_trace.record.sampling import RateSelector, to_ns
+from sawyer_trace.reference import SurfaceReference
+from sawyer_trace.scenario import OutputConfig, Scenario
+from sawyer_trace.simtypes import SimContext, StateChunk
 
 #: File name of the drawing in the run folder.
 INK_NAME = "ink.png"
@@ -58,12 +76,7 @@ class ContactChannels:
     }
     _JSON = '{"timestamp": {"sec": %d, "nsec": %d}, "force": %r, "setpoint": %r, "compression": %r, "inking": %s}'
 
-    def __init__(self, context, output, foxglove_context, frame_id: str):
-        import foxglove
-        from foxglove.channels import SceneUpdateChannel
-
-        from sawyer_trace.record.sampling import RateSelector
-
+    def __init__(self, context: SimContext, output: OutputConfig, foxglove_context: foxglove.Context, frame_id: str):
         scenario = context.scenario
         self.plan = context.plan
         self.frame_id = frame_id
@@ -76,17 +89,7 @@ class ContactChannels:
         self._ink_rows = RateSelector(output.trace_rate)
         self._sent = 0  # strokes sent in their final form
 
-    def _stroke_update(self, ns: int, index: int, stroke: np.ndarray):
-        from foxglove.messages import (
-            Color,
-            LinePrimitive,
-            LinePrimitiveLineType,
-            Point3,
-            SceneEntity,
-            SceneUpdate,
-            Timestamp,
-        )
-
+    def _stroke_update(self, ns: int, index: int, stroke: np.ndarray) -> SceneUpdate:
         line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=self.width, scale_invariant=False,
                              points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in stroke],
                              color=Color(r=INK_RGBA[0] / 255, g=INK_RGBA[1] / 255, b=INK_RGBA[2] / 255, a=1.0))
@@ -94,18 +97,17 @@ class ContactChannels:
         return SceneUpdate(entities=[SceneEntity(timestamp=stamp, frame_id=self.frame_id, id=f"ink/{index}",
                                                  lines=[line])])
 
-    def log(self, chunk) -> None:
-        from sawyer_trace.plan import trace_steps
-        from sawyer_trace.record.sampling import to_ns
-
+    def log(self, chunk: StateChunk) -> None:
         if chunk.contact_force is None:
             return
+        compression = chunk.compression
+        assert compression is not None  # a pen's chunks carry both
         on_trace = trace_steps(self.plan, chunk.waypoint)
         for k in self._force_rows.select(chunk.time).tolist():
             ns = to_ns(chunk.time[k])
             force = float(chunk.contact_force[k])
             text = self._JSON % (ns // 1_000_000_000, ns % 1_000_000_000, force,
-                                 self.setpoint if on_trace[k] else 0.0, float(chunk.compression[k]),
+                                 self.setpoint if on_trace[k] else 0.0, float(compression[k]),
                                  "true" if force >= self.ink.threshold else "false")
             self._force.log(text.encode(), log_time=ns)
         cursor = 0
@@ -126,7 +128,12 @@ class ContactChannels:
 # ------------------------------------------------------------------------------- ink.png
 
 
-def ink_frame(scenario, task_path, image_size: tuple[int, int] | None):
+#: World points ``(M, 3)`` (m) to ink.png pixel coordinates ``(M, 2)`` (column, row).
+ToPixels = Callable[[np.ndarray], np.ndarray]
+
+
+def ink_frame(scenario: Scenario, task_path: TaskPath,
+              image_size: tuple[int, int] | None) -> tuple[ToPixels, tuple[int, int]]:
     """How world points map to ink.png pixels: ``(to_pixels, (width, height))``, ``to_pixels`` taking
     (M, 3) m to (M, 2) pixel coordinates (column, row), pixel centres at integers (module docstring)."""
     kind = scenario.source.kind
@@ -135,27 +142,27 @@ def ink_frame(scenario, task_path, image_size: tuple[int, int] | None):
         origin = np.asarray(mapping.origin, dtype=float)
         axes = np.array([mapping.u_axis, mapping.v_axis], dtype=float)
 
-        def to_pixels(points: np.ndarray) -> np.ndarray:
+        def image_pixels(points: np.ndarray) -> np.ndarray:
             return (np.asarray(points) - origin) @ axes.T / mapping.scale
 
-        return to_pixels, image_size
+        return image_pixels, image_size
     pixel = scenario.tool.ink_pixel
-    reference = getattr(task_path, "reference", None)
-    if kind == "membrane" and reference is not None and hasattr(reference, "grid_x"):
+    reference = task_path.reference
+    if kind == "membrane" and isinstance(reference, SurfaceReference):
         x0, x1 = float(reference.grid_x.min()), float(reference.grid_x.max())
         y0, y1 = float(reference.grid_y.min()), float(reference.grid_y.max())
         size = (round((x1 - x0) / pixel) + 1, round((y1 - y0) / pixel) + 1)
 
-        def to_pixels(points: np.ndarray) -> np.ndarray:
+        def surface_pixels(points: np.ndarray) -> np.ndarray:
             p = np.asarray(points)
             return np.column_stack([(p[:, 0] - x0) / pixel, (y1 - p[:, 1]) / pixel])
 
-        return to_pixels, size
+        return surface_pixels, size
     u = np.asarray(mapping.u_axis, dtype=float)
     v = np.asarray(mapping.v_axis, dtype=float)
-    trace = np.asarray(task_path.position)[np.asarray(task_path.kind) == 2]
+    trace = np.asarray(task_path.position)[np.asarray(task_path.kind) == Kind.TRACE]
     local = trace @ np.array([u, v]).T
-    lo, hi = local.min(axis=0) - 0.02, local.max(axis=0) + 0.02  # the board's extent (scene.py)
+    lo, hi = local.min(axis=0) - 0.02, local.max(axis=0) + 0.02  # the board's extent (world.py)
     size = (round((hi[0] - lo[0]) / pixel) + 1, round((hi[1] - lo[1]) / pixel) + 1)
 
     def to_pixels(points: np.ndarray) -> np.ndarray:
@@ -164,7 +171,7 @@ def ink_frame(scenario, task_path, image_size: tuple[int, int] | None):
     return to_pixels, size
 
 
-def rasterise(strokes: list[np.ndarray], to_pixels, size: tuple[int, int], width_px: float) -> np.ndarray:
+def rasterise(strokes: list[np.ndarray], to_pixels: ToPixels, size: tuple[int, int], width_px: float) -> np.ndarray:
     """The strokes drawn into an (H, W, 4) RGBA image: ink colour where drawn, transparent elsewhere."""
     width, height = size
     mask = np.zeros((height, width), dtype=np.uint8)
@@ -195,14 +202,14 @@ def write_png(path: Path, rgba: np.ndarray) -> Path:
 class InkRecorder(InkTrace):
     """Follows the ink and writes ``ink.png`` into the run folder on close (see the module docstring)."""
 
-    def __init__(self, path: str | Path, scenario):
+    def __init__(self, path: str | Path, scenario: Scenario):
         super().__init__(scenario.tool.ink_threshold)
         self.path = Path(path)
         self.scenario = scenario
-        self._frame = None
+        self._frame: tuple[ToPixels, tuple[int, int]] | None = None
         self._width_px = 1.0
 
-    def on_start(self, context) -> None:
+    def on_start(self, context: SimContext) -> None:
         scenario = self.scenario
         size = None
         if scenario.source.kind == "image":
@@ -213,7 +220,7 @@ class InkRecorder(InkTrace):
         pixel = scenario.mapping.scale if (scenario.source.kind == "image" and size) else scenario.tool.ink_pixel
         self._width_px = scenario.tool.ink_width / pixel
 
-    def close(self, summary: dict | None) -> list[Path]:
+    def close(self, summary: Mapping[str, Any] | None) -> list[Path]:
         if self._frame is None:
             return []
         to_pixels, size = self._frame

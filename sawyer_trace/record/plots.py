@@ -19,8 +19,10 @@ is registered with pyplot (none to close).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -29,6 +31,8 @@ from matplotlib.figure import Figure
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.plan import trace_steps
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
+from sawyer_trace.reference import PolylineReference, SurfaceReference
+from sawyer_trace.scenario import Scenario
 from sawyer_trace.simtypes import SimContext, SimSubscriber, StateChunk
 
 #: Colours: the traced path, the rest of the end-effector path, the reference shape.
@@ -155,7 +159,7 @@ def plot_joint_torques(time: np.ndarray, torque: np.ndarray, names, limits, titl
     return fig
 
 
-def save_figure(fig, path: Path) -> Path:
+def save_figure(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as PNG atomically (the figure is not registered with pyplot: nothing to release)."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
@@ -176,7 +180,7 @@ class PlotRecorder(SimSubscriber):
     Time series are kept at :data:`SERIES_RATE`, the path every :data:`PATH_SPACING` m.
     """
 
-    def __init__(self, out_dir: str | Path, scenario):
+    def __init__(self, out_dir: str | Path, scenario: Scenario):
         self.out_dir = Path(out_dir)
         self.scenario = scenario
         self._started = False
@@ -220,13 +224,11 @@ class PlotRecorder(SimSubscriber):
                 "time": cat(s.time, (0,)), "error": cat(s.error, (0,)), "torque": cat(s.torque, (0, len(self._names))),
                 "traced": cat(s.traced, (0,)).astype(bool)}
 
-    def figures(self) -> dict[str, object]:
+    def figures(self) -> dict[str, Figure]:
         """The figures of this run by file name."""
         data = self.arrays()
         name = self.scenario.name
         figures = {}
-        from sawyer_trace.reference import PolylineReference, SurfaceReference
-
         reference = self._task_path.reference
         if isinstance(reference, PolylineReference) and reference.boundaries:
             axes = plane_axes(self.scenario.mapping.u_axis, self.scenario.mapping.v_axis)
@@ -242,7 +244,7 @@ class PlotRecorder(SimSubscriber):
                                                           title=f"{name}: joint torques (dashed: effort limits)")
         return figures
 
-    def close(self, summary: dict | None) -> list[Path]:
+    def close(self, summary: Mapping[str, Any] | None) -> list[Path]:
         """Write the PNGs into the plots folder (none when the run never produced a sample)."""
         if not self._started or not sum(len(t) for t in self._series.time):
             return []

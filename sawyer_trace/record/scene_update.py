@@ -49,9 +49,12 @@ from foxglove.messages import (
 )
 
 from sawyer_trace.names import GEOM_GROUP_VISUAL, IMAGE_PLANE, SURFACE
+from sawyer_trace.pathtypes import TaskPath
 from sawyer_trace.record import wire
-from sawyer_trace.record.frames import WORLD_FRAME, quat_rotate
 from sawyer_trace.record.sampling import NS_PER_S
+from sawyer_trace.record.tf import WORLD_FRAME
+from sawyer_trace.reference import PolylineReference
+from sawyer_trace.rotations import quat_rotate
 
 #: Vertices along the longer side of the grid that draws a surface.
 SURFACE_GRID = 120
@@ -190,7 +193,7 @@ class RobotDrawing:
             frame = prefix + link_of_body[body]
             meshes = parts.pop("meshes")
             entity = SceneEntity(frame_id=frame, id=f"{entity_prefix}{prefix}{link_of_body[body]}", frame_locked=True,
-                                 **parts).encode()
+                                 cubes=parts["cubes"], spheres=parts["spheres"], cylinders=parts["cylinders"]).encode()
             entity += b"".join(wire.key(12, wire.WIRE_LEN) + wire.varint(len(m)) + m for m in meshes)  # triangles
             self.frames.append(frame)
             self._bodies.append(entity)
@@ -363,23 +366,22 @@ def _line(kind: LinePrimitiveLineType, thickness: float, vertices: np.ndarray, *
     return b"".join(parts)
 
 
-def path_entities(task_path, ns: int) -> list[bytes]:
+def path_entities(task_path: TaskPath, ns: int) -> list[bytes]:
     """The desired path (every waypoint in order, coloured by kind) and, for polyline shapes,
     the reference boundaries (closed loops closed), as encoded ``foxglove.SceneEntity`` messages."""
     path = _line(LinePrimitiveLineType.LineStrip, 0.002, task_path.position, colours=path_colours(task_path.kind))
     entities = [_entity_head(ns, "path/desired") + wire.length_delimited(11, path)]
-    reference = getattr(task_path, "reference", None)
-    boundaries = getattr(reference, "boundaries", None)
-    if boundaries:
+    reference = task_path.reference
+    if isinstance(reference, PolylineReference) and reference.boundaries:
         lines = b"".join(wire.length_delimited(11, _line(LinePrimitiveLineType.LineLoop if closed
                                                          else LinePrimitiveLineType.LineStrip,
                                                          0.0015, b, rgba=REFERENCE_COLOUR))
-                         for b, closed in zip(boundaries, reference.closed))
+                         for b, closed in zip(reference.boundaries, reference.closed))
         entities.append(_entity_head(ns, "path/reference") + lines)
     return entities
 
 
-def scene_update(model: mujoco.MjModel, task_path, ns: int) -> bytes:
+def scene_update(model: mujoco.MjModel, task_path: TaskPath, ns: int) -> bytes:
     """The encoded ``foxglove.SceneUpdate`` of the scene at ``ns`` (``/scene``): the tracing surface (when
     ``model`` has one, :func:`surface_entity`), then :func:`path_entities`. The surface's megabyte is
     copied once, into the message."""

@@ -26,9 +26,9 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.model import urdf_joints
-from sawyer_trace.rotations import mat_to_quat, quat_conjugate, quat_multiply, quat_rotate
+from sawyer_trace.rotations import quat_conjugate, quat_multiply, quat_rotate
 
-__all__ = ["WORLD_FRAME", "Edge", "LinkFrames", "mat_to_quat", "quat_conjugate", "quat_multiply", "quat_rotate"]
+__all__ = ["WORLD_FRAME", "Edge", "LinkFrames"]
 
 #: The fixed frame every world-frame quantity of a recording is expressed in.
 WORLD_FRAME = "world"
@@ -74,7 +74,7 @@ class LinkFrames:
         root_element = ET.fromstring(urdf_text)
         joints = urdf_joints(root_element, Path("<robot_description>"))
         children = {j.child for j in joints}
-        links = [link.get("name") for link in root_element.findall("link")]
+        links = [link.get("name", "") for link in root_element.findall("link")]  # the URDF was checked on loading
         roots = [name for name in links if name not in children]
         if len(roots) != 1:
             raise ValueError(f"the URDF must have exactly one root link, found {roots}")

@@ -1,0 +1,129 @@
+"""The channels of ``run.mcap``: which topics, in which schemas, declared in the order of the file's records;
+and :class:`Topic`, one channel logged with encoded bytes (into the file and, with a live view, mirrored)."""
+
+from __future__ import annotations
+
+import json
+from itertools import repeat
+from typing import Any
+
+import foxglove
+from foxglove.messages import (
+    CameraCalibration,
+    CompressedImage,
+    CompressedVideo,
+    FrameTransforms,
+    JointStates,
+    PoseInFrame,
+    SceneUpdate,
+)
+
+from sawyer_trace._compat import channel_logger
+from sawyer_trace.record.live import LiveServer
+from sawyer_trace.record.mcap.scheduling import JobQueue
+
+STRING_SCHEMA = foxglove.Schema(name="std_msgs/String", encoding="jsonschema", data=json.dumps({
+    "type": "object", "properties": {"data": {"type": "string"}}}).encode())
+TRACKING_SCHEMA = {
+    "type": "object", "title": "sawyer_trace/Tracking",
+    "properties": {
+        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+        "error": {"type": "object", "description": "measured minus reference end-effector position (m, world)",
+                  "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}},
+        "error_norm": {"type": "number", "description": "|error| (m)"},
+        "joint_error_max": {"type": "number", "description": "max_j |q_j - q_ref_j| (rad)"},
+        "target_distance": {"type": "number",
+                            "description": "distance from the end effector to the current waypoint (m)"},
+        "waypoint": {"type": "integer", "description": "index of the current waypoint in the task path"},
+        "saturated": {"type": "boolean", "description": "a joint torque at its limit in this step"},
+    },
+}
+EVENT_SCHEMA = {
+    "type": "object", "title": "sawyer_trace/Event",
+    "properties": {
+        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+        "kind": {"type": "string", "description": "run_start, waypoint_reached, segment_start, segment_end, "
+                                                  "saturation, warning or run_end"},
+        "detail": {"type": "object"},
+    },
+}
+
+
+def json_schema(schema: dict[str, Any]) -> foxglove.Schema:
+    """A JSON Schema as foxglove-sdk writes one for a channel given a dict (encoding ``jsonschema``)."""
+    return foxglove.Schema(name=schema.get("title", ""), encoding="jsonschema", data=json.dumps(schema).encode())
+
+
+class Topic:
+    """One channel of the recording, logged with pre-encoded bytes: in the file (through a
+    :class:`~sawyer_trace.record.mcap.scheduling.JobQueue`) and, with a live view, mirrored to it. The file's
+    channel and the thread running the jobs are the one place that hands messages to foxglove-sdk.
+
+    ``schema`` is a foxglove-sdk message class (protobuf), a :class:`foxglove.Schema`, or a JSON Schema
+    dict; ``latch`` resends the last message to a live client that subscribes later (messages logged once
+    or every second)."""
+
+    def __init__(self, topic: str, schema: Any, ctx: foxglove.Context, jobs: JobQueue,
+                 live: LiveServer | None = None, *, latch: bool = False):
+        if isinstance(schema, dict):
+            schema, encoding = json_schema(schema), "json"
+        elif isinstance(schema, foxglove.Schema):
+            encoding = "json" if schema.encoding == "jsonschema" else "protobuf"
+        else:
+            schema, encoding = schema.get_schema(), "protobuf"
+        self.topic = topic
+        self.channel = foxglove.Channel(topic, schema=schema, message_encoding=encoding, context=ctx)
+        self.write = channel_logger(self.channel)  # write(data, ns): into the file (the jobs' thread only)
+        self._mirror = live.channel(topic, schema=schema, message_encoding=encoding) if live is not None else None
+        self._live = live
+        self._latch = latch
+        self._jobs = jobs
+
+    def log(self, data: bytes, ns: int) -> None:
+        """Log one encoded message at simulation time ``ns`` (int nanoseconds)."""
+        self._jobs.pending.append((self.write, data, ns))
+        if self._mirror is not None and self._live is not None:
+            self._live.queue(self._mirror, data, ns, latch=self._latch)
+
+    def log_many(self, data: list[bytes], ns: list[int]) -> None:
+        """Log encoded messages at their times (lists of equal length)."""
+        self._jobs.pending.extend(zip(repeat(self.write), data, ns))
+        self.mirror(data, ns)
+
+    def mirror(self, data: list[bytes], ns: list[int]) -> None:
+        """Hand messages the file has (logged by the caller) to the live view, if there is one."""
+        if self._mirror is not None and self._live is not None:
+            for d, t in zip(data, ns):
+                self._live.queue(self._mirror, d, t, latch=self._latch)
+
+
+class Channels:
+    """Every channel of the file but the pen's (:class:`~sawyer_trace.record.ink.ContactChannels`), declared
+    in the order their records are written: ``/robot_description`` with a URDF (``urdf``), the camera's two
+    with a ``camera``, ``/source/image`` with a ``source_image`` (see the table in :mod:`sawyer_trace.record.mcap`).
+
+    To add a channel: declare it here and feed it from the recorder's ``on_start`` (once), ``on_chunk``
+    (from the state rows) or ``on_event``.
+    """
+
+    def __init__(self, ctx: foxglove.Context, jobs: JobQueue, live: LiveServer | None, *, urdf: bool,
+                 camera: str | None, source_image: bool):
+        def topic(name: str, schema: Any, latch: bool = False) -> Topic:
+            return Topic(name, schema, ctx, jobs, live, latch=latch)
+
+        self.description = topic("/robot_description", STRING_SCHEMA, latch=True) if urdf else None
+        self.tf = topic("/tf", FrameTransforms)
+        self.tf_static = topic("/tf_static", FrameTransforms, latch=True)
+        self.robot = topic("/robot", SceneUpdate, latch=True)
+        self.ghost = topic("/reference/robot", SceneUpdate, latch=True)
+        self.ghost_tf = topic("/reference/tf", FrameTransforms)
+        self.scene = topic("/scene", SceneUpdate, latch=True)
+        self.joints = topic("/joint_states", JointStates)
+        self.ee = topic("/ee/pose", PoseInFrame)
+        self.target = topic("/target/pose", PoseInFrame)
+        self.tracking = topic("/tracking", TRACKING_SCHEMA)
+        self.events = topic("/events", EVENT_SCHEMA)
+        self.trace = topic("/trace", SceneUpdate)
+        self.video = topic(f"/camera/{camera}", CompressedVideo) if camera else None
+        self.calibration = topic(f"/camera/{camera}/calibration", CameraCalibration, latch=True) if camera else None
+        self.image = topic("/source/image", CompressedImage, latch=True) if source_image else None
