@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -48,7 +47,7 @@ class Recorder(Protocol):
 
     def on_finish(self, outcome: SimOutcome) -> None: ...
 
-    def close(self, summary: Mapping[str, Any] | None) -> list[Path]: ...
+    def close(self, summary: dict[str, Any] | None) -> list[Path]: ...
 
 
 def make_recorders(scenario: Scenario, out_dir: str | Path, *, parallel: Parallelism = Parallelism(),
@@ -67,8 +66,8 @@ def make_recorders(scenario: Scenario, out_dir: str | Path, *, parallel: Paralle
     """
     # The recorders are imported here, each where it is needed, not at the top: the video's render workers are
     # spawned processes that import sawyer_trace.record.video, and so this package; importing the recorders
-    # with it would load the planning stack, foxglove-sdk and matplotlib into every worker (measured on 2 cores:
-    # 1 s and 70 MB a worker become 4 s and 300 MB), and a run without plots need not load matplotlib.
+    # with it would load the planning stack, foxglove-sdk and matplotlib into every worker (measured: 0.6 CPU-s
+    # and 70 MB a worker's imports become 3.4 CPU-s and 310 MB), and a run without plots need not load matplotlib.
     out_dir = Path(out_dir)
     output = scenario.output
     recorders: list[Recorder] = []

@@ -54,7 +54,7 @@ RESEND_PERIOD = 1.0
 class _Listener(foxglove.ServerListener):
     """Notes which channels a client subscribed to, so their latched message goes out again."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.lock = threading.Lock()
         self.subscribed: dict[int, float] = {}  # channel id -> when (perf_counter)
 

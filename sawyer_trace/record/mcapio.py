@@ -50,7 +50,7 @@ class CheckedSink:
 
     def write(self, data) -> int:
         count = len(data)
-        if self.error is None:
+        if self.error is None and self._file is not None:
             try:
                 self._file.write(data)
             except OSError as error:
@@ -62,7 +62,7 @@ class CheckedSink:
     def seek(self, offset: int, whence: int = os.SEEK_SET) -> int:
         base = {os.SEEK_SET: 0, os.SEEK_CUR: self.position, os.SEEK_END: self.size}[whence]
         target = base + offset
-        if target != self.position and self.error is None:
+        if target != self.position and self.error is None and self._file is not None:
             try:
                 self._file.seek(target)
             except OSError as error:

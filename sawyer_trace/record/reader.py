@@ -15,21 +15,25 @@ from __future__ import annotations
 
 import json
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from mcap.decoder import DecoderFactory
 from mcap.reader import make_reader
+from mcap.records import Schema
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.rotations import quat_multiply, quat_rotate
 
 
-class JsonDecoderFactory:
+class JsonDecoderFactory(DecoderFactory):
     """An ``mcap`` decoder factory for channels whose message encoding is ``json``."""
 
-    def decoder_for(self, message_encoding: str, schema):
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable[[bytes], Any] | None:
         if message_encoding != "json":
             return None
         return lambda data: json.loads(bytes(data).decode("utf-8"))
@@ -198,10 +202,10 @@ def load_recording(path: str | Path, *, video: bool = False) -> Recording:
         wanted.add(camera)
     with open(path, "rb") as handle:
         reader = make_reader(handle, decoder_factories=[ProtobufDecoderFactory(), JsonDecoderFactory()])
-        for record in reader.iter_metadata():
-            metadata[record.name] = dict(record.metadata)
-        for record in reader.iter_attachments():
-            attachments[record.name] = bytes(record.data)
+        for meta in reader.iter_metadata():
+            metadata[meta.name] = dict(meta.metadata)
+        for attachment in reader.iter_attachments():
+            attachments[attachment.name] = bytes(attachment.data)
         for _schema, channel, message, decoded in reader.iter_decoded_messages(topics=sorted(wanted & set(channels))):
             rows[channel.topic].append((_seconds(message.log_time), decoded))
     rec = Recording(path=path, channels=channels, message_count=count, start_time=start, end_time=end,

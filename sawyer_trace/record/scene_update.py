@@ -79,7 +79,6 @@ def color(rgba) -> Color:
 
 # Geom types as plain ints. Never branch on ``model.geom_type[g]`` against the enum members: with
 # mujoco 4 ``numpy.int32 in (mjtGeom...,)`` compares from the enum side and is always false.
-GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
 GEOM_HFIELD = int(mujoco.mjtGeom.mjGEOM_HFIELD)
 GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 GEOM_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
@@ -87,9 +86,6 @@ GEOM_ELLIPSOID = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
 GEOM_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
 GEOM_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
 GEOM_MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
-
-#: The geom types a robot drawing can hold (everything else is :class:`UnsupportedGeom`).
-DRAWN_GEOM_TYPES = (GEOM_SPHERE, GEOM_CAPSULE, GEOM_ELLIPSOID, GEOM_CYLINDER, GEOM_BOX, GEOM_MESH)
 
 
 def geom_type(model: mujoco.MjModel, g: int) -> int:
@@ -126,7 +122,7 @@ def _triangle_list(model: mujoco.MjModel, g: int, rgba: np.ndarray) -> bytes:
 def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list], rgba=None) -> None:
     """Append the primitive(s) that draw geom ``g`` (pose in its body frame) to ``parts``, in the geom's
     colour or ``rgba``. Meshes go in as encoded bytes (``parts["meshes"]``). Raises
-    :class:`UnsupportedGeom` for a type outside :data:`DRAWN_GEOM_TYPES`."""
+    :class:`UnsupportedGeom` for any other type than box, sphere, ellipsoid, cylinder, capsule and mesh."""
     kind = geom_type(model, g)
     size = np.asarray(model.geom_size[g], dtype=float)
     pos, quat = model.geom_pos[g], model.geom_quat[g]
@@ -295,13 +291,17 @@ def surface_grids(model: mujoco.MjModel) -> list[SurfaceGrid]:
     return grids
 
 
-def _triangle_parts(grid: SurfaceGrid) -> list:
+#: Parts of an encoded message, to join once.
+Parts = list[bytes | memoryview]
+
+
+def _triangle_parts(grid: SurfaceGrid) -> Parts:
     """The encoded ``foxglove.TriangleListPrimitive`` of ``grid`` in parts (bytes and views, to join once):
     pose (1), points (2), colors (4), indices (5), the field order of foxglove-sdk's encoder; the parts
     it leaves out (no single colour, no points, no indices) are left out."""
     pose_bytes = grid.pose.encode()
     indices = wire.packed_fixed32(grid.indices)
-    parts = [wire.field_head(1, len(pose_bytes)), pose_bytes, wire.double_messages(2, grid.points),
+    parts: Parts = [wire.field_head(1, len(pose_bytes)), pose_bytes, wire.double_messages(2, grid.points),
              wire.double_messages(4, grid.colors)]
     if len(indices):
         parts += [wire.field_head(5, len(indices)), indices]
@@ -319,12 +319,12 @@ def _entity_head(ns: int, entity_id: str) -> bytes:
     return SceneEntity(timestamp=timestamp(ns), frame_id=WORLD_FRAME, id=entity_id).encode()
 
 
-def _surface_parts(model: mujoco.MjModel, ns: int) -> list | None:
+def _surface_parts(model: mujoco.MjModel, ns: int) -> Parts | None:
     """:func:`surface_entity` in parts (bytes and views, to join once), or None."""
     grids = surface_grids(model)
     if not grids:
         return None
-    parts = [_entity_head(ns, "surface")]
+    parts: Parts = [_entity_head(ns, "surface")]
     for grid in grids:  # SceneEntity.triangles (12)
         triangle = _triangle_parts(grid)
         parts += [wire.field_head(12, sum(len(p) for p in triangle)), *triangle]
@@ -357,8 +357,8 @@ def path_colours(kinds) -> np.ndarray:
 def _line(kind: LinePrimitiveLineType, thickness: float, vertices: np.ndarray, *, rgba=None, colours=None) -> bytes:
     """An encoded ``foxglove.LinePrimitive``: type (1) and thickness (3), points (5), one colour (6) or a
     colour per point (7); no pose, no indices."""
-    parts = [LinePrimitive(type=kind, thickness=thickness).encode(),
-             wire.double_messages(5, np.asarray(vertices, dtype=float).reshape(-1, 3))]
+    parts: Parts = [LinePrimitive(type=kind, thickness=thickness).encode(),
+                    wire.double_messages(5, np.asarray(vertices, dtype=float).reshape(-1, 3))]
     if rgba is not None:
         parts.append(wire.length_delimited(6, color(rgba).encode()))
     if colours is not None:
@@ -386,7 +386,7 @@ def scene_update(model: mujoco.MjModel, task_path: TaskPath, ns: int) -> bytes:
     ``model`` has one, :func:`surface_entity`), then :func:`path_entities`. The surface's megabyte is
     copied once, into the message."""
     surface = _surface_parts(model, ns)
-    parts = [] if surface is None else [wire.field_head(2, sum(len(p) for p in surface)), *surface]
+    parts: Parts = [] if surface is None else [wire.field_head(2, sum(len(p) for p in surface)), *surface]
     for entity in path_entities(task_path, ns):  # SceneUpdate.entities (2)
         parts += [wire.field_head(2, len(entity)), entity]
     return b"".join(parts)

@@ -289,7 +289,7 @@ def length_delimited(field_number: int, payload) -> bytes:
 def packed_fixed32(values) -> memoryview:
     """The payload of a ``repeated fixed32`` field (packed: the values' 4 bytes each, little-endian),
     without a copy where ``values`` is a contiguous ``<u4`` array already."""
-    return memoryview(np.ascontiguousarray(values, dtype="<u4").reshape(-1)).cast("B")
+    return np.ascontiguousarray(values, dtype="<u4").reshape(-1).data.cast("B")
 
 
 #: The keys of double fields 1..14 (one byte each).
@@ -319,7 +319,7 @@ def double_messages(field_number: int, values: np.ndarray) -> memoryview:
     np.ndarray((n, k), dtype="<f8", buffer=data, offset=start + 1, strides=(width, 9))[...] = values
     if present.all():
         data[:, len(head)] = 9 * k
-        return memoryview(data.reshape(-1))
+        return data.reshape(-1).data
     count = present[:, 0].astype(np.uint8)  # column by column: numpy's sum along a short axis is slow
     for j in range(1, k):
         count += present[:, j]
@@ -327,7 +327,7 @@ def double_messages(field_number: int, values: np.ndarray) -> memoryview:
     row, column = np.nonzero(~present)
     keep = np.ones(data.size, dtype=bool)
     keep[((row * width + start + 9 * column)[:, None] + np.arange(9)).ravel()] = False
-    return memoryview(data.reshape(-1)[keep])
+    return data.reshape(-1)[keep].data
 
 
 def timestamp_field(ns: int) -> bytes:
