@@ -35,9 +35,11 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from record_support import circle_plan, feed, planned_run
 
+from sawyer_trace.cores import Parallelism
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.record import layout_path, make_recorders, wire
-from sawyer_trace.record.mcap import McapRecorder, flatten_summary
+from sawyer_trace.record.mcap import McapRecorder
+from sawyer_trace.record.mcap.metadata import summary_record
 from sawyer_trace.record.reader import JsonDecoderFactory, load_recording
 
 DURATION = 1.5  # s of the planned circle fed to the recorder
@@ -220,7 +222,7 @@ def test_metadata_holds_scenario_versions_and_summary_without_wall_clock(recordi
     assert 'kind = "circle"' in rec.metadata["scenario"]["toml"]
     assert set(rec.metadata["versions"]) >= {"sawyer-trace", "mujoco", "mink"}
     assert rec.summary == {"ok": True, "tracking": {"rms_mm": 0.02, "max_mm": 0.05}, "sim": {"steps": 1500}}
-    assert flatten_summary({"a": {"b_wall_s": 1.0, "c": [1, 2]}}) == {"a.c": "[1, 2]"}
+    assert summary_record({"a": {"b_wall_s": 1.0, "c": [1, 2]}, "real_time_factor": 3.0}) == {"a.c": "[1, 2]"}
 
 
 def test_identical_input_gives_identical_bytes(planned, recording, tmp_path):
@@ -300,6 +302,21 @@ def test_close_before_start_writes_nothing(planned, tmp_path):
     recorder = McapRecorder(tmp_path / "run.mcap", scenario.output, scenario)
     assert recorder.close(None) == []
     assert list(tmp_path.iterdir()) == []
+
+
+def test_make_recorders_hands_the_runs_parallelism_on(planned, tmp_path, monkeypatch):
+    """``parallel.pipeline`` says whether the MCAP recorder may fork a process of its own, ``video_workers``
+    how many render workers the video starts (no GL needed: nothing is started here)."""
+    import sawyer_trace.record.video as video_module
+
+    scenario, _run = planned
+    (alone,) = make_recorders(scenario, tmp_path, parallel=Parallelism(pipeline=False))
+    assert isinstance(alone, McapRecorder) and not alone.may_fork and alone.resolved_where() == "loop"
+    assert make_recorders(scenario, tmp_path)[0].may_fork  # the default: as a run without a sweep
+    monkeypatch.setattr(video_module, "probe_gl", lambda: None)
+    with_video = dataclasses.replace(scenario, output=dataclasses.replace(scenario.output, video=True))
+    video, mcap = make_recorders(with_video, tmp_path, parallel=Parallelism(video_workers=3))
+    assert video.workers == 3 and mcap.may_fork and mcap.camera == scenario.output.camera
 
 
 def test_tf_reproduces_the_poses_fed_in(recording, planned):
