@@ -63,11 +63,11 @@ _EXPORTS: dict[str, str] = {
     "build_plant": "sawyer_trace.control",
     "Plant": "sawyer_trace.control",
     "simulate": "sawyer_trace.sim",
-    "StateChunk": "sawyer_trace.simtypes",
-    "SimEvent": "sawyer_trace.simtypes",
-    "SimContext": "sawyer_trace.simtypes",
-    "SimOutcome": "sawyer_trace.simtypes",
-    "SimSubscriber": "sawyer_trace.simtypes",
+    "StateChunk": "sawyer_trace.sim",
+    "SimEvent": "sawyer_trace.sim",
+    "SimContext": "sawyer_trace.sim",
+    "SimOutcome": "sawyer_trace.sim",
+    "SimSubscriber": "sawyer_trace.sim",
     "RunMetrics": "sawyer_trace.metrics",
     # whole runs
     "run_scenario": "sawyer_trace.runner",
@@ -133,8 +133,7 @@ if TYPE_CHECKING:  # static checkers and IDEs see the real objects
         load_scenario,
         scenario_from_dict,
     )
-    from sawyer_trace.sim import simulate
-    from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
+    from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk, simulate
     from sawyer_trace.trajectory import JointTrajectory
 
     __version__: str

@@ -36,6 +36,7 @@ at its limit counts as saturated.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -44,6 +45,9 @@ import numpy as np
 from sawyer_trace.names import EE_POS_SENSOR, EE_QUAT_SENSOR, SERVO_PREFIX, TORQUE_SENSOR_PREFIX
 from sawyer_trace.scenario import ControlConfig
 from sawyer_trace.tool import SLIDE_JOINT
+
+#: Joint positions (K, n) -> a pose along them: positions (K, 3) m and quaternions (K, 4) w, x, y, z.
+PoseFunction = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -94,8 +98,8 @@ class Plant:
     qpos_index: np.ndarray | None = None  # qpos addresses of the controlled joints (None: all of qpos)
     dof_index: np.ndarray | None = None  # their dof addresses
     contact: object = None  # a sawyer_trace.tool.ContactFeedforward when the pen is on
-    reference_pose: object = None  # q_ref (K, n) -> traced point (K, 3), (K, 4); None: FK of ee_site
-    patch_pose: object = None  # q_ref (K, n) -> pose of the mocap contact patch (K, 3), (K, 4); None: no patch
+    reference_pose: PoseFunction | None = None  # q_ref (K, n) -> traced point (K, 3), (K, 4); None: FK of ee_site
+    patch_pose: PoseFunction | None = None  # q_ref (K, n) -> the mocap contact patch's pose; None: no patch
 
     def __post_init__(self) -> None:
         if self.qpos_index is None:

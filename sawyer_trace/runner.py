@@ -37,8 +37,7 @@ from sawyer_trace.plan import Plan, plan_path, write_plan
 from sawyer_trace.progress import Progress
 from sawyer_trace.record import make_recorders
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
-from sawyer_trace.sim import simulate
-from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber, StateChunk
+from sawyer_trace.sim import SimContext, SimOutcome, SimSubscriber, StateChunk, simulate
 from sawyer_trace.tool import TIP_SITE, add_pen, setup_pen
 from sawyer_trace.world import add_tracing_surface
 
@@ -137,7 +136,8 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
     started = time.perf_counter()
     pending = list(recorders)
     try:
-        outcome = simulate(plant, plan, scenario.control, scenario.sim, context, subscribers)
+        outcome = simulate(plant, plan, scenario.control, scenario.sim, context, subscribers,
+                           pipeline=parallel.pipeline)
         wall = time.perf_counter() - started
         summary = metrics.summary(wall)
         summary["scenario"] = scenario.name

@@ -17,7 +17,7 @@ import numpy as np
 
 from sawyer_trace.plan import plan_scenario
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
+from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, StateChunk
 
 
 @lru_cache(maxsize=4)

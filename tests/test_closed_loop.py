@@ -16,13 +16,14 @@ import pytest
 from conftest import run_cli
 
 from sawyer_trace.control import build_plant
+from sawyer_trace.cores import Parallelism
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.paths import build_task_path
 from sawyer_trace.plan import plan_path, trace_steps
 from sawyer_trace.runner import run_scenario
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.sim import simulate
-from sawyer_trace.simtypes import SimContext
+from sawyer_trace.sim import SimContext, simulate
+from sawyer_trace.sim import loop as sim_loop
 
 
 class Collect:
@@ -47,10 +48,11 @@ class Collect:
         return np.concatenate([getattr(c, name) for c in self.chunks])
 
 
-def _run(name, tmp_path, *overrides, record=False):
+def _run(name, tmp_path, *overrides, record=False, pipeline=True):
     collect = Collect()
     loaded = load_scenario(name, ["output.mcap=false", "output.video=false", "output.plots=false", *overrides])
-    result = run_scenario(loaded, tmp_path / name, progress=False, record=record, extra_subscribers=[collect])
+    result = run_scenario(loaded, tmp_path / name, progress=False, record=record, extra_subscribers=[collect],
+                          parallel=Parallelism(pipeline=pipeline))
     return result, collect
 
 
@@ -280,19 +282,16 @@ class _Slow(Collect):
 
 def test_running_chunks_ahead_gives_the_one_thread_histories(tmp_path, monkeypatch):
     """The simulation thread runs ahead of a slow subscriber, with chunks prepared in groups, and the history is
-    that of stepping chunk after chunk on one thread (SAWYER_TRACE_SIM_PIPELINE=0), each chunk prepared alone;
+    that of stepping chunk after chunk on one thread (``pipeline=False``), each chunk prepared alone;
     a subscriber that raises stops the run and its thread."""
     import threading
-
-    from sawyer_trace import sim as sim_module
 
     off = ["output.mcap=false", "output.video=false", "output.plots=false"]
     slow = _Slow()
     result = run_scenario(load_scenario("circle", off), tmp_path / "slow", progress=False, record=False,
                           extra_subscribers=[slow])
-    monkeypatch.setenv("SAWYER_TRACE_SIM_PIPELINE", "0")
-    monkeypatch.setattr(sim_module, "PREPARE_GROUP", 1)
-    _, serial = _run("circle", tmp_path / "serial")
+    monkeypatch.setattr(sim_loop, "PREPARE_GROUP", 1)
+    _, serial = _run("circle", tmp_path / "serial", pipeline=False)
     monkeypatch.undo()
     assert result.summary["ok"]
     for name in ("time", "qpos", "qvel", "torque", "ee_pos", "q_ref", "ref_ee_pos", "ref_ee_quat"):
@@ -309,25 +308,23 @@ def test_running_chunks_ahead_gives_the_one_thread_histories(tmp_path, monkeypat
 def test_chunks_are_prepared_in_doubling_groups_of_bounded_size(chunk_steps, tmp_path, monkeypatch):
     """Trajectory mode prepares its chunks in groups of 1, 2, 4, ... chunks, at most PREPARE_GROUP of them and
     at most PREPARE_ROWS steps (one chunk where chunks are longer), every chunk once, in order."""
-    from sawyer_trace import sim as sim_module
-
     calls = []
-    original = sim_module.Simulation.prepare_group
+    original = sim_loop.Simulation.prepare_group
 
     def spy(self, reference, first_step, counts, targets):
         calls.append((first_step, list(counts)))
         return original(self, reference, first_step, counts, targets)
 
-    monkeypatch.setattr(sim_module.Simulation, "prepare_group", spy)
+    monkeypatch.setattr(sim_loop.Simulation, "prepare_group", spy)
     result, collect = _run("circle", tmp_path, f"sim.chunk_steps={chunk_steps}")
     assert result.summary["ok"]
-    most = max(1, min(sim_module.PREPARE_GROUP, sim_module.PREPARE_ROWS // chunk_steps))
+    most = max(1, min(sim_loop.PREPARE_GROUP, sim_loop.PREPARE_ROWS // chunk_steps))
     sizes = [len(counts) for _, counts in calls]
     expected = []
     while sum(expected) < len(collect.chunks):
         expected.append(min(2 ** len(expected), most, len(collect.chunks) - sum(expected)))
     assert sizes == expected
-    assert all(sum(counts) <= max(sim_module.PREPARE_ROWS, chunk_steps) for _, counts in calls)
+    assert all(sum(counts) <= max(sim_loop.PREPARE_ROWS, chunk_steps) for _, counts in calls)
     firsts = [first + sum(counts[:k]) for first, counts in calls for k in range(len(counts))]
     assert firsts == [int(round(c.time[0] / collect.context.timestep)) for c in collect.chunks]
 

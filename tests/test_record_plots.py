@@ -21,7 +21,7 @@ from sawyer_trace.model import load_sawyer
 from sawyer_trace.plan import plan_scenario
 from sawyer_trace.record.plots import TRACED_COLOUR, PlotRecorder, save_figure
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.simtypes import StateChunk
+from sawyer_trace.sim import StateChunk
 
 
 @lru_cache(maxsize=1)

@@ -8,7 +8,7 @@ import pytest
 from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.plan import plan_scenario
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.simtypes import EVENT_KINDS, SimContext, SimEvent, SimOutcome, SimSubscriber
+from sawyer_trace.sim import EVENT_KINDS, SimContext, SimEvent, SimOutcome, SimSubscriber
 
 
 def test_event_kinds_are_checked():

@@ -8,7 +8,7 @@ import numpy as np
 
 from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.sim import _Feedforward
+from sawyer_trace.sim.feedforward import Feedforward
 
 
 def test_chunked_feedforward_equals_interp_of_inverse_dynamics_at_the_knots():
@@ -21,7 +21,7 @@ def test_chunked_feedforward_equals_interp_of_inverse_dynamics_at_the_knots():
         sample = trajectory.evaluate(t)
         return sample.q, sample.qd, sample.qdd
 
-    feedforward = _Feedforward(plant, interval, True)
+    feedforward = Feedforward(plant, interval, True)
     data = mujoco.MjData(plant.dynamics)
     calls = [(0, 1000), (1000, 1000), (2000, 333), (2333, 1), (2334, 667)]
     for first, count in calls + [("forget", 0), (40, 500)]:
@@ -82,9 +82,9 @@ def test_knots_prefetched_for_several_chunks_give_the_same_torques_in_one_evalua
         return sample.q, sample.qd, sample.qdd
 
     chunks = [(first + np.arange(count)) * h for first, count in [(0, 1000), (1000, 1000), (2000, 333), (2333, 667)]]
-    alone = _Feedforward(plant, interval, True)
+    alone = Feedforward(plant, interval, True)
     expected = [alone(reference, t, nq) for t in chunks]
-    grouped = _Feedforward(plant, interval, True)
+    grouped = Feedforward(plant, interval, True)
     evaluations.clear()
     grouped.prefetch(reference, np.concatenate(chunks[:3]), nq)
     got = [grouped(reference, t, nq) for t in chunks[:3]]

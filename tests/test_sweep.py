@@ -15,8 +15,10 @@ from pathlib import Path
 import pytest
 
 from sawyer_trace import cli
+from sawyer_trace.cores import Parallelism
 from sawyer_trace.errors import UserError
-from sawyer_trace.sweep import WALL_CLOCK_KEYS, flatten, points, split_values, sweep
+from sawyer_trace.summary import flatten, is_wall_clock
+from sawyer_trace.sweep import points, split_values, sweep
 
 GRID = ["--grid", "control.natural_frequency=20,30", "--grid", "trajectory.trace_speed=0.081,0.1"]
 OFF = ["--set", "output.mcap=false", "--set", "output.video=false", "--set", "output.plots=false"]
@@ -29,7 +31,7 @@ def _rows(path: Path) -> list[dict]:
 
 def _physics(summary: dict) -> dict:
     """The summary without its wall-clock keys."""
-    return {k: v for k, v in flatten(summary).items() if k not in WALL_CLOCK_KEYS}
+    return flatten(summary, wall_clock=False)
 
 
 def _sweep(out: Path, *args: str) -> None:
@@ -71,7 +73,7 @@ def test_grid_equals_separate_runs(grid_runs, name):
         for key, value in _physics(expected).items():  # the CSV carries every digit
             if isinstance(value, float):
                 assert float(row[key]) == value, key
-        assert not any(k in row for k in WALL_CLOCK_KEYS)
+        assert not any(is_wall_clock(k) for k in row)
         assert not (variant / "run.mcap").exists()
 
 
@@ -157,12 +159,11 @@ def test_interrupt_keeps_finished_rows_and_resume_completes(tmp_path):
 
 
 def test_python_api_rows_and_frame(grid_runs):
-    import sawyer_trace
     import sawyer_trace.sweep
 
-    assert sawyer_trace.sweep.sweep is sweep  # and the package attribute, called, is the function
-    rows = sawyer_trace.sweep("circle", grid={"control.natural_frequency": [20.0, 30.0]},
-                              set={"trajectory.trace_speed": 0.081}, jobs=1)
+    assert sawyer_trace.sweep.sweep is sweep  # the package is a package; the function is its sweep
+    rows = sweep("circle", grid={"control.natural_frequency": [20.0, 30.0]},
+                 set={"trajectory.trace_speed": 0.081}, jobs=1)
     assert rows.out_dir is None
     csv_rows = {r["control.natural_frequency"]: r for r in _rows(grid_runs["base"] / "serial" / "results.csv")
                 if r["trajectory.trace_speed"] == "0.081"}
@@ -234,16 +235,17 @@ class _Threads:
     def on_finish(self, outcome): ...
 
 
-def test_worker_switch_turns_the_second_thread_off_and_changes_nothing(tmp_path, monkeypatch):
+def test_worker_runs_have_no_second_thread_and_change_nothing(tmp_path):
     from sawyer_trace.runner import run_scenario
     from sawyer_trace.scenario import load_scenario
+    from sawyer_trace.sweep.runs import WORKER_PARALLELISM
 
     loaded = load_scenario("circle", [o for o in OFF if o != "--set"])
     summaries, threads = [], []
-    for value in ("1", "0"):
-        monkeypatch.setenv("SAWYER_TRACE_SIM_PIPELINE", value)
+    for parallel in (Parallelism(), WORKER_PARALLELISM):
         spy = _Threads()
-        summaries.append(run_scenario(loaded, tmp_path / value, progress=False, extra_subscribers=[spy]).summary)
+        summaries.append(run_scenario(loaded, tmp_path / str(parallel.pipeline), progress=False,
+                                      extra_subscribers=[spy], parallel=parallel).summary)
         threads.append(any(name.startswith("sawyer-trace-sim") for name in spy.names))
     assert threads == [True, False]
     assert _physics(summaries[0]) == _physics(summaries[1])

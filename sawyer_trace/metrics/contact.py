@@ -19,7 +19,7 @@ from sawyer_trace.metrics.stats import Stat
 from sawyer_trace.pathtypes import Kind
 from sawyer_trace.plan import trace_steps
 from sawyer_trace.reference import PolylineIndex, PolylineReference
-from sawyer_trace.simtypes import SimContext, StateChunk
+from sawyer_trace.sim import SimContext, StateChunk
 from sawyer_trace.surface import contact_surface
 
 #: Ink within this distance of the reference covers it; farther, it is spill (m).

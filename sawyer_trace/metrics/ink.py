@@ -20,7 +20,7 @@ INK_SPACING = 0.0001
 
 
 class InkTrace:
-    """The ink strokes of a run (a :class:`~sawyer_trace.simtypes.SimSubscriber`).
+    """The ink strokes of a run (a :class:`~sawyer_trace.sim.SimSubscriber`).
 
     ``strokes``: list of (M, 3) world polylines (m) in the order they were drawn; ``touchdowns`` and
     ``liftoffs``: how many strokes started and ended; ``inked_steps``: steps that laid ink.

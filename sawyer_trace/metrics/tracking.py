@@ -46,7 +46,7 @@ from sawyer_trace.metrics.stats import Stat
 from sawyer_trace.plan import Plan, trace_steps
 from sawyer_trace.reference import PolylineReference
 from sawyer_trace.rotations import quat_angles
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
+from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
 #: Chunks reduced together (see RunMetrics._reduce_held): numpy's and the k-d tree's overhead per call is then
 #: paid once per batch.
@@ -55,7 +55,7 @@ BATCH = 8
 
 @dataclass
 class RunMetrics(SimSubscriber):
-    """Accumulates the fidelity metrics of a run (a :class:`~sawyer_trace.simtypes.SimSubscriber`)."""
+    """Accumulates the fidelity metrics of a run (a :class:`~sawyer_trace.sim.SimSubscriber`)."""
 
     joint_names: tuple[str, ...]
     effort_limits: np.ndarray

@@ -27,7 +27,7 @@ def make_recorders(scenario, out_dir: str | Path, *, progress: bool = True, live
     """The recorders ``scenario.output`` enables, writing into ``out_dir``.
 
     Everything the recorders need about the robot arrives with the run's
-    :class:`~sawyer_trace.simtypes.SimContext`. ``progress`` shows the video's
+    :class:`~sawyer_trace.sim.SimContext`. ``progress`` shows the video's
     progress bar on stderr. When video is on but no offscreen OpenGL context
     can be created here, the run goes on without ``video.mp4`` and one line on
     stderr says why and how to get it. ``live``: a

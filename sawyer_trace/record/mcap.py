@@ -54,6 +54,7 @@ import contextlib
 import importlib.metadata
 import json
 import math
+import os
 import queue
 import sys
 import threading
@@ -91,7 +92,7 @@ from sawyer_trace.record.mcapio import CheckedMcap
 from sawyer_trace.record.sampling import NS_PER_S, ArcSelector, RateSelector, to_ns
 from sawyer_trace.record.tracestrip import DecimatedStrip
 from sawyer_trace.scenario import OutputConfig, dumps_toml, scenario_to_dict
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
+from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
 #: Frame (and entity id) prefix of the reference ghost: ``/reference/robot`` is drawn in ``reference/LINK``.
 GHOST_PREFIX = "reference/"
@@ -431,9 +432,10 @@ class McapRecorder(SimSubscriber):
             return self.where
         from sawyer_trace.cores import available_cores
         from sawyer_trace.record.forked import PROCESS_MIN_CORES, can_fork
-        from sawyer_trace.sim import pipelining_enabled
 
-        spare = available_cores() >= PROCESS_MIN_CORES and pipelining_enabled()
+        # the loop's switch, read here until make_recorders takes cores.Parallelism (the sim takes it as a parameter)
+        pipelined = os.environ.get("SAWYER_TRACE_SIM_PIPELINE", "1").strip() != "0"
+        spare = available_cores() >= PROCESS_MIN_CORES and pipelined
         return "process" if spare and can_fork() else "loop"
 
     def on_start(self, context: SimContext) -> None:

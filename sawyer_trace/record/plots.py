@@ -29,7 +29,7 @@ from matplotlib.figure import Figure
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.plan import trace_steps
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
-from sawyer_trace.simtypes import SimContext, SimSubscriber, StateChunk
+from sawyer_trace.sim import SimContext, SimSubscriber, StateChunk
 
 #: Colours: the traced path, the rest of the end-effector path, the reference shape.
 TRACED_COLOUR = "#d62728"

@@ -1,6 +1,6 @@
 """Picking rows out of the 1 kHz simulation stream: at a fixed rate, or every so many metres of path.
 
-Both selectors carry their state across :class:`~sawyer_trace.simtypes.StateChunk` s,
+Both selectors carry their state across :class:`~sawyer_trace.sim.StateChunk` s,
 so the rows they pick do not depend on how the run was cut into chunks.
 """
 

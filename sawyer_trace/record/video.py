@@ -61,7 +61,7 @@ from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.progress import Progress
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
 from sawyer_trace.scenario import OutputConfig
-from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber, StateChunk
+from sawyer_trace.sim import SimContext, SimOutcome, SimSubscriber, StateChunk
 
 #: Most trail segments drawn per frame (a longer trail is drawn with a stride).
 MAX_TRAIL_SEGMENTS = 1000

@@ -1,6 +1,6 @@
 """The data the simulation loop hands to its subscribers (metrics, recorders, progress).
 
-The loop (:mod:`sawyer_trace.sim`) steps MuJoCo in chunks of many steps (whole
+The loop (:mod:`sawyer_trace.sim.loop`) steps MuJoCo in chunks of many steps (whole
 chunks run in C through ``mujoco.rollout``), then hands each chunk to every
 subscriber as a :class:`StateChunk` of time-aligned arrays, and every
 discrete happening as a :class:`SimEvent`. Subscribers never touch the live
@@ -16,16 +16,14 @@ are w, x, y, z.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import mujoco
 import numpy as np
 
-if TYPE_CHECKING:
-    import mujoco
-
-    from sawyer_trace.model import Robot
-    from sawyer_trace.plan import Plan
-    from sawyer_trace.scenario import Scenario
+from sawyer_trace.model import Robot
+from sawyer_trace.plan import Plan
+from sawyer_trace.scenario import Scenario
 
 
 @dataclass(frozen=True)

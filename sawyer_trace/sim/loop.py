@@ -16,7 +16,12 @@ With the ``feedforward_pd`` law the steps between updates run in C through
 move); ``computed_torque`` steps in Python, one ``mj_inverse`` per step.
 After each chunk the loop checks for non-finite states and MuJoCo warnings
 (either stops the run, keeping what was recorded), emits events and hands
-the chunk to every subscriber (see :mod:`sawyer_trace.simtypes`).
+the chunk to every subscriber (see :mod:`sawyer_trace.sim.types`).
+
+In trajectory mode the loop may simulate the next chunks on a second thread
+while the subscribers take the current one (``pipeline``, on by default; the
+same results either way); a sweep's worker processes turn it off, their pool
+fills the cores already.
 
 :func:`simulate` knows nothing about files: recorders subscribe to it.
 """
@@ -28,13 +33,10 @@ import dataclasses
 import gc
 import itertools
 import math
-import os
 import queue
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Generator, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple
 
 import mujoco
 import numpy as np
@@ -42,20 +44,15 @@ from mujoco import rollout
 
 from sawyer_trace.control import InverseDynamics, Plant, computed_torque, feedforward_controls
 from sawyer_trace.kinematics import site_pose_quats
-from sawyer_trace.plan import Waypoints
+from sawyer_trace.plan import Plan, Waypoints
 from sawyer_trace.rotations import quat_angles
 from sawyer_trace.scenario import ControlConfig, SimConfig
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
+from sawyer_trace.sim.chunks import ChunkPlan, ChunkResult, ContactSensors, Reference
+from sawyer_trace.sim.feedforward import Feedforward
+from sawyer_trace.sim.types import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
+from sawyer_trace.trajectory import JointTrajectory
 
-if TYPE_CHECKING:
-    from sawyer_trace.plan import Plan
-    from sawyer_trace.trajectory import JointTrajectory
-
-__all__ = ["ChunkResult", "Reference", "Simulation", "SimulationError", "Waypoints", "simulate"]
-
-
-#: A reference: times (K,) s -> (q, q̇, q̈), each (K, nq).
-Reference = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+__all__ = ["Simulation", "SimulationError", "TrajectoryEvents", "simulate"]
 
 
 #: The fewest prepared chunks the simulation thread may run ahead of the loop's thread (see Simulation._ahead);
@@ -69,133 +66,11 @@ PREPARE_GROUP = 8
 PREPARE_ROWS = 8000
 
 
-def pipelining_enabled() -> bool:
-    """Whether trajectory mode simulates the next chunk on a second thread: yes unless the environment sets
-    ``SAWYER_TRACE_SIM_PIPELINE=0`` (sweep workers do: their pool already fills the cores)."""
-    return os.environ.get("SAWYER_TRACE_SIM_PIPELINE", "1").strip() != "0"
-
-
 class SimulationError(Exception):
     """The physics went wrong (non-finite state, a MuJoCo warning) or the supervisor gave up."""
 
 
-class _ContactSensors:
-    """The pen's sensors in ``sensordata``: normal force (touch), the strongest contact's point and normal,
-    the spring compression (see :mod:`sawyer_trace.tool`)."""
-
-    def __init__(self, model: mujoco.MjModel):
-        from sawyer_trace.control import sensor_slice
-        from sawyer_trace.tool import CONTACT_SENSOR, SLIDE_SENSOR, TOUCH_SENSOR
-
-        self.force = sensor_slice(model, TOUCH_SENSOR)
-        contact = sensor_slice(model, CONTACT_SENSOR)  # found, pos (3), normal (3)
-        self.found = contact.start
-        self.pos = slice(contact.start + 1, contact.start + 4)
-        self.normal = slice(contact.start + 4, contact.start + 7)
-        self.slide = sensor_slice(model, SLIDE_SENSOR)
-
-    def fields(self, sensors: np.ndarray, model_qpos: np.ndarray) -> dict:
-        found = sensors[:, self.found] > 0
-        pos = np.where(found[:, None], sensors[:, self.pos], np.nan)
-        return {"contact_force": sensors[:, self.force.start].copy(), "contact_pos": pos,
-                "model_qpos": model_qpos,
-                "contact_normal": np.where(found[:, None], -sensors[:, self.normal], np.nan),
-                "compression": sensors[:, self.slide.start].copy()}
-
-
-class _Feedforward:
-    """τ_ff of a reference on a global knot grid (every ``interval`` s), interpolated linearly to any time.
-
-    Knots are computed once, in order: the values of the contiguous knots from ``_first`` on are kept (a
-    chunk's first knot is the previous chunk's last). The interpolation is ``np.interp``'s, done for all
-    joints at once with the same arithmetic (the same bits).
-    """
-
-    def __init__(self, plant: Plant, interval: float, enabled: bool):
-        self.inverse = InverseDynamics(plant)
-        self.interval = max(interval, plant.timestep)
-        self.enabled = enabled
-        self._first = 0
-        self._values: np.ndarray | None = None
-
-    def _span(self, t: np.ndarray) -> tuple[int, int]:
-        """The first and last knot the times ``t`` (increasing) are interpolated between."""
-        return math.floor(t[0] / self.interval + 1e-9), math.ceil(t[-1] / self.interval - 1e-9)
-
-    def _knots(self, reference: Reference, lo: int, hi: int, nq: int) -> np.ndarray:
-        """The values of knots ``lo`` … ``hi``, the missing ones computed (in one evaluation of the reference)."""
-        values = self._values
-        if values is None or not self._first <= lo <= self._first + len(values):
-            self._first, values = lo, np.empty((0, nq))
-        values = values[lo - self._first:]  # knots before this chunk are not needed again
-        self._first = lo
-        if lo + len(values) <= hi:
-            missing = np.arange(lo + len(values), hi + 1)
-            q, qd, qdd = reference(missing * self.interval)
-            values = np.concatenate([values, self.inverse(q, qd, qdd)])
-        self._values = values
-        return values[:hi + 1 - lo]
-
-    def prefetch(self, reference: Reference, t: np.ndarray, nq: int) -> None:
-        """Compute now the knots of the steps ``t`` (several chunks) for the calls that follow: the same
-        values, with one evaluation of the reference instead of one per chunk."""
-        if self.enabled and len(t):
-            self._knots(reference, *self._span(t), nq)
-
-    def __call__(self, reference: Reference, t: np.ndarray, nq: int) -> np.ndarray:
-        if not self.enabled:
-            return np.zeros((len(t), nq))
-        lo, hi = self._span(t)
-        values = self._knots(reference, lo, hi, nq)
-        if len(values) == 1:
-            return np.repeat(values, len(t), axis=0)
-        times = np.arange(lo, hi + 1) * self.interval
-        j = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
-        slope = (values[j + 1] - values[j]) / (times[j + 1] - times[j])[:, None]
-        out = slope * (t - times[j])[:, None] + values[j]
-        at_knot = t == times[j]
-        out[at_knot] = values[j[at_knot]]
-        out[t < times[0]] = values[0]
-        out[t >= times[-1]] = values[-1]
-        return out
-
-    def forget(self) -> None:
-        """Drop cached knots (a new reference starts: the supervisor's next move)."""
-        self._values = None
-
-
-@dataclass(frozen=True)
-class _ChunkPlan:
-    """What a chunk will follow: times ``t`` (K,) s, the reference and its end-effector pose, the rollout
-    controls (None: computed torque, stepped in Python) and ``target`` (K,) plan positions of the waypoint
-    approached."""
-
-    t: np.ndarray
-    q_ref: np.ndarray
-    qd_ref: np.ndarray
-    qdd_ref: np.ndarray
-    controls: np.ndarray | None
-    target: np.ndarray
-    ref_ee_pos: np.ndarray
-    ref_ee_quat: np.ndarray
-
-
-class ChunkResult(NamedTuple):
-    """A simulated chunk, as :meth:`Simulation.execute` returns it: ``qpos`` (K, nq), ``qvel`` (K, nv) and
-    ``sensors`` (K, nsensordata) of the states *before* each step, the ``final`` state (mjSTATE_FULLPHYSICS),
-    MuJoCo's ``warnings`` counters raised (name, count) and the warning texts (``messages``) it printed;
-    ``model_qpos`` (K, model nq): the whole model's configuration of those states (the pen's slide included)."""
-
-    qpos: np.ndarray
-    qvel: np.ndarray
-    sensors: np.ndarray
-    final: np.ndarray
-    warnings: list[tuple[str, int]]
-    messages: list[str]
-    model_qpos: np.ndarray | None = None
-
-
-class _TrajectoryEvents:
+class TrajectoryEvents:
     """Waypoint and trace-segment events of trajectory mode: a waypoint is reached at its planned time."""
 
     def __init__(self, loop: Simulation, wp: Waypoints):
@@ -231,7 +106,7 @@ class Simulation:
 
     def __init__(self, plant: Plant, waypoints: Waypoints, control: ControlConfig, sim: SimConfig,
                  velocity_limits: np.ndarray, acceleration_limits: np.ndarray,
-                 subscribers: Sequence[SimSubscriber] = (), *, ee_site: str):
+                 subscribers: Sequence[SimSubscriber] = (), *, ee_site: str, pipeline: bool = True):
         self.plant = plant
         self.model = plant.model
         if plant.reference_pose is not None:  # the pen: a waypoint is where its tip should be (on the surface)
@@ -243,36 +118,43 @@ class Simulation:
         self.amax = np.asarray(acceleration_limits, dtype=float)
         self.subscribers = list(subscribers)
         self.ee_site = ee_site
+        self.pipeline = pipeline  # trajectory mode: simulate ahead on a second thread (see run_trajectory)
         self.messages: list[str] = []  # MuJoCo's warning texts, collected by simulate()
-        self.nq = len(plant.qpos_index)  # the controlled joints (the pen's slide is not one)
+        qpos_index, dof_index = plant.qpos_index, plant.dof_index
+        assert qpos_index is not None and dof_index is not None  # Plant.__post_init__ sets both
+        self.nq = len(qpos_index)  # the controlled joints (the pen's slide is not one)
         self.h = plant.timestep
         self.data = mujoco.MjData(self.model)
-        self.feedforward = _Feedforward(plant, control.feedforward_interval,
-                                        control.enabled and control.feedforward and plant.law == "feedforward_pd")
+        self.feedforward = Feedforward(plant, control.feedforward_interval,
+                                       control.enabled and control.feedforward and plant.law == "feedforward_pd")
         self.inverse = InverseDynamics(plant)
         self.state = plant.state(waypoints.q[0])
         self.step = 0
         self.reached = 0  # waypoints reached so far (trajectory mode: passed at their planned time)
         self._was_saturated = False
-        self._qpos_slice = 1 + plant.qpos_index
-        self._qvel_slice = 1 + self.model.nq + plant.dof_index
-        self._contact = _ContactSensors(self.model) if plant.contact is not None else None
+        self._qpos_slice = 1 + qpos_index
+        self._qvel_slice = 1 + self.model.nq + dof_index
+        self._contact = ContactSensors(self.model) if plant.contact is not None else None
         self._control_spec = int(mujoco.mjtState.mjSTATE_CTRL)
         if plant.patch_pose is not None:  # controls carry the mocap contact patch's pose after the actuators
             self._control_spec |= int(mujoco.mjtState.mjSTATE_MOCAP_POS) | int(mujoco.mjtState.mjSTATE_MOCAP_QUAT)
 
-    # ------------------------------------------------------------------ events and subscribers
+    # ------------------------------------------------------------------ events, subscribers, the outcome
 
     def emit(self, time: float, kind: str, **detail) -> None:
         event = SimEvent(time=float(time), kind=kind, detail=detail)
         for s in self.subscribers:
             s.on_event(event)
 
+    def outcome(self, ok: bool, reason: str = "") -> SimOutcome:
+        """How the run ended, now: ``ok`` or ``reason``, with the steps simulated and the waypoints reached."""
+        return SimOutcome(ok=ok, steps=self.step, time=self.step * self.h, reason=reason, reached=self.reached)
+
     # ------------------------------------------------------------------ one chunk of steps
 
     def prepare(self, reference: Reference, first_step: int, count: int, target: np.ndarray, *,
                 sample: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-                pose: tuple[np.ndarray, np.ndarray] | None = None) -> _ChunkPlan:
+                pose: tuple[np.ndarray, np.ndarray] | None = None) -> ChunkPlan:
         """The reference and the controls of ``count`` steps from ``first_step`` (needs no simulation state).
 
         ``sample`` (q, q̇, q̈) and ``pose`` (the end-effector's reference position and quaternion), when
@@ -299,11 +181,11 @@ class Simulation:
             ref_pos, ref_quat = site_pose_quats(self.model, q_ref, self.ee_site)
         if self.plant.patch_pose is not None and controls is not None:  # the pen's contact patch, every step
             controls = np.hstack([controls, *self.plant.patch_pose(q_ref)])
-        return _ChunkPlan(t=t, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, controls=controls, target=target,
+        return ChunkPlan(t=t, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, controls=controls, target=target,
                           ref_ee_pos=ref_pos, ref_ee_quat=ref_quat)
 
     def prepare_group(self, reference: Reference, first_step: int, counts: Sequence[int],
-                      targets: Sequence[np.ndarray]) -> list[_ChunkPlan]:
+                      targets: Sequence[np.ndarray]) -> list[ChunkPlan]:
         """:meth:`prepare` for consecutive chunks of ``counts`` steps from ``first_step``, with the reference
         and its forward kinematics evaluated for all of them in one call each (numpy's overhead per call is
         then paid once, not per chunk), and so are the feed-forward's knots. All are computed row by row
@@ -324,7 +206,7 @@ class Simulation:
                                       pose=None if pose is None else (pose[0][rows], pose[1][rows])))
         return plans
 
-    def execute(self, plan: _ChunkPlan, initial: np.ndarray) -> ChunkResult:
+    def execute(self, plan: ChunkPlan, initial: np.ndarray) -> ChunkResult:
         """Simulate a prepared chunk from the state ``initial`` (see :class:`ChunkResult`).
 
         Rows are the states *before* each step, so they pair with the sensors of that step.
@@ -336,16 +218,22 @@ class Simulation:
         else:
             states, sensors = rollout.rollout(self.model, self.data, initial, plan.controls[None],
                                               control_spec=self._control_spec)
-            states, sensors = states[0], sensors[0]
-            before = np.vstack([initial[None], states[:-1]])
-            qpos, qvel, final = before[:, self._qpos_slice], before[:, self._qvel_slice], states[-1].copy()
-            model_qpos = before[:, 1:1 + self.model.nq]
+            sensors = sensors[0]
+            qpos, qvel, final, model_qpos = self.rollout_rows(initial, states[0])
         # read here, on the thread that stepped, before the next chunk reuses self.data
         numbers = self.data.warning.number
         warnings = [(mujoco.mjtWarning(i).name, int(numbers[i])) for i in np.flatnonzero(numbers)]
         return ChunkResult(qpos, qvel, sensors, final, warnings, self.messages[heard:], model_qpos)
 
-    def finish(self, plan: _ChunkPlan, result: ChunkResult) -> StateChunk:
+    def rollout_rows(self, initial: np.ndarray, states: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """A chunk ``mujoco.rollout`` stepped from ``initial``, its ``states`` (K, nstate) those *after* each
+        step: ``qpos``, ``qvel`` and ``model_qpos`` of the states *before* each step, and the final state."""
+        before = np.vstack([initial[None], states[:-1]])
+        return (before[:, self._qpos_slice], before[:, self._qvel_slice], states[-1].copy(),
+                before[:, 1:1 + self.model.nq])
+
+    def finish(self, plan: ChunkPlan, result: ChunkResult) -> StateChunk:
         """Hand a simulated chunk to the subscribers, emit its saturation events, check its health."""
         qpos, qvel, sensors, model_qpos = result.qpos, result.qvel, result.sensors, result.model_qpos
         self.state = result.final
@@ -444,7 +332,7 @@ class Simulation:
         starts = list(range(0, total, self.sim.chunk_steps))
         most = max(1, min(PREPARE_GROUP, PREPARE_ROWS // self.sim.chunk_steps))  # chunks in a group
 
-        def grouped_plans() -> Iterator[list[_ChunkPlan]]:
+        def grouped_plans() -> Iterator[list[ChunkPlan]]:
             """The chunks' plans in groups of 1, 2, 4, ... up to ``most`` chunks (the first group small, so
             that MuJoCo starts at once)."""
             n, size = 0, 1
@@ -455,29 +343,31 @@ class Simulation:
                 n, size = n + len(firsts), min(2 * size, most)
 
         pipelined = self.plant.law == "feedforward_pd" or not self.control.enabled
-        events = _TrajectoryEvents(self, wp)
-        if pipelined and pipelining_enabled():  # closed on the way out, whatever stops the loop: its thread ends then
+        events = TrajectoryEvents(self, wp)
+        if pipelined and self.pipeline:  # closed on the way out, whatever stops the loop: its thread ends then
             with contextlib.closing(self._ahead(grouped_plans(), max(AHEAD, most))) as results:
                 for current, result in results:
                     events.after(self.finish(current, result))
             return self.reached
         plans = itertools.chain.from_iterable(grouped_plans())
-        if not pipelining_enabled():  # one thread: the same chunks in the same order
+        if not self.pipeline:  # one thread: the same chunks in the same order
             for current in plans:
                 events.after(self.finish(current, self.execute(current, self.state)))
             return self.reached
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sawyer-trace-sim") as pool:
-            current = next(plans)  # computed torque: a chunk starts where the last one was finished
-            future = pool.submit(self.execute, current, self.state)
-            while current is not None:
+            first = next(plans)  # computed torque: a chunk starts where the last one was finished
+            future = pool.submit(self.execute, first, self.state)
+            stepping: ChunkPlan | None = first
+            while stepping is not None:
                 following = next(plans, None)  # prepared while the current chunk is simulated
-                events.after(self.finish(current, future.result()))
+                events.after(self.finish(stepping, future.result()))
                 if following is not None:
                     future = pool.submit(self.execute, following, self.state)
-                current = following
+                stepping = following
         return self.reached
 
-    def _ahead(self, groups: Iterator[list[_ChunkPlan]], ahead: int) -> Iterator[tuple[_ChunkPlan, ChunkResult]]:
+    def _ahead(self, groups: Iterator[list[ChunkPlan]], ahead: int
+               ) -> Generator[tuple[ChunkPlan, ChunkResult], None, None]:
         """Simulate prepared chunks one after another on a second thread, each from the last one's final
         state, and yield ``(plan, result)`` in order.
 
@@ -641,8 +531,11 @@ def _frozen_heap() -> Iterator[None]:
 
 
 def simulate(plant: Plant, plan: Plan, control: ControlConfig, sim: SimConfig, context: SimContext,
-             subscribers: Sequence[SimSubscriber] = ()) -> SimOutcome:
+             subscribers: Sequence[SimSubscriber] = (), *, pipeline: bool = True) -> SimOutcome:
     """Run the closed loop for ``plan`` in ``control.mode``; every subscriber sees start, chunks, events, finish.
+
+    ``pipeline``: trajectory mode simulates ahead on a second thread (see :meth:`Simulation.run_trajectory`);
+    the results are the same without it.
 
     Returns the outcome; a failure (divergence, warning, supervisor timeout)
     is reported in it (``ok = False``, ``reason``) after the subscribers got
@@ -650,16 +543,12 @@ def simulate(plant: Plant, plan: Plan, control: ControlConfig, sim: SimConfig, c
     subscribers (reason "interrupted") and propagates.
     """
     loop = Simulation(plant, plan.waypoints(), control, sim, plan.velocity_limits, plan.acceleration_limits,
-                      subscribers, ee_site=context.robot.ee_site)
+                      subscribers, ee_site=context.robot.ee_site, pipeline=pipeline)
     for s in loop.subscribers:
         s.on_start(context)
     loop.emit(0.0, "run_start", mode=control.mode)
     previous_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(loop.messages.append)  # collect, instead of writing MUJOCO_LOG.TXT into the cwd
-
-    def outcome(ok: bool, reason: str = "") -> SimOutcome:
-        return SimOutcome(ok=ok, steps=loop.step, time=loop.step * loop.h, reason=reason, reached=loop.reached)
-
     try:
         with _frozen_heap():
             if control.mode == "trajectory":
@@ -667,14 +556,14 @@ def simulate(plant: Plant, plan: Plan, control: ControlConfig, sim: SimConfig, c
             else:
                 loop.run_supervisor()
     except SimulationError as error:
-        result = outcome(False, str(error))
+        result = loop.outcome(False, str(error))
     except KeyboardInterrupt:
-        result = outcome(False, "interrupted")
+        result = loop.outcome(False, "interrupted")
         for s in loop.subscribers:
             s.on_finish(result)
         raise
     else:
-        result = outcome(True)
+        result = loop.outcome(True)
     finally:
         mujoco.set_mju_user_warning(previous_handler)
     loop.emit(result.time, "run_end", ok=result.ok, reason=result.reason)
