@@ -23,7 +23,7 @@ from sawyer_trace.cores import Parallelism
 from sawyer_trace.errors import UserError
 from sawyer_trace.resources import asset_path
 from sawyer_trace.scenario import Scenario
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, StateChunk
+from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, StateChunk
 
 if TYPE_CHECKING:  # for the annotation only: foxglove-sdk stays out of the render workers (make_recorders)
     from sawyer_trace.record.live import LiveServer
@@ -35,7 +35,7 @@ PLOTS_DIR = "plots"
 
 
 class Recorder(Protocol):
-    """What :func:`make_recorders` returns: a :class:`~sawyer_trace.simtypes.SimSubscriber` that writes files,
+    """What :func:`make_recorders` returns: a :class:`~sawyer_trace.sim.SimSubscriber` that writes files,
     and ``close(summary)``, which finishes them (``summary`` None: the run failed or was interrupted) and
     returns the files written (none when the run never started)."""
 
@@ -55,7 +55,7 @@ def make_recorders(scenario: Scenario, out_dir: str | Path, *, parallel: Paralle
     """The recorders ``scenario.output`` enables, writing into ``out_dir``.
 
     Everything the recorders need about the robot arrives with the run's
-    :class:`~sawyer_trace.simtypes.SimContext`. ``parallel``: how the recording may use the cores (the MCAP
+    :class:`~sawyer_trace.sim.SimContext`. ``parallel``: how the recording may use the cores (the MCAP
     recorder in a process of its own where one is spare, ``parallel.pipeline``; the video's render workers,
     ``parallel.video_workers``); the files do not depend on it. ``progress`` shows the video's
     progress bar on stderr. When video is on but no offscreen OpenGL context

@@ -44,7 +44,7 @@ from sawyer_trace.plan import trace_steps
 from sawyer_trace.record.sampling import RateSelector, to_ns
 from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.scenario import OutputConfig, Scenario
-from sawyer_trace.simtypes import SimContext, StateChunk
+from sawyer_trace.sim import SimContext, StateChunk
 
 #: File name of the drawing in the run folder.
 INK_NAME = "ink.png"

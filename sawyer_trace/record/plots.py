@@ -33,7 +33,7 @@ from sawyer_trace.plan import trace_steps
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
 from sawyer_trace.reference import PolylineReference, SurfaceReference
 from sawyer_trace.scenario import Scenario
-from sawyer_trace.simtypes import SimContext, SimSubscriber, StateChunk
+from sawyer_trace.sim import SimContext, SimSubscriber, StateChunk
 
 #: Colours: the traced path, the rest of the end-effector path, the reference shape.
 TRACED_COLOUR = "#d62728"

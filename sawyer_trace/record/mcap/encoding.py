@@ -27,7 +27,7 @@ from sawyer_trace.record.tf import WORLD_FRAME, LinkFrames
 from sawyer_trace.record.tracestrip import DecimatedStrip
 from sawyer_trace.rotations import mat_to_quat, quat_multiply
 from sawyer_trace.scenario import OutputConfig
-from sawyer_trace.simtypes import SimEvent, StateChunk
+from sawyer_trace.sim import SimEvent, StateChunk
 
 #: Frame (and entity id) prefix of the reference ghost: ``/reference/robot`` is drawn in ``reference/LINK``.
 GHOST_PREFIX = "reference/"

@@ -12,7 +12,7 @@ import mujoco
 from foxglove.mcap import MCAPWriter
 
 from sawyer_trace.scenario import Scenario, dumps_toml, scenario_to_dict
-from sawyer_trace.simtypes import SimOutcome
+from sawyer_trace.sim import SimOutcome
 from sawyer_trace.summary import flatten
 from sawyer_trace.version import package_version
 

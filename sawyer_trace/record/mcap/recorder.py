@@ -41,7 +41,7 @@ from sawyer_trace.record.mcapio import CheckedMcap
 from sawyer_trace.record.sampling import RateSelector, to_ns
 from sawyer_trace.record.tf import WORLD_FRAME, LinkFrames
 from sawyer_trace.scenario import OutputConfig, Scenario
-from sawyer_trace.simtypes import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
+from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
 #: /robot and /reference/robot are re-logged every second, or every ROBOT_PERIOD_LARGE s when one message
 #: is over ROBOT_LARGE_BYTES (a robot drawn from meshes: megabytes a message).

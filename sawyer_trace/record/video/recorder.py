@@ -34,7 +34,7 @@ from sawyer_trace.record.video.pool import (
     default_workers,
 )
 from sawyer_trace.scenario import OutputConfig
-from sawyer_trace.simtypes import SimContext, SimOutcome, SimSubscriber, StateChunk
+from sawyer_trace.sim import SimContext, SimOutcome, SimSubscriber, StateChunk
 
 #: Frames the listeners (the MCAP's camera channel) lag behind the simulation: older frames are handed on
 #: during the run, in order, waiting for the workers if need be; enough to keep many workers busy.
