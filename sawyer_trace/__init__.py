@@ -79,7 +79,7 @@ _EXPORTS: dict[str, str] = {
     "RunResult": "sawyer_trace.runner",
     "RunSetup": "sawyer_trace.runner",
     # recordings
-    "make_recorders": "sawyer_trace.record",
+    "make_recorders": "sawyer_trace.record.recorders",
     "load_recording": "sawyer_trace.record.reader",
     "Recording": "sawyer_trace.record.reader",
     # errors
@@ -126,8 +126,8 @@ if TYPE_CHECKING:  # static checkers and IDEs see the real objects
     from sawyer_trace.pathtypes import Kind, TaskPath
     from sawyer_trace.pipeline import PlannedPath, PlannedRun, plan_scenario, plan_task_path
     from sawyer_trace.plan import Plan, Waypoints, plan_path, write_plan
-    from sawyer_trace.record import make_recorders
     from sawyer_trace.record.reader import Recording, load_recording
+    from sawyer_trace.record.recorders import make_recorders
     from sawyer_trace.runner import RunResult, RunSetup, format_summary, prepare_run, run_scenario
     from sawyer_trace.scenario import (
         LoadedScenario,

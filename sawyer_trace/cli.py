@@ -233,7 +233,7 @@ def _start_live(args: argparse.Namespace, loaded):
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from sawyer_trace.cores import Parallelism
-    from sawyer_trace.record import MCAP_NAME, open_hint
+    from sawyer_trace.record.base import MCAP_NAME, open_hint
     from sawyer_trace.runner import failure_hint, format_summary, run_scenario
     from sawyer_trace.scenario import load_scenario
 
@@ -345,7 +345,7 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
     path = Path(args.recording)
     if path.is_dir():
-        from sawyer_trace.record import MCAP_NAME
+        from sawyer_trace.record.base import MCAP_NAME
 
         path = path / MCAP_NAME
     print(describe(path))

@@ -35,7 +35,7 @@ from sawyer_trace.model import Robot
 from sawyer_trace.pipeline import plan_scenario
 from sawyer_trace.plan import Plan, write_plan
 from sawyer_trace.progress import Progress
-from sawyer_trace.record import make_recorders
+from sawyer_trace.record.recorders import make_recorders
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
 from sawyer_trace.sim import SimContext, SimOutcome, SimSubscriber, StateChunk, simulate
 from sawyer_trace.tool import TIP_SITE, add_pen

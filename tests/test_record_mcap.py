@@ -37,10 +37,12 @@ from record_support import circle_plan, feed, planned_run
 
 from sawyer_trace.cores import Parallelism
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.record import layout_path, make_recorders, wire
+from sawyer_trace.record import wire
+from sawyer_trace.record.base import layout_path
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.mcap.metadata import summary_record
 from sawyer_trace.record.reader import JsonDecoderFactory, load_recording
+from sawyer_trace.record.recorders import make_recorders
 
 DURATION = 1.5  # s of the planned circle fed to the recorder
 

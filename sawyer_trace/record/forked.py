@@ -50,7 +50,7 @@ from typing import Any
 
 from sawyer_trace.atomic import remove_stale_temporaries
 from sawyer_trace.errors import RunFailed
-from sawyer_trace.record import Recorder
+from sawyer_trace.record.base import Recorder
 from sawyer_trace.sim import SimContext
 
 #: A call handed to the child: the recorder's method and its arguments.
