@@ -59,10 +59,10 @@ def test_every_public_name_resolves():
 
 
 def test_the_exports_are_the_pipeline_objects():
-    from sawyer_trace.paths import TaskPath
+    from sawyer_trace.pathtypes import TaskPath
     from sawyer_trace.plan import plan_path
 
-    assert st.TaskPath is TaskPath and st.plan_path is plan_path  # the paths package re-exports the same class
+    assert st.TaskPath is TaskPath and st.plan_path is plan_path
     assert issubclass(st.UserError, Exception)
 
 

@@ -20,8 +20,6 @@ from sawyer_trace.errors import UserError
 from sawyer_trace.model import (
     ConvertOptions,
     MeshWarning,
-    add_height_field,
-    add_image_plane,
     contact_body_pairs,
     convert_urdf,
     load_sawyer,
@@ -30,6 +28,7 @@ from sawyer_trace.model import (
     write_scene,
 )
 from sawyer_trace.resources import embedded_urdf_path
+from sawyer_trace.world import add_height_field, add_image_plane
 
 JOINTS_QPOS_ORDER = ("right_j0", "head_pan", "right_j1", "right_j2", "right_j3", "right_j4", "right_j5", "right_j6")
 

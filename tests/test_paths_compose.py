@@ -10,9 +10,11 @@ import pytest
 from conftest import run_cli
 
 from sawyer_trace.errors import UserError
-from sawyer_trace.paths import Kind, TaskPath, build_task_path, symmetric_hausdorff
+from sawyer_trace.paths import build_strokes, build_task_path
 from sawyer_trace.paths.csvfile import read_task_path_csv, write_task_path_csv
 from sawyer_trace.paths.resample import resample
+from sawyer_trace.pathtypes import Kind, TaskPath
+from sawyer_trace.reference import symmetric_hausdorff
 from sawyer_trace.scenario import load_scenario, scenario_from_dict
 
 
@@ -85,8 +87,6 @@ def test_clockwise_option_reverses_loops():
 def test_ordering_shortens_travel(coins):
     # greedy order: each next boundary starts at its point nearest the previous end; compare with
     # the travel of the same loops in image-contour order
-    from sawyer_trace.paths import build_strokes
-
     loaded = load_scenario("coins")
     loops = build_strokes(loaded.scenario, loaded.base_dir).traces
     naive = sum(np.linalg.norm(b[0] - a[0]) for a, b in zip(loops[:-1], loops[1:]))

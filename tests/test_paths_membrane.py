@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sawyer_trace.paths import Kind, build_task_path
+from sawyer_trace.paths import build_task_path
 from sawyer_trace.paths.membrane import eigenvalue, membrane, membrane_segments
+from sawyer_trace.pathtypes import Kind
 from sawyer_trace.scenario import MembraneConfig, load_scenario
 
 # Literature value (Betcke & Trefethen, SIAM Review 47 (2005); Fox, Henrici & Moler 1967).

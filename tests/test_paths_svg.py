@@ -9,8 +9,9 @@ import pytest
 from scipy.spatial import cKDTree
 
 from sawyer_trace.cli import main
-from sawyer_trace.paths import Kind, build_task_path
+from sawyer_trace.paths import build_task_path
 from sawyer_trace.paths.svg import svg_strokes
+from sawyer_trace.pathtypes import Kind
 from sawyer_trace.scenario import MappingConfig, scenario_from_dict
 
 TOL = 5e-5  # m: source.tolerance default, 0.05 mm

@@ -11,8 +11,8 @@ from conftest import run_cli
 
 from sawyer_trace.ik import UnreachableWaypoints
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.paths import Kind, build_task_path
-from sawyer_trace.pathtypes import trace_segments
+from sawyer_trace.paths import build_task_path
+from sawyer_trace.pathtypes import Kind, trace_segments
 from sawyer_trace.pipeline import plan_scenario
 from sawyer_trace.plan import plan_path
 from sawyer_trace.scenario import IKConfig, load_scenario
