@@ -48,15 +48,12 @@ from sawyer_trace.metrics import RunMetrics
 from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
-from sawyer_trace.record.video import (
-    MAX_TRAIL_SEGMENTS,
-    TARGET_RADIUS,
-    TARGET_RGBA,
-    H264Writer,
-    OffscreenRenderer,
-    VideoRecorder,
-    default_workers,
-)
+from sawyer_trace.record.video.compositor import TARGET_RADIUS, TARGET_RGBA
+from sawyer_trace.record.video.gl import OffscreenRenderer
+from sawyer_trace.record.video.h264 import H264Writer
+from sawyer_trace.record.video.overlays import MAX_TRAIL_SEGMENTS
+from sawyer_trace.record.video.pool import default_workers
+from sawyer_trace.record.video.recorder import VideoRecorder
 from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.sim import Simulation, simulate

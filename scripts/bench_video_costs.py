@@ -35,16 +35,11 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.record.video import (
-    TRAIL,
-    FrameRenderer,
-    H264Writer,
-    OffscreenRenderer,
-    RenderSettings,
-    compositor,
-    gl_backend,
-    to_yuv420p,
-)
+from sawyer_trace.record.video import compositor
+from sawyer_trace.record.video.compositor import FrameRenderer, RenderSettings
+from sawyer_trace.record.video.gl import OffscreenRenderer, gl_backend
+from sawyer_trace.record.video.h264 import H264Writer, to_yuv420p
+from sawyer_trace.record.video.overlays import TRAIL
 
 
 def timed(function, frames: int) -> tuple[float, float]:

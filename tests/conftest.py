@@ -29,7 +29,7 @@ def official_description() -> Path:
 def gl():
     """Offscreen OpenGL for the video tests; they skip, with the reason, where there is none."""
     from sawyer_trace.errors import UserError
-    from sawyer_trace.record.video import probe_gl
+    from sawyer_trace.record.video.gl import probe_gl
 
     try:
         probe_gl()

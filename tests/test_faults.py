@@ -29,7 +29,9 @@ from mcap.reader import make_reader
 
 from sawyer_trace import atomic, cli
 from sawyer_trace import plan as plan_module
-from sawyer_trace.record import forked, mcapio, video
+from sawyer_trace.record import forked, mcapio
+from sawyer_trace.record.video.gl import probe_gl
+from sawyer_trace.record.video.h264 import H264Writer
 
 SHORT = ["--quiet", "--set", "source.shape.radius=0.02", "--set", "mapping.approach_height=0.03", "--set",
          "mapping.approach_points=5", "--set", "sim.settle_time=0.1"]
@@ -42,7 +44,7 @@ def _gl_reason() -> str | None:
     from sawyer_trace.errors import UserError
 
     try:
-        video.probe_gl()
+        probe_gl()
     except UserError as error:
         return str(error)
     return None
@@ -125,13 +127,13 @@ def _inject(monkeypatch, where: str, disk: Disk) -> None:
         # covers the forked recorder)
         monkeypatch.setattr(forked, "can_fork", lambda: False)
     elif where == "video.mp4":
-        original = video.H264Writer.__init__
+        original = H264Writer.__init__
 
         def init(self, *args, **kwargs):
             original(self, *args, **kwargs)
             self._container = _FullMuxer(self._container, disk)
 
-        monkeypatch.setattr(video.H264Writer, "__init__", init)
+        monkeypatch.setattr(H264Writer, "__init__", init)
     elif where == "plots":
         original_savefig = plt.Figure.savefig
 

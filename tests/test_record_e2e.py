@@ -42,7 +42,7 @@ NODE_DIR = REPO / "tests" / ".node"
 
 def _gl_available() -> str | None:
     from sawyer_trace.errors import UserError
-    from sawyer_trace.record.video import probe_gl
+    from sawyer_trace.record.video.gl import probe_gl
 
     try:
         probe_gl()

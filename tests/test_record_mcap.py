@@ -37,6 +37,7 @@ from record_support import circle_plan, feed, planned_run
 
 from sawyer_trace.cores import Parallelism
 from sawyer_trace.model import load_sawyer
+from sawyer_trace.record import recorders as recorders_module
 from sawyer_trace.record import wire
 from sawyer_trace.record.base import layout_path
 from sawyer_trace.record.mcap import McapRecorder
@@ -309,13 +310,11 @@ def test_close_before_start_writes_nothing(planned, tmp_path):
 def test_make_recorders_hands_the_runs_parallelism_on(planned, tmp_path, monkeypatch):
     """``parallel.pipeline`` says whether the MCAP recorder may fork a process of its own, ``video_workers``
     how many render workers the video starts (no GL needed: nothing is started here)."""
-    import sawyer_trace.record.video as video_module
-
     scenario, _run = planned
     (alone,) = make_recorders(scenario, tmp_path, parallel=Parallelism(pipeline=False))
     assert isinstance(alone, McapRecorder) and not alone.may_fork and alone.resolved_where() == "loop"
     assert make_recorders(scenario, tmp_path)[0].may_fork  # the default: as a run without a sweep
-    monkeypatch.setattr(video_module, "probe_gl", lambda: None)
+    monkeypatch.setattr(recorders_module, "probe_gl", lambda: None)
     with_video = dataclasses.replace(scenario, output=dataclasses.replace(scenario.output, video=True))
     video, mcap = make_recorders(with_video, tmp_path, parallel=Parallelism(video_workers=3))
     assert video.workers == 3 and mcap.may_fork and mcap.camera == scenario.output.camera

@@ -19,7 +19,7 @@ import pytest
 from record_support import circle_plan, feed, planned_run
 
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.record.video import VideoRecorder
+from sawyer_trace.record.video.recorder import VideoRecorder
 
 WIDTH, HEIGHT, FPS, DURATION = 320, 240, 10.0, 2.5
 

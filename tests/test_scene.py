@@ -33,7 +33,7 @@ def _project(model, data, camera: str, points: np.ndarray, width: int, height: i
 
 
 def test_photo_lies_under_the_traced_boundaries():
-    from sawyer_trace.record.video import OffscreenRenderer, probe_gl
+    from sawyer_trace.record.video.gl import OffscreenRenderer, probe_gl
 
     try:
         probe_gl()

@@ -20,16 +20,12 @@ from record_support import circle_plan, planned_run
 from sawyer_trace.cores import available_cores
 from sawyer_trace.model import load_sawyer
 from sawyer_trace.names import TRAIL_RGBA
-from sawyer_trace.record.video import (
-    RENDER_STACKS,
-    FrameRenderer,
-    OffscreenRenderer,
-    Overlay,
-    RenderSettings,
-    VideoRecorder,
-    VideoWorkerError,
-)
 from sawyer_trace.record.video import recorder as recorder_module
+from sawyer_trace.record.video.compositor import RENDER_STACKS, FrameRenderer, RenderSettings
+from sawyer_trace.record.video.gl import OffscreenRenderer
+from sawyer_trace.record.video.overlays import Overlay
+from sawyer_trace.record.video.pool import VideoWorkerError
+from sawyer_trace.record.video.recorder import VideoRecorder
 
 WIDTH, HEIGHT, FPS, DURATION = 160, 120, 10.0, 3.0
 #: A short segment cap, so that the trail's stride changes within the run (the slot cache is reset then).

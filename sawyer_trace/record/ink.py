@@ -49,9 +49,6 @@ from sawyer_trace.sim import SimContext, StateChunk
 #: File name of the drawing in the run folder.
 INK_NAME = "ink.png"
 INK_RGBA = (20, 40, 140, 255)  # dark blue felt-tip ink
-INK_VIDEO_RGBA = np.array([20 / 255, 40 / 255, 140 / 255, 1.0], dtype=np.float32)
-#: The video draws the ink this much above the contact points (m, world), so the surface does not hide it.
-INK_VIDEO_LIFT = np.array([0.0, 0.0, 0.0003])
 _SHIFT = 4  # fractional bits of cv2's sub-pixel line positions
 
 

@@ -18,7 +18,8 @@ from sawyer_trace.record.ink import INK_NAME, InkRecorder
 from sawyer_trace.record.live import LiveServer
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.plots import PlotRecorder
-from sawyer_trace.record.video import VideoRecorder, probe_gl
+from sawyer_trace.record.video.gl import probe_gl
+from sawyer_trace.record.video.recorder import VideoRecorder
 from sawyer_trace.scenario import Scenario
 
 

@@ -21,24 +21,8 @@ The package, bottom up:
 
 The bytes do not depend on the number of render workers (``VideoRecorder(workers=...)``, the run's
 ``--video-workers N``; default one per CPU core but one, at least 1 and at most 16).
+
+This ``__init__`` imports nothing: a render worker imports only the modules it renders with (the backend, the
+compositor, the overlays), not the recorder and what the recorder imports (the simulation's types and with
+them the planning stack). Import names from their modules.
 """
-
-from sawyer_trace.record.video.compositor import (
-    GHOST_RGBA,
-    RENDER_STACKS,
-    TARGET_RADIUS,
-    TARGET_RGBA,
-    FrameRenderer,
-    RenderSettings,
-)
-from sawyer_trace.record.video.gl import OffscreenRenderer, gl_backend, probe_gl
-from sawyer_trace.record.video.h264 import H264Writer, to_yuv420p
-from sawyer_trace.record.video.overlays import INK, MAX_TRAIL_SEGMENTS, TRAIL, Overlay
-from sawyer_trace.record.video.pool import VIDEO_FILE, VideoWorkerError, default_workers
-from sawyer_trace.record.video.recorder import LAG_FRAMES, VideoRecorder
-
-__all__ = [
-    "FrameRenderer", "GHOST_RGBA", "H264Writer", "INK", "LAG_FRAMES", "MAX_TRAIL_SEGMENTS", "OffscreenRenderer",
-    "Overlay", "RENDER_STACKS", "RenderSettings", "TARGET_RADIUS", "TARGET_RGBA", "TRAIL", "VIDEO_FILE",
-    "VideoRecorder", "VideoWorkerError", "default_workers", "gl_backend", "probe_gl", "to_yuv420p",
-]

@@ -10,7 +10,11 @@ import math
 import numpy as np
 
 from sawyer_trace.names import TRAIL_RGBA
-from sawyer_trace.record.ink import INK_VIDEO_RGBA
+
+#: The ink's colour in the video: ``ink.png``'s dark blue (``record.ink.INK_RGBA``) as float32 RGBA.
+INK_VIDEO_RGBA = np.array([20 / 255, 40 / 255, 140 / 255, 1.0], dtype=np.float32)
+#: The video draws the ink this much above the contact points (m, world), so the surface does not hide it.
+INK_VIDEO_LIFT = np.array([0.0, 0.0, 0.0003])
 
 #: Most trail segments drawn per frame (a longer trail is drawn with a stride).
 MAX_TRAIL_SEGMENTS = 1000

@@ -20,11 +20,10 @@ import numpy as np
 from sawyer_trace.errors import UserError
 from sawyer_trace.metrics.ink import InkTrace
 from sawyer_trace.progress import Progress
-from sawyer_trace.record.ink import INK_VIDEO_LIFT
 from sawyer_trace.record.sampling import ArcSelector, RateSelector
 from sawyer_trace.record.video.compositor import RenderSettings
 from sawyer_trace.record.video.h264 import H264Writer
-from sawyer_trace.record.video.overlays import INK, TRAIL, Overlay
+from sawyer_trace.record.video.overlays import INK, INK_VIDEO_LIFT, TRAIL, Overlay
 from sawyer_trace.record.video.pool import (
     BATCH_FRAMES,
     VIDEO_FILE,
