@@ -24,7 +24,7 @@ The ``/scene`` message (:func:`scene_update`: the surface, the desired path,
 the reference) holds tens of thousands of points and colours; it is written as
 protobuf bytes by numpy (:func:`sawyer_trace.record.wire.double_messages`),
 the same bytes foxglove-sdk's encoder gives for the same message objects
-(``tests/test_scene_encoding.py`` compares them).
+(``tests/test_record_scene_update.py`` compares them).
 """
 
 from __future__ import annotations
