@@ -44,7 +44,7 @@ import numpy as np
 
 from sawyer_trace.names import EE_POS_SENSOR, EE_QUAT_SENSOR, SERVO_PREFIX, TORQUE_SENSOR_PREFIX
 from sawyer_trace.scenario import ControlConfig
-from sawyer_trace.tool import SLIDE_JOINT
+from sawyer_trace.tool import SLIDE_JOINT, ContactFeedforward
 
 #: Joint positions (K, n) -> a pose along them: positions (K, 3) m and quaternions (K, 4) w, x, y, z.
 PoseFunction = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -97,7 +97,7 @@ class Plant:
     ee_quat: slice
     qpos_index: np.ndarray | None = None  # qpos addresses of the controlled joints (None: all of qpos)
     dof_index: np.ndarray | None = None  # their dof addresses
-    contact: object = None  # a sawyer_trace.tool.ContactFeedforward when the pen is on
+    contact: ContactFeedforward | None = None  # when the pen is on
     reference_pose: PoseFunction | None = None  # q_ref (K, n) -> traced point (K, 3), (K, 4); None: FK of ee_site
     patch_pose: PoseFunction | None = None  # q_ref (K, n) -> the mocap contact patch's pose; None: no patch
 
@@ -163,13 +163,13 @@ def build_plant(spec: mujoco.MjSpec, ee_site: str, effort_limits: np.ndarray, q0
     dynamics = spec.compile()
     dynamics.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     n = len(joint_names)
-    first = sensor_slice(model, f"{TORQUE_SENSOR_PREFIX}{joint_names[0]}").start  # the torques are consecutive
+    first = _added_sensor(model, f"{TORQUE_SENSOR_PREFIX}{joint_names[0]}").start  # the torques are consecutive
     motor = np.array([model.actuator(name).id for name in joint_names])
     servo = np.array([model.actuator(SERVO_PREFIX + name).id for name in joint_names]) if law == "feedforward_pd" \
         else np.zeros(0, dtype=int)
     return Plant(model=model, dynamics=dynamics, law=law, gains=gains, effort_limits=np.asarray(effort_limits, float),
-                 motor=motor, servo=servo, torque=slice(first, first + n), ee_pos=sensor_slice(model, EE_POS_SENSOR),
-                 ee_quat=sensor_slice(model, EE_QUAT_SENSOR),
+                 motor=motor, servo=servo, torque=slice(first, first + n), ee_pos=_added_sensor(model, EE_POS_SENSOR),
+                 ee_quat=_added_sensor(model, EE_QUAT_SENSOR),
                  qpos_index=qpos_index, dof_index=dof_index, contact=contact, reference_pose=reference_pose,
                  patch_pose=patch_pose if model.nmocap else None)
 
@@ -183,12 +183,20 @@ def sensor_slice(model: mujoco.MjModel, name: str) -> slice | None:
     return slice(adr, adr + int(model.sensor_dim[sid]))
 
 
+def _added_sensor(model: mujoco.MjModel, name: str) -> slice:
+    """:func:`sensor_slice` of a sensor :func:`build_plant` added to ``model`` (so there is one)."""
+    found = sensor_slice(model, name)
+    assert found is not None, name
+    return found
+
+
 class InverseDynamics:
     """τ = ID(q, q̇, q̈) of the plant's contact-free dynamics model, for many samples (N*m, qpos order)."""
 
     def __init__(self, plant: Plant):
         self._model = plant.dynamics
         self._data = mujoco.MjData(self._model)
+        assert plant.qpos_index is not None and plant.dof_index is not None  # Plant.__post_init__ fills them
         self._qpos = _as_slice(plant.qpos_index)
         self._dof = _as_slice(plant.dof_index)
         self._contact = plant.contact

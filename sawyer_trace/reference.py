@@ -83,6 +83,7 @@ class PolylineIndex:
             np.subtract(p, d, out=d)
             d *= d
             squared = d if squared is None else np.add(squared, d, out=squared)
+        assert squared is not None  # one column per coordinate, D >= 1
         return np.sqrt(squared.min(axis=1))
 
     def distance(self, points: np.ndarray) -> np.ndarray:

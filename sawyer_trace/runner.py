@@ -127,7 +127,7 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
     metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
     recorders = make_recorders(scenario, out_dir, parallel=parallel, progress=progress, live=live) if record else []
     bar = _SimProgress(plan.trajectory.duration + scenario.sim.settle_time, progress)
-    subscribers = [metrics, *recorders, *extra_subscribers, bar]
+    subscribers: list[SimSubscriber] = [metrics, *recorders, *extra_subscribers, bar]
     files: list[Path] = []
     started = time.perf_counter()
     pending = list(recorders)

@@ -172,7 +172,7 @@ def _or_opt_pass(matrix: np.ndarray, order: np.ndarray, reverse: np.ndarray, clo
     return improved
 
 
-def search(ends: np.ndarray, closed: Sequence[bool], vmax: np.ndarray, start: np.ndarray | None = None,
+def search(ends: np.ndarray, closed: np.ndarray | Sequence[bool], vmax: np.ndarray, start: np.ndarray | None = None,
            candidates: Sequence[tuple[np.ndarray, np.ndarray]] = (), max_passes: int = MAX_PASSES
            ) -> tuple[np.ndarray, np.ndarray, float]:
     """The order and directions of the strokes with the least estimated travel time (module docstring).

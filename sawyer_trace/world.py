@@ -47,7 +47,7 @@ from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.rotations import look_at_quat, mat_to_quat, quat_to_mat
 from sawyer_trace.scenario import Scenario
-from sawyer_trace.surface import CONTACT_BIT, contact_surface, plane_frame, surface_height
+from sawyer_trace.surface import CONTACT_BIT, PlaneSurface, contact_surface, plane_frame, surface_height
 
 #: Grid spacing of the membrane's height field when the pen draws on it (m).
 HFIELD_SPACING = 0.001
@@ -100,8 +100,9 @@ def add_world(spec: mujoco.MjSpec, floor_z: float, profile: RobotProfile) -> Non
 # ------------------------------------------------------------------------------- tracing surfaces
 
 
-def add_image_plane(spec: mujoco.MjSpec, rgb: np.ndarray, center: Sequence[float], size: Sequence[float],
-                    quat: Sequence[float] = (1.0, 0.0, 0.0, 0.0), name: str = IMAGE_PLANE) -> None:
+def add_image_plane(spec: mujoco.MjSpec, rgb: np.ndarray, center: np.ndarray | Sequence[float],
+                    size: np.ndarray | Sequence[float], quat: np.ndarray | Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+                    name: str = IMAGE_PLANE) -> None:
     """Show an image on a thin visual-only box.
 
     ``rgb`` is an (H, W, 3) uint8 array, row 0 at the top; ``center`` (m) is the
@@ -173,7 +174,9 @@ def _collide(geom) -> None:
 def _add_board(spec: mujoco.MjSpec, scenario: Scenario, task_path) -> str:
     """A white board in the mapping plane under the shape, 2 cm beyond the trace points on every side."""
     rotation, quat = plane_frame(scenario.mapping)
-    anchor = contact_surface(scenario, task_path).point  # a point of the board's top face
+    surface = contact_surface(scenario, task_path)
+    assert isinstance(surface, PlaneSurface)  # a board only for a kind other than membrane: a plane
+    anchor = surface.point  # a point of the board's top face
     local = (np.asarray(task_path.position)[np.asarray(task_path.kind) == Kind.TRACE] - anchor) @ rotation
     lo, hi = local.min(axis=0)[:2] - 0.02, local.max(axis=0)[:2] + 0.02
     centre = anchor + rotation @ np.r_[(lo + hi) / 2, -BOARD_THICKNESS / 2]
@@ -234,9 +237,9 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
     reference = task_path.reference
     if kind == "membrane" and isinstance(reference, SurfaceReference) and pen:
         gx, gy, gz = membrane_hfield(reference)
-        centre = ((gx.min() + gx.max()) / 2, (gy.min() + gy.max()) / 2)
-        size = (gx.max() - gx.min(), gy.max() - gy.min())
-        add_height_field(spec, gz, centre, size, (float(gz.min()), float(gz.max())))
+        centre_xy = ((gx.min() + gx.max()) / 2, (gy.min() + gy.max()) / 2)
+        size_xy = (gx.max() - gx.min(), gy.max() - gy.min())
+        add_height_field(spec, gz, centre_xy, size_xy, (float(gz.min()), float(gz.max())))
         if scenario.tool.surface_contact == "hfield":
             _collide(spec.geom(SURFACE))
         else:
@@ -245,9 +248,9 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
     if kind == "membrane" and isinstance(reference, SurfaceReference):
         gx, gy = reference.grid_x, reference.grid_y
         gz = np.nan_to_num(reference.grid_z, nan=float(np.nanmin(reference.grid_z)))
-        centre = ((gx.min() + gx.max()) / 2, (gy.min() + gy.max()) / 2)
-        size = (gx.max() - gx.min(), gy.max() - gy.min())
-        add_height_field(spec, gz, centre, size, (float(gz.min()), float(gz.max())))
+        centre_xy = ((gx.min() + gx.max()) / 2, (gy.min() + gy.max()) / 2)
+        size_xy = (gx.max() - gx.min(), gy.max() - gy.min())
+        add_height_field(spec, gz, centre_xy, size_xy, (float(gz.min()), float(gz.max())))
         return SURFACE
     if pen and kind != "membrane":
         return _add_board(spec, scenario, task_path)

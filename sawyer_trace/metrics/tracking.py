@@ -44,7 +44,7 @@ import numpy as np
 from sawyer_trace.metrics.contact import ContactMetrics
 from sawyer_trace.metrics.stats import Stat
 from sawyer_trace.plan import Plan, trace_steps
-from sawyer_trace.reference import PolylineReference
+from sawyer_trace.reference import PolylineReference, SurfaceReference
 from sawyer_trace.rotations import quat_angles
 from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
 
@@ -120,6 +120,7 @@ class RunMetrics(SimSubscriber):
         chunks, self._held = self._held, []
         if not chunks:
             return
+        assert self.joint_max is not None and self.torque_peak is not None  # on_start made them, before any chunk
         bounds = np.cumsum([0, *map(len, chunks)]).tolist()
         spans = list(zip(bounds[:-1], bounds[1:]))
 
@@ -139,11 +140,15 @@ class RunMetrics(SimSubscriber):
         self.steps += bounds[-1]
         self.saturated_steps += int(stack("saturated").sum())
         if self._reference is not None:
-            self._trace_rows(spans, stack("waypoint"), ee_pos, ref_pos, ee_quat, stack("target_quat"))
+            self._trace_rows(self._reference, spans, stack("waypoint"), ee_pos, ref_pos, ee_quat,
+                             stack("target_quat"))
 
-    def _trace_rows(self, spans: list[tuple[int, int]], target: np.ndarray, ee_pos: np.ndarray,
-                    ref_pos: np.ndarray, ee_quat: np.ndarray, target_quat: np.ndarray) -> None:
-        """The shape error and the orientation error on the trace steps of the chunks ``spans`` (rows)."""
+    def _trace_rows(self, reference: PolylineReference | SurfaceReference, spans: list[tuple[int, int]],
+                    target: np.ndarray, ee_pos: np.ndarray, ref_pos: np.ndarray, ee_quat: np.ndarray,
+                    target_quat: np.ndarray) -> None:
+        """The shape error and the orientation error on the trace steps of the chunks ``spans`` (rows);
+        ``reference``: the path's."""
+        assert self.plan is not None  # on_start set it, before any chunk
         on_trace = trace_steps(self.plan, target)
         if not on_trace.any():
             return
@@ -162,13 +167,13 @@ class RunMetrics(SimSubscriber):
         for seg in dict.fromkeys(seg for seg, _, _ in held):
             mine = [(points, ref) for s, points, ref in held if s == seg]
             points = np.concatenate([p for p, _ in mine])
-            if self._polylines:
-                both = self._reference.distance(np.concatenate([points, *[r for _, r in mine]]), segment=seg)
+            if isinstance(reference, PolylineReference):  # as self._polylines
+                both = reference.distance(np.concatenate([points, *[r for _, r in mine]]), segment=seg)
                 measured[seg], planned[seg] = both[:len(points)], both[len(points):]
-                self._keep_traced(seg, points, measured[seg])
+                self._keep_traced(reference, seg, points, measured[seg])
             else:
-                measured[seg] = self._reference.distance(points)
-                planned[seg] = self._reference.distance(np.concatenate([r for _, r in mine]))
+                measured[seg] = reference.distance(points)
+                planned[seg] = reference.distance(np.concatenate([r for _, r in mine]))
         used = dict.fromkeys(measured, 0)
         for seg, points, _ in held:  # the statistics in the order of the rows, as chunk by chunk
             a = used[seg]
@@ -176,14 +181,16 @@ class RunMetrics(SimSubscriber):
             self.trace.add(measured[seg][a:b].copy())
             self.trace_plan.add(planned[seg][a:b].copy())
 
-    def _keep_traced(self, seg: int, points: np.ndarray, distances: np.ndarray) -> None:
-        """Both halves of boundary ``seg``'s Hausdorff distance, with the traced ``points`` of a batch added."""
+    def _keep_traced(self, reference: PolylineReference, seg: int, points: np.ndarray,
+                     distances: np.ndarray) -> None:
+        """Both halves of boundary ``seg``'s Hausdorff distance (of ``reference``, the path's), with the traced
+        ``points`` of a batch added."""
         last = self.traced_last.get(seg)
         stretch = points if last is None else np.vstack([last[None], points])  # joined to the path before
         self.traced_last[seg] = points[-1].copy()
         worst = float(distances.max())
         self.traced_to_boundary[seg] = max(self.traced_to_boundary.get(seg, worst), worst)
-        near = self._reference.distance_from_boundary(seg, stretch, closed=False)
+        near = reference.distance_from_boundary(seg, stretch, closed=False)
         kept = self.boundary_to_traced.get(seg)
         self.boundary_to_traced[seg] = near if kept is None else np.minimum(kept, near)
 
@@ -217,9 +224,12 @@ class RunMetrics(SimSubscriber):
     def summary(self, wall_s: float) -> dict:
         """The nested metrics dict of ``summary.json`` (lengths in mm, angles in degrees)."""
         self._reduce_held()
-        ik_report = self.plan.ik.report
-        n_waypoints = len(self.plan.task_path.position)
-        failed = n_waypoints - len(self.plan.ik.index)
+        plan = self.plan
+        assert plan is not None and self.joint_sum_sq is not None and self.joint_max is not None, \
+            "on_start was not called"
+        ik_report = plan.ik.report
+        n_waypoints = len(plan.task_path.position)
+        failed = n_waypoints - len(plan.ik.index)
         peak_ratio = self.torque_peak / self.effort_limits
         worst = int(np.argmax(peak_ratio))
         steps = max(self.steps, 1)
@@ -259,7 +269,7 @@ class RunMetrics(SimSubscriber):
         if self.contact is not None:
             summary["contact"] = self.contact.summary()
         if self.mode == "supervisor":
-            planned = [int(i) for i in self.plan.ik.index]
+            planned = [int(i) for i in plan.ik.index]
             summary["supervisor"] = {"reached": len(self.reached), "waypoints": len(planned),
                                      # the reached waypoints are the plan's, in plan order, none skipped
                                      "in_order": self.reached == planned[:len(self.reached)]}

@@ -54,7 +54,7 @@ def load_font(name: str):
     return font
 
 
-def layout(text: str, font_config: FontConfig) -> tuple[list[np.ndarray], float]:
+def layout(text: str | None, font_config: FontConfig) -> tuple[list[np.ndarray], float]:
     """Glyph strokes of ``text`` in font units (x right, y down, first baseline at y = 0), and the cap height.
 
     An empty text, or a character the font has no glyph for, is a one-line UserError.
@@ -89,7 +89,7 @@ def layout(text: str, font_config: FontConfig) -> tuple[list[np.ndarray], float]
     return strokes, cap
 
 
-def text_strokes(text: str, font_config: FontConfig, spacing: float, mapping: MappingConfig) -> Strokes:
+def text_strokes(text: str | None, font_config: FontConfig, spacing: float, mapping: MappingConfig) -> Strokes:
     """The strokes of ``text`` in world metres (module docstring); ``spacing`` in m."""
     glyph_strokes, cap = layout(text, font_config)
     scale = font_config.size / cap

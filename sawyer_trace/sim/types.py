@@ -16,7 +16,7 @@ are w, x, y, z.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -140,8 +140,9 @@ class SimOutcome:
     reached: int = 0
 
 
-class SimSubscriber:
-    """Receives the run as it happens: subclass it and override the hooks you need (each is a no-op here).
+class SimSubscriber(Protocol):
+    """Receives the run as it happens: subclass it and override the hooks you need (each is a no-op here), or
+    give any class these four hooks (it is a protocol).
 
     None may change the physics. The loop calls :meth:`on_start` once, then
     :meth:`on_chunk` for every chunk and :meth:`on_event` for every event in
@@ -151,12 +152,16 @@ class SimSubscriber:
 
     def on_start(self, context: SimContext) -> None:
         """Before the first chunk."""
+        return None
 
     def on_chunk(self, chunk: StateChunk) -> None:
         """A chunk of consecutive steps."""
+        return None
 
     def on_event(self, event: SimEvent) -> None:
         """A discrete happening."""
+        return None
 
     def on_finish(self, outcome: SimOutcome) -> None:
         """After the last chunk."""
+        return None
