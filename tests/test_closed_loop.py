@@ -93,8 +93,8 @@ def test_metrics_reduced_in_batches_are_those_of_chunk_by_chunk(name, request, m
     """The metrics reduce a batch of chunks at a time: every summary number is bit for bit what chunk-by-chunk
     reduction gives (batch 1), for batches that divide the run's chunks and ones that do not; and on the
     coins the trace RMS is that of brute-force distances to every boundary segment."""
-    from sawyer_trace import metrics as metrics_module
-    from sawyer_trace.metrics import RunMetrics
+    from sawyer_trace.metrics import tracking as metrics_module
+    from sawyer_trace.metrics.tracking import RunMetrics
 
     result, collect = request.getfixturevalue(name)
     robot = collect.context.robot
