@@ -18,8 +18,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from sawyer_trace import __version__
 from sawyer_trace.errors import RunFailed, UserError, WriteFailed
+from sawyer_trace.version import package_version
 
 
 class _Parser(argparse.ArgumentParser):
@@ -412,7 +412,7 @@ _COMMANDS: list[tuple[str, Callable, Callable]] = [
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="sawyer-trace",
                      description="Trace shapes with a simulated Rethink Sawyer arm under full rigid-body dynamics.")
-    parser.add_argument("--version", action="version", version=f"sawyer-trace {__version__}")
+    parser.add_argument("--version", action="version", version=f"sawyer-trace {package_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for _name, add, cmd in _COMMANDS:
         add(sub).set_defaults(handler=cmd)

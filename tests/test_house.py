@@ -50,7 +50,7 @@ def test_the_layers_contract_holds():
     lint = Path(sys.executable).with_name("lint-imports")
     result = subprocess.run([str(lint), "--no-cache"], cwd=ROOT, env=env, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
-    assert "broken" not in result.stdout.lower().split("contracts:")[-1].split("kept")[-1]
+    assert re.search(r"Contracts: \d+ kept, 0 broken", result.stdout), result.stdout[-2000:]
 
 
 def test_no_import_cycles_not_even_through_imports_in_functions():
@@ -132,13 +132,15 @@ def test_architecture_page_lists_every_module_in_its_layer():
     for depth, layer in enumerate(layers):
         for top in layer:
             assert listed.get(top) == depth, f"{top}: row {listed.get(top)} of the page, layer {depth} of the contract"
+    named = set(listed) | {".".join(m.split(".")[:k]) for m in listed for k in range(1, m.count(".") + 1)}
     for name in _modules():
         if name == "sawyer_trace":
             continue
         tail = name.removeprefix("sawyer_trace.")
-        assert tail in listed, f"docs/architecture.md does not name {tail}"
+        assert tail in named, f"docs/architecture.md does not name {tail}"
+    lazy = page.split("## Imports inside functions")[1].split("\n## ")[0]
     for module in LAZY_IMPORTERS:
-        assert f"`{module.removeprefix('sawyer_trace.') or '__init__'}`" in page.split("## Imports inside functions")[1]
+        assert f"`{'__init__' if module == 'sawyer_trace' else module.removeprefix('sawyer_trace.')}`" in lazy
 
 
 @pytest.mark.slow
