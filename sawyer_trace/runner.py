@@ -67,11 +67,21 @@ class _SimProgress(SimSubscriber):
         self.bar.close(note=None if outcome.ok else "stopped")
 
 
-def write_json(path: Path, data: dict) -> Path:
-    """``data`` as indented JSON with sorted keys (same input, same bytes), atomically."""
+def summary_text(summary: dict) -> str:
+    """``summary.json``: indented JSON with sorted keys (same input, same bytes)."""
+    return json.dumps(summary, indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
+def scenario_text(loaded: LoadedScenario) -> str:
+    """``scenario.toml``: the scenario as run, every key with the value used, under a line saying where from."""
+    scenario = loaded.scenario
+    return f"# {scenario.name}: the scenario as run (from {loaded.source})\n" + dumps_toml(scenario_to_dict(scenario))
+
+
+def write_text(path: Path, text: str) -> Path:
+    """``text`` into ``path``, atomically (UTF-8)."""
     with atomic_open(path, "w", encoding="utf-8") as handle:
-        json.dump(data, handle, indent=2, sort_keys=True, allow_nan=False)
-        handle.write("\n")
+        handle.write(text)
     return path
 
 
@@ -147,11 +157,9 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
         if failures:
             raise failures[0]
         write_plan(plan, out_dir / "plan.npz")  # for `sawyer-trace export`
-        with atomic_open(out_dir / "scenario.toml", "w", encoding="utf-8") as handle:
-            handle.write(f"# {scenario.name}: the scenario as run (from {loaded.source})\n")
-            handle.write(dumps_toml(scenario_to_dict(scenario)))
+        write_text(out_dir / "scenario.toml", scenario_text(loaded))
         files[:0] = [out_dir / "plan.npz", out_dir / "summary.json", out_dir / "scenario.toml"]
-        write_json(out_dir / "summary.json", summary)
+        write_text(out_dir / "summary.json", summary_text(summary))
     except BaseException:  # a full disk, an interrupt, a bug: complete recordings or none, never temp files
         bar.bar.close(note="stopped")
         for recorder in pending:

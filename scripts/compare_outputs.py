@@ -134,9 +134,12 @@ def main(argv: list[str] | None = None) -> int:
                         digests.append(old)
                         continue
             result = run_commit(rev, scenes, top / rev.replace("/", "_"))
-            if cached is not None:
+            if cached is not None:  # added to what the cache holds of this commit already
                 cached.parent.mkdir(parents=True, exist_ok=True)
-                cached.write_text(json.dumps(result, indent=1, sort_keys=True))
+                held = json.loads(cached.read_text()) if cached.exists() else {}
+                tmp = cached.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(json.dumps({**held, **result}, indent=1, sort_keys=True))
+                os.replace(tmp, cached)
             digests.append(result)
     same = True
     for scene in scenes:

@@ -30,6 +30,7 @@ from mcap.reader import make_reader
 from sawyer_trace import atomic, cli
 from sawyer_trace import plan as plan_module
 from sawyer_trace.record import forked, mcapio
+from sawyer_trace.record.mcap import scheduling
 from sawyer_trace.record.video.gl import probe_gl
 from sawyer_trace.record.video.h264 import H264Writer
 
@@ -193,7 +194,7 @@ def test_a_full_disk_in_the_recording_process_is_one_line_and_exit_1(tmp_path, m
     error reaches the loop, the file is removed, the run says so in one line."""
     if not forked.can_fork():
         pytest.skip("no fork here: run.mcap is recorded in the run's process")
-    monkeypatch.setattr(forked, "PROCESS_MIN_CORES", 1)  # in a process of its own on any machine
+    monkeypatch.setattr(scheduling, "PROCESS_MIN_CORES", 1)  # in a process of its own on any machine
     monkeypatch.setattr(mcapio, "open", Disk(40_000).open, raising=False)
     started = []
     start = forked.ForkedRecorder.start

@@ -17,7 +17,7 @@ from sawyer_trace.errors import UserError
 from sawyer_trace.ik import CompiledLoop, PathIK, jacobian_figures, kernels, pose_targets, se3_rminus_jlog
 from sawyer_trace.ik.compiled import jacobian_figures as compiled_figures
 from sawyer_trace.model import load_sawyer
-from sawyer_trace.paths import build_task_path
+from sawyer_trace.pipeline import plan_task_path
 from sawyer_trace.scenario import IKConfig, load_scenario
 
 pytestmark = pytest.mark.skipif(not kernels.compiled_available(), reason="numba not installed (the fast extra)")
@@ -164,7 +164,7 @@ def _compare(robot, ik, position, quat, q_start):
 @pytest.mark.parametrize("name", ["coins", "membrane", "circle", "text"])
 def test_compiled_equals_sequential_on_the_embedded_paths(robot, name):
     loaded = load_scenario(name)
-    path = build_task_path(loaded.scenario)
+    path = plan_task_path(loaded.scenario).task_path
     ik = PathIK(robot, loaded.scenario.ik)
     sequential, _ = _compare(robot, ik, np.asarray(path.position), np.asarray(path.quat), robot.neutral_q)
     assert sequential.report.reachable.all()

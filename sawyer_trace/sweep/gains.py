@@ -12,7 +12,6 @@ Bad input in the shared plan is every variant's; anything unexpected falls back 
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -21,8 +20,8 @@ from sawyer_trace.control import build_plant
 from sawyer_trace.cores import Parallelism
 from sawyer_trace.errors import UserError
 from sawyer_trace.metrics import RunMetrics
-from sawyer_trace.runner import RunSetup, prepare_run
-from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
+from sawyer_trace.runner import RunSetup, prepare_run, scenario_text, summary_text
+from sawyer_trace.scenario import LoadedScenario
 from sawyer_trace.sim import GainVariant, SimContext, SimOutcome, simulate_gain_variants
 from sawyer_trace.sweep.runs import Outcome, run_one
 from sawyer_trace.world import add_tracing_surface
@@ -52,12 +51,8 @@ def _files(loaded: LoadedScenario, metrics: RunMetrics, wall: float) -> dict[str
     """summary.json and scenario.toml as :func:`sawyer_trace.runner.run_scenario` writes them."""
     summary = metrics.summary(wall)
     summary["scenario"] = loaded.scenario.name
-    text = json.dumps(summary, indent=2, sort_keys=True, allow_nan=False) + "\n"  # runner.write_json's bytes
-    files = {"summary.json": text.encode("utf-8")}
-    toml = f"# {loaded.scenario.name}: the scenario as run (from {loaded.source})\n"
-    toml += dumps_toml(scenario_to_dict(loaded.scenario))
-    files["scenario.toml"] = toml.encode("utf-8")
-    return files
+    return {"summary.json": summary_text(summary).encode("utf-8"),
+            "scenario.toml": scenario_text(loaded).encode("utf-8")}
 
 
 def run_gain_variants(items: Sequence[tuple[str, LoadedScenario]], scratch: str | None,
