@@ -67,10 +67,6 @@ class Pen:
 
     config: ToolConfig
 
-    def spring_force(self, compression) -> np.ndarray:
-        """Spring force (N) at a compression (m)."""
-        return self.config.preload + self.config.stiffness * np.asarray(compression, dtype=float)
-
     def compression_for(self, axial, axis_z) -> np.ndarray:
         """Compression (m) at which the spring balances the axial contact force ``axial`` (N), the pen's weight
         helping by ``m g a_z`` (``axis_z``: world z of the axis from the tip into the holder); 0 where the force

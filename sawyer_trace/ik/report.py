@@ -31,6 +31,14 @@ from sawyer_trace.rotations import relative_rotation_vectors
 Figures = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, int, float] | None]
 
 
+def _nearest_limit(q: np.ndarray, index: np.ndarray, problem: IKProblem) -> tuple[float, str, int]:
+    """The smallest distance (rad) of the solutions ``q`` (M, 7) to a joint limit, that joint, and the path
+    index of the waypoint where it is."""
+    distance = np.minimum(q - problem.lower, problem.upper - q)
+    k_limit, j = np.unravel_index(np.argmin(distance), distance.shape)
+    return float(distance[k_limit, j]), problem.arm_names[j], int(index[k_limit])
+
+
 def path_report(problem: IKProblem, position: np.ndarray, quat: np.ndarray, q_all: np.ndarray,
                 jacobians: np.ndarray, converged: np.ndarray, pos_err: np.ndarray, ori_err: np.ndarray,
                 iterations: np.ndarray, collision: tuple[str, ...], fast: bool = False,
@@ -57,10 +65,7 @@ def path_report(problem: IKProblem, position: np.ndarray, quat: np.ndarray, q_al
         flips = index[1:][unexplained > problem.flip_threshold]
         max_step = float(np.abs(np.diff(q, axis=0)).max())
         max_unexplained = float(unexplained.max())
-        distance = np.minimum(q - problem.lower, problem.upper - q)
-        k_limit, j = np.unravel_index(np.argmin(distance), distance.shape)
-        limit_distance, limit_joint, limit_index = float(distance[k_limit, j]), problem.arm_names[j], \
-            int(index[k_limit])
+        limit_distance, limit_joint, limit_index = _nearest_limit(q, index, problem)
         sigma_index = int(index[k])
     elif len(index):
         q = q_all[index][:, arm]
@@ -77,10 +82,7 @@ def path_report(problem: IKProblem, position: np.ndarray, quat: np.ndarray, q_al
             flips = index[1:][unexplained > problem.flip_threshold]
             max_step = float(np.abs(np.diff(q, axis=0)).max())
             max_unexplained = float(unexplained.max())
-        distance = np.minimum(q - problem.lower, problem.upper - q)
-        k_limit, j = np.unravel_index(np.argmin(distance), distance.shape)
-        limit_distance, limit_joint, limit_index = float(distance[k_limit, j]), problem.arm_names[j], \
-            int(index[k_limit])
+        limit_distance, limit_joint, limit_index = _nearest_limit(q, index, problem)
         smallest = singular[:, -1]
         k = int(np.argmin(smallest))
         sigma, sigma_index = float(smallest[k]), int(index[k])

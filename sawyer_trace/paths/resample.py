@@ -61,8 +61,3 @@ def orient(polygon: np.ndarray, normal: np.ndarray, direction: str = "ccw") -> n
     if turns_ccw != (direction == "ccw"):
         return np.ascontiguousarray(polygon[::-1])
     return polygon
-
-
-def rotate_to_start(polygon: np.ndarray, index: int) -> np.ndarray:
-    """The same closed polygon, starting at vertex ``index``."""
-    return np.roll(polygon, -int(index), axis=0)

@@ -98,15 +98,16 @@ def locate_scenario(name_or_path: str | None, default: str = "coins") -> Path:
     )
 
 
-def _path_keys(cls: type = Scenario, prefix: str = "") -> set[str]:
-    """Dotted names of every file-path field of the schema."""
+def _keys_marked(mark: str, cls: type = Scenario, prefix: str = "") -> set[str]:
+    """Dotted names of the schema's fields whose metadata carry ``mark`` (``path``: file names; ``packages``:
+    ``NAME=DIR`` lists)."""
     keys = set()
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         dotted = f"{prefix}.{f.name}" if prefix else f.name
         if f.metadata.get("section"):
-            keys |= _path_keys(hints[f.name], dotted)
-        elif f.metadata.get("path"):
+            keys |= _keys_marked(mark, hints[f.name], dotted)
+        elif f.metadata.get(mark):
             keys.add(dotted)
     return keys
 
@@ -119,30 +120,17 @@ def _exists(path: Path) -> bool:
         return False
 
 
-def _package_keys(cls: type = Scenario, prefix: str = "") -> set[str]:
-    """Dotted names of the ``NAME=DIR`` list fields of the schema."""
-    keys = set()
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        dotted = f"{prefix}.{f.name}" if prefix else f.name
-        if f.metadata.get("section"):
-            keys |= _package_keys(hints[f.name], dotted)
-        elif f.metadata.get("packages"):
-            keys.add(dotted)
-    return keys
-
-
 def _paths_from_cwd(overrides: typing.Iterable[str]) -> list[str]:
     """A relative file path given with ``--set`` names a file in the working folder when one is there."""
     out = []
-    path_keys = _path_keys()
+    path_keys = _keys_marked("path")
     for text in overrides:
         keys, value = parse_override(text)
         dotted = ".".join(keys)
         if dotted in path_keys and isinstance(value, str) and not Path(value).is_absolute() \
                 and _exists(Path.cwd() / value):
             text = f"{dotted}={toml_value(str((Path.cwd() / value).resolve()))}"
-        elif dotted in _package_keys() and isinstance(value, (str, list)):
+        elif dotted in _keys_marked("packages") and isinstance(value, (str, list)):
             items = value.split(",") if isinstance(value, str) else value
             fixed = []
             for item in items:
