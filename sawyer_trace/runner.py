@@ -38,6 +38,7 @@ from sawyer_trace.progress import Progress
 from sawyer_trace.record.recorders import make_recorders
 from sawyer_trace.scenario import LoadedScenario, dumps_toml, scenario_to_dict
 from sawyer_trace.sim import SimContext, SimOutcome, SimSubscriber, StateChunk, simulate
+from sawyer_trace.summary import flatten
 from sawyer_trace.tool import TIP_SITE, add_pen
 from sawyer_trace.world import add_tracing_surface
 
@@ -229,16 +230,7 @@ def report_stale_temporaries(out_dir: Path) -> list[Path]:
 
 def format_summary(summary: dict) -> str:
     """The summary as an aligned two-column table (the ``run`` command prints it)."""
-    rows = []
-
-    def walk(prefix: str, value) -> None:
-        if isinstance(value, dict):
-            for key in value:
-                walk(f"{prefix}.{key}" if prefix else key, value[key])
-        else:
-            rows.append((prefix, value))
-
-    walk("", summary)
+    rows = list(flatten(summary).items())
     width = max(len(k) for k, _ in rows)
     lines = []
     for key, value in rows:

@@ -99,8 +99,8 @@ def test_metrics_reduced_in_batches_are_those_of_chunk_by_chunk(name, request, m
     result, collect = request.getfixturevalue(name)
     robot = collect.context.robot
     summaries = []
-    for batch in (1, 3, metrics_module.BATCH):
-        monkeypatch.setattr(metrics_module, "BATCH", batch)
+    for batch in (1, 3, metrics_module.CHUNKS_REDUCED_TOGETHER):
+        monkeypatch.setattr(metrics_module, "CHUNKS_REDUCED_TOGETHER", batch)
         metrics = RunMetrics(joint_names=robot.joint_names, effort_limits=robot.effort_limits)
         metrics.on_start(collect.context)
         for chunk in collect.chunks:

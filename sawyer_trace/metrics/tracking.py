@@ -19,7 +19,7 @@ waypoint before it in the plan are trace waypoints of the same boundary
 (:func:`sawyer_trace.plan.trace_steps`).
 
 :class:`RunMetrics` is a simulation subscriber: it reduces the chunks as they
-arrive, :data:`BATCH` at a time (nothing is kept per step beyond the batch but
+arrive, :data:`CHUNKS_REDUCED_TOGETHER` at a time (nothing is kept per step beyond the batch but
 each boundary's last traced point and its vertices' distances for Hausdorff),
 and :meth:`RunMetrics.summary` returns the nested dict written to
 ``summary.json`` (every key is documented in docs/control.md).
@@ -50,7 +50,7 @@ from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, SimSubscriber, St
 
 #: Chunks reduced together (see RunMetrics._reduce_held): numpy's and the k-d tree's overhead per call is then
 #: paid once per batch.
-BATCH = 8
+CHUNKS_REDUCED_TOGETHER = 8
 
 
 @dataclass
@@ -103,13 +103,13 @@ class RunMetrics(SimSubscriber):
 
     def on_chunk(self, chunk: StateChunk) -> None:
         self._held.append(chunk)
-        if len(self._held) >= BATCH:
+        if len(self._held) >= CHUNKS_REDUCED_TOGETHER:
             self._reduce_held()
         if self.contact is not None:
             self.contact.on_chunk(chunk)
 
     def _reduce_held(self) -> None:
-        """Reduce the chunks held, :data:`BATCH` at a time: every per-step quantity computed once for all of
+        """Reduce the chunks held, :data:`CHUNKS_REDUCED_TOGETHER` at a time: every per-step quantity computed once for all of
         them, the shape error in one distance query per boundary; the statistics still added chunk by chunk.
 
         Every per-step value is computed row by row (a distance is that of one point to its nearest segment,
