@@ -110,7 +110,8 @@ class RunMetrics(SimSubscriber):
 
     def _reduce_held(self) -> None:
         """Reduce the chunks held, :data:`CHUNKS_REDUCED_TOGETHER` at a time: every per-step quantity computed
-        once for all of them, the shape error in one distance query per boundary; the statistics still added chunk by chunk.
+        once for all of them, the shape error in one distance query per boundary; the statistics still added
+        chunk by chunk.
 
         Every per-step value is computed row by row (a distance is that of one point to its nearest segment,
         whatever else is in the query) and the sums are added per chunk, in order; the boundary's vertices
