@@ -290,7 +290,13 @@ def test_kill_9_mid_run_then_a_rerun_cleans_up_and_completes(tmp_path):
         while time.monotonic() < deadline and process.poll() is None and not _temporaries(out):
             time.sleep(0.02)
         assert process.poll() is None, f"the run ended before it could be killed: {process.stderr.read()}"
-        time.sleep(0.5)  # a few chunks into the file
+        # a few chunks into the file: it has bytes in it (on a loaded machine that takes longer than on an idle
+        # one, so wait for them rather than for a fixed time), then half a second more
+        while time.monotonic() < deadline and process.poll() is None and not any(
+                p.stat().st_size > 0 for p in _temporaries(out) if p.exists()):
+            time.sleep(0.02)
+        time.sleep(0.5)
+        assert process.poll() is None, f"the run ended before it could be killed: {process.stderr.read()}"
         process.send_signal(signal.SIGKILL)
         process.wait(timeout=30)
     finally:
