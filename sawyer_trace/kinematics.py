@@ -198,7 +198,7 @@ class HingeChain:
 
 #: Folded chains per model, site and joints (None where the chain is not one of hinges); a model that is no
 #: longer used anywhere drops its entries.
-_CHAINS: weakref.WeakKeyDictionary[mujoco.MjModel, dict[tuple[int, ...], HingeChain | None]] = \
+_CHAINS: weakref.WeakKeyDictionary[mujoco.MjModel, dict[tuple[int, tuple[int, ...] | None], HingeChain | None]] = \
     weakref.WeakKeyDictionary()
 
 
@@ -206,7 +206,7 @@ def hinge_chain(model: mujoco.MjModel, site_id: int, joints: Sequence[int] | Non
     """The :class:`HingeChain` to ``site_id`` (made once per model, site and joints), or None where the chain
     is not one of hinges."""
     chains = _CHAINS.setdefault(model, {})
-    key = (site_id, *(() if joints is None else (-1, *(int(j) for j in joints))))
+    key = (site_id, None if joints is None else tuple(int(j) for j in joints))
     if key not in chains:
         try:
             chains[key] = HingeChain(model, site_id, joints)
