@@ -51,3 +51,25 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subpro
 def tool_down_quat(yaw: float = 0.0) -> np.ndarray:
     """Quaternion (w, x, y, z) of a tool pointing straight down: Rz(yaw)·Ry(π)."""
     return np.array([0.0, -math.sin(yaw / 2), math.cos(yaw / 2), 0.0])
+
+
+class Collect:
+    """A subscriber that keeps every chunk and event."""
+
+    def __init__(self):
+        self.chunks, self.events = [], []
+
+    def on_start(self, context):
+        self.context = context
+
+    def on_chunk(self, chunk):
+        self.chunks.append(chunk)
+
+    def on_event(self, event):
+        self.events.append(event)
+
+    def on_finish(self, outcome):
+        self.outcome = outcome
+
+    def stack(self, name):
+        return np.concatenate([getattr(c, name) for c in self.chunks])

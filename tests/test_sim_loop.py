@@ -13,7 +13,7 @@ import json
 import mujoco
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import Collect, run_cli
 
 from sawyer_trace.control import build_plant
 from sawyer_trace.cores import Parallelism
@@ -24,28 +24,6 @@ from sawyer_trace.runner import run_scenario
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.sim import SimContext, simulate
 from sawyer_trace.sim import loop as sim_loop
-
-
-class Collect:
-    """A subscriber that keeps every chunk and event."""
-
-    def __init__(self):
-        self.chunks, self.events = [], []
-
-    def on_start(self, context):
-        self.context = context
-
-    def on_chunk(self, chunk):
-        self.chunks.append(chunk)
-
-    def on_event(self, event):
-        self.events.append(event)
-
-    def on_finish(self, outcome):
-        self.outcome = outcome
-
-    def stack(self, name):
-        return np.concatenate([getattr(c, name) for c in self.chunks])
 
 
 def _run(name, tmp_path, *overrides, record=False, pipeline=True):

@@ -6,28 +6,15 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from conftest import Collect
 
 from sawyer_trace.control import build_plant
 from sawyer_trace.runner import prepare_run
 from sawyer_trace.scenario import load_scenario
-from sawyer_trace.sim import GainVariant, SimContext, SimSubscriber, simulate, simulate_gain_variants
+from sawyer_trace.sim import GainVariant, SimContext, simulate, simulate_gain_variants
 from sawyer_trace.world import add_tracing_surface
 
 FIELDS = ("time", "qpos", "qvel", "torque", "q_ref", "ee_pos", "ee_quat", "ref_ee_pos", "saturated", "waypoint")
-
-
-class _Collect(SimSubscriber):
-    def __init__(self):
-        self.chunks, self.events = [], []
-
-    def on_chunk(self, chunk):
-        self.chunks.append(chunk)
-
-    def on_event(self, event):
-        self.events.append(event)
-
-    def on_finish(self, outcome):
-        self.outcome = outcome
 
 
 def test_gain_variants_stepped_together_equal_their_separate_runs():
@@ -39,7 +26,7 @@ def test_gain_variants_stepped_together_equal_their_separate_runs():
     add_tracing_surface(spec, loaded[0].scenario, plan.task_path)
     plants = [setup.plant] + [build_plant(spec, robot.ee_site, robot.effort_limits, plan.waypoint_q[0],
                                           ld.scenario.control) for ld in loaded[1:]]
-    together = [_Collect() for _ in loaded]
+    together = [Collect() for _ in loaded]
     variants = [GainVariant(plant=p, control=ld.scenario.control, subscribers=[c],
                             context=dataclasses.replace(setup.context, model=p.model, scenario=ld.scenario))
                 for p, ld, c in zip(plants, loaded, together)]
@@ -47,7 +34,7 @@ def test_gain_variants_stepped_together_equal_their_separate_runs():
     assert all(o.ok for o in outcomes)
     assert plants[0].gains.kp[0] != plants[1].gains.kp[0]
     for plant, ld, collect, outcome in zip(plants, loaded, together, outcomes):
-        alone = _Collect()
+        alone = Collect()
         context = SimContext(robot=robot, model=plant.model, plan=plan, scenario=ld.scenario,
                              timestep=plant.timestep, mode=ld.scenario.control.mode)
         assert simulate(plant, plan, ld.scenario.control, ld.scenario.sim, context, [alone]) == outcome
