@@ -107,7 +107,7 @@ def plan_task_path(scenario: Scenario, robot: Robot | None = None, *, source: st
         assert plan_robot is not None
         order = order_by_joint_time(strokes, plan_robot, scenario)
     else:
-        order = task_space_order(strokes, "input" if method == "joint_time" else method, scenario.mapping)
+        order = task_space_order(strokes, method, scenario.mapping)
     task_path = compose_strokes(strokes, order, scenario)
     pen = None
     if pen_on:

@@ -92,11 +92,12 @@ def order_start(mapping: MappingConfig) -> np.ndarray:
 
 
 def task_space_order(strokes: ShapeStrokes, method: str, mapping: MappingConfig) -> StrokeOrder:
-    """The order of ``strokes`` for ``method`` = input | nearest (module docstring)."""
-    if method not in TASK_SPACE_ORDERS:
-        raise ValueError(f"task_space_order orders by {TASK_SPACE_ORDERS}, not {method!r}")
+    """The order of ``strokes`` for ``method`` = input | nearest (module docstring); no strokes, whatever the
+    method, are in input order."""
     if method == "input" or len(strokes) == 0:
         return input_order(len(strokes))
+    if method not in TASK_SPACE_ORDERS:
+        raise ValueError(f"task_space_order orders by {TASK_SPACE_ORDERS}, not {method!r}")
     return nearest_order(strokes.traces, strokes.closed, order_start(mapping))
 
 
@@ -220,7 +221,7 @@ def build_task_path(scenario: Scenario, base_dir: str | Path | None = None,
             raise UserError("source.order = \"joint_time\" orders the strokes with the robot's IK: plan the path "
                             "with sawyer_trace.pipeline.plan_task_path, or set source.order = \"nearest\"",
                             field="source.order")
-        order = task_space_order(strokes, "input" if method == "joint_time" else method, scenario.mapping)
+        order = task_space_order(strokes, method, scenario.mapping)
     return compose_strokes(strokes, order, scenario)
 
 
