@@ -35,7 +35,16 @@ from sawyer_trace.pathtypes import Kind, TaskPath, trace_segments
 from sawyer_trace.progress import Progress
 from sawyer_trace.scenario import IKConfig, TrajectoryConfig
 from sawyer_trace.tool import ContactPath
-from sawyer_trace.trajectory import JointTrajectory, TrajectorySample, time_path
+from sawyer_trace.trajectory import (
+    ExactTrajectory,
+    JointTrajectory,
+    Limits,
+    TrajectorySample,
+    exact_trajectory,
+    reference_kinks,
+    time_path,
+    torque_limits,
+)
 
 
 @dataclass(frozen=True)
@@ -84,6 +93,7 @@ class Plan:
     velocity_limits: np.ndarray
     acceleration_limits: np.ndarray
     sample_rate: float
+    trace_speed: float | None = None
 
     @property
     def waypoint_q(self) -> np.ndarray:
@@ -116,9 +126,16 @@ class Plan:
         """The IK report and the trajectory figures, a few lines."""
         fraction, joint = self.peak_speed(sample)
         traj = self.trajectory
-        return (f"{self.ik.report.summary()}\n"
+        text = (f"{self.ik.report.summary()}\n"
                 f"trajectory: {traj.kind}, {len(traj.waypoint_q)} waypoints, duration {traj.duration:.3f} s, "
                 f"{len(traj.stops) - 1} piece(s); peak joint speed {fraction:.1%} of its limit ({joint})")
+        if isinstance(traj, ExactTrajectory) and self.trace_speed is not None:
+            fig = traj.figures(self.trace_speed)
+            corner = "none" if fig.corner_speed is None else f"slowest at {fig.corner_speed * 1e3:.1f} mm/s"
+            slow = "no trace" if fig.slow_fraction is None else f"{fig.slow_fraction:.1%} of the trace length"
+            text += (f"\n  exact path: {fig.grid} samples; {fig.corners} corner(s), {corner}; below 95 % of "
+                     f"trace_speed: {slow} (corner blends aside)")
+        return text
 
 
 def trace_steps(plan: Plan, waypoint: np.ndarray) -> np.ndarray:
@@ -158,11 +175,12 @@ def start_configuration(robot: Robot, ik_config: IKConfig) -> np.ndarray:
 
 def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(),
               trajectory_config: TrajectoryConfig = TrajectoryConfig(),
-              *, progress: bool = True, source: str | None = None) -> Plan:
+              *, progress: bool = True, source: str | None = None, tolerance: float = 5e-5) -> Plan:
     """IK over ``task_path`` (a TaskPath) from the neutral pose, then the timed trajectory.
 
     Raises :class:`~sawyer_trace.ik.UnreachableWaypoints` (a UserError naming ``source``)
-    when a waypoint is unreachable and ``ik_config.on_unreachable`` is ``"error"``.
+    when a waypoint is unreachable and ``ik_config.on_unreachable`` is ``"error"``. ``tolerance`` (m, the
+    scenario's ``source.tolerance``): the exact trajectory blends the vertices of smooth curves within half of it.
     """
     solver = PathIK(robot, ik_config)
     q_start = start_configuration(robot, ik_config)
@@ -186,15 +204,27 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
     index = result.index
     vmax = np.asarray(robot.velocity_limits, dtype=float) * trajectory_config.velocity_fraction
     amax = np.full(len(vmax), trajectory_config.acceleration_limit)
-    trajectory = time_path(result.q, task_path.position[index],
-                           trace_segments(task_path.kind[index], task_path.segment[index]),
-                           kind=trajectory_config.kind, degree=trajectory_config.bspline_degree,
-                           trace_speed=trajectory_config.trace_speed, travel_speed=trajectory_config.travel_speed,
-                           velocity_limits=vmax, acceleration_limits=amax,
-                           **_contact_timing(task_path, index))
+    traced = trace_segments(task_path.kind[index], task_path.segment[index])
+    trajectory: JointTrajectory
+    if trajectory_config.kind == "exact":
+        limits = Limits(velocity=vmax, acceleration=amax,
+                        torque=torque_limits(robot, trajectory_config.torque_fraction),
+                        trace_speed=trajectory_config.trace_speed, travel_speed=trajectory_config.travel_speed,
+                        jerk=trajectory_config.jerk_limit)
+        trajectory = exact_trajectory(robot, ik_config, trajectory_config, result.q, task_path.position[index],
+                                      task_path.quat[index], traced, limits, 0.5 * tolerance,
+                                      kinks=reference_kinks(task_path.reference, task_path.position[index]),
+                                      **_contact_timing(task_path, index))
+    else:
+        trajectory = time_path(result.q, task_path.position[index], traced,
+                               kind=trajectory_config.kind, degree=trajectory_config.bspline_degree,
+                               trace_speed=trajectory_config.trace_speed, travel_speed=trajectory_config.travel_speed,
+                               velocity_limits=vmax, acceleration_limits=amax,
+                               **_contact_timing(task_path, index))
     return Plan(task_path=task_path, ik=result, trajectory=trajectory, joint_names=tuple(robot.joint_names),
                 velocity_limits=vmax, acceleration_limits=amax,
-                sample_rate=trajectory_config.sample_rate or 1.0 / float(robot.model.opt.timestep))
+                sample_rate=trajectory_config.sample_rate or 1.0 / float(robot.model.opt.timestep),
+                trace_speed=trajectory_config.trace_speed)
 
 
 def write_plan(plan: Plan, destination: str | Path, sample: TrajectorySample | None = None) -> Path:

@@ -255,9 +255,11 @@ class IKConfig:
 class TrajectoryConfig:
     """Joint waypoints -> a timed trajectory within the joint velocity and acceleration limits."""
 
-    kind: Literal["quintic", "cubic", "bspline"] = option(
-        "quintic", "quintic: minimum-jerk spline through every waypoint; cubic: C2 cubic spline through every "
-                   "waypoint; bspline: waypoints as B-spline control points (MATLAB's Polynomial Trajectory block).")
+    kind: Literal["exact", "quintic", "cubic", "bspline"] = option(
+        "exact", "exact: the tool on the path itself (IK along it, corners blended within corner_tolerance), timed "
+                 "time-optimally within the joint, torque and tool-speed limits; quintic: minimum-jerk spline "
+                 "through every waypoint; cubic: C2 cubic spline through every waypoint; bspline: waypoints as "
+                 "B-spline control points (MATLAB's Polynomial Trajectory block).")
     bspline_degree: int = option(3, "Degree of the B-spline for kind = bspline.", min=2, max=7)
     trace_speed: float = option(0.05, "Tool speed on trace segments (m/s).", min=1e-6, max=100)
     travel_speed: float = option(0.15, "Tool speed on approach and travel segments (m/s).", min=1e-6,
@@ -269,6 +271,18 @@ class TrajectoryConfig:
     sample_rate: Optional[float] = option(
         None, "Rate plan.npz (sawyer-trace plan) is sampled at (Hz); default: the simulation rate, 1 / sim.timestep.",
         min=0, exclusive_min=True, max=1e5)
+    # kind = "exact" (issue 22)
+    corner_tolerance: float = option(
+        2e-5, "kind = exact: a trace corner (a turn over 20 degrees, or a vertex of the drawn polyline) is passed on a "
+              "blend within this distance of it (m), at the highest speed the limits allow; 0: the tool stops there.", min=0, max=0.1)
+    travel_corner_tolerance: float = option(
+        0.002, "kind = exact: the same for the corners of approach and travel segments (pen up) (m).", min=0, max=0.1)
+    torque_fraction: float = option(
+        0.9, "kind = exact: fraction of each joint's effort limit the planned inverse-dynamics torque may use; "
+             "0: no torque limit.", min=0, max=1)
+    jerk_limit: float = option(
+        0.0, "kind = exact: joint jerk bound (rad/s^3) by smoothing the time-optimal profile; 0: none "
+             "(bang-bang acceleration).", min=0, max=1e7)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,326 @@
+"""``trajectory.kind = "exact"``: the tool on the geometric path itself, timed time-optimally along it.
+
+1. **The path** (:mod:`~sawyer_trace.trajectory.geometry`): the reachable waypoints' polyline, cut into pieces at
+   every rest (the ends, touch-down and lift-off, switches between tracing and moving, the pen's force ramps,
+   corners with ``corner_tolerance = 0``, cusps), each vertex inside a piece blended by an arc within its
+   tolerance, sampled densely along its arc length s.
+2. **The joint path q(s)**: the IK of every sample (batched Newton steps of the plan's IK problem, started from
+   and drawn towards the joint values interpolated between the waypoints' solutions, to a 0.1 µm residual),
+   joined by cubic Hermite pieces whose end slopes are the solutions' own: the pseudo-inverse of the arm's
+   Jacobian applied to the path's tangent (and orientation rate), plus the null-space part of the samples'
+   central differences. C1 in s; the tool leaves the path between samples by far less than a micrometre.
+3. **The timing s(t)** (:mod:`~sawyer_trace.trajectory.topp`): time-optimal from rest to rest on each piece
+   under each joint's velocity limit (|q′| ṡ ≤ v_max), acceleration limit (|q′ s̈ + q″ ṡ²| ≤ a_max, at both
+   ends of every interval), torque limit (MuJoCo's inverse dynamics along the path, ``a(s) s̈ + b(s) ṡ² + c(s)``
+   within ``torque_fraction`` of the effort limit, at both ends), the tool-speed cap (ṡ ≤ ``trace_speed`` on
+   trace segments, ``travel_speed`` elsewhere; s is the tool's arc length) and the pen's ramp durations (a cap
+   of length / minimum duration on those segments). The limits are aimed at :data:`LIMIT_MARGIN` of their value
+   so that the trajectory between grid points stays within them.
+4. **Jerk** (``trajectory.jerk_limit`` > 0, :mod:`~sawyer_trace.trajectory.jerk`): the optimal profile's
+   speed is lowered until the joint jerk between grid points stays within the bound.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sawyer_trace.errors import UserError
+from sawyer_trace.ik import PathIK
+from sawyer_trace.ik.batched import BatchedQP
+from sawyer_trace.ik.problem import pose_targets
+from sawyer_trace.model import Robot
+from sawyer_trace.reference import PolylineReference
+from sawyer_trace.rotations import relative_rotation_vectors
+from sawyer_trace.scenario import IKConfig, TrajectoryConfig
+from sawyer_trace.trajectory.geometry import MIN_SEGMENT, PathSamples, corner_stops, sample_piece, turning_angles
+from sawyer_trace.trajectory.jerk import limit_jerk, uniform_slowdown
+from sawyer_trace.trajectory.path import ExactTrajectory, HermitePath, hermite_coefficients
+from sawyer_trace.trajectory.spline import rest_points
+from sawyer_trace.trajectory.topp import solve
+
+LIMIT_MARGIN = 0.98
+"""The timing aims at this fraction of each joint limit (the constraints hold on the grid; between grid points
+the path's slope changes a little)."""
+DENSE_POSITION_TOLERANCE = 1e-7
+"""Position residual (m) of the dense samples' IK."""
+DENSE_ITERATIONS = 30
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What the timing is held within: ``velocity`` (n,) rad/s, ``acceleration`` (n,) rad/s², ``torque`` (n,) N·m
+    (inf: none), the tool speeds ``trace_speed`` and ``travel_speed`` m/s, ``jerk`` rad/s³ (0: none)."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    torque: np.ndarray
+    trace_speed: float
+    travel_speed: float
+    jerk: float = 0.0
+
+
+def _dense_ik(robot: Robot, ik_config: IKConfig, samples: PathSamples) -> np.ndarray:
+    """IK of every sample (K, nq): batched Newton steps from ``samples.warm``, drawn towards it."""
+    config = dataclasses.replace(ik_config, position_tolerance=DENSE_POSITION_TOLERANCE,
+                                 orientation_tolerance_deg=1e-5, compiled=False, batched=True)
+    solver = PathIK(robot, config)
+    problem, chain = solver.problem, solver.chain
+    targets, mats, directions = pose_targets(samples.position, samples.quat)
+    warm = samples.warm
+    if chain is None:
+        result = solver.solve_path_sequential(samples.position, samples.quat, warm[0])
+        if len(result.q) != len(warm):
+            raise UserError("the exact path is unreachable between two waypoints; use trajectory.kind = \"quintic\"",
+                            field="trajectory.kind")
+        return result.q
+    qp = BatchedQP(problem, chain)
+    q, converged, _, pos_err, _ = qp.newton(warm, targets[:, 4:], mats.reshape(-1, 3, 3), directions,
+                                            warm[:, problem.arm], DENSE_ITERATIONS)
+    if not converged.all():
+        k = int(np.flatnonzero(~converged)[0])
+        if pos_err[k] > 1e-5:
+            raise UserError(f"the exact path is unreachable near {np.round(samples.position[k], 4).tolist()} "
+                            f"(IK residual {pos_err[k] * 1e3:.3f} mm between two waypoints); "
+                            "use trajectory.kind = \"quintic\"", field="trajectory.kind")
+    return q
+
+
+def _slopes(robot: Robot, ik_config: IKConfig, samples: PathSamples, q: np.ndarray) -> np.ndarray:
+    """dq/ds (K, nq) at the samples: J⁺ (tangent, orientation rate) plus the null-space part of the central
+    differences of the solutions."""
+    solver = PathIK(robot, ik_config)
+    arm = solver.problem.arm
+    chain = solver.chain
+    s = samples.s
+    ds = np.diff(s)
+    fd = np.zeros_like(q)
+    fd_arm = np.diff(q[:, arm], axis=0) / ds[:, None]
+    fd[1:-1, arm] = 0.5 * (fd_arm[:-1] + fd_arm[1:])
+    fd[0, arm], fd[-1, arm] = fd_arm[0], fd_arm[-1]
+    omega_seg = relative_rotation_vectors(samples.quat) / ds[:, None]
+    omega = np.zeros((len(s), 3))
+    omega[1:-1] = 0.5 * (omega_seg[:-1] + omega_seg[1:])
+    omega[0], omega[-1] = omega_seg[0], omega_seg[-1]
+    if chain is None:
+        return fd
+    _, _, jac = chain.site(q)
+    assert jac is not None
+    pinv = np.linalg.pinv(jac)  # (K, n, 6)
+    v = np.concatenate([samples.tangent, omega], axis=1)
+    range_part = np.einsum("kij,kj->ki", pinv, v)
+    null = fd[:, arm] - np.einsum("kij,kjl,kl->ki", pinv, jac, fd[:, arm])
+    out = np.zeros_like(q)
+    out[:, arm] = range_part + null
+    return out
+
+
+class TorqueModel:
+    """τ along a path as ``a(s) s̈ + b(s) ṡ² + c(s)`` by MuJoCo's inverse dynamics on the robot's model (joint
+    damping left out: it is linear in ṡ, not of this form, and small; the margin covers it)."""
+
+    def __init__(self, model: mujoco.MjModel):
+        self.model = _undamped(model)
+        self.data = mujoco.MjData(self.model)
+
+    def coefficients(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(a, b, c) each (K, nv) for the configurations ``q`` (K, nq), slopes dq/ds and curvatures d²q/ds²."""
+        m, d = self.model, self.data
+        k = len(q)
+        out = np.empty((3, k, m.nv))
+        zero = np.zeros(m.nv)
+        for i in range(k):
+            d.qpos[:] = q[i]
+            d.qvel[:] = zero
+            d.qacc[:] = zero
+            mujoco.mj_inverse(m, d)
+            out[2, i] = d.qfrc_inverse
+            d.qacc[:] = dq[i]
+            mujoco.mj_inverse(m, d)
+            out[0, i] = d.qfrc_inverse - out[2, i]
+            d.qvel[:] = dq[i]
+            d.qacc[:] = ddq[i]
+            mujoco.mj_inverse(m, d)
+            out[1, i] = d.qfrc_inverse - out[2, i]
+        return out[0], out[1], out[2]
+
+
+def _undamped(model: mujoco.MjModel) -> mujoco.MjModel:
+    copy = model.__copy__()
+    copy.dof_damping[:] = 0.0
+    copy.dof_frictionloss[:] = 0.0
+    copy.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    return copy
+
+
+def _rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
+    """The constraint rows of every interval (see :func:`sawyer_trace.trajectory.topp.solve`)."""
+    dq0, ddq0, dq1, ddq1 = path.end_derivatives()
+    h = path.h[:, None]
+    amax = limits.acceleration[joints] * LIMIT_MARGIN
+    # accelerations at the interval's start (x_i, u_i) and end (x_i + 2Δu_i, u_i)
+    a_rows = [dq0[:, joints], dq1[:, joints] + 2.0 * h * ddq1[:, joints]]
+    b_rows = [ddq0[:, joints], ddq1[:, joints]]
+    bound = [np.broadcast_to(amax, a_rows[0].shape)] * 2
+    c_rows = [np.zeros_like(a_rows[0])] * 2
+    if torque is not None:
+        limit = limits.torque[joints] * LIMIT_MARGIN
+        finite = np.isfinite(limit)
+        if finite.any():
+            cols = joints[finite]
+            for q_end, dq, ddq, shift in ((path.q0, dq0, ddq0, False), (path.q1, dq1, ddq1, True)):
+                ta, tb, tc = torque.coefficients(q_end, dq, ddq)
+                ta, tb, tc = ta[:, cols], tb[:, cols], tc[:, cols]
+                a_rows.append(ta + (2.0 * h * tb if shift else 0.0))
+                b_rows.append(tb)
+                c_rows.append(tc)
+                bound.append(np.broadcast_to(limit[finite], ta.shape))
+    a = np.concatenate(a_rows, axis=1)
+    b = np.concatenate(b_rows, axis=1)
+    c = np.concatenate(c_rows, axis=1)
+    bnd = np.concatenate(bound, axis=1)
+    return a, b, -bnd - c, bnd - c
+
+
+def _x_max(path: HermitePath, caps: np.ndarray, limits: Limits, joints: np.ndarray) -> np.ndarray:
+    """(K,) the bound on ṡ² at every sample: the joint speeds and the tool-speed caps of its intervals."""
+    dq = path.knot_slopes()[:, joints]
+    vmax = limits.velocity[joints] * LIMIT_MARGIN
+    with np.errstate(divide="ignore"):
+        joint_cap = np.min(np.where(np.abs(dq) > 0, vmax / np.abs(dq), np.inf), axis=1)
+    tool = np.minimum(np.r_[caps, np.inf], np.r_[np.inf, caps])
+    return np.minimum(joint_cap, tool) ** 2
+
+
+def _excess(path: HermitePath, x: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray, lo: np.ndarray,
+            hi: np.ndarray, x_max: np.ndarray) -> float:
+    """The uniform slow-down factor k ≥ 1 that brings a profile back within its rows and speed bounds (a row
+    ``lo ≤ a u + b x ≤ hi`` with c folded into the bounds scales as 1/k² in its a u + b x part; bounded by the
+    worst ratio, a conservative factor)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        speed = np.where(x_max > 0, x / x_max, np.where(x > 0, np.inf, 0.0))
+    value = a * u[:, None] + b * x[:-1, None]
+    # torque rows are centred on −c (their bounds are ±τ − c): the dynamic part must fit the nearer side
+    room = np.where(value >= 0, hi, -lo)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(room > 0, np.abs(value) / room, np.where(np.abs(value) > 0, np.inf, 0.0))
+    worst = max(float(speed.max(initial=0.0)), float(ratio.max(initial=0.0)))
+    return float(np.sqrt(worst)) if np.isfinite(worst) else 1.0
+
+
+@dataclass(frozen=True)
+class PieceTiming:
+    """One piece: its :class:`HermitePath`, samples, x = ṡ² (K,), u = s̈ (K-1,)."""
+
+    path: HermitePath
+    samples: PathSamples
+    x: np.ndarray
+    u: np.ndarray
+
+
+def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: Limits,
+               torque: TorqueModel | None, joints: np.ndarray) -> PieceTiming:
+    """Dense IK, q(s) and its time-optimal timing for one piece."""
+    q = _dense_ik(robot, ik_config, samples)
+    dq = _slopes(robot, ik_config, samples, q)
+    path = HermitePath(samples.s, *hermite_coefficients(samples.s, q, dq))
+    a, b, lo, hi = _rows(path, limits, torque, joints)
+    x_max = _x_max(path, samples.cap, limits, joints)
+    x_max[0] = x_max[-1] = 0.0
+    x, u = solve(path.h, a, b, lo, hi, x_max)
+    if limits.jerk > 0:
+        x, u = limit_jerk(path, x, u, limits.jerk, joints)
+        factor = _excess(path, x, u, a, b, lo, hi, x_max)
+        if factor > 1.0:
+            x, u = uniform_slowdown(x, u, factor)
+    return PieceTiming(path=path, samples=samples, x=x, u=u)
+
+
+def exact_trajectory(robot: Robot, ik_config: IKConfig, config: TrajectoryConfig, waypoint_q: np.ndarray,
+                     position: np.ndarray, quat: np.ndarray, trace_segment: np.ndarray, limits: Limits,
+                     smooth_tolerance: float, min_durations: np.ndarray | None = None,
+                     rests: np.ndarray | None = None, kinks: np.ndarray | None = None) -> ExactTrajectory:
+    """The exact trajectory through the reachable waypoints (see the module): ``waypoint_q`` (M, nq) their IK
+    solutions, ``position`` (M, 3), ``quat`` (M, 4), ``trace_segment`` (M-1,) bool; ``min_durations`` (M-1,) s and
+    ``rests`` (M,) bool of the pen's ramps; ``kinks`` (M,) bool waypoints that are corners of the exact shape
+    (:func:`reference_kinks`) whatever their turn."""
+    waypoint_q = np.asarray(waypoint_q, dtype=float)
+    position = np.asarray(position, dtype=float)
+    m = len(position)
+    length = np.linalg.norm(np.diff(position, axis=0), axis=1)
+    # repeated points: a waypoint at its predecessor's position joins it (reached at the same time)
+    distinct = np.r_[True, length > MIN_SEGMENT]
+    kept = np.flatnonzero(distinct)
+    owner = np.cumsum(distinct) - 1
+    if len(kept) < 2:
+        raise UserError("the path has no length: nothing to move along", field="source")
+    trace = np.logical_and.reduceat(trace_segment, kept[:-1]) if len(kept) < m else trace_segment.copy()
+    seg_len = np.linalg.norm(np.diff(position[kept], axis=0), axis=1)
+    cap = np.where(trace, limits.trace_speed, limits.travel_speed)
+    stop = np.zeros(len(kept), dtype=bool)
+    stop[rest_points(trace)] = True
+    if min_durations is not None:
+        spans = np.maximum.reduceat(np.r_[np.asarray(min_durations, dtype=float), 0.0], kept)[:-1]
+        cap = np.where(spans > 0, np.minimum(cap, seg_len / np.where(spans > 0, spans, 1.0)), cap)
+    if rests is not None:
+        stop |= np.logical_or.reduceat(np.asarray(rests, dtype=bool), kept)
+    kink = np.zeros(len(kept), dtype=bool) if kinks is None else np.logical_or.reduceat(np.asarray(kinks), kept)
+    stop |= corner_stops(position[kept], trace, config.corner_tolerance, kink)
+    stop[[0, -1]] = True
+    stops = np.flatnonzero(stop)
+    arm = PathIK(robot, ik_config).problem.arm
+    torque = TorqueModel(robot.model) if config.torque_fraction > 0 else None
+    pieces = []
+    for a, b in zip(stops[:-1], stops[1:]):
+        samples = sample_piece(position[kept[a:b + 1]], quat[kept[a:b + 1]], waypoint_q[kept[a:b + 1]],
+                               trace[a:b], cap[a:b], kink[a:b + 1], config.corner_tolerance,
+                               config.travel_corner_tolerance)
+        pieces.append(time_piece(robot, ik_config, samples, limits, torque, arm))
+    return ExactTrajectory.from_pieces(pieces, waypoint_q, owner, stops, kept)
+
+
+KINK_ANGLE = math.radians(2.0)
+"""A waypoint on a vertex of the reference polyline that turns by more than this is a corner of the exact shape
+(a glyph's vertex), whatever its turn in the waypoints."""
+
+
+def reference_kinks(reference: object, position: np.ndarray) -> np.ndarray:
+    """(M,) bool: the waypoints ``position`` that lie on a vertex of a :class:`~sawyer_trace.reference.
+    PolylineReference` where it turns by more than :data:`KINK_ANGLE` (none for other references)."""
+    out = np.zeros(len(position), dtype=bool)
+    if not isinstance(reference, PolylineReference):
+        return out
+    vertices, turns = [], []
+    for line, closed in zip(reference.boundaries, reference.closed):
+        line = np.asarray(line, dtype=float)
+        if len(line) < 3:
+            continue
+        ring = np.vstack([line[-1:], line, line[:1]]) if closed else line
+        angle = turning_angles(ring)
+        if not closed:
+            angle = np.r_[0.0, angle, 0.0]
+        vertices.append(line)
+        turns.append(angle)
+    if not vertices:
+        return out
+    tree = cKDTree(np.concatenate(vertices))
+    turn = np.concatenate(turns)
+    for k, hits in enumerate(tree.query_ball_point(position, 1e-7)):  # a polyline may pass a point twice
+        out[k] = bool(hits) and float(turn[hits].max()) > KINK_ANGLE
+    return out
+
+
+def torque_limits(robot: Robot, fraction: float) -> np.ndarray:
+    """(nv,) N·m: ``fraction`` of each joint's effort limit (inf where it has none)."""
+    effort = np.asarray(robot.effort_limits, dtype=float)
+    return np.where(np.isfinite(effort) & (effort > 0), effort * fraction, np.inf) if fraction > 0 else \
+        np.full(len(effort), np.inf)
+
+
+__all__ = ["LIMIT_MARGIN", "Limits", "PieceTiming", "TorqueModel", "exact_trajectory", "time_piece",
+           "reference_kinks", "torque_limits"]
