@@ -90,8 +90,14 @@ def test_trajectory_limits_and_timing_on_coins(coins):
     sample = plan.sample(4000.0)
     assert np.all(np.abs(sample.qd) <= plan.velocity_limits)
     assert np.all(np.abs(sample.qdd) <= plan.acceleration_limits)
-    np.testing.assert_allclose(plan.trajectory.evaluate(plan.trajectory.waypoint_times).q, plan.waypoint_q,
-                               rtol=0, atol=1e-9)
+    # the default (exact) trajectory reaches each waypoint at its time: its IK solution re-solved along the exact
+    # path (within the IK's position tolerance, 0.01 mm) or, at a trace corner, the middle of its blend (within
+    # trajectory.corner_tolerance, 0.02 mm); travel corners within travel_corner_tolerance (2 mm)
+    at_waypoints = site_positions(plan.trajectory.evaluate(plan.trajectory.waypoint_times).q)
+    miss = np.linalg.norm(at_waypoints - np.asarray(plan.task_path.position)[plan.waypoint_index], axis=1)
+    trace = np.asarray(plan.task_path.kind)[plan.waypoint_index] == Kind.TRACE
+    assert miss[trace].max() <= 1e-5 + 2e-5
+    assert miss.max() <= 2e-3
     head = list(plan.joint_names).index("head_pan")
     assert np.all(sample.q[:, head] == plan.waypoint_q[0, head])
     # the tool moves at the tracing speed in the middle of a long trace (away from the rests)

@@ -143,7 +143,7 @@ def test_trajectory_mode_tracks_within_bounds(name, request):
 def test_membrane_with_matlab_chords_reproduces_the_original_example(tmp_path):
     """follow_surface = false: MATLAB's 7 x 7 samples joined by joint-space chords, which leave the surface
     by up to 18.5 cm (the figures of the release before surface following: 32.67 mm RMS, 184.79 mm max)."""
-    result, _ = _run("membrane", tmp_path, "source.membrane.follow_surface=false")
+    result, _ = _run("membrane", tmp_path, "source.membrane.follow_surface=false", "trajectory.kind=quintic")
     trace = result.summary["trace"]
     assert result.summary["ik"]["waypoints"] == 49 + 7 * 2 + 50
     assert trace["plan_rms_mm"] == pytest.approx(32.674, abs=1e-3)

@@ -42,6 +42,8 @@ ARC_STEP_ANGLE = math.radians(3.0)
 """Largest turn between samples along an arc (rad)."""
 ARC_SAMPLES = 4
 """Fewest intervals on an arc."""
+BLEND_AIM = 0.95
+"""A blend is laid out for this fraction of its tolerance (the cubic differs from the circular arc a little)."""
 MIN_SEGMENT = 1e-9
 """Segments shorter than this (m) join their neighbours (a repeated waypoint)."""
 
@@ -167,7 +169,7 @@ def sample_piece(position: np.ndarray, quat: np.ndarray, q: np.ndarray, trace: n
     tangent_len = np.zeros(w)
     for v in np.flatnonzero(corner):
         half = 0.5 * angle[v]
-        r = delta[v] * math.cos(half) / max(1.0 - math.cos(half), 1e-300)
+        r = BLEND_AIM * delta[v] * math.cos(half) / max(1.0 - math.cos(half), 1e-300)
         tangent_len[v] = min(r * math.tan(half), 0.45 * length[v - 1], 0.45 * length[v])
     ends = np.r_[0, np.flatnonzero(corner), w - 1]
     runs = []

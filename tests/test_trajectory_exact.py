@@ -1,0 +1,163 @@
+"""trajectory.kind = "exact": the tool on the path, corners, speeds and limits, checked from the plan's samples
+(plan.npz) with forward kinematics and MuJoCo's inverse dynamics, independently of the planner."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from sawyer_trace.kinematics import site_poses
+from sawyer_trace.pipeline import plan_scenario
+from sawyer_trace.plan import trace_steps, write_plan
+from sawyer_trace.reference import PolylineReference
+from sawyer_trace.scenario import load_scenario
+from sawyer_trace.trajectory import ExactTrajectory
+from sawyer_trace.trajectory.topp import interval_times, solve
+
+SCENES = ["circle", "coins", "text", "svg-logo", "membrane", "draw-circle", "draw-coins", "draw-membrane"]
+
+
+def planned(name: str, *overrides: str):
+    loaded = load_scenario(name, overrides)
+    return plan_scenario(loaded.scenario, source=loaded.source, progress=False), loaded.scenario
+
+
+def plan_error(run, sample) -> np.ndarray:
+    """Distance (m) of the planned tool point (FK of the samples) to the shape on the trace steps, as the run's
+    ``trace.plan_max_mm`` measures it (the IK's end effector; the pen: its rest tip, so only scenes without it)."""
+    plan = run.plan
+    wp = plan.waypoints()
+    target = np.minimum(np.searchsorted(wp.time, sample.t, side="right"), len(wp.time) - 1)
+    on = trace_steps(plan, wp.index[target])
+    pos, _ = site_poses(run.plan_robot.model, sample.q, run.plan_robot.ee_site)
+    ref = plan.task_path.reference
+    d = np.zeros(len(pos))
+    if isinstance(ref, PolylineReference):
+        seg = np.asarray(plan.task_path.segment)[wp.index[target]]
+        for g in np.unique(seg[on]):
+            rows = on & (seg == g)
+            d[rows] = ref.distance(pos[rows], segment=int(g))
+    else:
+        d[on] = ref.distance(pos[on])
+    return d[on]
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_every_scene_plans_exact_within_its_limits(name, tmp_path):
+    run, scenario = planned(name)
+    plan = run.plan
+    assert isinstance(plan.trajectory, ExactTrajectory)
+    write_plan(plan, tmp_path / "plan.npz")
+    data = np.load(tmp_path / "plan.npz")
+    q, qd, qdd = data["q"], data["qd"], data["qdd"]
+    robot = run.plan_robot
+    names = list(data["joint_names"])
+    assert names == list(robot.joint_names)
+    # velocities and accelerations against the URDF's and the scenario's limits, not the planner's arrays
+    vmax = np.asarray(robot.velocity_limits) * scenario.trajectory.velocity_fraction
+    assert np.all(np.abs(qd) <= vmax + 1e-12)
+    arm = [names.index(j) for j in robot.arm_joint_names]
+    assert np.abs(qdd[:, arm]).max() <= scenario.trajectory.acceleration_limit
+    # torques by MuJoCo's inverse dynamics (damping included) within the effort limits
+    model = robot.model
+    mdata = mujoco.MjData(model)
+    tau = np.empty((len(q[::5]), model.nv))
+    for k, (a, b, c) in enumerate(zip(q[::5], qd[::5], qdd[::5])):
+        mdata.qpos[:], mdata.qvel[:], mdata.qacc[:] = a, b, c
+        mujoco.mj_inverse(model, mdata)
+        tau[k] = mdata.qfrc_inverse
+    effort = np.asarray(robot.effort_limits)
+    assert np.all(np.abs(tau[:, arm]) <= effort[arm])
+    # at rest at both ends
+    np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-12)
+    if scenario.tool.kind != "pen":
+        sample = plan.sample(2000.0)
+        assert plan_error(run, sample).max() <= 5e-5
+
+
+def corner_motion(run, vertices: np.ndarray, rate: float = 20000.0):
+    """Per vertex: the smallest distance of the tool to it, its slowest speed (m/s) within 0.1 mm of it and its
+    speed at the closest point."""
+    plan = run.plan
+    sample = plan.sample(rate)
+    pos, _ = site_poses(run.plan_robot.model, sample.q, run.plan_robot.ee_site)
+    speed = np.r_[0.0, np.linalg.norm(np.diff(pos, axis=0), axis=1) * rate]
+    out = []
+    for v in vertices:
+        d = np.linalg.norm(pos - v, axis=1)
+        near = d <= 1e-4
+        out.append((float(d.min()), speed[near].min() if near.any() else None, speed[np.argmin(d)]))
+    return out, pos
+
+
+def rectangle_vertices(scenario) -> np.ndarray:
+    shape = scenario.source.shape
+    c = np.asarray(shape.centre)
+    e1, e2 = np.asarray(scenario.mapping.u_axis), np.asarray(scenario.mapping.v_axis)
+    hw, hh = shape.width / 2, shape.height / 2
+    return np.array([c + x * e1 + y * e2 for x, y in ((hw, -hh), (hw, hh), (-hw, hh))])  # the start one aside
+
+
+def test_square_stops_at_its_corners_with_zero_tolerance():
+    """It comes to rest (below 1 mm/s) within 0.1 mm of each vertex: on the vertex itself. (Below 1 mm/s all
+    through the last 0.1 mm would need a braking of 5 mm/s², not what a time-optimal stop does.)"""
+    run, scenario = planned("circle", "source.kind=rectangle", "trajectory.corner_tolerance=0")
+    motion, _ = corner_motion(run, rectangle_vertices(scenario))
+    for closest, near_speed, _ in motion:
+        assert closest <= 1e-6  # it passes the vertex itself
+        assert near_speed is not None and near_speed < 1e-3
+    assert "3 corner(s), slowest at 0.0 mm/s" in run.plan.summary()
+
+
+def test_square_blends_its_corners_within_the_tolerance_without_stopping():
+    run, scenario = planned("circle", "source.kind=rectangle", "trajectory.corner_tolerance=0.0002")
+    motion, pos = corner_motion(run, rectangle_vertices(scenario))
+    for closest, _, speed_there in motion:
+        assert closest <= 2e-4
+        assert speed_there > 5e-3  # does not stop: it passes at several mm/s
+    # the planned path stays within 0.2 mm of the square's sides
+    sample = run.plan.sample(2000.0)
+    assert plan_error(run, sample).max() <= 2e-4 + 1e-6
+
+
+def test_straight_side_runs_at_trace_speed_with_loose_limits():
+    run, scenario = planned("circle", "source.kind=rectangle", "source.shape.width=0.2",
+                            "trajectory.acceleration_limit=50", "trajectory.trace_speed=0.05")
+    traj = run.plan.trajectory
+    assert isinstance(traj, ExactTrajectory)
+    sample = run.plan.sample(1000.0)
+    pos, _ = site_poses(run.plan_robot.model, sample.q, run.plan_robot.ee_site)
+    speed = np.linalg.norm(np.diff(pos, axis=0), axis=1) * 1000.0
+    # the middle of the first long side (0.2 m along u from the start corner): at trace_speed within 1 %
+    start = rectangle_vertices(scenario)[0] - 0.2 * np.asarray(scenario.mapping.u_axis)
+    rel = pos[1:] - start
+    along = rel @ np.asarray(scenario.mapping.u_axis)
+    across = np.linalg.norm(rel - along[:, None] * np.asarray(scenario.mapping.u_axis), axis=1)
+    middle = (along > 0.05) & (along < 0.15) & (across < 1e-4)
+    assert middle.sum() > 1000
+    np.testing.assert_allclose(speed[middle], 0.05, rtol=0.01)
+
+
+def test_binding_joint_is_at_its_limit_on_the_optimal_profile():
+    """A trace speed no joint can follow: the fastest joint runs at its limit (the planner's 98 % aim) where the
+    tool moves, and the tool is slower than asked."""
+    run, _ = planned("circle", "trajectory.trace_speed=1.0", "trajectory.velocity_fraction=0.05")
+    plan = run.plan
+    sample = plan.sample(1000.0)
+    ratio = (np.abs(sample.qd) / plan.velocity_limits).max(axis=1)
+    assert ratio.max() <= 1.0
+    assert np.percentile(ratio, 50) >= 0.97  # most of the time some joint is at its limit
+
+
+def test_topp_double_integrator_is_bang_bang():
+    """A path s ∈ [0, L] with |s̈| ≤ a only: the optimum accelerates at a to the middle and brakes, T = 2√(L/a)."""
+    n, length, a_max = 400, 1.0, 2.0
+    delta = np.full(n, length / n)
+    a = np.ones((n, 1))
+    b = np.zeros((n, 1))
+    x, u = solve(delta, a, b, np.full((n, 1), -a_max), np.full((n, 1), a_max), np.full(n + 1, 1e9))
+    assert x[0] == 0 and x[-1] == 0
+    assert interval_times(delta, x).sum() == pytest.approx(2 * np.sqrt(length / a_max), rel=1e-9)
+    np.testing.assert_allclose(u[: n // 2], a_max)
+    np.testing.assert_allclose(u[n // 2:], -a_max)
