@@ -167,7 +167,7 @@ class Simulation:
             controls = np.zeros((count, self.model.nu))
         elif self.plant.law == "feedforward_pd":
             if self.control.feedforward:
-                tau_ff = self.feedforward(reference, t, self.nq)
+                tau_ff = self.feedforward(reference, t, self.nq, qdd=qdd_ref)
                 controls = feedforward_controls(self.plant, q_ref, qd_ref, qdd_ref, tau_ff)
             else:  # PD alone: no inverse dynamics, no acceleration feed-forward
                 controls = np.zeros((count, self.model.nu))

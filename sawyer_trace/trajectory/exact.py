@@ -39,10 +39,10 @@ from sawyer_trace.reference import PolylineReference
 from sawyer_trace.rotations import relative_rotation_vectors
 from sawyer_trace.scenario import IKConfig, TrajectoryConfig
 from sawyer_trace.trajectory.geometry import MIN_SEGMENT, PathSamples, corner_stops, sample_piece, turning_angles
-from sawyer_trace.trajectory.jerk import limit_jerk, uniform_slowdown
+from sawyer_trace.trajectory.jerk import TIME_STEP, sliding_min, smooth_profile, uniform_slowdown, window
 from sawyer_trace.trajectory.path import ExactTrajectory, HermitePath, hermite_coefficients
 from sawyer_trace.trajectory.spline import rest_points
-from sawyer_trace.trajectory.topp import solve
+from sawyer_trace.trajectory.topp import solve, static_bounds
 
 LIMIT_MARGIN = 0.98
 """The timing aims at this fraction of each joint limit (the constraints hold on the grid; between grid points
@@ -50,6 +50,8 @@ the path's slope changes a little)."""
 DENSE_POSITION_TOLERANCE = 1e-7
 """Position residual (m) of the dense samples' IK."""
 DENSE_ITERATIONS = 30
+JERK_ROUNDS = 6
+"""Rounds of lowering the bounds where the smoothed profile breaks a limit (then a uniform slow-down)."""
 
 
 @dataclass(frozen=True)
@@ -158,7 +160,7 @@ def _undamped(model: mujoco.MjModel) -> mujoco.MjModel:
     return copy
 
 
-def _rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
+def constraint_rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
     """The constraint rows of every interval (see :func:`sawyer_trace.trajectory.topp.solve`)."""
     dq0, ddq0, dq1, ddq1 = path.end_derivatives()
     h = path.h[:, None]
@@ -187,7 +189,7 @@ def _rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints:
     return a, b, -bnd - c, bnd - c
 
 
-def _x_max(path: HermitePath, caps: np.ndarray, limits: Limits, joints: np.ndarray) -> np.ndarray:
+def speed_bounds(path: HermitePath, caps: np.ndarray, limits: Limits, joints: np.ndarray) -> np.ndarray:
     """(K,) the bound on ṡ² at every sample: the joint speeds and the tool-speed caps of its intervals."""
     dq = path.knot_slopes()[:, joints]
     vmax = limits.velocity[joints] * LIMIT_MARGIN
@@ -195,6 +197,17 @@ def _x_max(path: HermitePath, caps: np.ndarray, limits: Limits, joints: np.ndarr
         joint_cap = np.min(np.where(np.abs(dq) > 0, vmax / np.abs(dq), np.inf), axis=1)
     tool = np.minimum(np.r_[caps, np.inf], np.r_[np.inf, caps])
     return np.minimum(joint_cap, tool) ** 2
+
+
+def _excess_per_knot(x: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                     x_max: np.ndarray) -> np.ndarray:
+    """(K,) per knot the worst ratio of a speed bound or of an adjacent interval's row to its limit."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        speed = np.where(x_max > 0, x / x_max, np.where(x > 0, np.inf, 0.0))
+        value = a * u[:, None] + b * x[:-1, None]
+        room = np.where(value >= 0, hi, -lo)
+        rows = np.where(room > 0, np.abs(value) / room, np.where(np.abs(value) > 0, np.inf, 0.0)).max(axis=1)
+    return np.maximum(speed, np.maximum(np.r_[rows, 0.0], np.r_[0.0, rows]))
 
 
 def _excess(path: HermitePath, x: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray, lo: np.ndarray,
@@ -221,6 +234,8 @@ class PieceTiming:
     samples: PathSamples
     x: np.ndarray
     u: np.ndarray
+    #: with a jerk bound: the smoothed profile on a fine time grid (t, s, ṡ), which the trajectory follows
+    table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: Limits,
@@ -229,16 +244,33 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
     q = _dense_ik(robot, ik_config, samples)
     dq = _slopes(robot, ik_config, samples, q)
     path = HermitePath(samples.s, *hermite_coefficients(samples.s, q, dq))
-    a, b, lo, hi = _rows(path, limits, torque, joints)
-    x_max = _x_max(path, samples.cap, limits, joints)
+    a, b, lo, hi = constraint_rows(path, limits, torque, joints)
+    free = speed_bounds(path, samples.cap, limits, joints)
+    x_max = free.copy()
     x_max[0] = x_max[-1] = 0.0
     x, u = solve(path.h, a, b, lo, hi, x_max)
+    table = None
     if limits.jerk > 0:
-        x, u = limit_jerk(path, x, u, limits.jerk, joints)
-        factor = _excess(path, x, u, a, b, lo, hi, x_max)
-        if factor > 1.0:
-            x, u = uniform_slowdown(x, u, factor)
-    return PieceTiming(path=path, samples=samples, x=x, u=u)
+        width = window(path, x, u, limits.jerk, joints)
+        if width > TIME_STEP:
+            # the optimum again under the bounds eroded by the window's reach, then averaged over the window
+            static = static_bounds(a, b, lo, hi)
+            knot_bound = np.minimum(free, np.minimum(np.r_[static, np.inf], np.r_[np.inf, static]))
+            reach = 0.5 * width * float(np.sqrt(x.max()))
+            for _ in range(JERK_ROUNDS):
+                eroded = sliding_min(path.s, knot_bound, reach)
+                eroded[0] = eroded[-1] = 0.0
+                x, u = solve(path.h, a, b, lo, hi, eroded)
+                x, u, table = smooth_profile(path, x, u, width)
+                ratio = _excess_per_knot(x, u, a, b, lo, hi, x_max)
+                if ratio.max() <= 1.0:
+                    break
+                # where the smoothed profile breaks a limit, lower the bound there (x scales as 1/k²)
+                knot_bound = np.where(ratio > 1.0, knot_bound / (1.1 * ratio), knot_bound)
+            factor = _excess(path, x, u, a, b, lo, hi, x_max)
+            if factor > 1.0:
+                x, u, table = uniform_slowdown(x, u, table, factor)
+    return PieceTiming(path=path, samples=samples, x=x, u=u, table=table)
 
 
 def exact_trajectory(robot: Robot, ik_config: IKConfig, config: TrajectoryConfig, waypoint_q: np.ndarray,
@@ -322,5 +354,5 @@ def torque_limits(robot: Robot, fraction: float) -> np.ndarray:
         np.full(len(effort), np.inf)
 
 
-__all__ = ["LIMIT_MARGIN", "Limits", "PieceTiming", "TorqueModel", "exact_trajectory", "time_piece",
-           "reference_kinks", "torque_limits"]
+__all__ = ["LIMIT_MARGIN", "Limits", "PieceTiming", "TorqueModel", "constraint_rows", "exact_trajectory",
+           "reference_kinks", "speed_bounds", "time_piece", "torque_limits"]

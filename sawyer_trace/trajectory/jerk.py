@@ -28,15 +28,41 @@ def joint_accelerations(path, x: np.ndarray, u: np.ndarray, joints: np.ndarray) 
     return dq0[:, joints] * u[:, None] + ddq0[:, joints] * x[:-1, None]
 
 
-def limit_jerk(path, x: np.ndarray, u: np.ndarray, jerk: float, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The profile (x = ṡ², u = s̈) of one piece (rest to rest) smoothed to the jerk bound (see the module)."""
-    h = path.h
+def window(path, x: np.ndarray, u: np.ndarray, jerk: float, joints: np.ndarray) -> float:
+    """The smoothing window (s) for a jerk bound: the largest jump of a joint acceleration (between neighbouring
+    intervals, and from and to rest) divided by the bound."""
     acc = joint_accelerations(path, x, u, joints)
     jump = float(np.abs(np.diff(acc, axis=0)).max()) if len(acc) > 1 else 0.0
-    jump = max(jump, float(np.abs(acc[0]).max()), float(np.abs(acc[-1]).max()))  # from and to rest
-    width = jump / jerk
-    if width <= TIME_STEP:
-        return x, u
+    jump = max(jump, float(np.abs(acc[0]).max()), float(np.abs(acc[-1]).max()))
+    return jump / jerk
+
+
+def sliding_min(s: np.ndarray, values: np.ndarray, reach: float) -> np.ndarray:
+    """(K,) the least of ``values`` (K,) over the knots within ``reach`` of each knot ``s`` (increasing): a
+    sparse table of minima over power-of-two spans, two lookups per knot."""
+    lo = np.searchsorted(s, s - reach, side="left")
+    hi = np.searchsorted(s, s + reach, side="right")  # exclusive
+    table = [values]
+    span = 1
+    while 2 * span <= len(values):
+        prev = table[-1]
+        table.append(np.minimum(prev[:-span], prev[span:]))
+        span *= 2
+    length = hi - lo
+    level = np.floor(np.log2(np.maximum(length, 1))).astype(int)
+    out = np.empty_like(values)
+    for k in np.unique(level):
+        rows = level == k
+        width = 1 << k
+        out[rows] = np.minimum(table[k][lo[rows]], table[k][hi[rows] - width])
+    return out
+
+
+def smooth_profile(path, x: np.ndarray, u: np.ndarray, width: float):
+    """The profile (x = ṡ², u = s̈ at the knots) of one piece (rest to rest) with ṡ(t) averaged over ``width``
+    seconds (see the module), and its table on a time grid of :data:`TIME_STEP`: (t, s from the piece's start,
+    ṡ), which the trajectory interpolates (the knots alone are too far apart in time for a smooth s̈)."""
+    h = path.h
     dt = interval_times(h, x)
     knot_t = np.r_[0.0, np.cumsum(dt)]
     total = knot_t[-1]
@@ -55,10 +81,10 @@ def limit_jerk(path, x: np.ndarray, u: np.ndarray, jerk: float, joints: np.ndarr
     v_knot[0] = v_knot[-1] = 0.0
     x_new = v_knot ** 2
     u_new = (x_new[1:] - x_new[:-1]) / (2.0 * h)
-    return x_new, u_new
+    return x_new, u_new, (t_smooth, s_grid, smooth)
 
 
-def uniform_slowdown(x: np.ndarray, u: np.ndarray, factor: float) -> tuple[np.ndarray, np.ndarray]:
-    """The profile run ``factor`` (≥ 1) times slower: ṡ / k, s̈ / k²."""
+def uniform_slowdown(x: np.ndarray, u: np.ndarray, table, factor: float):
+    """The profile (and its table) run ``factor`` (≥ 1) times slower: t·k, ṡ / k, s̈ / k²."""
     k2 = factor * factor
-    return x / k2, u / k2
+    return x / k2, u / k2, (table[0] * factor, table[1], table[2] / factor)

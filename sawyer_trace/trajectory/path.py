@@ -102,9 +102,13 @@ class ExactTrajectory(JointTrajectory):
         self.trace = intervals["trace"]
         self.blend = intervals["blend"]
         self.cap = intervals["cap"]
+        self.s0 = intervals["s0"]
+        self.table = intervals["table"]
         self.corner_speeds = figures["corner_speeds"]
         self._duration = float(figures["duration"])
         self.piece_count = int(figures["pieces"])
+        #: the timed pieces (:class:`~sawyer_trace.trajectory.exact.PieceTiming`) it was joined from
+        self.timed_pieces: list[Any] = []
 
     @property
     def duration(self) -> float:
@@ -118,20 +122,33 @@ class ExactTrajectory(JointTrajectory):
         """ṡ at the start of every interval (m/s: the tool's speed)."""
         return self.sd0
 
+    def path_parameter(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """s (from the start of the whole path), ṡ and s̈ at times ``t`` (clipped to [0, duration]): the cubic
+        Hermite of (s, ṡ) between the table's times (exact where s̈ is constant between them)."""
+        tt, ts, tv = self.table
+        j = np.clip(np.searchsorted(tt, t, side="right") - 1, 0, len(tt) - 2)
+        span = tt[j + 1] - tt[j]
+        r = (t - tt[j]) / span
+        s0, s1, v0, v1 = ts[j], ts[j + 1], tv[j] * span, tv[j + 1] * span
+        r2, r3 = r * r, r * r * r
+        s = (2 * r3 - 3 * r2 + 1) * s0 + (r3 - 2 * r2 + r) * v0 + (-2 * r3 + 3 * r2) * s1 + (r3 - r2) * v1
+        sd = ((6 * r2 - 6 * r) * s0 + (3 * r2 - 4 * r + 1) * v0 + (-6 * r2 + 6 * r) * s1 + (3 * r2 - 2 * r) * v1) / span
+        sdd = ((12 * r - 6) * s0 + (6 * r - 4) * v0 + (-12 * r + 6) * s1 + (6 * r - 2) * v1) / (span * span)
+        return s, np.maximum(sd, 0.0), sdd
+
     def evaluate(self, t: float | np.ndarray) -> TrajectorySample:
         t_in = np.asarray(t, dtype=float)
         flat = np.clip(t_in.ravel(), 0.0, self.duration)
-        i = np.clip(np.searchsorted(self.t0, flat, side="right") - 1, 0, len(self.t0) - 1)
-        tau = flat - self.t0[i]
-        sd0, u, h = self.sd0[i], self.u[i], self.h[i]
-        sigma = np.clip(sd0 * tau + 0.5 * u * tau * tau, 0.0, h)[:, None]
-        sd = np.maximum(sd0 + u * tau, 0.0)[:, None]
+        s, sd, sdd = self.path_parameter(flat)
+        i = np.clip(np.searchsorted(self.s0, s, side="right") - 1, 0, len(self.s0) - 1)
+        sigma = np.clip(s - self.s0[i], 0.0, self.h[i])[:, None]
+        sd, sdd = sd[:, None], sdd[:, None]
         c0, c1, c2, c3 = self.coef[0][i], self.coef[1][i], self.coef[2][i], self.coef[3][i]
         q = c0 + sigma * (c1 + sigma * (c2 + sigma * c3))
         dq = c1 + sigma * (2.0 * c2 + 3.0 * sigma * c3)
         ddq = 2.0 * c2 + 6.0 * sigma * c3
         qd = dq * sd
-        qdd = ddq * sd * sd + dq * u[:, None]
+        qdd = ddq * sd * sd + dq * sdd
         outside = (t_in.ravel() <= 0.0) | (t_in.ravel() >= self.duration)
         qd[outside] = 0.0
         qdd[outside] = 0.0
@@ -165,13 +182,27 @@ class ExactTrajectory(JointTrajectory):
         ``kept`` (their rests at ``stops``, indices into ``kept``); ``owner`` (M,) the kept waypoint each waypoint
         is reached with."""
         t_start = 0.0
-        cols: dict[str, list] = {k: [] for k in ("t0", "sd0", "u", "h", "trace", "blend", "cap")}
+        cols: dict[str, list] = {k: [] for k in ("t0", "sd0", "u", "h", "trace", "blend", "cap", "s0")}
         coef: list[list[np.ndarray]] = [[], [], [], []]
         kept_times = np.zeros(len(kept))
         corner_speeds: list[float] = []
+        table: list[list[np.ndarray]] = [[], [], []]
+        s_start = 0.0
         for p, (piece, a) in enumerate(zip(pieces, stops[:-1])):
-            dt = interval_times(piece.path.h, piece.x)
-            knot_t = t_start + np.r_[0.0, np.cumsum(dt)]
+            s_rel = piece.path.s - piece.path.s[0]
+            if piece.table is None:  # constant s̈ on each interval: its knots are the table (exact, s quadratic)
+                dt = interval_times(piece.path.h, piece.x)
+                knot_t = t_start + np.r_[0.0, np.cumsum(dt)]
+                tab = (knot_t - t_start, s_rel, np.sqrt(np.maximum(piece.x, 0.0)))
+            else:
+                tab = piece.table
+                knot_t = t_start + np.interp(s_rel, tab[1], tab[0])
+            first = 0 if p == 0 else 1  # the previous piece ended in this state, at rest
+            table[0].append(tab[0][first:] + t_start)
+            table[1].append(tab[1][first:] + s_start)
+            table[2].append(tab[2][first:])
+            cols["s0"].append(piece.path.s[:-1] - piece.path.s[0] + s_start)
+            s_start += float(s_rel[-1])
             cols["t0"].append(knot_t[:-1])
             cols["sd0"].append(np.sqrt(np.maximum(piece.x[:-1], 0.0)))
             cols["u"].append(piece.u)
@@ -187,11 +218,14 @@ class ExactTrajectory(JointTrajectory):
             # a stop inside the path on trace segments on both sides is a corner passed at rest
             if p > 0 and piece.samples.trace[:1].all() and pieces[p - 1].samples.trace[-1:].all():
                 corner_speeds.append(0.0)
-            t_start = float(knot_t[-1])
+            t_start = float(table[0][-1][-1])
         intervals = {k: np.concatenate(v) for k, v in cols.items()}
+        intervals["table"] = np.stack([np.concatenate(c) for c in table])
         intervals["coef"] = np.stack([np.concatenate(c) for c in coef])
         figures = {"corner_speeds": corner_speeds, "duration": t_start, "pieces": len(pieces)}
-        return cls(waypoint_q, kept_times[owner], kept[stops], intervals, figures)
+        out = cls(waypoint_q, kept_times[owner], kept[stops], intervals, figures)
+        out.timed_pieces = list(pieces)
+        return out
 
 
 __all__ = ["ExactTrajectory", "HermitePath", "PlanFigures", "hermite_coefficients"]

@@ -53,15 +53,29 @@ def _u_bounds(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     return al, beta, au, beta.copy(), x_lo.max(axis=1), x_hi.min(axis=1)
 
 
+_PAIR_BLOCK = 2048
+
+
 def _pair_bounds(al, bl, au, bu) -> tuple[np.ndarray, np.ndarray]:
-    """x-range where every lower line αl + βl x lies at or below every upper line αu + βu x: (N,) lo, hi."""
-    d = bl[:, :, None] - bu[:, None, :]  # (βl − βu) x ≤ αu − αl
-    rhs = au[:, None, :] - al[:, :, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = rhs / d
-    hi = np.where(d > 0, ratio, _BIG).reshape(len(d), -1).min(axis=1)
-    lo = np.where(d < 0, ratio, -_BIG).reshape(len(d), -1).max(axis=1)
+    """x-range where every lower line αl + βl x lies at or below every upper line αu + βu x: (N,) lo, hi
+    (in blocks of intervals, to bound the memory of the N × R × R pairs)."""
+    n = len(al)
+    lo, hi = np.empty(n), np.empty(n)
+    for k in range(0, n, _PAIR_BLOCK):
+        sl = slice(k, k + _PAIR_BLOCK)
+        d = bl[sl, :, None] - bu[sl, None, :]  # (βl − βu) x ≤ αu − αl
+        rhs = au[sl, None, :] - al[sl, :, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = rhs / d
+        hi[sl] = np.where(d > 0, ratio, _BIG).reshape(len(d), -1).min(axis=1)
+        lo[sl] = np.where(d < 0, ratio, -_BIG).reshape(len(d), -1).max(axis=1)
     return lo, hi
+
+
+def static_bounds(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N,) the largest x = ṡ² at which interval i's rows admit some u at all (whatever the neighbours)."""
+    al, bl, au, bu, _, xr_hi = _u_bounds(a, b, lo, hi)
+    return np.minimum(_pair_bounds(al, bl, au, bu)[1], xr_hi)
 
 
 def solve(delta: np.ndarray, a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray,
