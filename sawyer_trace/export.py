@@ -31,7 +31,9 @@ Formats
 
 Checks before writing (:func:`check_trajectory`), over every sample of the plan: joint
 ranges and velocity limits of the URDF, the acceleration limit (the scenario's, from the
-run folder's ``scenario.toml``, or ``--acceleration-limit``), and self-collision: MuJoCo
+run folder's ``scenario.toml``, or ``--acceleration-limit``), the effort limits (MuJoCo's inverse dynamics of
+the robot, without the tool, every 10 ms: the exact trajectory is planned within ``trajectory.torque_fraction`` of
+them), and self-collision: MuJoCo
 contacts with penetration between two bodies of the robot (pairs the model excludes, such
 as neighbouring links, do not count; the floor is not part of the robot) at the plan's
 configurations every 10 ms. The first violation in time is a one-line UserError (exit 2);
@@ -223,8 +225,8 @@ def plan_robot(plan: PlanSamples):
 
 
 def check_trajectory(plan: PlanSamples, acceleration_limit: float, robot=None) -> None:
-    """Raise a one-line UserError naming the first (in time) sample over a joint, velocity or acceleration
-    limit, or in self-collision (module docstring). ``robot`` defaults to :func:`plan_robot`."""
+    """Raise a one-line UserError naming the first (in time) sample over a joint, velocity, acceleration or
+    effort limit, or in self-collision (module docstring). ``robot`` defaults to :func:`plan_robot`."""
     if robot is None:
         robot = plan_robot(plan)
     names = list(robot.joint_names)
@@ -251,12 +253,59 @@ def check_trajectory(plan: PlanSamples, acceleration_limit: float, robot=None) -
         k, j = hit
         problems.append((k, (f"{joints[j]} accelerates at {abs(qdd[k, j]):.4f} rad/s^2, over the acceleration "
                              f"limit {acceleration_limit:g} rad/s^2")))
+    torque = first_torque_excess(robot, plan, limit_index=min(p[0] for p in problems) if problems else None)
+    if torque:
+        problems.append(torque)
     collision = first_self_collision(robot, plan, limit_index=min(p[0] for p in problems) if problems else None)
     if collision:
         problems.append(collision)
     if problems:
         k, message = min(problems, key=lambda p: p[0])
         raise UserError(f"refused: at t = {plan.t[k]:.3f} s {message}; nothing written", file=plan.file)
+
+
+def _check_indices(plan: PlanSamples, limit_index: int | None) -> np.ndarray:
+    """The samples checked every :data:`COLLISION_INTERVAL` s (and the last), up to ``limit_index``."""
+    step = max(1, int(round(COLLISION_INTERVAL * plan.rate)))
+    indices = np.arange(0, len(plan.t), step)
+    if indices[-1] != len(plan.t) - 1:
+        indices = np.r_[indices, len(plan.t) - 1]
+    return indices if limit_index is None else indices[indices <= limit_index]
+
+
+def first_torque_excess(robot, plan: PlanSamples, limit_index: int | None = None) -> tuple[int, str] | None:
+    """The first plan sample (every :data:`COLLISION_INTERVAL` s, up to ``limit_index``) where MuJoCo's inverse
+    dynamics of the robot (its joint damping and armature; no tool, no contact) asks a joint for more than its
+    effort limit, as ``(index, message)``; None if there is none."""
+    model = robot.model.__copy__()  # free of contacts and constraints: the torque the motion itself needs
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    data = mujoco.MjData(model)
+    names = list(robot.joint_names)
+    effort = np.asarray(robot.effort_limits, dtype=float)
+    joints = [n for n in names if n in plan.joint_names]
+    plan_cols = [plan.joint_names.index(n) for n in joints]
+    ids = [model.joint(n).id for n in joints]
+    qadr, dadr = model.jnt_qposadr[ids], model.jnt_dofadr[ids]
+    limit = effort[[names.index(n) for n in joints]]
+    checked = np.isfinite(limit) & (limit > 0)
+    if not checked.any():
+        return None
+    full = np.array(robot.neutral_q, dtype=float)
+    for k in _check_indices(plan, limit_index):
+        full[qadr] = plan.q[k, plan_cols]
+        data.qpos[:] = full
+        data.qvel[:] = 0.0
+        data.qacc[:] = 0.0
+        data.qvel[dadr] = plan.qd[k, plan_cols]
+        data.qacc[dadr] = plan.qdd[k, plan_cols]
+        mujoco.mj_inverse(model, data)
+        tau = np.abs(data.qfrc_inverse[dadr])
+        over = checked & (tau > limit * (1 + _LIMIT_SLACK))
+        if over.any():
+            j = int(np.flatnonzero(over)[0])
+            return int(k), (f"{joints[j]} needs {tau[j]:.2f} N*m (inverse dynamics), over its effort limit "
+                            f"{limit[j]:g} N*m")
+    return None
 
 
 def first_self_collision(robot, plan: PlanSamples, limit_index: int | None = None) -> tuple[int, str] | None:
@@ -268,13 +317,7 @@ def first_self_collision(robot, plan: PlanSamples, limit_index: int | None = Non
     full = np.array(robot.neutral_q, dtype=float)
     plan_cols = [plan.joint_names.index(n) for n in names if n in plan.joint_names]
     robot_cols = [names.index(n) for n in names if n in plan.joint_names]
-    step = max(1, int(round(COLLISION_INTERVAL * plan.rate)))
-    indices = np.arange(0, len(plan.t), step)
-    if indices[-1] != len(plan.t) - 1:
-        indices = np.r_[indices, len(plan.t) - 1]
-    if limit_index is not None:
-        indices = indices[indices <= limit_index]
-    for k in indices:
+    for k in _check_indices(plan, limit_index):
         full[robot_cols] = plan.q[k, plan_cols]
         data.qpos[:] = full
         mujoco.mj_kinematics(model, data)

@@ -157,6 +157,19 @@ def test_acceleration_limit_of_the_run_and_joint_range(tmp_path, robot, plan_fil
     assert "right_j0" in err and "outside its range" in err and "t = 0.000 s" in err
 
 
+def test_over_the_effort_limit_is_refused(tmp_path, robot, capsys):
+    """At rest in the neutral pose but asked for 200 rad/s² on right_j1 (within --acceleration-limit): the
+    inverse dynamics needs far more than its 80 N·m; at 0 rad/s² only gravity, which it holds."""
+    t = np.arange(21) / RATE
+    q = np.tile(robot.neutral_q, (len(t), 1))
+    qdd = np.zeros_like(q)
+    qdd[10:, list(robot.joint_names).index("right_j1")] = 200.0
+    plan = write_plan_file(tmp_path / "push.npz", robot, q, np.zeros_like(q), qdd, t, 0.02)
+    err = _refused(capsys, str(plan), "--format", "csv", "-o", str(tmp_path / "d.csv"), "--acceleration-limit",
+                   "1000")
+    assert "right_j1" in err and "effort limit 80" in err and "t = 0.010 s" in err
+
+
 def test_self_collision_is_refused(tmp_path, robot, capsys):
     import mujoco
 

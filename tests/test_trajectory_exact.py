@@ -142,7 +142,8 @@ def test_straight_side_runs_at_trace_speed_with_loose_limits():
 def test_binding_joint_is_at_its_limit_on_the_optimal_profile():
     """A trace speed no joint can follow: the fastest joint runs at its limit (the planner's 98 % aim) where the
     tool moves, and the tool is slower than asked."""
-    run, _ = planned("circle", "trajectory.trace_speed=1.0", "trajectory.velocity_fraction=0.05")
+    run, _ = planned("circle", "trajectory.trace_speed=1.0", "trajectory.velocity_fraction=0.05",
+                     "trajectory.jerk_limit=0")
     plan = run.plan
     sample = plan.sample(1000.0)
     ratio = (np.abs(sample.qd) / plan.velocity_limits).max(axis=1)
@@ -161,3 +162,18 @@ def test_topp_double_integrator_is_bang_bang():
     assert interval_times(delta, x).sum() == pytest.approx(2 * np.sqrt(length / a_max), rel=1e-9)
     np.testing.assert_allclose(u[: n // 2], a_max)
     np.testing.assert_allclose(u[n // 2:], -a_max)
+
+
+@pytest.mark.slow
+def test_text_is_drawn_within_a_tenth_of_a_millimetre(tmp_path):
+    """The glyphs' corners under the closed loop: the planned path within 0.05 mm of the strokes (the spline
+    timing: 0.44 mm), the executed one within 0.1 mm, every waypoint's planned time kept."""
+    from sawyer_trace.runner import run_scenario  # noqa: PLC0415 (the test's own import, not the package's)
+
+    loaded = load_scenario("text", ["output.mcap=false", "output.video=false", "output.plots=false"])
+    result = run_scenario(loaded, tmp_path / "text", progress=False)
+    s = result.summary
+    assert s["ok"], s["reason"]
+    assert s["trace"]["plan_max_mm"] <= 0.05
+    assert s["trace"]["max_mm"] <= 0.1
+    assert s["torque"]["saturated_steps"] == 0

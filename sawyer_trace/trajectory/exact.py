@@ -263,12 +263,13 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
                 x, u = solve(path.h, a, b, lo, hi, eroded)
                 x, u, table = smooth_profile(path, x, u, width)
                 ratio = _excess_per_knot(x, u, a, b, lo, hi, x_max)
-                if ratio.max() <= 1.0:
+                over = ratio > 1.0 + 1e-9  # (a profile at its bound is at it to rounding)
+                if not over.any():
                     break
                 # where the smoothed profile breaks a limit, lower the bound there (x scales as 1/k²)
-                knot_bound = np.where(ratio > 1.0, knot_bound / (1.1 * ratio), knot_bound)
+                knot_bound = np.where(over, knot_bound / (1.1 * ratio), knot_bound)
             factor = _excess(path, x, u, a, b, lo, hi, x_max)
-            if factor > 1.0:
+            if factor > 1.0 + 1e-9:
                 x, u, table = uniform_slowdown(x, u, table, factor)
     return PieceTiming(path=path, samples=samples, x=x, u=u, table=table)
 
