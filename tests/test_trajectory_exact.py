@@ -177,3 +177,29 @@ def test_text_is_drawn_within_a_tenth_of_a_millimetre(tmp_path):
     assert s["trace"]["plan_max_mm"] <= 0.05
     assert s["trace"]["max_mm"] <= 0.1
     assert s["torque"]["saturated_steps"] == 0
+
+
+def test_sliding_min_against_brute_force():
+    from sawyer_trace.trajectory.jerk import sliding_min  # noqa: PLC0415
+
+    rng = np.random.default_rng(3)
+    s = np.cumsum(rng.uniform(0.0001, 0.003, 500))
+    values = rng.uniform(0, 1, 500)
+    reach = 0.004
+    brute = np.array([values[np.abs(s - x) <= reach].min() for x in s])
+    np.testing.assert_array_equal(sliding_min(s, values, reach), brute)
+
+
+def test_jerk_bound_costs_time_and_keeps_the_limits(tmp_path):
+    """With the bound the profile is smoother (the 99th percentile of its joint jerk between 1 ms samples far
+    lower: the corner blends, 0.05 mm across, keep some steep steps), a little longer, and within the limits."""
+    free, _ = planned("text", "trajectory.jerk_limit=0")
+    bound, scenario = planned("text")
+    assert scenario.trajectory.jerk_limit > 0
+    a, b = free.plan.sample(1000.0), bound.plan.sample(1000.0)
+    assert free.plan.trajectory.duration < bound.plan.trajectory.duration < 1.2 * free.plan.trajectory.duration
+    jerk_free = np.percentile(np.abs(np.diff(a.qdd, axis=0)).max(axis=1), 99) * 1000.0
+    jerk_bound = np.percentile(np.abs(np.diff(b.qdd, axis=0)).max(axis=1), 99) * 1000.0
+    assert jerk_bound < 0.25 * jerk_free
+    assert np.all(np.abs(b.qd) <= bound.plan.velocity_limits)
+    assert np.all(np.abs(b.qdd) <= bound.plan.acceleration_limits)
