@@ -126,5 +126,5 @@ def plan_scenario(scenario: Scenario, robot: Robot | None = None, *, source: str
     path = plan_task_path(scenario, robot, source=source)
     assert path.plan_robot is not None
     plan = plan_path(path.plan_robot, path.planned_path, scenario.ik, scenario.trajectory, progress=progress,
-                     source=source, tolerance=scenario.source.tolerance)
+                     source=source)
     return PlannedRun(path=path, plan=plan)

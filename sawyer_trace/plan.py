@@ -175,12 +175,11 @@ def start_configuration(robot: Robot, ik_config: IKConfig) -> np.ndarray:
 
 def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(),
               trajectory_config: TrajectoryConfig = TrajectoryConfig(),
-              *, progress: bool = True, source: str | None = None, tolerance: float = 5e-5) -> Plan:
+              *, progress: bool = True, source: str | None = None) -> Plan:
     """IK over ``task_path`` (a TaskPath) from the neutral pose, then the timed trajectory.
 
     Raises :class:`~sawyer_trace.ik.UnreachableWaypoints` (a UserError naming ``source``)
-    when a waypoint is unreachable and ``ik_config.on_unreachable`` is ``"error"``. ``tolerance`` (m, the
-    scenario's ``source.tolerance``): the exact trajectory blends the vertices of smooth curves within half of it.
+    when a waypoint is unreachable and ``ik_config.on_unreachable`` is ``"error"``.
     """
     solver = PathIK(robot, ik_config)
     q_start = start_configuration(robot, ik_config)
@@ -212,7 +211,7 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
                         trace_speed=trajectory_config.trace_speed, travel_speed=trajectory_config.travel_speed,
                         jerk=trajectory_config.jerk_limit)
         trajectory = exact_trajectory(robot, ik_config, trajectory_config, result.q, task_path.position[index],
-                                      task_path.quat[index], traced, limits, 0.5 * tolerance,
+                                      task_path.quat[index], traced, limits,
                                       kinks=reference_kinks(task_path.reference, task_path.position[index]),
                                       **_contact_timing(task_path, index))
     else:

@@ -30,8 +30,8 @@ import toppra.algorithm
 import toppra.constraint
 from toppra.interpolator import AbstractGeometricPath
 
-from sawyer_trace.pipeline import plan_scenario
 from sawyer_trace.pathtypes import trace_segments
+from sawyer_trace.pipeline import plan_scenario
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.trajectory import ExactTrajectory, Limits, torque_limits
 from sawyer_trace.trajectory.exact import LIMIT_MARGIN, TorqueModel, constraint_rows, speed_bounds

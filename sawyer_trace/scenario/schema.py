@@ -274,7 +274,8 @@ class TrajectoryConfig:
     # kind = "exact" (issue 22)
     corner_tolerance: float = option(
         2e-5, "kind = exact: a trace corner (a turn over 20 degrees, or a vertex of the drawn polyline) is passed on a "
-              "blend within this distance of it (m), at the highest speed the limits allow; 0: the tool stops there.", min=0, max=0.1)
+              "blend within this distance of it (m), at the highest speed the limits allow; 0: the tool stops there.",
+        min=0, max=0.1)
     travel_corner_tolerance: float = option(
         0.002, "kind = exact: the same for the corners of approach and travel segments (pen up) (m).", min=0, max=0.1)
     torque_fraction: float = option(

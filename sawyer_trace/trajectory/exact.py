@@ -1,9 +1,9 @@
 """``trajectory.kind = "exact"``: the tool on the geometric path itself, timed time-optimally along it.
 
-1. **The path** (:mod:`~sawyer_trace.trajectory.geometry`): the reachable waypoints' polyline, cut into pieces at
-   every rest (the ends, touch-down and lift-off, switches between tracing and moving, the pen's force ramps,
-   corners with ``corner_tolerance = 0``, cusps), each vertex inside a piece blended by an arc within its
-   tolerance, sampled densely along its arc length s.
+1. **The path** (:mod:`~sawyer_trace.trajectory.geometry`): the reachable waypoints, cut into pieces at every
+   rest (the ends, touch-down and lift-off, switches between tracing and moving, the pen's force ramps, corners
+   with ``corner_tolerance = 0``, cusps), joined by splines through them and blends at their corners, sampled
+   densely along its arc length s.
 2. **The joint path q(s)**: the IK of every sample (batched Newton steps of the plan's IK problem, started from
    and drawn towards the joint values interpolated between the waypoints' solutions, to a 0.1 µm residual),
    joined by cubic Hermite pieces whose end slopes are the solutions' own: the pseudo-inverse of the arm's
@@ -276,7 +276,7 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
 
 def exact_trajectory(robot: Robot, ik_config: IKConfig, config: TrajectoryConfig, waypoint_q: np.ndarray,
                      position: np.ndarray, quat: np.ndarray, trace_segment: np.ndarray, limits: Limits,
-                     smooth_tolerance: float, min_durations: np.ndarray | None = None,
+                     min_durations: np.ndarray | None = None,
                      rests: np.ndarray | None = None, kinks: np.ndarray | None = None) -> ExactTrajectory:
     """The exact trajectory through the reachable waypoints (see the module): ``waypoint_q`` (M, nq) their IK
     solutions, ``position`` (M, 3), ``quat`` (M, 4), ``trace_segment`` (M-1,) bool; ``min_durations`` (M-1,) s and

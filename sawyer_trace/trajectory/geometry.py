@@ -1,32 +1,32 @@
-"""The tool's geometric path for ``trajectory.kind = "exact"``: the waypoint polyline with its corners blended,
-sampled densely along its arc length.
+"""The tool's geometric path for ``trajectory.kind = "exact"``: the waypoints joined by smooth runs and corner
+blends, sampled densely along its arc length.
 
-The path between two rests is a *piece*. Inside a piece every interior waypoint is a vertex of the polyline
-with a turning angle φ (0: straight on). A vertex turning by more than :data:`CORNER_ANGLE` is a *corner*
-(Hershey glyphs, SVG line joins, polygon vertices); smaller turns are the sampling of a smooth curve (image
-boundaries, circles, SVG curves, the membrane's surface). Each vertex is either
+The path between two rests is a *piece*. Inside a piece every interior waypoint is a vertex with a turning angle
+φ (0: straight on). A *corner* is a vertex turning by more than :data:`CORNER_ANGLE`, or one the caller marks
+(``kink``: a vertex of the drawn polyline itself, a glyph's or a polygon's); smaller turns are the sampling of a
+smooth curve (image boundaries, circles, SVG curves, the membrane's surface). A corner is either
 
-* a **stop**: the piece ends there and the next one starts there (both at rest); corners with
-  ``corner_tolerance = 0``, and cusps (φ > :data:`CUSP_ANGLE`) always; or
-* a **blend**: a circular arc tangent to both segments whose middle passes the vertex at a distance of at most
-  the vertex's tolerance δ (the junction deviation of plotter firmware): radius
-  ``r = δ cos(φ/2) / (1 − cos(φ/2))``, tangent length ``L = r tan(φ/2)``, with ``L`` at most half of either
-  segment (then ``r = L / tan(φ/2)``, and the arc passes closer than δ). Corners blend within
-  ``corner_tolerance``, smooth vertices within half of ``source.tolerance`` (the chords already lie within it of
-  the curve they sample), travel vertices within ``travel_corner_tolerance``.
+* a **stop**: the piece ends there and the next one starts there (both at rest): trace corners with
+  ``corner_tolerance = 0``, and cusps (φ > :data:`CUSP_ANGLE`) always (:func:`corner_stops`); or
+* a **blend**: a cubic Bézier tangent to both sides, laid out as the circular arc whose middle passes the
+  vertex at :data:`BLEND_AIM` of its tolerance δ (the junction deviation of plotter firmware): radius
+  ``r = δ cos(φ/2) / (1 − cos(φ/2))``, tangent length ``L = r tan(φ/2)`` (at most 0.45 of either segment),
+  control arms ``4/3 tan(φ/4) r`` along the tangents. Trace corners blend within ``corner_tolerance``, the
+  corners of approach and travel within ``travel_corner_tolerance``.
 
-The arc length ``s`` of this line-and-arc path (G1: its tangent is continuous inside a piece) is the path
-parameter of the trajectory; samples lie every :data:`LINE_STEP` on the lines and every
-:data:`ARC_STEP_ANGLE` of turn (at least :data:`ARC_SAMPLES`) on the arcs, plus every element end. The tool
-orientation is interpolated between the waypoints' (normalised linear interpolation of the quaternions) by
-the position along the polyline that each sample stands for.
+Between corners (and rests) a *run* is the C2 cubic spline through its waypoints in their chord length (two
+waypoints: their line), its end slopes the chords' directions where it meets a blend (not-a-knot at a rest); it
+passes through every waypoint. The arc length ``s`` of this path (G1: its tangent is continuous inside a piece) is
+the trajectory's path parameter; samples lie at every waypoint, at most :data:`LINE_STEP` apart, and on a blend
+every :data:`ARC_STEP_ANGLE` of turn (at least :data:`ARC_SAMPLES` intervals). The tool orientation is
+interpolated between the waypoints' (normalised linear interpolation of the quaternions) by the polyline
+position each sample stands for.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-
 from typing import Any
 
 import numpy as np
@@ -37,11 +37,11 @@ CORNER_ANGLE = math.radians(20.0)
 CUSP_ANGLE = math.radians(175.0)
 """A vertex turning by more than this (the path doubles back) is always a stop."""
 LINE_STEP = 0.001
-"""Largest spacing of the samples along a line (m)."""
+"""Largest spacing of the samples along a run (m)."""
 ARC_STEP_ANGLE = math.radians(3.0)
-"""Largest turn between samples along an arc (rad)."""
+"""Largest turn between samples along a blend (rad)."""
 ARC_SAMPLES = 4
-"""Fewest intervals on an arc."""
+"""Fewest intervals on a blend (and a run of two waypoints has at least two)."""
 BLEND_AIM = 0.95
 """A blend is laid out for this fraction of its tolerance (the cubic differs from the circular arc a little)."""
 MIN_SEGMENT = 1e-9
@@ -56,8 +56,8 @@ class PathSamples:
     ``quat`` (K, 4) w, x, y, z; ``warm`` (K, nq) joint values interpolated between the waypoints' IK solutions
     (the IK's start and posture target); ``cap`` (K-1,) m/s the tool-speed cap of each interval;
     ``trace`` (K-1,) bool intervals on trace segments; ``blend`` (K-1,) bool intervals on the arc of a corner;
-    ``waypoint_knot`` (W,) the sample standing for each waypoint of the piece (a blended vertex: its arc's middle);
-    ``corner_knot`` the samples of the piece's corners (arc middles; a stop at its end is reported by the plan).
+    ``waypoint_knot`` (W,) the sample standing for each waypoint of the piece (a blended corner: its blend's middle);
+    ``corner_knot`` the samples of the piece's blended trace corners (their middles).
     """
 
     s: np.ndarray
