@@ -21,8 +21,8 @@ from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, StateChunk
 
 
 @lru_cache(maxsize=4)
-def circle_plan():
-    loaded = load_scenario("circle")
+def circle_plan(*overrides: str):
+    loaded = load_scenario("circle", overrides)
     return loaded, plan_scenario(loaded.scenario, progress=False).plan
 
 
