@@ -43,6 +43,7 @@ from sawyer_trace.record.base import layout_path
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.mcap.metadata import summary_record
 from sawyer_trace.record.reader import JsonDecoderFactory, load_recording
+from sawyer_trace.record.sampling import ArcSelector, RateSelector
 from sawyer_trace.record.recorders import make_recorders
 
 DURATION = 1.5  # s of the planned circle fed to the recorder
@@ -51,7 +52,7 @@ EXPECTED = {  # topic -> schema name, for a run without video of a parametric sh
     "/robot_description": "std_msgs/String", "/tf": "foxglove.FrameTransforms",
     "/tf_static": "foxglove.FrameTransforms", "/robot": "foxglove.SceneUpdate", "/scene": "foxglove.SceneUpdate",
     "/joint_states": "foxglove.JointStates", "/ee/pose": "foxglove.PoseInFrame",
-    "/target/pose": "foxglove.PoseInFrame", "/tracking": "sawyer_trace/Tracking", "/events": "sawyer_trace/Event",
+    "/target/pose": "foxglove.PoseInFrame", "/tracking": "sawyer_trace.Tracking", "/events": "sawyer_trace/Event",
     "/trace": "foxglove.SceneUpdate", "/reference/robot": "foxglove.SceneUpdate",
     "/reference/tf": "foxglove.FrameTransforms",
 }
@@ -124,11 +125,12 @@ def test_line_strip_update_decodes_like_foxglove_sdk(count):
     points = np.random.default_rng(count).normal(size=(count, 3))
     rgba = (0.95, 0.1, 0.85, 1.0)
     reference = SceneUpdate(entities=[SceneEntity(
-        timestamp=Timestamp(sec=3, nsec=200_000_000), frame_id="world", id="trace",
-        lines=[LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.003,
+        timestamp=Timestamp(sec=3, nsec=200_000_000), frame_id="world", id="trace/7",
+        lines=[LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=2.5, scale_invariant=True,
                              points=[Point3(x=x, y=y, z=z) for x, y, z in points.tolist()],
                              color=Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))])])
-    ours = wire.LineStripUpdate("trace", "world", 0.003, rgba).encode(3_200_000_000, wire.line_points(points))
+    ours = wire.LineStripUpdate("world", 2.5, rgba, scale_invariant=True).encode(
+        3_200_000_000, "trace/7", wire.line_points(points[:2]), wire.line_points(points[2:]))
     schema = SceneUpdate.get_schema()
     message = _message_class(schema.data, schema.name)
     assert message.FromString(ours) == message.FromString(reference.encode())
@@ -163,7 +165,8 @@ def test_channels_schemas_and_counts_match_statistics(recording):
     assert by_topic["/tf"] == steps // 20  # 50 Hz on a 1 kHz run
     assert by_topic["/joint_states"] == steps // 20  # 50 Hz
     assert by_topic["/robot"] == by_topic["/tf_static"] == int(np.ceil(DURATION))  # t = 0 and every second
-    assert by_topic["/reference/robot"] == by_topic["/robot"] and by_topic["/reference/tf"] == by_topic["/tf"]
+    assert by_topic["/reference/robot"] == by_topic["/robot"]
+    assert by_topic["/reference/tf"] == steps // 100  # output.reference_rate: 10 Hz
 
 
 def test_log_times_are_simulation_times(recording, planned):
@@ -211,8 +214,12 @@ def test_reader_returns_the_rows_fed_in(recording, planned):
     np.testing.assert_allclose(error, np.broadcast_to(REFERENCE_OFFSET, error.shape), rtol=0, atol=1e-12)
     np.testing.assert_allclose(rec.tracking["error_norm"], np.linalg.norm(REFERENCE_OFFSET), rtol=0, atol=1e-12)
     assert rec.joints.names == load_sawyer().joint_names
-    # the trace: every kept point is a measured end-effector position, the last one the final row's
-    assert np.allclose(rec.trace[-1], rows["ee_pos"][-1 - (len(rows["time"]) - 1) % 200], atol=0)
+    # the trace, its increments joined: the end effector every trace_spacing of path (ArcSelector) and at
+    # every message (5 Hz), in order, from the first row to the last message's
+    picked = set(ArcSelector(0.001).select(rows["ee_pos"]).tolist())
+    messages = RateSelector(5.0).select(rows["time"])
+    picked = sorted((picked | set(messages.tolist())) & set(range(messages[-1] + 1)))
+    np.testing.assert_array_equal(rec.trace, rows["ee_pos"][picked])
     assert len(rec.trace) > 10
     assert rec.robot_description == load_sawyer().urdf_text
     assert rec.attachments["robot_description.urdf"].decode() == load_sawyer().urdf_text

@@ -110,14 +110,15 @@ def mujoco_visible_geoms(model: mujoco.MjModel) -> dict[int, np.ndarray]:
 
 
 def expected_primitives(model: mujoco.MjModel, link_of_body: dict[int, str], prefix: str = "",
-                        rgba_override=None) -> list[dict]:
-    """What each visible visual geom must be drawn as, in its body frame, from the model's own arrays."""
+                        rgba_override=None, grow: float = 0.0) -> list[dict]:
+    """What each visible visual geom must be drawn as, in its body frame, from the model's own arrays;
+    ``grow`` (m) larger on every side (a mesh's vertices: each ``grow`` from the model's, checked apart)."""
     out = []
     for g, rgba in sorted(mujoco_visible_geoms(model).items()):
         body = int(model.geom_bodyid[g])
         assert body in link_of_body, f"visual geom {g} sits on body {body}, which is no URDF link"
         frame = prefix + link_of_body[body]
-        size, pos, quat = model.geom_size[g].astype(float), model.geom_pos[g].astype(float), model.geom_quat[g]
+        size, pos, quat = model.geom_size[g].astype(float) + grow, model.geom_pos[g].astype(float), model.geom_quat[g]
         colour = np.asarray(rgba if rgba_override is None else rgba_override, dtype=float)
         base = dict(frame=frame, pos=pos, quat=np.asarray(quat, float), rgba=colour, geom=g)
         kind = int(model.geom_type[g])
@@ -129,9 +130,10 @@ def expected_primitives(model: mujoco.MjModel, link_of_body: dict[int, str], pre
             out.append(base | dict(kind="sphere", size=2 * size))
         elif kind == int(G.mjGEOM_CYLINDER):
             out.append(base | dict(kind="cylinder", size=np.array([2 * size[0], 2 * size[0], 2 * size[1]])))
-        elif kind == int(G.mjGEOM_CAPSULE):
-            out.append(base | dict(kind="cylinder", size=np.array([2 * size[0], 2 * size[0], 2 * size[1]])))
-            axis = Rotation.from_quat(quat, scalar_first=True).apply([0.0, 0.0, size[1]])
+        elif kind == int(G.mjGEOM_CAPSULE):  # grown at its caps: the half-length stays
+            half = size[1] - grow
+            out.append(base | dict(kind="cylinder", size=np.array([2 * size[0], 2 * size[0], 2 * half])))
+            axis = Rotation.from_quat(quat, scalar_first=True).apply([0.0, 0.0, half])
             for end in (pos - axis, pos + axis):
                 out.append(base | dict(kind="sphere", size=np.full(3, 2 * size[0]), pos=end))
         elif kind == int(G.mjGEOM_MESH):
@@ -149,7 +151,7 @@ def _same_rotation(a, b, atol) -> bool:
     return abs(abs(float(np.dot(a / np.linalg.norm(a), b / np.linalg.norm(b)))) - 1.0) < atol
 
 
-def match_one_to_one(expected: list[dict], decoded: list[dict], atol: float) -> None:
+def match_one_to_one(expected: list[dict], decoded: list[dict], atol: float, grow: float = 0.0) -> None:
     """Every expected primitive matches exactly one decoded primitive and nothing is left over."""
     left = list(decoded)
     for e in expected:
@@ -159,7 +161,10 @@ def match_one_to_one(expected: list[dict], decoded: list[dict], atol: float) -> 
                 and np.allclose(d["rgba"], e["rgba"], rtol=0, atol=1e-6)]
         assert len(hits) == 1, f"geom {e['geom']} ({e['kind']} on {e['frame']}): {len(hits)} matching primitives"
         d = left.pop(hits[0])
-        if e["kind"] == "mesh":
+        if e["kind"] == "mesh" and grow:  # every vertex moved out by grow
+            np.testing.assert_allclose(np.linalg.norm(d["points"] - e["points"], axis=1), grow, rtol=0, atol=1e-9)
+            np.testing.assert_array_equal(d["indices"], e["indices"])
+        elif e["kind"] == "mesh":
             np.testing.assert_array_equal(d["points"], e["points"])
             np.testing.assert_array_equal(d["indices"], e["indices"])
     assert not left, f"{len(left)} primitives in the recording that no visual geom explains: {left[:3]}"
@@ -360,28 +365,29 @@ def test_ghost_is_the_plan_at_the_recorded_times(tmp_path):
     path = tmp_path / "run.mcap"
     feed([McapRecorder(path, output, scenario)], run)
     rec = load_recording(path)
-    np.testing.assert_array_equal(rec.reference_tf.time, rec.tf.time)
+    np.testing.assert_array_equal(rec.reference_tf.time, rec.tf.time[::5])  # 10 Hz, /tf at 50 Hz
     assert rec.reference_tf.edges == tuple((f"reference/{p}", f"reference/{c}") for p, c in rec.tf.edges)
     model = robot.model
     data = mujoco.MjData(model)
     links = [name for name in LinkFrames(model, robot.urdf_text).link_names
              if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) > 0]
     assert len(links) >= 8
-    for i in range(0, len(rec.tf.time), 7):
-        q_d = plan.trajectory.evaluate(np.array([rec.tf.time[i]])).q[0]
-        for q, prefix in ((q_d, "reference/"), (q_d + lag, "")):
+    for i in range(0, len(rec.reference_tf.time), 3):
+        q_d = plan.trajectory.evaluate(np.array([rec.reference_tf.time[i]])).q[0]
+        for q, prefix, index in ((q_d, "reference/", i), (q_d + lag, "", 5 * i)):
             data.qpos[:] = q
             mujoco.mj_kinematics(model, data)
             for link in links:
                 body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, link)
-                pos, quat = rec.link_pose(prefix + link, i)
+                pos, quat = rec.link_pose(prefix + link, index)
                 np.testing.assert_allclose(pos, data.xpos[body], rtol=0, atol=1e-9)
                 assert _same_rotation(quat, data.xquat[body], 1e-9)
     (_t, ghost), = _messages(path, "/reference/robot")
     assert all(e.frame_locked and e.id == e.frame_id and e.frame_id.startswith("reference/") for e in ghost.entities)
-    expected = expected_primitives(model, _link_of_body(robot), prefix="reference/", rgba_override=drawing.GHOST_RGBA)
-    match_one_to_one(expected, decoded_primitives(ghost), atol=1e-9)
-    assert 0 < drawing.GHOST_RGBA[3] < 1
+    expected = expected_primitives(model, _link_of_body(robot), prefix="reference/", rgba_override=drawing.GHOST_RGBA,
+                                   grow=drawing.GHOST_GROW)
+    match_one_to_one(expected, decoded_primitives(ghost), atol=1e-9, grow=drawing.GHOST_GROW)
+    assert 0 < drawing.GHOST_RGBA[3] < 1 and drawing.GHOST_GROW >= 0.002  # a shell around the arm, never on it
 
 
 def test_run_command_with_the_official_urdf_records_its_meshes(tmp_path):
@@ -430,7 +436,7 @@ def test_run_command_with_the_official_urdf_records_its_meshes(tmp_path):
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, setup.robot.ee_site)
     times = rec.reference_tf.time
     q_d = setup.plan.trajectory.evaluate(times).q
-    assert len(times) == len(rec.tf.time) > 100
+    assert len(times) == len(rec.tf.time[::5]) > 20  # output.reference_rate 10 Hz, /tf 50 Hz
     for i in range(0, len(times), 25):
         data.qpos[:] = q_d[i]
         mujoco.mj_kinematics(model, data)

@@ -2,7 +2,8 @@
 
 The ink itself (where the tip pressed with at least ``tool.ink_threshold`` newtons, as strokes) is
 :class:`~sawyer_trace.metrics.ink.InkTrace`; :class:`InkRecorder` follows it and rasterises it, and
-:class:`ContactChannels` puts it and the contact force on the MCAP channels ``/ink`` and ``/contact/force``.
+:class:`~sawyer_trace.record.mcap.contact.ContactChannels` puts it and the contact force on the MCAP
+channels ``/ink`` and ``/contact/force``.
 
 ``ink.png`` is the drawing itself, dark blue ink on a transparent background
 (RGBA, lines ``tool.ink_width`` wide, at least one pixel, drawn without
@@ -21,105 +22,22 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import cv2
-import foxglove
 import numpy as np
-from foxglove.channels import SceneUpdateChannel
-from foxglove.messages import (
-    Color,
-    LinePrimitive,
-    LinePrimitiveLineType,
-    Point3,
-    SceneEntity,
-    SceneUpdate,
-    Timestamp,
-)
 
 from sawyer_trace.atomic import atomic_open
 from sawyer_trace.metrics.ink import InkTrace
 from sawyer_trace.pathtypes import Kind, TaskPath
-from sawyer_trace.plan import trace_steps
-from sawyer_trace.record.sampling import RateSelector, to_ns
 from sawyer_trace.reference import SurfaceReference
-from sawyer_trace.scenario import OutputConfig, Scenario
-from sawyer_trace.sim import SimContext, StateChunk
+from sawyer_trace.scenario import Scenario
+from sawyer_trace.sim import SimContext
 
 #: File name of the drawing in the run folder.
 INK_NAME = "ink.png"
 INK_RGBA = (20, 40, 140, 255)  # dark blue felt-tip ink
 _SHIFT = 4  # fractional bits of cv2's sub-pixel line positions
-
-
-class ContactChannels:
-    """The pen's channels in ``run.mcap`` (used by :class:`~sawyer_trace.record.mcap.McapRecorder`):
-
-    * ``/ink`` (foxglove.SceneUpdate): one line-strip entity ``ink/N`` per stroke, sent as it grows (at
-      ``output.trace_rate``) and once more when it ends; entities stay, so the panel shows the whole drawing;
-    * ``/contact/force`` (JSON ``sawyer_trace/ContactForce``, at ``output.state_rate``): the normal force (N),
-      the setpoint on trace steps (0 elsewhere), the spring compression (m) and whether the tip inks.
-    """
-
-    SCHEMA: ClassVar[dict] = {
-        "type": "object", "title": "sawyer_trace/ContactForce",
-        "properties": {
-            "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
-            "force": {"type": "number", "description": "normal contact force of the pen tip (N)"},
-            "setpoint": {"type": "number", "description": "control.contact_force on trace steps, else 0 (N)"},
-            "compression": {"type": "number", "description": "the holder's spring compression (m)"},
-            "inking": {"type": "boolean", "description": "force >= tool.ink_threshold"},
-        },
-    }
-    _JSON = '{"timestamp": {"sec": %d, "nsec": %d}, "force": %r, "setpoint": %r, "compression": %r, "inking": %s}'
-
-    def __init__(self, context: SimContext, output: OutputConfig, foxglove_context: foxglove.Context, frame_id: str):
-        scenario = context.scenario
-        self.plan = context.plan
-        self.frame_id = frame_id
-        self.setpoint = float(scenario.control.contact_force)
-        self.ink = InkTrace(scenario.tool.ink_threshold, spacing=output.trace_spacing)
-        self.width = max(scenario.tool.ink_width, 0.0005)
-        self._force = foxglove.Channel("/contact/force", schema=self.SCHEMA, context=foxglove_context)
-        self._ink = SceneUpdateChannel("/ink", context=foxglove_context)
-        self._force_rows = RateSelector(output.state_rate)
-        self._ink_rows = RateSelector(output.trace_rate)
-        self._sent = 0  # strokes sent in their final form
-
-    def _stroke_update(self, ns: int, index: int, stroke: np.ndarray) -> SceneUpdate:
-        line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=self.width, scale_invariant=False,
-                             points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in stroke],
-                             color=Color(r=INK_RGBA[0] / 255, g=INK_RGBA[1] / 255, b=INK_RGBA[2] / 255, a=1.0))
-        stamp = Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
-        return SceneUpdate(entities=[SceneEntity(timestamp=stamp, frame_id=self.frame_id, id=f"ink/{index}",
-                                                 lines=[line])])
-
-    def log(self, chunk: StateChunk) -> None:
-        if chunk.contact_force is None:
-            return
-        compression = chunk.compression
-        assert compression is not None  # a pen's chunks carry both
-        on_trace = trace_steps(self.plan, chunk.waypoint)
-        for k in self._force_rows.select(chunk.time).tolist():
-            ns = to_ns(chunk.time[k])
-            force = float(chunk.contact_force[k])
-            text = self._JSON % (ns // 1_000_000_000, ns % 1_000_000_000, force,
-                                 self.setpoint if on_trace[k] else 0.0, float(compression[k]),
-                                 "true" if force >= self.ink.threshold else "false")
-            self._force.log(text.encode(), log_time=ns)
-        cursor = 0
-        for k in self._ink_rows.select(chunk.time).tolist():
-            self.ink.feed(chunk, cursor, k + 1)
-            cursor = k + 1
-            self._send(to_ns(chunk.time[k]))
-        self.ink.feed(chunk, cursor, len(chunk))
-
-    def _send(self, ns: int) -> None:
-        strokes = self.ink.current()
-        for index in range(self._sent, len(strokes)):
-            if len(strokes[index]):
-                self._ink.log(self._stroke_update(ns, index, strokes[index]), log_time=ns)
-        self._sent = len(self.ink.strokes)  # finished strokes are final; the current one is sent again
 
 
 # ------------------------------------------------------------------------------- ink.png

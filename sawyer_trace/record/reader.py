@@ -135,10 +135,10 @@ class Recording:
         parent_of: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}
         for e, (parent, child) in enumerate(self.tf_static.edges):
             parent_of[child] = (parent, self.tf_static.translation[-1, e], self.tf_static.quat[-1, e])
-        for series in (self.tf, self.reference_tf):
-            if len(series.time):
-                for e, (parent, child) in enumerate(series.edges):
-                    parent_of[child] = (parent, series.translation[index, e], series.quat[index, e])
+        series = self.reference_tf if link.startswith("reference/") else self.tf  # one tree or the other
+        if len(series.time):
+            for e, (parent, child) in enumerate(series.edges):
+                parent_of[child] = (parent, series.translation[index, e], series.quat[index, e])
         chain = []
         frame = link
         while frame in parent_of:
@@ -223,12 +223,13 @@ def load_recording(path: str | Path, *, video: bool = False) -> Recording:
                 frame=msgs[0][1].frame_id, time=np.array([t for t, _ in msgs]),
                 position=np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in msgs]),
                 quat=np.array([_wxyz(m.pose.orientation) for _, m in msgs])))
-    if rows["/tracking"]:
+    if rows["/tracking"]:  # protobuf sawyer_trace.Tracking (JSON in recordings before issue 24)
         msgs = [m for _, m in rows["/tracking"]]
+        get = (lambda m, k: m[k]) if isinstance(msgs[0], dict) else getattr  # noqa: E731
         rec.tracking = {"time": np.array([t for t, _ in rows["/tracking"]]),
-                        "error": np.array([[m["error"]["x"], m["error"]["y"], m["error"]["z"]] for m in msgs])}
+                        "error": np.array([[get(get(m, "error"), a) for a in "xyz"] for m in msgs])}
         for key in ("error_norm", "joint_error_max", "target_distance", "waypoint", "saturated"):
-            rec.tracking[key] = np.array([m[key] for m in msgs])
+            rec.tracking[key] = np.array([get(m, key) for m in msgs])
     for topic, attr in (("/tf", "tf"), ("/tf_static", "tf_static"), ("/reference/tf", "reference_tf")):
         if rows[topic]:
             msgs = rows[topic]
@@ -239,10 +240,11 @@ def load_recording(path: str | Path, *, video: bool = False) -> Recording:
                                       for _, m in msgs]),
                 quat=np.array([[_wxyz(t.rotation) for t in m.transforms] for _, m in msgs])))
     rec.events = [{"time": t, "kind": m["kind"], "detail": m.get("detail", {})} for t, m in rows["/events"]]
-    if rows["/trace"]:
-        last = rows["/trace"][-1][1]
-        points = [p for e in last.entities for line in e.lines for p in line.points]
-        rec.trace = np.array([[p.x, p.y, p.z] for p in points]).reshape(-1, 3)
+    if rows["/trace"]:  # increments: each piece after the first starts at the previous one's end point
+        pieces = [[(p.x, p.y, p.z) for e in m.entities for line in e.lines for p in line.points]
+                  for _, m in rows["/trace"]]
+        points = pieces[0] + [p for piece in pieces[1:] for p in piece[1:]]
+        rec.trace = np.array(points, dtype=float).reshape(-1, 3)
     if rows["/robot_description"]:
         rec.robot_description = rows["/robot_description"][0][1]["data"]
     if video and camera and rows[camera]:

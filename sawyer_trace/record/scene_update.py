@@ -110,21 +110,38 @@ def visual_geoms(model: mujoco.MjModel, bodies) -> list[int]:
             and int(model.geom_bodyid[g]) in bodies and geom_rgba(model, g)[3] > 0]
 
 
-def _triangle_list(model: mujoco.MjModel, g: int, rgba: np.ndarray) -> bytes:
-    """A ``foxglove.TriangleListPrimitive`` (encoded) of the compiled mesh of geom ``g``, in the body frame."""
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit normals ``(V, 3)`` of a triangle mesh's vertices: the area-weighted mean of the normals of the faces
+    around each (a vertex on no face: zero)."""
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # twice the area, along the normal
+    normals = np.zeros_like(v)
+    for corner in range(3):
+        np.add.at(normals, f[:, corner], cross)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+
+
+def _triangle_list(model: mujoco.MjModel, g: int, rgba: np.ndarray, grow: float = 0.0) -> bytes:
+    """A ``foxglove.TriangleListPrimitive`` (encoded) of the compiled mesh of geom ``g``, in the body frame;
+    ``grow`` (m) moves every vertex that far out along its normal (:func:`vertex_normals`)."""
     mesh = int(model.geom_dataid[g])
     v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
     f0, nf = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
-    return wire.triangle_list(pose(model.geom_pos[g], model.geom_quat[g]).encode(),
-                              model.mesh_vert[v0:v0 + nv], model.mesh_face[f0:f0 + nf], color(rgba).encode())
+    vertices, faces = model.mesh_vert[v0:v0 + nv], model.mesh_face[f0:f0 + nf]
+    if grow:
+        vertices = vertices + grow * vertex_normals(vertices, faces)
+    return wire.triangle_list(pose(model.geom_pos[g], model.geom_quat[g]).encode(), vertices, faces,
+                              color(rgba).encode())
 
 
-def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list], rgba=None) -> None:
+def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list], rgba=None, grow: float = 0.0) -> None:
     """Append the primitive(s) that draw geom ``g`` (pose in its body frame) to ``parts``, in the geom's
-    colour or ``rgba``. Meshes go in as encoded bytes (``parts["meshes"]``). Raises
-    :class:`UnsupportedGeom` for any other type than box, sphere, ellipsoid, cylinder, capsule and mesh."""
+    colour or ``rgba``, ``grow`` (m) larger on every side. Meshes go in as encoded bytes (``parts["meshes"]``).
+    Raises :class:`UnsupportedGeom` for any other type than box, sphere, ellipsoid, cylinder, capsule and mesh."""
     kind = geom_type(model, g)
-    size = np.asarray(model.geom_size[g], dtype=float)
+    size = np.asarray(model.geom_size[g], dtype=float) + grow  # half-sizes and radii, grown
     pos, quat = model.geom_pos[g], model.geom_quat[g]
     rgba = np.asarray(geom_rgba(model, g) if rgba is None else rgba, dtype=float)
     fill = color(rgba)
@@ -135,7 +152,7 @@ def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list], rgba=None) 
     elif kind == GEOM_ELLIPSOID:
         parts["spheres"].append(SpherePrimitive(pose=pose(pos, quat), size=_size(2 * size), color=fill))
     elif kind in (GEOM_CYLINDER, GEOM_CAPSULE):
-        r, h = size[0], size[1]
+        r, h = size[0], size[1] - (grow if kind == GEOM_CAPSULE else 0.0)  # a capsule grows at its end caps
         parts["cylinders"].append(CylinderPrimitive(pose=pose(pos, quat), size=_size([2 * r, 2 * r, 2 * h]),
                                                     bottom_scale=1.0, top_scale=1.0, color=fill))
         if kind == GEOM_CAPSULE:  # a cylinder and a sphere on each end cap
@@ -144,7 +161,7 @@ def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list], rgba=None) 
                 parts["spheres"].append(SpherePrimitive(pose=pose(end, quat), size=_size(np.full(3, 2 * r)),
                                                         color=fill))
     elif kind == GEOM_MESH:
-        parts["meshes"].append(_triangle_list(model, g, rgba))
+        parts["meshes"].append(_triangle_list(model, g, rgba, grow))
     else:
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}"
         raise UnsupportedGeom(f"geom {name!r} has type {mujoco.mjtGeom(kind).name}, which the robot drawing "
@@ -157,27 +174,32 @@ def _size(values) -> Vector3:
 
 
 #: Colour of the reference ghost (``/reference/robot``): translucent light blue.
-GHOST_RGBA = (0.30, 0.60, 1.00, 0.35)
+GHOST_RGBA = (0.30, 0.60, 1.00, 0.30)
+#: The ghost is drawn this much larger on every side than the arm (m): a shell around the arm where the arm
+#: follows its reference, so the two surfaces never coincide (no z-fighting); where the arm lags by more, it
+#: shows through the shell or beside it.
+GHOST_GROW = 0.004
 
 
 class RobotDrawing:
     """The robot as frame-locked entities, one per link with visual geoms (see :func:`visual_geoms`).
 
     ``prefix`` goes in front of every frame id and entity id (``reference/`` for the ghost); ``rgba``
-    paints every geom in one colour instead of its own. The entities are encoded once; :meth:`encode`
+    paints every geom in one colour instead of its own; ``grow`` (m) draws every geom that much larger on
+    every side (the ghost: :data:`GHOST_GROW`). The entities are encoded once; :meth:`encode`
     stamps them with a time (one small timestamp per link). A geom type the drawing cannot show is
     left out with one warning line on stderr, or raises :class:`UnsupportedGeom` when ``strict``.
     """
 
     def __init__(self, model: mujoco.MjModel, link_of_body: dict[int, str], *, prefix: str = "", rgba=None,
-                 strict: bool = False, entity_prefix: str = "robot/"):
+                 strict: bool = False, entity_prefix: str = "robot/", grow: float = 0.0):
         by_body: dict[int, dict[str, list]] = {}
         self.skipped: list[int] = []
         for g in visual_geoms(model, link_of_body):
             parts = by_body.setdefault(int(model.geom_bodyid[g]),
                                        {"cubes": [], "spheres": [], "cylinders": [], "meshes": []})
             try:
-                _add_geom(model, g, parts, rgba)
+                _add_geom(model, g, parts, rgba, grow)
             except UnsupportedGeom as error:
                 if strict:
                     raise

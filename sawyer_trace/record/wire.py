@@ -250,22 +250,28 @@ def _double_bytes(field_number: int, value: float) -> bytes:
 
 
 class LineStripUpdate:
-    """A ``foxglove.SceneUpdate`` of one entity holding one line strip whose points (pre-encoded with
-    :func:`line_points`) change from message to message; the growing path needs no re-encoding."""
+    """A ``foxglove.SceneUpdate`` of one entity in ``frame_id`` holding one line strip, ``thickness`` wide
+    (pixels when ``scale_invariant``, else metres), in ``rgba``: the entity id and the points (pre-encoded
+    with :func:`line_points`) change from message to message."""
 
-    def __init__(self, entity_id: str, frame_id: str, thickness: float, rgba):
+    def __init__(self, frame_id: str, thickness: float, rgba, *, scale_invariant: bool = False):
         colour = b"".join(_double_bytes(i + 1, float(c)) for i, c in enumerate(rgba))
-        # LinePrimitive: type LINE_STRIP is the default (0); thickness (3); color (6); points (5) come first
-        self._line_tail = _double_bytes(3, float(thickness)) + key(6, WIRE_LEN) + varint(len(colour)) + colour
-        self._names = b"".join(p for p in string(2, frame_id) + string(3, entity_id) if isinstance(p, bytes))
+        # LinePrimitive: type LINE_STRIP is the default (0); thickness (3); scale_invariant (4); points (5)
+        # come first; color (6)
+        flag = key(4, WIRE_VARINT) + b"\x01" if scale_invariant else b""
+        self._line_tail = (_double_bytes(3, float(thickness)) + flag + key(6, WIRE_LEN) + varint(len(colour))
+                           + colour)
+        self._frame = b"".join(p for p in string(2, frame_id) if isinstance(p, bytes))
 
-    def encode(self, ns: int, *points) -> bytes:
-        """The SceneUpdate at time ``ns`` drawing ``points``: one or more pieces (bytes, bytearray or
-        memoryview of :func:`line_points`), joined in one copy."""
+    def encode(self, ns: int, entity_id: str, *points) -> bytes:
+        """The SceneUpdate at time ``ns`` drawing entity ``entity_id`` through ``points``: one or more pieces
+        (bytes, bytearray or memoryview of :func:`line_points`), joined in one copy."""
         sec, nsec = divmod(int(ns), NS_PER_S)
         stamp = key(1, WIRE_VARINT) + varint(sec) + key(2, WIRE_VARINT) + varint(nsec)
+        name = entity_id.encode()
         line_size = sum(len(p) for p in points) + len(self._line_tail)
-        head = key(1, WIRE_LEN) + varint(len(stamp)) + stamp + self._names + key(11, WIRE_LEN) + varint(line_size)
+        head = (key(1, WIRE_LEN) + varint(len(stamp)) + stamp + self._frame + key(3, WIRE_LEN) + varint(len(name))
+                + name + key(11, WIRE_LEN) + varint(line_size))
         return b"".join([key(2, WIRE_LEN), varint(len(head) + line_size), head, *points, self._line_tail])
 
 

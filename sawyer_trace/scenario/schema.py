@@ -386,12 +386,13 @@ class OutputConfig:
     """What a run records beside summary.json: run.mcap (Foxglove), video.mp4 and plots/."""
 
     mcap: bool = option(True, "Write run.mcap: the whole run in Foxglove schemas, for Foxglove or Lichtblick.")
-    tf_rate: float = option(50.0, "Rate of /tf and /reference/tf (link transforms of the arm and of its reference "
-                                  "ghost) in run.mcap (Hz, simulation time; the viewer warns above 60 Hz).",
+    tf_rate: float = option(50.0, "Rate of /tf (link transforms of the arm) in run.mcap (Hz, simulation time; the "
+                                  "viewer warns above 60 Hz).",
                             min=0, exclusive_min=True, max=1000)
     state_rate: float = option(50.0, "Rate of /joint_states, /ee/pose, /target/pose and /tracking in run.mcap (Hz).",
                                min=0, exclusive_min=True, max=1000)
-    trace_rate: float = option(5.0, "Rate of /trace, the end-effector path so far as one line strip (Hz).",
+    trace_rate: float = option(5.0, "Rate of /trace, the end-effector path as increments (the points since the last "
+                                    "message, one line strip each) and of /ink (Hz).",
                                min=0, exclusive_min=True, max=100)
     trace_spacing: float = option(0.001,
                                   "Distance between kept points of the end-effector path in /trace and the video "
@@ -413,6 +414,9 @@ class OutputConfig:
                                 "too; run.mcap always carries it as /reference/robot.")
     plots: bool = option(True,
                          "Write PNG plots into plots/: X-Y or surface plot of the path, tracking error, joint torques.")
+    reference_rate: float = option(10.0, "Rate of /reference/tf, the link transforms of the reference ghost, in "
+                                         "run.mcap (Hz; the viewer interpolates between them).",
+                                   min=0, exclusive_min=True, max=1000)
 
     def __post_init__(self) -> None:
         if self.width % 2 or self.height % 2:

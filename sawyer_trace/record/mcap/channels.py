@@ -20,24 +20,11 @@ from foxglove.messages import (
 
 from sawyer_trace._compat import channel_logger
 from sawyer_trace.record.live import LiveServer
+from sawyer_trace.record.mcap import schemas
 from sawyer_trace.record.mcap.scheduling import JobQueue
 
 STRING_SCHEMA = foxglove.Schema(name="std_msgs/String", encoding="jsonschema", data=json.dumps({
     "type": "object", "properties": {"data": {"type": "string"}}}).encode())
-TRACKING_SCHEMA = {
-    "type": "object", "title": "sawyer_trace/Tracking",
-    "properties": {
-        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
-        "error": {"type": "object", "description": "measured minus reference end-effector position (m, world)",
-                  "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}},
-        "error_norm": {"type": "number", "description": "|error| (m)"},
-        "joint_error_max": {"type": "number", "description": "max_j |q_j - q_ref_j| (rad)"},
-        "target_distance": {"type": "number",
-                            "description": "distance from the end effector to the current waypoint (m)"},
-        "waypoint": {"type": "integer", "description": "index of the current waypoint in the task path"},
-        "saturated": {"type": "boolean", "description": "a joint torque at its limit in this step"},
-    },
-}
 EVENT_SCHEMA = {
     "type": "object", "title": "sawyer_trace/Event",
     "properties": {
@@ -98,16 +85,17 @@ class Topic:
 
 
 class Channels:
-    """Every channel of the file but the pen's (:class:`~sawyer_trace.record.ink.ContactChannels`), declared
+    """Every channel of the file, declared
     in the order their records are written: ``/robot_description`` with a URDF (``urdf``), the camera's two
-    with a ``camera``, ``/source/image`` with a ``source_image`` (see the table in :mod:`sawyer_trace.record.mcap`).
+    with a ``camera``, ``/source/image`` with a ``source_image``, ``/contact/force`` and ``/ink`` with a
+    ``pen`` (see the table in :mod:`sawyer_trace.record.mcap`).
 
     To add a channel: declare it here and feed it from the recorder's ``on_start`` (once), ``on_chunk``
     (from the state rows) or ``on_event``.
     """
 
     def __init__(self, ctx: foxglove.Context, jobs: JobQueue, live: LiveServer | None, *, urdf: bool,
-                 camera: str | None, source_image: bool):
+                 camera: str | None, source_image: bool, pen: bool = False):
         def topic(name: str, schema: Any, latch: bool = False) -> Topic:
             return Topic(name, schema, ctx, jobs, live, latch=latch)
 
@@ -121,9 +109,16 @@ class Channels:
         self.joints = topic("/joint_states", JointStates)
         self.ee = topic("/ee/pose", PoseInFrame)
         self.target = topic("/target/pose", PoseInFrame)
-        self.tracking = topic("/tracking", TRACKING_SCHEMA)
+        self.tracking = topic("/tracking", schemas.schema("Tracking"))
         self.events = topic("/events", EVENT_SCHEMA)
         self.trace = topic("/trace", SceneUpdate)
         self.video = topic(f"/camera/{camera}", CompressedVideo) if camera else None
         self.calibration = topic(f"/camera/{camera}/calibration", CameraCalibration, latch=True) if camera else None
         self.image = topic("/source/image", CompressedImage, latch=True) if source_image else None
+        # the pen's (fed by sawyer_trace.record.mcap.contact.ContactChannels), declared after the others
+        self.contact_force = topic("/contact/force", schemas.schema("ContactForce")) if pen else None
+        self.ink = topic("/ink", SceneUpdate) if pen else None
+
+    def topics(self) -> list[str]:
+        """The topics of the file, in the order declared."""
+        return [t.topic for t in vars(self).values() if isinstance(t, Topic)]

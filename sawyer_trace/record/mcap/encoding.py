@@ -22,9 +22,9 @@ from foxglove.messages import CameraCalibration, CompressedVideo, FrameTransform
 
 from sawyer_trace.names import TRAIL_RGBA
 from sawyer_trace.record import scene_update, wire
-from sawyer_trace.record.sampling import NS_PER_S, ArcSelector, RateSelector, to_ns
+from sawyer_trace.record.mcap import schemas
+from sawyer_trace.record.sampling import ArcSelector, RateSelector, to_ns
 from sawyer_trace.record.tf import WORLD_FRAME, LinkFrames
-from sawyer_trace.record.tracestrip import DecimatedStrip
 from sawyer_trace.rotations import mat_to_quat, quat_multiply
 from sawyer_trace.scenario import OutputConfig
 from sawyer_trace.sim import SimEvent, StateChunk
@@ -33,12 +33,6 @@ from sawyer_trace.sim import SimEvent, StateChunk
 GHOST_PREFIX = "reference/"
 #: Colour of the traced path (RGBA), the video trail's.
 TRACE_COLOUR = TRAIL_RGBA
-
-#: Between the /tracking messages of a chunk while they are formatted in one go (never in the JSON).
-_ROW_SEPARATOR = "\x00"
-#: One /tracking message (JSON); floats as repr(), the shortest text that reads back the same double.
-_TRACKING_JSON = ('{"timestamp": {"sec": %d, "nsec": %d}, "error": {"x": %r, "y": %r, "z": %r}, "error_norm": %r, '
-                  '"joint_error_max": %r, "target_distance": %r, "waypoint": %d, "saturated": %s}')
 
 #: (parent, child, translation, quaternion w, x, y, z) of a constant transform.
 StaticTransform = tuple[str, str, np.ndarray, np.ndarray]
@@ -89,12 +83,13 @@ def video_message(camera: str, time: float, data: bytes) -> tuple[bytes, int]:
 
 @dataclass(frozen=True, eq=False)
 class ChunkRows:
-    """The encoded high-rate messages of one chunk: /tf and /reference/tf at ``tf_ns``; /joint_states,
-    /ee/pose, /target/pose and /tracking (``state``, one list each) at ``state_ns`` (int ns)."""
+    """The encoded high-rate messages of one chunk: /tf at ``tf_ns``, /reference/tf at ``ghost_ns``;
+    /joint_states, /ee/pose, /target/pose and /tracking (``state``, one list each) at ``state_ns`` (int ns)."""
 
     chunk: StateChunk
     tf_ns: list[int]
     tf: list[bytes]
+    ghost_ns: list[int]
     ghost_tf: list[bytes]
     state_ns: list[int]
     state: tuple[list[bytes], ...]
@@ -113,12 +108,14 @@ class ChunkEncoder:
         self._frames = frames
         self._arm_qpos = arm_qpos
         self._tf_rows = RateSelector(output.tf_rate)
+        self._ghost_rows = RateSelector(output.reference_rate)
         self._state_rows = RateSelector(output.state_rate)
         edges = tuple((e.parent, e.child) for e in frames.moving)
         self._tf_encoder = wire.frame_transforms(edges)
         self._ghost_tf_encoder = wire.frame_transforms(tuple((GHOST_PREFIX + p, GHOST_PREFIX + c) for p, c in edges))
         self._joints_encoder = wire.joint_states(tuple(joint_names))
         self._pose_encoder = wire.pose_in_frame(WORLD_FRAME)
+        self._tracking_encoder = schemas.encoder("Tracking")
         self._lock = threading.Lock()  # guards _waiting (filled by the loop, taken by whoever records)
         self._waiting: list[StateChunk] = []  # chunks whose messages are not encoded yet
         self._ready: deque[ChunkRows] = deque()  # encoded, not yet taken
@@ -145,6 +142,7 @@ class ChunkEncoder:
         order, as chunk by chunk), one forward-kinematics pass and one encoding per channel for all of them,
         then split per chunk. Every message has the bytes it has when encoded alone."""
         tf_rows = [self._tf_rows.select(c.time) for c in chunks]
+        ghost_rows = [self._ghost_rows.select(c.time) for c in chunks]
         state_rows = [self._state_rows.select(c.time) for c in chunks]
 
         def split(items: list, rows: list[np.ndarray]) -> list[list]:
@@ -155,16 +153,19 @@ class ChunkEncoder:
             return np.concatenate([getattr(c, field)[r] for c, r in zip(chunks, rows)])
 
         empty: list[list] = [[] for _ in chunks]
-        tf = ghost_tf = tf_ns = empty
-        if sum(len(r) for r in tf_rows):
-            ns = ns_array(gather("time", tf_rows))
+        tf = ghost_tf = tf_ns = ghost_ns = empty
+        n_tf, n_ghost = sum(len(r) for r in tf_rows), sum(len(r) for r in ghost_rows)
+        if n_tf + n_ghost:  # one forward-kinematics pass: the measured rows, then the ghost's
             measured = np.concatenate([c.full_qpos[r] for c, r in zip(chunks, tf_rows)])
-            reference = measured.copy()
-            reference[:, self._arm_qpos] = gather("q_ref", tf_rows)
+            reference = np.concatenate([c.full_qpos[r] for c, r in zip(chunks, ghost_rows)])
+            reference[:, self._arm_qpos] = gather("q_ref", ghost_rows)
             values = self._transform_values(np.vstack([measured, reference]))
-            tf = split(self._tf_encoder.encode(ns, values[:len(ns)]), tf_rows)
-            ghost_tf = split(self._ghost_tf_encoder.encode(ns, values[len(ns):]), tf_rows)
+            ns = ns_array(gather("time", tf_rows))
+            tf = split(self._tf_encoder.encode(ns, values[:n_tf]), tf_rows)
             tf_ns = split(ns.tolist(), tf_rows)
+            ns = ns_array(gather("time", ghost_rows))
+            ghost_tf = split(self._ghost_tf_encoder.encode(ns, values[n_tf:]), ghost_rows)
+            ghost_ns = split(ns.tolist(), ghost_rows)
         state: list[tuple[list[bytes], ...]] = [()] * len(chunks)
         state_ns = empty
         if sum(len(r) for r in state_rows):
@@ -174,7 +175,7 @@ class ChunkEncoder:
             payloads = [split(p, state_rows) for p in self._state_messages(ns, **fields)]
             state = list(zip(*payloads))
             state_ns = split(ns.tolist(), state_rows)
-        return [ChunkRows(c, *parts) for c, *parts in zip(chunks, tf_ns, tf, ghost_tf, state_ns, state)]
+        return [ChunkRows(c, *parts) for c, *parts in zip(chunks, tf_ns, tf, ghost_ns, ghost_tf, state_ns, state)]
 
     def _transform_values(self, qpos: np.ndarray) -> np.ndarray:
         """The moving link transforms at configurations ``qpos`` ``(N, nq)`` as encoder columns ``(N, 7 E)``:
@@ -192,42 +193,52 @@ class ChunkEncoder:
         ee = np.hstack([ee_pos, ee_quat[:, [1, 2, 3, 0]]])
         target = np.hstack([target_pos, target_quat[:, [1, 2, 3, 0]]])
         error = ee_pos - ref_ee_pos
-        tracking_columns = (np.linalg.norm(error, axis=1), np.abs(qpos - q_ref).max(axis=1),
-                            np.linalg.norm(ee_pos - target_pos, axis=1), waypoint)
-        sec, nsec = np.divmod(ns, NS_PER_S)
-        columns = [sec.tolist(), nsec.tolist(), *error.T.tolist(), *[c.tolist() for c in tracking_columns],
-                   ["true" if v else "false" for v in saturated.tolist()]]
-        texts = (_ROW_SEPARATOR.join([_TRACKING_JSON] * n) % tuple(chain.from_iterable(zip(*columns))))
-        tracking = [t.encode() for t in texts.split(_ROW_SEPARATOR)]
+        tracking = np.column_stack([error, np.linalg.norm(error, axis=1), np.abs(qpos - q_ref).max(axis=1),
+                                    np.linalg.norm(ee_pos - target_pos, axis=1), schemas.int_column(waypoint),
+                                    schemas.int_column(saturated)])
         return (self._joints_encoder.encode(ns, joints), self._pose_encoder.encode(ns, ee),
-                self._pose_encoder.encode(ns, target), tracking)
+                self._pose_encoder.encode(ns, target), self._tracking_encoder.encode(ns, tracking))
+
+
+#: Width of the /trace line on screen (pixels, whatever the zoom).
+TRACE_WIDTH_PX = 2.5
 
 
 class TraceLine:
-    """``/trace``: the end-effector path so far as one line strip, a message at ``output.trace_rate`` (points
-    ``output.trace_spacing`` apart, bounded in number by :class:`~sawyer_trace.record.tracestrip.DecimatedStrip`),
-    with the end effector's current point last, in :data:`TRACE_COLOUR`."""
+    """``/trace``: the end-effector path as increments, a message at ``output.trace_rate``, each one
+    line-strip entity ``trace/N`` (N = 0, 1, ...) that persists (no lifetime): the points kept since the
+    previous message (``output.trace_spacing`` apart) between the previous message's end point and the end
+    effector's current one, so the pieces join into one line. A message carries only what is new: its
+    size depends on the interval, not on the path so far. Drawn :data:`TRACE_WIDTH_PX` pixels wide in
+    :data:`TRACE_COLOUR`."""
 
     def __init__(self, output: OutputConfig):
         self._rows = RateSelector(output.trace_rate)
         self._keep = ArcSelector(output.trace_spacing)
-        self._strip = DecimatedStrip()  # the kept path so far, encoded, bounded in size
-        self._encoder = wire.LineStripUpdate("trace", WORLD_FRAME, 0.003, TRACE_COLOUR)
+        self._encoder = wire.LineStripUpdate(WORLD_FRAME, TRACE_WIDTH_PX, TRACE_COLOUR, scale_invariant=True)
+        self._piece = 0
+        self._last: bytes = b""  # the previous piece's end point, encoded (the next piece starts there)
+        self._held: list[np.ndarray] = []  # points kept since the last message
 
     def messages(self, chunk: StateChunk) -> list[tuple[bytes, int]]:
         """The ``/trace`` messages of ``chunk`` and their log times (ns)."""
-        strip = self._strip
-        kept = strip.thin(self._keep.select(chunk.ee_pos))
+        kept = self._keep.select(chunk.ee_pos)
         cursor = 0
         out = []
-        for k in self._rows.select(chunk.time).tolist():  # every kept point up to row k, then row k
-            upto = int(np.searchsorted(kept, k, side="right"))
-            strip.extend(chunk.ee_pos[kept[cursor:upto]])
-            cursor = upto
+        for k in self._rows.select(chunk.time).tolist():  # the kept points up to row k, then row k
+            upto = int(np.searchsorted(kept, k, side="left"))  # row k itself ends the piece
+            points = chunk.ee_pos[kept[cursor:upto]]
+            cursor = int(np.searchsorted(kept, k, side="right"))
+            new = wire.line_points(np.vstack([*self._held, points])) if self._held else wire.line_points(points)
+            self._held = []
+            end = wire.line_points(chunk.ee_pos[k])
             ns = to_ns(chunk.time[k])
-            with memoryview(strip.encoded) as so_far:  # released before the path grows again
-                out.append((self._encoder.encode(ns, so_far, wire.line_points(chunk.ee_pos[k])), ns))
-        strip.extend(chunk.ee_pos[kept[cursor:]])
+            out.append((self._encoder.encode(ns, f"trace/{self._piece}", self._last, new, end), ns))
+            self._piece += 1
+            self._last = end
+        rest = kept[cursor:]
+        if len(rest):
+            self._held.append(chunk.ee_pos[rest])
         return out
 
 

@@ -13,16 +13,16 @@ from typing import Any
 import foxglove
 import mujoco
 import numpy as np
-from foxglove.mcap import MCAPWriteOptions, MCAPWriter
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions, MCAPWriter
 from foxglove.messages import CompressedImage
 
 from sawyer_trace.atomic import atomic_path
 from sawyer_trace.pathtypes import TaskPath
 from sawyer_trace.record import scene_update
 from sawyer_trace.record.forked import ForkedRecorder
-from sawyer_trace.record.ink import ContactChannels
 from sawyer_trace.record.live import LiveServer
 from sawyer_trace.record.mcap.channels import Channels, Topic
+from sawyer_trace.record.mcap.contact import ContactChannels
 from sawyer_trace.record.mcap.encoding import (
     GHOST_PREFIX,
     ChunkEncoder,
@@ -120,7 +120,9 @@ class McapRecorder(SimSubscriber):
         stack = contextlib.ExitStack()
         tmp = stack.enter_context(atomic_path(self.path))
         self._ctx = ctx = foxglove.Context()  # held as long as the file is written: its channels close with it
-        options = MCAPWriteOptions(compression_threads=0, profile="")  # one zstd thread: the same bytes anywhere
+        # LZ4 chunks: a third of zstd's compression time on this recording for a third more bytes (the
+        # compression holds the GIL, on the loop's time; docs/benchmarks.md, issue 24); same bytes anywhere
+        options = MCAPWriteOptions(compression=MCAPCompression.Lz4, profile="")
         try:  # through a file object of ours: a failed write stops the run (see mcapio)
             self._io = CheckedMcap(tmp, self.path, context=ctx, writer_options=options)
             self._writer = self._io.writer
@@ -133,11 +135,13 @@ class McapRecorder(SimSubscriber):
         self._chunks_held = 0  # chunks submitted in place since the jobs last ran
         if self.source_image is None and self.scenario.source.kind == "image":
             self.source_image = annotated_source_image(model, context.plan.task_path, self.scenario.mapping)
-        self._channels = Channels(ctx, self._jobs, self.live, urdf=robot.urdf_text is not None, camera=self.camera,
-                                  source_image=self.source_image is not None)
-        # the pen's /ink and /contact/force (sawyer_trace.record.ink), after the other channels
-        self._contact = (ContactChannels(context, self.output, ctx, WORLD_FRAME)
-                         if context.scenario.tool.kind == "pen" else None)
+        pen = context.scenario.tool.kind == "pen"
+        self._channels = channels = Channels(ctx, self._jobs, self.live, urdf=robot.urdf_text is not None,
+                                             camera=self.camera, source_image=self.source_image is not None, pen=pen)
+        # the pen's /ink and /contact/force (sawyer_trace.record.mcap.contact)
+        self._contact = None
+        if channels.contact_force is not None and channels.ink is not None:
+            self._contact = ContactChannels(context, self.output, channels.contact_force, channels.ink, WORLD_FRAME)
         # where the robot's joints sit in the model's qpos (a pen adds its slide): the ghost's configuration
         arm_qpos = np.array([int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)])
                              for n in robot.joint_names])
@@ -149,7 +153,8 @@ class McapRecorder(SimSubscriber):
         self._per_second = PerSecond(static_transforms(frames, model, link_of_body, self.camera), calibration)
         self._robot = scene_update.RobotDrawing(model, link_of_body)
         self._ghost = scene_update.RobotDrawing(model, link_of_body, prefix=GHOST_PREFIX,
-                                                rgba=scene_update.GHOST_RGBA, entity_prefix="")
+                                                rgba=scene_update.GHOST_RGBA, entity_prefix="",
+                                                grow=scene_update.GHOST_GROW)
         # meshes make /robot megabytes: re-log it every ROBOT_PERIOD_LARGE s instead of every second
         large = len(self._robot.encode(0)) > ROBOT_LARGE_BYTES
         self._robot_rows = RateSelector(1.0 / ROBOT_PERIOD_LARGE) if large else RateSelector(1.0)
@@ -206,14 +211,14 @@ class McapRecorder(SimSubscriber):
             channels.ghost.log(self._ghost.encode(ns), ns)
         if rows.tf_ns:  # the measured arm on /tf, the ghost at q_ref on /reference/tf
             channels.tf.log_many(rows.tf, rows.tf_ns)
-            channels.ghost_tf.log_many(rows.ghost_tf, rows.tf_ns)
+        if rows.ghost_ns:
+            channels.ghost_tf.log_many(rows.ghost_tf, rows.ghost_ns)
         if rows.state_ns:
             self._log_rows((channels.joints, channels.ee, channels.target, channels.tracking), rows.state,
                            rows.state_ns)
         for data, ns in self._trace.messages(chunk):
             channels.trace.log(data, ns)
-        if self._contact is not None:  # logs to its own channels: after this chunk's other messages
-            self._jobs.flush()
+        if self._contact is not None:  # the pen's channels
             self._contact.log(chunk)
         self._io.check()
 

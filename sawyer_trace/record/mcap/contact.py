@@ -1,0 +1,96 @@
+"""The pen's channels in ``run.mcap``: ``/contact/force`` and ``/ink`` (used by
+:class:`~sawyer_trace.record.mcap.McapRecorder` when the tool is a pen).
+
+* ``/contact/force`` (protobuf ``sawyer_trace.ContactForce``, at ``output.state_rate``): the normal force (N),
+  the setpoint on trace steps (0 elsewhere), the spring compression (m) and whether the tip inks;
+* ``/ink`` (foxglove.SceneUpdate, at ``output.trace_rate``): the ink as increments, as ``/trace`` is sent:
+  a message holds, for each stroke that grew since the last one, an entity ``ink/S/P`` (stroke S, piece P)
+  drawing the contact points kept since (:class:`~sawyer_trace.metrics.ink.InkTrace`, ``output.trace_spacing``
+  apart) from where the stroke's previous piece ended; entities persist, so the panel shows the whole
+  drawing. Lines :data:`INK_WIDTH_PX` pixels wide in the ink's colour, at the contact points themselves
+  (``/scene`` draws the surface under them, see :mod:`sawyer_trace.record.scene_update`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sawyer_trace.metrics.ink import InkTrace
+from sawyer_trace.plan import trace_steps
+from sawyer_trace.record import wire
+from sawyer_trace.record.ink import INK_RGBA
+from sawyer_trace.record.mcap import schemas
+from sawyer_trace.record.mcap.channels import Topic
+from sawyer_trace.record.sampling import RateSelector, to_ns
+from sawyer_trace.scenario import OutputConfig
+from sawyer_trace.sim import SimContext, StateChunk
+
+#: Width of the ink lines on screen (pixels, whatever the zoom).
+INK_WIDTH_PX = 3.0
+
+
+class ContactChannels:
+    """Feeds ``/contact/force`` and ``/ink`` (``force`` and ``ink``, topics of the file) from the run's chunks
+    (see the module docstring); ``frame_id`` is the world frame."""
+
+    def __init__(self, context: SimContext, output: OutputConfig, force: Topic, ink: Topic, frame_id: str):
+        scenario = context.scenario
+        self.plan = context.plan
+        self.setpoint = float(scenario.control.contact_force)
+        self.ink = InkTrace(scenario.tool.ink_threshold, spacing=output.trace_spacing)
+        self._force, self._ink = force, ink
+        self._encoder = schemas.encoder("ContactForce")
+        self._line = wire.LineStripUpdate(frame_id, INK_WIDTH_PX, tuple(c / 255 for c in INK_RGBA),
+                                          scale_invariant=True)
+        self._force_rows = RateSelector(output.state_rate)
+        self._ink_rows = RateSelector(output.trace_rate)
+        self._stroke = 0  # the stroke being sent
+        self._kept = 0  # its kept points sent so far
+        self._piece = 0  # its next piece
+        self._end: np.ndarray | None = None  # where its last piece ended
+
+    def log(self, chunk: StateChunk) -> None:
+        """The messages of ``chunk`` (a pen's chunks carry the contact force)."""
+        if chunk.contact_force is None:
+            return
+        compression = chunk.compression
+        assert compression is not None  # a pen's chunks carry both
+        rows = self._force_rows.select(chunk.time)
+        if len(rows):
+            force = chunk.contact_force[rows]
+            setpoint = np.where(trace_steps(self.plan, chunk.waypoint[rows]), self.setpoint, 0.0)
+            values = np.column_stack([force, setpoint, compression[rows],
+                                      schemas.int_column(force >= self.ink.threshold)])
+            ns = [to_ns(t) for t in chunk.time[rows].tolist()]
+            self._force.log_many(self._encoder.encode(np.array(ns, dtype=np.int64), values), ns)
+        cursor = 0
+        for k in self._ink_rows.select(chunk.time).tolist():
+            self.ink.feed(chunk, cursor, k + 1)
+            cursor = k + 1
+            self._send(to_ns(chunk.time[k]))
+        self.ink.feed(chunk, cursor, len(chunk))
+
+    def _send(self, ns: int) -> None:
+        """One message with what the strokes gained since the last: the rest of each stroke finished since,
+        then the kept points of the one being drawn and its newest contact point."""
+        ink = self.ink
+        pieces = []
+        while self._stroke <= len(ink.strokes):
+            finished = self._stroke < len(ink.strokes)
+            if not finished and not ink.drawing:
+                break  # pen up
+            kept = ink.strokes[self._stroke] if finished else np.asarray(ink.drawing)
+            new = [kept[self._kept:]]
+            if not finished and ink.unkept is not None:
+                new.append(np.asarray(ink.unkept)[None])
+            points = np.vstack(([] if self._end is None else [self._end[None]]) + new)
+            if len(points) > (0 if self._end is None else 1):  # something new
+                pieces.append(self._line.encode(ns, f"ink/{self._stroke}/{self._piece}", wire.line_points(points)))
+                self._piece += 1
+                self._end = points[-1].copy()
+            self._kept = len(kept)
+            if not finished:
+                break
+            self._stroke, self._kept, self._piece, self._end = self._stroke + 1, 0, 0, None
+        if pieces:  # one SceneUpdate: each piece is a SceneUpdate of one entity; their fields concatenate
+            self._ink.log(b"".join(pieces), ns)
