@@ -58,15 +58,15 @@ def sdk_path_entities(task_path, ns: int) -> list[SceneEntity]:
     kinds = np.asarray(task_path.kind).tolist()
     colours = [Color(**dict(zip("rgba", map(float, scene_update.PATH_COLOURS.get(k, scene_update.PATH_COLOURS[0])))))
                for k in kinds]
-    path = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.002, points=sdk_points(task_path.position),
-                         colors=colours)
+    path = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=1.5, scale_invariant=True,
+                         points=sdk_points(task_path.position), colors=colours)
     entities = [SceneEntity(timestamp=scene_update.timestamp(ns), frame_id=WORLD_FRAME, id="path/desired",
                             lines=[path])]
     reference = getattr(task_path, "reference", None)
     if getattr(reference, "boundaries", None):
         yellow = Color(**dict(zip("rgba", scene_update.REFERENCE_COLOUR)))
         lines = [LinePrimitive(type=LinePrimitiveLineType.LineLoop if closed else LinePrimitiveLineType.LineStrip,
-                               thickness=0.0015, points=sdk_points(b), color=yellow)
+                               thickness=2.0, scale_invariant=True, points=sdk_points(b), color=yellow)
                  for b, closed in zip(reference.boundaries, reference.closed)]
         entities.append(SceneEntity(timestamp=scene_update.timestamp(ns), frame_id=WORLD_FRAME, id="path/reference",
                                     lines=lines))
@@ -102,16 +102,17 @@ def test_the_real_surface_and_path_encode_as_foxglove_sdk_does(name):
 
 
 def test_the_picture_grid_corners_are_the_picture_corners():
-    """The image plane's first vertex is the picture's top-left pixel at local (-sx, +sy), the last its
-    bottom-right one at (+sx, -sy), both just above the plate's top face."""
+    """The image plane's first vertex (local (-sx, +sy)) shows the picture's bottom-left pixel, the last one
+    (local (+sx, -sy)) its top-right one: rows run along local +y (the mapping's v_axis), MuJoCo's texture
+    row 0 (the picture's last row) lies on the +y edge; both a millimetre below the plate's top face."""
     scenario, model, _ = surface_scene("coins")
     rgb = cv2.cvtColor(cv2.imread(str(scenario.source.image), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
     grid, = scene_update.surface_grids(model)
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "image_plane")
     sx, sy, half_thickness = model.geom_size[g]
-    np.testing.assert_array_equal(np.round(grid.colors[[0, -1], :3] * 255), rgb[[0, -1], [0, -1]])
+    np.testing.assert_array_equal(np.round(grid.colors[[0, -1], :3] * 255), rgb[[-1, 0], [0, -1]])
     np.testing.assert_array_equal(grid.colors[:, 3], 1.0)
-    top = half_thickness + 2e-4
+    top = half_thickness - scene_update.SURFACE_DROP
     np.testing.assert_allclose(grid.points[[0, -1]], [[-sx, sy, top], [sx, -sy, top]], atol=1e-15)
 
 
@@ -192,3 +193,78 @@ def test_per_second_messages_stamped_by_hand_are_foxglove_sdks(ns):
                        P=[579.4, 0, 320, 0, 0, 579.4, 240, 0, 0, 0, 1, 0])
     assert wire.stamped(ns, CameraCalibration(**calibration).encode()) == \
         CameraCalibration(timestamp=stamp, **calibration).encode()
+
+
+# ---------------------------------------------------------------- the picture where the path is
+
+_TURN = np.radians(35.0)
+MAPPINGS = {  # (u_axis, v_axis, origin): MATLAB's axes (columns along -y, rows along +x), them turned half a turn
+    # about z, and turned 35 degrees about z with the origin moved
+    "matlab": ([0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.4, 0.2, 0.08]),
+    "half-turn": ([0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.8, -0.2, 0.08]),
+    "turned-35": ([np.sin(_TURN), -np.cos(_TURN), 0.0], [np.cos(_TURN), np.sin(_TURN), 0.0], [0.35, 0.1, 0.12]),
+}
+
+
+def _decoded_surface(update: bytes):
+    """The surface entity's triangle list of an encoded /scene message (the protobuf runtime decodes it)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    schema = SceneUpdate.get_schema()
+    pool = descriptor_pool.DescriptorPool()
+    for fd in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(fd)
+    message = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name)).FromString(update)
+    surface, = [e for e in message.entities if e.id == "surface"]
+    triangles, = surface.triangles
+    return triangles
+
+
+def _world_points(triangles) -> np.ndarray:
+    """The triangle list's vertices in the world: its pose applied to its points."""
+    from scipy.spatial.transform import Rotation
+
+    q, p = triangles.pose.orientation, triangles.pose.position
+    local = np.array([[v.x, v.y, v.z] for v in triangles.points])
+    return Rotation.from_quat([q.x, q.y, q.z, q.w]).apply(local) + [p.x, p.y, p.z]
+
+
+@pytest.mark.parametrize("name", sorted(MAPPINGS))
+def test_the_scene_picture_lies_where_the_traced_boundaries_are(name):
+    """In /scene, each coin of the picture (its bright vertices, one connected blob a coin) is centred on
+    the outline traced around it: blob centroid against the boundary polygon's area centroid (both in the
+    world, independently: the picture from the texture MuJoCo shows, the outline from the segmentation mapped
+    by the scenario's mapping), within one pixel, for MATLAB's axes and for two other mappings. (Before issue
+    24 the picture was mirrored: each blob 2 (x_c - x) away from its outline.)"""
+    u, v, origin = ([float(c) for c in axis] for axis in MAPPINGS[name])
+    overrides = [f"mapping.u_axis=[{u[0]!r},{u[1]!r},{u[2]!r}]", f"mapping.v_axis=[{v[0]!r},{v[1]!r},{v[2]!r}]",
+                 f"mapping.origin=[{origin[0]!r},{origin[1]!r},{origin[2]!r}]"]
+    scenario = load_scenario("coins", overrides).scenario
+    task_path = build_task_path(scenario)
+    spec = mujoco.MjSpec()
+    add_tracing_surface(spec, scenario, task_path)
+    model = spec.compile()
+    triangles = _decoded_surface(scene_update.scene_update(model, task_path, 0))
+    world = _world_points(triangles)
+    colours = np.array([[c.r, c.g, c.b] for c in triangles.colors])
+    cols = int(triangles.indices[5])  # a row's vertex count: the first cell's second triangle ends at (row 1, col 0)
+    world = world.reshape(-1, cols, 3)
+    bright = (colours.mean(axis=1) > 100 / 255).reshape(-1, cols).astype(np.uint8)
+    count, labels = cv2.connectedComponents(bright, connectivity=4)
+    blobs = [world[labels == k].mean(axis=0) for k in range(1, count) if (labels == k).sum() >= 20]
+    axes = np.array([scenario.mapping.u_axis, scenario.mapping.v_axis], dtype=float)
+
+    def centroid(loop: np.ndarray) -> np.ndarray:  # area centroid of a closed polygon, in the mapping plane
+        x, y = (loop @ axes.T).T
+        cross = x * np.roll(y, -1) - np.roll(x, -1) * y
+        area = cross.sum() / 2
+        c = np.array([((x + np.roll(x, -1)) * cross).sum(), ((y + np.roll(y, -1)) * cross).sum()]) / (6 * area)
+        return c @ axes + loop.mean(axis=0) @ np.cross(*axes) * np.cross(*axes)
+
+    outlines = [centroid(np.asarray(b)) for b in task_path.reference.boundaries]
+    assert len(blobs) == len(outlines) >= 5
+    pixel = scenario.mapping.scale
+    for blob in blobs:
+        gaps = np.linalg.norm(np.array(outlines)[:, :2] - blob[:2], axis=1)
+        assert gaps.min() <= pixel, f"{name}: a coin of the picture lies {gaps.min() / pixel:.1f} px from its outline"
+        assert abs(blob[2] - (origin[2] - scene_update.SURFACE_DROP)) < 1e-9  # a millimetre under the path

@@ -255,8 +255,19 @@ def geom_texture(model: mujoco.MjModel, g: int) -> np.ndarray | None:
     return model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * nch].reshape(h, w, nch)
 
 
+#: ``/scene`` draws the tracing surface this much below where it is (m, along its normal): the path, the
+#: reference outlines, the trace and the ink, which lie on it (the ink a little into the pen's felt dent),
+#: then show over it from every side instead of sharing its depth; a millimetre is not seen at the
+#: layout's distance.
+SURFACE_DROP = 0.001
+
+
 def _image_plane(model: mujoco.MjModel, g: int) -> SurfaceGrid | None:
-    """The picture on the top face of the ``image_plane`` box (column -> local +x, row -> local -y)."""
+    """The picture on the top face of the ``image_plane`` box as MuJoCo shows it: texture column -> local +x,
+    the texture's first row (MuJoCo stores 2-D textures bottom row first) on the local +y edge
+    (:func:`sawyer_trace.world.add_image_plane`), :data:`SURFACE_DROP` below the face. Where the box lies,
+    and so where the picture's pixels land in the world, is the mapping's (``world.image_plane_pose``: local
+    x along ``mapping.u_axis``, y along ``mapping.v_axis``), whatever those axes are."""
     data = geom_texture(model, g)
     if data is None or data.shape[2] < 3:
         return None
@@ -269,9 +280,9 @@ def _image_plane(model: mujoco.MjModel, g: int) -> SurfaceGrid | None:
     local = np.empty((rows, cols, 3))  # vertex (i, j) at (u[j], v[i]); filled in place, no temporaries
     local[:, :, 0] = -sx + 2 * sx * u
     local[:, :, 1] = (sy - 2 * sy * v)[:, None]
-    local[:, :, 2] = thickness + 2e-4
-    # the nearest pixel of each vertex; MuJoCo's texture rows run bottom-up
-    row = h - 1 - np.round(v * (h - 1)).astype(int)
+    local[:, :, 2] = thickness - SURFACE_DROP
+    # the nearest texel of each vertex: texture row 0 at local +y (v = 0), as MuJoCo maps it
+    row = np.round(v * (h - 1)).astype(int)
     col = np.round(u * (w - 1)).astype(int)
     colours = np.empty((rows, cols, 4))
     np.divide(data.take(row, axis=0).take(col, axis=1)[:, :, :3], 255.0, out=colours[:, :, :3])
@@ -289,7 +300,7 @@ def _height_field(model: mujoco.MjModel, g: int) -> SurfaceGrid:
     local = np.empty((nrow, ncol, 3))
     local[:, :, 0] = np.linspace(-sx, sx, ncol)
     local[:, :, 1] = np.linspace(-sy, sy, nrow)[:, None]
-    local[:, :, 2] = data * sz
+    local[:, :, 2] = data * sz - SURFACE_DROP
     base = geom_rgba(model, g)
     shade = (0.55 + 0.45 * data.reshape(-1)).astype(float)  # in the height field's float32, as MuJoCo stores it
     colours = np.empty((nrow * ncol, 4))
@@ -363,6 +374,9 @@ def surface_entity(model: mujoco.MjModel, ns: int) -> bytes | None:
 #: Colours of the desired path by waypoint kind (approach, travel, trace) and of the reference shape.
 PATH_COLOURS = {0: (0.55, 0.55, 0.60, 0.8), 1: (0.30, 0.55, 0.95, 0.9), 2: (0.10, 0.75, 0.30, 1.0)}
 REFERENCE_COLOUR = (0.95, 0.85, 0.10, 0.9)
+#: Widths on screen (pixels, whatever the zoom) of the desired path and of the reference outlines.
+PATH_WIDTH_PX = 1.5
+REFERENCE_WIDTH_PX = 2.0
 
 
 def path_colours(kinds) -> np.ndarray:
@@ -377,9 +391,9 @@ def path_colours(kinds) -> np.ndarray:
 
 
 def _line(kind: LinePrimitiveLineType, thickness: float, vertices: np.ndarray, *, rgba=None, colours=None) -> bytes:
-    """An encoded ``foxglove.LinePrimitive``: type (1) and thickness (3), points (5), one colour (6) or a
-    colour per point (7); no pose, no indices."""
-    parts: Parts = [LinePrimitive(type=kind, thickness=thickness).encode(),
+    """An encoded ``foxglove.LinePrimitive``: type (1), thickness (3) in pixels (scale invariant, 4), points
+    (5), one colour (6) or a colour per point (7); no pose, no indices."""
+    parts: Parts = [LinePrimitive(type=kind, thickness=thickness, scale_invariant=True).encode(),
                     wire.double_messages(5, np.asarray(vertices, dtype=float).reshape(-1, 3))]
     if rgba is not None:
         parts.append(wire.length_delimited(6, color(rgba).encode()))
@@ -391,13 +405,14 @@ def _line(kind: LinePrimitiveLineType, thickness: float, vertices: np.ndarray, *
 def path_entities(task_path: TaskPath, ns: int) -> list[bytes]:
     """The desired path (every waypoint in order, coloured by kind) and, for polyline shapes,
     the reference boundaries (closed loops closed), as encoded ``foxglove.SceneEntity`` messages."""
-    path = _line(LinePrimitiveLineType.LineStrip, 0.002, task_path.position, colours=path_colours(task_path.kind))
+    path = _line(LinePrimitiveLineType.LineStrip, PATH_WIDTH_PX, task_path.position,
+                 colours=path_colours(task_path.kind))
     entities = [_entity_head(ns, "path/desired") + wire.length_delimited(11, path)]
     reference = task_path.reference
     if isinstance(reference, PolylineReference) and reference.boundaries:
         lines = b"".join(wire.length_delimited(11, _line(LinePrimitiveLineType.LineLoop if closed
                                                          else LinePrimitiveLineType.LineStrip,
-                                                         0.0015, b, rgba=REFERENCE_COLOUR))
+                                                         REFERENCE_WIDTH_PX, b, rgba=REFERENCE_COLOUR))
                          for b, closed in zip(reference.boundaries, reference.closed))
         entities.append(_entity_head(ns, "path/reference") + lines)
     return entities
