@@ -109,11 +109,12 @@ def node_reader():
     if not node or not npm:
         pytest.skip("node and npm are needed for the independent @mcap/core reader (not found on PATH)")
     modules = NODE_DIR / "node_modules"
-    if not (modules / "@mcap" / "core").is_dir() or not (modules / "fzstd").is_dir():
+    if not all((modules / name).is_dir() for name in ("@mcap/core", "fzstd", "lz4js")):
         NODE_DIR.mkdir(parents=True, exist_ok=True)
         result = subprocess.run([npm, "install", "--no-audit", "--no-fund", "--no-save", "--prefix", str(NODE_DIR),
-                                 "@mcap/core@^2", "fzstd@^0.1"], capture_output=True, text=True, timeout=300)
-        assert result.returncode == 0, f"npm install @mcap/core fzstd failed: {result.stderr[-2000:]}"
+                                 "@mcap/core@^2", "fzstd@^0.1", "lz4js@^0.2"], capture_output=True, text=True,
+                                timeout=300)
+        assert result.returncode == 0, f"npm install @mcap/core fzstd lz4js failed: {result.stderr[-2000:]}"
     script = REPO / "tests" / "js" / "read_mcap.mjs"
 
     def read(path: Path) -> dict:
@@ -182,6 +183,21 @@ def test_composed_tf_reproduces_mujoco_body_poses(runs):
             np.testing.assert_allclose(rotation, _matrix(data.xquat[b]), atol=1e-9, rtol=0)
         checked += 1
     assert checked >= 50
+
+
+def test_camera_frames_are_in_log_time_order_with_the_other_channels(runs, video_args):
+    """The video renders behind the run; run.mcap still holds the camera's messages where their log times put
+    them among the others (file order, not the index's)."""
+    if video_args is not VIDEO:
+        pytest.skip(f"no offscreen OpenGL here: {_gl_available()}")
+    run_dir, _ = runs
+    with open(run_dir / "run.mcap", "rb") as handle:
+        order = [(c.topic, m.log_time) for _s, c, m in make_reader(handle).iter_messages(log_time_order=False)]
+    frames = [i for i, (topic, _t) in enumerate(order) if topic == "/camera/front"]
+    assert len(frames) > 10
+    for i in frames:  # every message before a frame is at most as late as it, every one after later
+        assert max(t for _topic, t in order[:i + 1]) == order[i][1]
+        assert all(t > order[i][1] for _topic, t in order[i + 1:i + 200] if _topic != "/camera/front")
 
 
 def test_two_runs_give_identical_bytes(runs):

@@ -246,30 +246,20 @@ def test_membrane_height_field_matches_the_analytic_surface():
 
 
 def test_mcap_ink_and_contact_force_channels(tmp_path):
-    """/contact/force carries the force the run measured; the last /ink update of each stroke is the ink the
-    summary judged: on the circle (every point within the ink tolerance of it)."""
-    from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory
-
-    from sawyer_trace.record.reader import JsonDecoderFactory
+    """/contact/force carries the force the run measured; the /ink increments of each stroke, joined, are the
+    ink the summary judged: on the circle (every point within the ink tolerance of it)."""
+    from sawyer_trace.record.reader import load_recording
 
     loaded = load_scenario("draw-circle", [*SMALL_CIRCLE, "output.video=false", "output.plots=false"])
     result = run_scenario(loaded, tmp_path, progress=False)
-    forces, strokes = [], {}
-    with open(tmp_path / "run.mcap", "rb") as handle:
-        reader = make_reader(handle, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
-        for _, channel, _, decoded in reader.iter_decoded_messages(topics=["/ink", "/contact/force"]):
-            if channel.topic == "/contact/force":
-                forces.append(decoded)
-            else:
-                for entity in decoded.entities:
-                    strokes[entity.id] = np.array([[p.x, p.y, p.z] for p in entity.lines[0].points])
+    rec = load_recording(tmp_path / "run.mcap")
     duration = result.outcome.time
-    assert len(forces) == pytest.approx(duration * loaded.scenario.output.state_rate, abs=2)
-    on_trace = [f for f in forces if f["setpoint"] > 0]
-    error = np.array([f["force"] - f["setpoint"] for f in on_trace])
+    assert len(rec.contact["force"]) == pytest.approx(duration * loaded.scenario.output.state_rate, abs=2)
+    on_trace = rec.contact["setpoint"] > 0
+    error = rec.contact["force"][on_trace] - rec.contact["setpoint"][on_trace]
     assert np.sqrt(np.mean(error ** 2)) <= 0.1 * loaded.scenario.control.contact_force
-    assert list(strokes) == ["ink/0"] == [f"ink/{i}" for i in range(result.summary["contact"]["touchdowns"])]
+    assert len(rec.ink) == 1 == result.summary["contact"]["touchdowns"]
     shape = loaded.scenario.source.shape
-    radius = np.linalg.norm(strokes["ink/0"][:, :2] - np.asarray(shape.centre[:2]), axis=1)
+    radius = np.linalg.norm(rec.ink[0][:, :2] - np.asarray(shape.centre[:2]), axis=1)
     assert np.abs(radius - shape.radius).max() < 0.0005
+    assert len(rec.ink[0]) > 50

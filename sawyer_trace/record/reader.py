@@ -107,6 +107,10 @@ class Recording:
     reference_tf: TransformSeries = field(default_factory=_empty_transforms)
     events: list[dict] = field(default_factory=list)
     trace: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    #: The pen's ink strokes, each ``(M, 3)`` (m), its /ink increments joined; the contact force series
+    #: (``time``, ``force``, ``setpoint``, ``compression``, ``inking``) from /contact/force.
+    ink: list[np.ndarray] = field(default_factory=list)
+    contact: dict[str, np.ndarray] = field(default_factory=dict)
     video_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     video_frames: list[bytes] = field(default_factory=list)
     robot_description: str = ""
@@ -196,7 +200,7 @@ def load_recording(path: str | Path, *, video: bool = False) -> Recording:
     attachments: dict[str, bytes] = {}
     rows: dict[str, list] = defaultdict(list)
     wanted = {"/joint_states", "/ee/pose", "/target/pose", "/tracking", "/tf", "/tf_static", "/reference/tf",
-              "/events", "/trace", "/robot_description"}
+              "/events", "/trace", "/robot_description", "/ink", "/contact/force"}
     camera = next((t for t in channels if t.startswith("/camera/") and not t.endswith("/calibration")), None)
     if video and camera:
         wanted.add(camera)
@@ -245,6 +249,18 @@ def load_recording(path: str | Path, *, video: bool = False) -> Recording:
                   for _, m in rows["/trace"]]
         points = pieces[0] + [p for piece in pieces[1:] for p in piece[1:]]
         rec.trace = np.array(points, dtype=float).reshape(-1, 3)
+    strokes: dict[int, list] = {}  # /ink: entities ink/STROKE/PIECE, each piece from where the last one ended
+    for _t, m in rows["/ink"]:
+        for e in m.entities:
+            stroke, piece = (int(k) for k in e.id.split("/")[1:3])
+            points = [(p.x, p.y, p.z) for line in e.lines for p in line.points]
+            strokes.setdefault(stroke, []).extend(points if piece == 0 else points[1:])
+    rec.ink = [np.array(strokes[k], dtype=float).reshape(-1, 3) for k in sorted(strokes)]
+    if rows["/contact/force"]:
+        msgs = [m for _, m in rows["/contact/force"]]
+        rec.contact = {"time": np.array([t for t, _ in rows["/contact/force"]])}
+        for key in ("force", "setpoint", "compression", "inking"):
+            rec.contact[key] = np.array([getattr(m, key) for m in msgs])
     if rows["/robot_description"]:
         rec.robot_description = rows["/robot_description"][0][1]["data"]
     if video and camera and rows[camera]:

@@ -19,7 +19,7 @@ from sawyer_trace.record.live import LiveServer
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.plots import PlotRecorder
 from sawyer_trace.record.video.gl import probe_gl
-from sawyer_trace.record.video.recorder import VideoRecorder
+from sawyer_trace.record.video.recorder import LIVE_LAG_FRAMES, VideoRecorder
 from sawyer_trace.scenario import Scenario
 
 
@@ -48,7 +48,9 @@ def make_recorders(scenario: Scenario, out_dir: str | Path, *, parallel: Paralle
             print(f"sawyer-trace: warning: no {VIDEO_NAME}: {error} (set output.video=false to silence this)",
                   file=sys.stderr)
         else:
-            video = VideoRecorder(out_dir / VIDEO_NAME, output, progress=progress, workers=parallel.video_workers)
+            lag = LIVE_LAG_FRAMES if live is not None else None  # a live view gets frames within a second
+            video = VideoRecorder(out_dir / VIDEO_NAME, output, progress=progress, workers=parallel.video_workers,
+                                  lag=lag)
             recorders.append(video)
     if output.mcap:
         recorded = output if video is not None else dataclasses.replace(output, video=False)  # no camera channels

@@ -1,5 +1,5 @@
 // An independent reader for the recordings: @mcap/core (the TypeScript MCAP library Foxglove uses)
-// under Node, zstd through fzstd. Usage: node read_mcap.mjs FILE.mcap  (module folder in NODE_PATH-less
+// under Node, zstd through fzstd, lz4 (the recordings' chunks since issue 24) through lz4js. Usage: node read_mcap.mjs FILE.mcap  (module folder in NODE_PATH-less
 // setups: run with the working directory holding node_modules, or set MCAP_NODE_MODULES).
 //
 // 1. Streams every record with CRC validation on (chunk CRCs), counting messages per channel and
@@ -18,9 +18,11 @@ const modules = process.env.MCAP_NODE_MODULES ?? path.join(process.cwd(), "node_
 const require = createRequire(path.join(modules, "noop.js"));
 const { McapStreamReader, McapIndexedReader } = require("@mcap/core");
 const fzstd = require("fzstd");
+const lz4js = require("lz4js");
 
 const decompressHandlers = {
   zstd: (data, size) => fzstd.decompress(data, new Uint8Array(Number(size))),
+  lz4: (data, size) => Uint8Array.from(lz4js.decompress(data, Number(size))),
 };
 
 function crc32(bytes) {

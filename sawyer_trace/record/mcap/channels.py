@@ -51,7 +51,7 @@ class Topic:
     or every second)."""
 
     def __init__(self, topic: str, schema: Any, ctx: foxglove.Context, jobs: JobQueue,
-                 live: LiveServer | None = None, *, latch: bool = False):
+                 live: LiveServer | None = None, *, latch: bool = False, video: bool = False):
         if isinstance(schema, dict):
             schema, encoding = json_schema(schema), "json"
         elif isinstance(schema, foxglove.Schema):
@@ -65,10 +65,11 @@ class Topic:
         self._live = live
         self._latch = latch
         self._jobs = jobs
+        self._video = video  # camera frames: merged in by log time (JobQueue.pending_video)
 
     def log(self, data: bytes, ns: int) -> None:
         """Log one encoded message at simulation time ``ns`` (int nanoseconds)."""
-        self._jobs.pending.append((self.write, data, ns))
+        (self._jobs.pending_video if self._video else self._jobs.pending).append((self.write, data, ns))
         if self._mirror is not None and self._live is not None:
             self._live.queue(self._mirror, data, ns, latch=self._latch)
 
@@ -96,8 +97,8 @@ class Channels:
 
     def __init__(self, ctx: foxglove.Context, jobs: JobQueue, live: LiveServer | None, *, urdf: bool,
                  camera: str | None, source_image: bool, pen: bool = False):
-        def topic(name: str, schema: Any, latch: bool = False) -> Topic:
-            return Topic(name, schema, ctx, jobs, live, latch=latch)
+        def topic(name: str, schema: Any, latch: bool = False, video: bool = False) -> Topic:
+            return Topic(name, schema, ctx, jobs, live, latch=latch, video=video)
 
         self.description = topic("/robot_description", STRING_SCHEMA, latch=True) if urdf else None
         self.tf = topic("/tf", FrameTransforms)
@@ -112,7 +113,7 @@ class Channels:
         self.tracking = topic("/tracking", schemas.schema("Tracking"))
         self.events = topic("/events", EVENT_SCHEMA)
         self.trace = topic("/trace", SceneUpdate)
-        self.video = topic(f"/camera/{camera}", CompressedVideo) if camera else None
+        self.video = topic(f"/camera/{camera}", CompressedVideo, video=True) if camera else None
         self.calibration = topic(f"/camera/{camera}/calibration", CameraCalibration, latch=True) if camera else None
         self.image = topic("/source/image", CompressedImage, latch=True) if source_image else None
         # the pen's (fed by sawyer_trace.record.mcap.contact.ContactChannels), declared after the others

@@ -130,9 +130,10 @@ class McapRecorder(SimSubscriber):
             stack.__exit__(*sys.exc_info())
             raise
         self._stack = stack
-        self._jobs = JobQueue(threaded=self.where == "thread")
+        self._jobs = JobQueue(threaded=self.where == "thread", merge=bool(self.camera))  # frames by log time
         stack.callback(self._jobs.stop)
         self._chunks_held = 0  # chunks submitted in place since the jobs last ran
+        self._last_end = -1  # the log time of the last chunk's last row (ns)
         if self.source_image is None and self.scenario.source.kind == "image":
             self.source_image = annotated_source_image(model, context.plan.task_path, self.scenario.mapping)
         pen = context.scenario.tool.kind == "pen"
@@ -197,6 +198,8 @@ class McapRecorder(SimSubscriber):
     def _record_chunk(self, chunk: StateChunk) -> None:
         channels = self._channels
         time = chunk.time
+        self._jobs.mark(self._last_end)  # the last chunk and its events are in (for the camera's merge)
+        self._last_end = to_ns(time[-1])
         rows = self._chunks.rows_of(chunk)
         # every channel fed from the state stream is fed here, each from the rows its selector picks
         for k in self._second_rows.select(time):
@@ -281,6 +284,7 @@ class McapRecorder(SimSubscriber):
         writer, self._writer = self._writer, None
         try:
             self._jobs.drain()
+            self._jobs.release()  # the frames and messages still held for the merge
             if self.live is not None and summary is not None:
                 self.live.flush(None)  # what is left (a run that ends normally; not on Ctrl-C or failure)
             write_metadata(writer, self.scenario, self._outcome, summary)

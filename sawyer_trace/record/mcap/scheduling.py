@@ -4,6 +4,7 @@ the file's bytes are the same."""
 
 from __future__ import annotations
 
+import heapq
 import queue
 import threading
 from collections.abc import Callable
@@ -48,14 +49,22 @@ class JobQueue:
     does. Either way the file's bytes are the same. Messages are collected in :attr:`pending` and handed to
     foxglove-sdk in one loop (:meth:`flush`) after each batch in place, after each job on the thread, and
     before anything is written to the file directly (an attachment, a channel of its own), so they reach
-    it in the order they were logged.
+    it in the order they were logged. With ``merge`` (a recording with a camera channel), the camera frames
+    (:attr:`pending_video`, which arrive late: the video renders behind the run) are merged in by log time
+    instead: every message waits until its place in log-time order is known (:meth:`mark`, :meth:`release`).
 
     At most ``depth`` jobs wait on the thread; then the loop waits for the recorder. An error in a job is
     raised by :meth:`run` in place, by the next :meth:`submit` or :meth:`drain` on the thread.
     """
 
-    def __init__(self, threaded: bool = False, depth: int = 64):
+    def __init__(self, threaded: bool = False, depth: int = 64, merge: bool = False):
         self.pending: list[Pending] = []
+        self.pending_video: list[Pending] = []  # camera frames, merged in by log time (``merge``)
+        self._merge = merge
+        self._heap: list[tuple[int, int, int, Callable[[bytes, int], None], bytes]] = []  # merge: held messages
+        self._seq = 0
+        self._mark = -1  # merge: every message but the camera's still to come is later than this (ns)
+        self._video_mark = -1  # merge: the newest camera frame's log time
         self._error: BaseException | None = None
         self._thread: threading.Thread | None = None
         self._jobs: list[Job] = []  # in place: submitted, not yet run
@@ -65,10 +74,39 @@ class JobQueue:
             self._thread.start()
 
     def flush(self) -> None:
-        """Hand the collected messages to foxglove-sdk (on the thread that runs the jobs)."""
+        """Hand the collected messages to foxglove-sdk (on the thread that runs the jobs); with ``merge``, those
+        whose place in log-time order is known (see :meth:`mark`)."""
         pending, self.pending = self.pending, []
+        if not self._merge:
+            for write, data, log_time in pending:
+                write(data, log_time)
+            return
+        heap, seq = self._heap, self._seq
         for write, data, log_time in pending:
+            heapq.heappush(heap, (log_time, 0, seq, write, data))
+            seq += 1
+        for write, data, log_time in self.pending_video:  # frames come in frame order: the newest is the last
+            heapq.heappush(heap, (log_time, 1, seq, write, data))
+            seq += 1
+            self._video_mark = log_time
+        self.pending_video = []
+        self._seq = seq
+        bound = min(self._mark, self._video_mark)
+        while heap and heap[0][0] <= bound:
+            log_time, _rank, _seq, write, data = heapq.heappop(heap)
             write(data, log_time)
+
+    def mark(self, log_time: int) -> None:
+        """With ``merge``: every message but the camera's logged from now on is later than ``log_time`` (ns);
+        the recorder marks the end of the last chunk when it starts recording the next. A message goes out once
+        both marks (this one and the newest frame's) have passed it, in (log time, other before camera, order
+        logged) order: the file's order then depends on the messages alone, not on when the frames came."""
+        self._mark = max(self._mark, log_time)
+
+    def release(self) -> None:
+        """Hand over every message still held for the merge (the run has ended: nothing more is to come)."""
+        self._mark = self._video_mark = 1 << 63
+        self.flush()
 
     def _job(self, fn: Callable[..., None], args: tuple[Any, ...]) -> None:
         fn(*args)

@@ -35,9 +35,13 @@ from sawyer_trace.record.video.pool import (
 from sawyer_trace.scenario import OutputConfig
 from sawyer_trace.sim import SimContext, SimOutcome, SimSubscriber, StateChunk
 
-#: Frames the listeners (the MCAP's camera channel) lag behind the simulation: older frames are handed on
-#: during the run, in order, waiting for the workers if need be; enough to keep many workers busy.
+#: Frames the listeners (the MCAP's camera channel) lag behind the simulation by default: older frames are
+#: handed on during the run, in order, waiting for the workers if need be; enough to keep many workers busy.
+#: (``run.mcap`` holds every message in log-time order whatever the lag; a live view asks for a short one.)
 LAG_FRAMES = 256
+#: The lag a live view asks for (``--live``): a frame reaches the viewer this many frames (plus one
+#: chunk's rendering) after its time, a quarter of a second at 30 fps.
+LIVE_LAG_FRAMES = 8
 
 #: A frame taken, not yet handed to a worker: the model's qpos, the target, the ghost's qpos (or None), the
 #: overlay points shown (by overlay name) and the live tail points.
@@ -48,18 +52,19 @@ class VideoRecorder(SimSubscriber):
     """A simulation subscriber that renders and encodes ``video.mp4`` (see the package docstring).
 
     ``listeners`` get ``(time_s, access_unit_bytes)`` for every encoded frame, in frame order: during the
-    run once a frame is ``LAG_FRAMES`` behind the newest one taken (the simulation waits for it if need be),
-    the rest when the video is closed. ``workers`` render processes (None: :func:`default_workers`; the
+    run once a frame is ``lag`` (default :data:`LAG_FRAMES`) behind the newest one taken (the simulation waits
+    for it if need be), the rest when the video is closed. ``workers`` render processes (None: :func:`default_workers`; the
     bytes do not depend on it); ``overlays`` the polylines drawn (their points come from
     :meth:`overlay_points`; the trail is built in).
     """
 
     def __init__(self, path: str | Path, output: OutputConfig, *, progress: bool = True, workers: int | None = None,
-                 overlays: tuple[Overlay, ...] = (TRAIL,)):
+                 overlays: tuple[Overlay, ...] = (TRAIL,), lag: int | None = None):
         self.path = Path(path)
         self.output = output
         self.progress_enabled = progress
         self.listeners: list[Callable[[float, bytes], None]] = []
+        self.lag = lag  # None: LAG_FRAMES (read when the run starts)
         self.workers = default_workers() if workers is None else int(workers)
         if self.workers < 1:
             raise ValueError("workers must be >= 1")
@@ -114,6 +119,7 @@ class VideoRecorder(SimSubscriber):
         self._encoded = 0
         self._units: list[tuple[int, float, bytes]] = []  # (frame, time, access unit) not yet handed on
         self._emitted = 0
+        self._lag = LAG_FRAMES if self.lag is None else max(0, int(self.lag))
         settle = float(context.scenario.sim.settle_time)
         expected = math.ceil((float(context.plan.trajectory.duration) + settle) * out.fps)  # trajectory mode
         self._progress = Progress(expected, "video", unit="frames", enabled=self.progress_enabled)
@@ -162,7 +168,7 @@ class VideoRecorder(SimSubscriber):
         self._collect(0.0, pool, writer)
         # hand the listeners every frame older than LAG_FRAMES, waiting for it if need be: where the camera
         # messages fall among the others in run.mcap then depends on the run alone, not on the workers
-        due = len(self._times) - LAG_FRAMES
+        due = len(self._times) - self._lag
         if due > self._emitted:
             if due > len(self._times) - len(self._pending):
                 self._dispatch(pool)
