@@ -200,6 +200,8 @@ def _add_run(sub) -> argparse.ArgumentParser:
     _add_scenario_args(p)
     p.add_argument("--out", metavar="DIR", help="output folder (default: runs/<scenario name>)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--verbose", action="store_true",
+                   help="print every summary key (as summary.json has them) instead of the short report")
     p.add_argument("--live", action="store_true",
                    help="serve the recording's channels over the Foxglove WebSocket protocol while the run goes "
                         "(in Foxglove or Lichtblick: Open connection > Foxglove WebSocket); run.mcap is the same")
@@ -235,7 +237,9 @@ def _start_live(args: argparse.Namespace, loaded):
 def _cmd_run(args: argparse.Namespace) -> int:
     from sawyer_trace.cores import Parallelism
     from sawyer_trace.record.base import MCAP_NAME, open_hint
-    from sawyer_trace.runner import failure_hint, format_summary, run_scenario
+    import time
+
+    from sawyer_trace.runner import failure_hint, format_summary, run_report, run_scenario
     from sawyer_trace.scenario import load_scenario
 
     parallel = Parallelism(video_workers=args.video_workers)  # a bad count: one line, before anything runs
@@ -244,17 +248,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():  # before the planning and simulating, not after
         raise UserError("--out: exists and is not a folder", file=out)
     live = _start_live(args, loaded)
+    started = time.perf_counter()
     try:
         result = run_scenario(loaded, out, progress=not args.quiet, live=live, parallel=parallel)
     finally:
         if live is not None:
             live.stop()
-    print(format_summary(result.summary))
-    for path in result.files:
-        print(f"wrote {path}")
     mcap = out / MCAP_NAME
-    if mcap in result.files:
-        print(open_hint(mcap))
+    hint = open_hint(mcap) if mcap in result.files else None
+    if args.verbose:  # every key, then every file
+        print(format_summary(result.summary))
+        for path in result.files:
+            print(f"wrote {path}")
+        if hint:
+            print(hint)
+    else:
+        print(run_report(result.summary, loaded.scenario, plan=result.plan, out_dir=out, files=result.files,
+                         wall_s=time.perf_counter() - started, hint=hint))
     if not result.outcome.ok:
         hint = failure_hint(loaded.scenario, result.outcome.reason)
         raise RunFailed(f"{result.outcome.reason}{hint} (what was simulated until then is in {out})")

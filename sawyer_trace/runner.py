@@ -22,9 +22,10 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from sawyer_trace.atomic import atomic_open, prepare_folder, remove_stale_temporaries
 from sawyer_trace.control import Plant, build_plant
@@ -240,3 +241,128 @@ def format_summary(summary: dict) -> str:
             text = str(value)
         lines.append(f"{key:<{width}}  {text}")
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- the report for people
+#
+# What ``sawyer-trace run`` prints (:func:`run_report`, at most REPORT_LINES lines): what was traced, the
+# fidelity figures that matter for the run (shape error and tracking; with the pen the force error, the ink's
+# coverage and gaps), the simulated and wall time, and the files written. ``run --verbose`` prints every
+# summary key instead (:func:`format_summary`); ``summary.json`` holds them all either way.
+
+#: Most lines :func:`run_report` prints.
+REPORT_LINES = 15
+
+
+def _mm(value: Any) -> str:
+    return f"{float(value):.3g} mm"
+
+
+def describe_source(scenario) -> str:
+    """What a scenario traces, in a few words (its ``[source]`` section)."""
+    source = scenario.source
+    kind = source.kind
+    if kind == "image":
+        return f"the boundaries found in {Path(str(source.image)).name}"
+    if kind == "svg":
+        return f"the paths of {Path(str(source.svg)).name}"
+    if kind == "csv":
+        return f"the waypoints of {Path(str(source.csv)).name}"
+    if kind == "text":
+        text = " / ".join(str(source.text or "").splitlines())
+        return f'the text "{text[:40]}{"..." if len(text) > 40 else ""}"'
+    if kind == "membrane":
+        return "a path over the MATLAB membrane surface"
+    return f"a {kind}"
+
+
+def _what(summary: Mapping[str, Any], scenario, plan) -> str:
+    pen = scenario.tool.kind == "pen"
+    verb = "drawn with the pen" if pen else "traced"
+    parts = [f"{summary.get('scenario', scenario.name)}: {describe_source(scenario)}, {verb}"]
+    reference = getattr(getattr(plan, "task_path", None), "reference", None)
+    boundaries = getattr(reference, "boundaries", None)
+    if boundaries:
+        parts.append(f"{len(boundaries)} stroke{'s' if len(boundaries) != 1 else ''}")
+    waypoints = summary.get("ik", {}).get("waypoints")
+    if waypoints is not None:
+        parts.append(f"{waypoints} waypoints")
+    return ", ".join(parts)
+
+
+def _fidelity(summary: Mapping[str, Any], pen: bool) -> list[str]:
+    lines = []
+    trace, tracking = summary.get("trace", {}), summary.get("tracking", {})
+    if "rms_mm" in trace:
+        plan = f"; the plan alone {_mm(trace['plan_rms_mm'])} rms" if "plan_rms_mm" in trace else ""
+        lines.append(f"shape error: {_mm(trace['rms_mm'])} rms, {_mm(trace['max_mm'])} max "
+                     f"({trace.get('metric', 'to the shape')}{plan})")
+    if "rms_mm" in tracking:
+        extra = ""
+        torque = summary.get("torque", {})
+        if "peak_ratio" in torque:
+            extra = f"; peak torque {100 * float(torque['peak_ratio']):.0f} % of the limit ({torque.get('peak_joint')})"
+        lines.append(f"tracking: {_mm(tracking['rms_mm'])} rms, {_mm(tracking['max_mm'])} max{extra}")
+    contact = summary.get("contact", {})
+    if pen and contact:
+        force = (f"force error {float(contact['force_rms_error_n']):.3g} N rms, "
+                 f"{float(contact['force_max_error_n']):.3g} N max at {float(contact['setpoint_n']):g} N"
+                 if "force_rms_error_n" in contact else "no force samples")
+        coverage = contact.get("coverage")
+        ink = (f"; ink covers {100 * float(coverage):.1f} % of the shape, {contact.get('gaps', 0)} gap"
+               f"{'s' if contact.get('gaps', 0) != 1 else ''} (longest {_mm(contact.get('longest_gap_mm', 0))})"
+               if coverage is not None else "")
+        lines.append(f"pen: {force}{ink}")
+        lines.append(f"     {contact.get('touchdowns', 0)} touchdown(s) for {contact.get('planned_touchdowns', '?')} "
+                     f"planned, {float(contact.get('ink_length_mm', 0)):.0f} mm of ink")
+    return lines
+
+
+def _warnings(summary: Mapping[str, Any]) -> list[str]:
+    out = []
+    ik, sim, torque = summary.get("ik", {}), summary.get("sim", {}), summary.get("torque", {})
+    if ik.get("failed"):
+        out.append(f"{ik['failed']} waypoint(s) the IK could not reach")
+    if sim.get("warnings"):
+        out.append(f"{sim['warnings']} MuJoCo warning(s)")
+    if torque.get("saturated_steps"):
+        out.append(f"{torque['saturated_steps']} step(s) with a torque at its limit")
+    if summary.get("contact", {}).get("over_limit_steps"):
+        out.append(f"{summary['contact']['over_limit_steps']} step(s) over the pen's force limit")
+    return [f"warning: {', '.join(out)}"] if out else []
+
+
+def _files(out_dir: Path, files: Sequence[Path]) -> list[str]:
+    names = []
+    for path in files:
+        path = Path(path)
+        try:
+            names.append(str(path.relative_to(out_dir)))
+        except ValueError:
+            names.append(str(path))
+    plots = [n for n in names if n.startswith("plots/") or n.startswith("plots\\")]
+    names = [n for n in names if n not in plots] + ([f"plots/ ({len(plots)} PNG)"] if plots else [])
+    return [f"files in {out_dir}/: {', '.join(names)}"]
+
+
+def run_report(summary: Mapping[str, Any], scenario, *, plan=None, out_dir: str | Path, files: Sequence[Path],
+               wall_s: float | None = None, hint: str | None = None) -> str:
+    """The run's report for people (module docstring): ``summary`` the run's summary dict, ``scenario`` the
+    one run, ``plan`` its plan (for the strokes), ``files`` what it wrote into ``out_dir``, ``wall_s`` the
+    whole command's wall time, ``hint`` a last line (how to view the recording). At most :data:`REPORT_LINES`."""
+    pen = scenario.tool.kind == "pen"
+    lines = [_what(summary, scenario, plan)]
+    if not summary.get("ok", True):
+        lines.append(f"FAILED: {summary.get('reason', '')}")
+    lines += _fidelity(summary, pen)
+    lines += _warnings(summary)
+    sim = summary.get("sim", {})
+    if "time_s" in sim:
+        factor = f" ({float(sim['real_time_factor']):.3g}x real time)" if sim.get("real_time_factor") else ""
+        whole = f"; {wall_s:.1f} s in all, with planning and recording" if wall_s is not None else ""
+        lines.append(f"time: {float(sim['time_s']):.2f} s simulated in {float(sim.get('wall_s', 0)):.2f} s"
+                     f"{factor}{whole}")
+    lines += _files(Path(out_dir), files)
+    if hint:
+        lines.append(hint)
+    return "\n".join(lines[:REPORT_LINES])

@@ -66,9 +66,68 @@ def _run(out: Path, extra=()) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory, video_args):
     base = tmp_path_factory.mktemp("e2e")
-    _run(base / "a", video_args)
+    (base / "a.stdout").write_text(_run(base / "a", video_args).stdout)
     _run(base / "b", video_args)
     return base / "a", base / "b"
+
+
+@pytest.fixture(scope="module")
+def pen_run(tmp_path_factory):
+    """A short draw-circle run (the pen), recordings but the video and plots off; its printout beside it."""
+    out = tmp_path_factory.mktemp("e2e_pen") / "run"
+    result = run_cli("run", "draw-circle", "--out", str(out), "--quiet", "--set", "source.shape.radius=0.02",
+                     "--set", "output.video=false", "--set", "output.plots=false")
+    assert result.returncode == 0, result.stderr
+    return out, result.stdout
+
+
+def _report_names_the_files(out: Path, printed: str) -> None:
+    lines = printed.strip().splitlines()
+    assert 3 <= len(lines) <= 15, printed
+    files, = [line for line in lines if line.startswith(f"files in {out}/: ")]
+    named = files.split(": ", 1)[1].split(", ")
+    on_disk = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir())
+    assert sorted(n.split(" ")[0] for n in named) == on_disk  # every file written, nothing else
+    assert any(line.startswith("shape error: ") for line in lines) and any(line.startswith("time: ") for line in lines)
+
+
+def test_the_printout_is_short_and_names_the_files(runs, pen_run):
+    """`run` prints at most 15 lines naming every file it wrote (the circle, the pen's draw-circle), with the
+    pen its force error, coverage and gaps; `--verbose` is not needed for the figures that matter."""
+    run_dir, _ = runs
+    printed = (run_dir.parent / "a.stdout").read_text()
+    _report_names_the_files(run_dir, printed)
+    assert "pen:" not in printed and "tracking: " in printed
+    out, printed = pen_run
+    _report_names_the_files(out, printed)
+    pen, = [line for line in printed.splitlines() if line.startswith("pen: ")]
+    summary = json.loads((out / "summary.json").read_text())["contact"]
+    assert f"{summary['force_rms_error_n']:.3g} N rms" in pen and "gap" in pen and "covers" in pen
+
+
+@pytest.mark.parametrize("scene", sorted(p.stem for p in (REPO / "scenes").glob("*.toml")))
+def test_the_printout_fits_for_every_embedded_scene(scene, runs, pen_run):
+    """Every embedded scene's report, from a real run's summary of its kind (pen or not), at its longest (the
+    run failed and every warning raised): at most 15 lines, what was traced first, the files named."""
+    from sawyer_trace.runner import REPORT_LINES, run_report
+    from sawyer_trace.scenario import load_scenario
+
+    scenario = load_scenario(scene).scenario
+    out = pen_run[0] if scenario.tool.kind == "pen" else runs[0]
+    summary = json.loads((out / "summary.json").read_text())
+    summary |= {"ok": False, "reason": "the state became non-finite near t = 1.000 s (diverged)"}
+    summary["ik"] |= {"failed": 3}
+    summary["sim"] |= {"warnings": 2}
+    summary["torque"] |= {"saturated_steps": 5}
+    if "contact" in summary:
+        summary["contact"] |= {"over_limit_steps": 4}
+    files = sorted(out.iterdir())
+    text = run_report(summary, scenario, out_dir=out, files=files, wall_s=12.5, hint="view: ...")
+    lines = text.splitlines()
+    assert len(lines) <= REPORT_LINES == 15
+    assert lines[0].startswith(f"{summary['scenario']}: ") and lines[1].startswith("FAILED: ")
+    assert all(p.name in text for p in files) and lines[-1] == "view: ..."
+    assert ("pen: " in text) == (scenario.tool.kind == "pen")
 
 
 def _messages(path: Path):
@@ -88,6 +147,10 @@ def test_mcap_reads_with_every_channel_counts_matching_statistics_and_sim_time(r
         expected |= {"/camera/front", "/camera/front/calibration"}
         assert schemas["/camera/front"] == "foxglove.CompressedVideo"
     assert set(schemas) == expected
+    from sawyer_trace.record.layout import layout_topics  # the run's layout: only topics the file has, no pen's
+
+    layout = layout_topics(json.loads((run_dir / "layout.json").read_text()))
+    assert layout <= set(schemas) and "/ink" not in layout and "/trace" in layout
     assert schemas["/tf"] == "foxglove.FrameTransforms" and schemas["/robot_description"] == "std_msgs/String"
     counts: dict[int, int] = {}
     for _s, channel, _m, _d in messages:

@@ -192,3 +192,48 @@ def test_ctrl_c_stops_the_run_and_the_server(tmp_path):
 
     channels, count, _start_s, end = read_summary(tmp_path / "run" / "run.mcap")  # complete, shorter
     assert count > 0 and end < 5.0 and "/tf" in channels
+
+
+PEN_VIDEO = ["draw-circle", "--quiet", "--set", "source.shape.radius=0.02", "--set", "output.plots=false",
+             "--set", "output.width=160", "--set", "output.height=120", "--set", "output.fps=10"]
+
+
+def test_live_serves_ink_force_and_timely_frames_and_the_files_do_not_depend_on_it(tmp_path, gl):
+    """With the pen and video: a live client gets /ink and /contact/force (the file's messages, byte for
+    byte), and each camera frame before anything logged more than a second of simulated time after it (the
+    frames' lateness counted in simulated time: --live-speed 0, no wall clock); run.mcap and video.mp4 are
+    the same bytes as a run without --live, rendered by one video worker instead of two."""
+    port = _free_port()
+    process = _start(["run", *PEN_VIDEO, "--out", str(tmp_path / "live"), "--live", "--port", str(port),
+                      "--live-speed", "0", "--video-workers", "2"])
+    try:
+        _advertised, received = asyncio.run(_client(port, time.monotonic() + 60))
+        _out, err = process.communicate(timeout=180)
+    finally:
+        process.kill()
+    assert process.returncode == 0, err
+    _topics, messages = _mcap_messages(tmp_path / "live" / "run.mcap")
+    in_file = set(messages)
+    served = {t for t, _lt, _d in received}
+    assert {"/ink", "/contact/force", "/camera/front"} <= served
+    assert all(m in in_file for m in received if m[0] in ("/ink", "/contact/force", "/camera/front"))
+    latest = -1  # the newest log time of anything but the camera received so far
+    frames = 0
+    for topic, log_time, _data in received:
+        if topic == "/camera/front":
+            frames += 1
+            assert latest - log_time <= 1_000_000_000, f"a frame {(latest - log_time) / 1e9:.2f} s late"
+        else:
+            latest = max(latest, log_time)
+    assert frames > 20
+
+    plain = run_cli("run", *PEN_VIDEO, "--out", str(tmp_path / "plain"), "--video-workers", "1")
+    assert plain.returncode == 0, plain.stderr
+    for name in ("run.mcap", "video.mp4", "layout.json"):
+        assert (tmp_path / "plain" / name).read_bytes() == (tmp_path / "live" / name).read_bytes(), name
+    # the run's layout: the pen's topics in it, and nothing the file does not have
+    from sawyer_trace.record.layout import layout_topics
+
+    layout = layout_topics(json.loads((tmp_path / "plain" / "layout.json").read_text()))
+    topics, _messages = _mcap_messages(tmp_path / "plain" / "run.mcap")
+    assert {"/ink", "/contact/force", "/camera/front", "/camera/front/calibration"} <= layout <= topics

@@ -76,7 +76,7 @@ def recording(planned, tmp_path_factory):
     scenario, run = planned
     path = tmp_path_factory.mktemp("mcap") / "run.mcap"
     files = feed([McapRecorder(path, scenario.output, scenario)], run, SUMMARY)
-    assert files == [path]
+    assert files == [path, path.with_name("layout.json")]
     return path
 
 
@@ -299,8 +299,8 @@ def test_closing_mid_run_leaves_a_complete_shorter_file(planned, tmp_path):
     for chunk in run.chunks[:3]:  # what an interrupted run has seen
         recorder.on_chunk(chunk)
     assert not path.exists()  # written beside it until closed
-    assert recorder.close(None) == [path]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mcap"]
+    assert recorder.close(None) == [path, tmp_path / "layout.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["layout.json", "run.mcap"]
     summary, messages = _read_all(path)
     assert summary.statistics.message_count == len(messages)
     assert summary.statistics.message_end_time == int(round(run.chunks[2].time[-1] * 1e9 // 1e7 * 1e7))
@@ -430,33 +430,45 @@ def _layout_panels(node) -> list[str]:
 
 
 def test_layout_shows_topics_the_recorder_writes(recording):
-    layout = json.loads(layout_path().read_text())  # valid JSON
-    panels = layout["configById"]
-    assert sorted(_layout_panels(layout["layout"])) == sorted(panels)  # every panel placed once, none missing
-    assert {key.split("!")[0] for key in panels} <= VIEWER_PANEL_TYPES
-    written = set(EXPECTED) | {"/camera/front", "/source/image"}  # video on; image scenarios
-    referenced = set()
-    for key, panel in panels.items():
-        referenced |= set(panel.get("topics", {}))
-        topic = panel.get("imageMode", {}).get("imageTopic")
-        if topic:
-            referenced.add(topic)
-        for series in panel.get("paths", []):
-            referenced.add(series["value"].split(".")[0])
-        if key.split("!")[0] in ("3D", "Image"):  # panels that draw frames preload the transforms
-            assert panel["scene"]["transforms"]["enablePreloading"] is True, key
-    assert referenced <= written
-    scene = panels["3D!sawyer"]
-    assert scene["topics"]["/robot"]["visible"] and scene["topics"]["/reference/robot"]["visible"]
-    for topic in ("/target/pose", "/ee/pose"):  # pose arrows a few cm long (axisScale is in metres)
-        assert 0.01 <= scene["topics"][topic]["axisScale"] <= 0.08
-    assert scene["scene"]["transforms"]["axisScale"] <= 0.08
-    # the camera looks at the tracing area of the embedded scenarios (x 0.43..0.75 m, |y| < 0.22 m)
-    target = scene["cameraState"]["targetOffset"]
-    assert 0.43 <= target[0] <= 0.75 and abs(target[1]) < 0.22 and scene["cameraState"]["distance"] < 2.5
-    names = load_sawyer().joint_names
-    joints = [s["label"] for s in panels["Plot!joints"]["paths"]]
-    assert set(joints) <= set(names)
+    """The run's layout.json (no pen, no camera here) and the shipped one (a pen, the front camera, a picture):
+    valid JSON, every panel placed once and of a type the viewers have, titled where they read titles,
+    only topics the recording has, the 3-D view on the drawing from in front of the robot."""
+    from sawyer_trace.record.layout import layout_topics, run_layout
+
+    from_run = json.loads(recording.with_name("layout.json").read_text())
+    assert layout_topics(from_run) <= set(EXPECTED) and "/ink" not in layout_topics(from_run)
+    shipped = json.loads(layout_path().read_text())
+    every = set(EXPECTED) | {"/camera/front", "/camera/front/calibration", "/source/image", "/ink", "/contact/force"}
+    assert shipped == run_layout(sorted(every), joint_names=load_sawyer().joint_names,
+                                 hidden_frames=["front_optical"])  # the asset is the generator's
+    for layout, written in ((from_run, set(EXPECTED)), (shipped, every)):
+        panels = layout["configById"]
+        assert sorted(_layout_panels(layout["layout"])) == sorted(panels)  # every panel placed once, none missing
+        assert {key.split("!")[0] for key in panels} <= VIEWER_PANEL_TYPES
+        assert layout_topics(layout) <= written
+        for key, panel in panels.items():
+            assert panel["foxglovePanelTitle"] == panel["lichtblickPanelTitle"] != "", key
+            if key.split("!")[0] in ("3D", "Image"):  # panels that draw frames preload the transforms
+                assert panel["scene"]["transforms"]["enablePreloading"] is True, key
+        scene = panels["3D!sawyer"]
+        assert scene["topics"]["/robot"]["visible"] and scene["topics"]["/reference/robot"]["visible"]
+        for topic in ("/target/pose", "/ee/pose"):  # pose arrows a few cm long (axisScale is in metres)
+            assert 0.01 <= scene["topics"][topic]["axisScale"] <= 0.08
+        assert scene["scene"]["transforms"]["axisScale"] <= 0.08
+        # the camera looks at the tracing area (x 0.43..0.75 m, |y| < 0.22 m) from in front of the robot (the
+        # viewer puts it at -sin(theta), -cos(theta) of its distance), above the tray
+        camera = scene["cameraState"]
+        target = camera["targetOffset"]
+        assert 0.43 <= target[0] <= 0.75 and abs(target[1]) < 0.22 and camera["distance"] < 2.5
+        assert -np.sin(np.radians(camera["thetaOffset"])) > 0.8 and 20 <= camera["phi"] <= 70
+        names = load_sawyer().joint_names
+        assert {s["label"] for s in panels["Plot!joints"]["paths"]} == set(names)
+    assert shipped["configById"]["3D!sawyer"]["transforms"]["frame:front_optical"] == {"visible": False}
+    assert shipped["configById"]["Image!camera"]["imageMode"] == {"imageTopic": "/camera/front",
+                                                                  "calibrationTopic": "/camera/front/calibration"}
+    assert {s["value"] for s in shipped["configById"]["Plot!force"]["paths"]} == {"/contact/force.force",
+                                                                                   "/contact/force.setpoint"}
+    assert shipped["configById"]["3D!sawyer"]["topics"]["/ink"] == {"visible": True}
 
 
 def test_default_tf_rate_stays_below_the_viewer_warning():

@@ -37,10 +37,12 @@ def layout_path() -> Path:
 
 
 def open_hint(mcap_path: str | Path) -> str:
-    """How to look at a recording: a few lines for the ``run`` command to print."""
-    return (f"open {mcap_path} in Foxglove (app.foxglove.dev or the desktop app; Lichtblick works too): "
-            f"Open local file, then Layouts > Import from file > {layout_path()}; "
-            f"`sawyer-trace inspect {mcap_path}` lists its channels")
+    """How to look at a recording: one line for the ``run`` command to print (the run's own ``layout.json``
+    beside the file, else the shipped layout)."""
+    mcap_path = Path(mcap_path)
+    layout = mcap_path.with_name("layout.json")
+    return (f"view: Foxglove or Lichtblick, Open local file {mcap_path}, then Import layout "
+            f"{layout if layout.exists() else layout_path()}")
 
 
 __all__ = ["Recorder", "layout_path", "open_hint", "MCAP_NAME", "VIDEO_NAME", "PLOTS_DIR"]

@@ -17,12 +17,13 @@ from foxglove.mcap import MCAPCompression, MCAPWriteOptions, MCAPWriter
 from foxglove.messages import CompressedImage
 
 from sawyer_trace.atomic import atomic_path
-from sawyer_trace.pathtypes import TaskPath
+from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.record import scene_update
 from sawyer_trace.record.forked import ForkedRecorder
 from sawyer_trace.record.live import LiveServer
 from sawyer_trace.record.mcap.channels import Channels, Topic
 from sawyer_trace.record.mcap.contact import ContactChannels
+from sawyer_trace.record.layout import LAYOUT_NAME, drawing_view, run_layout, write_layout
 from sawyer_trace.record.mcap.encoding import (
     GHOST_PREFIX,
     ChunkEncoder,
@@ -30,6 +31,7 @@ from sawyer_trace.record.mcap.encoding import (
     TraceLine,
     camera_calibration,
     event_message,
+    optical_frame,
     static_transforms,
     string_message,
     video_message,
@@ -149,6 +151,10 @@ class McapRecorder(SimSubscriber):
         self._chunks = ChunkEncoder(frames, arm_qpos, robot.joint_names, self.output)
         self._trace = TraceLine(self.output)
         self._second_rows = RateSelector(1.0)
+        # the run's layout.json, written with the file: its topics, the drawing's middle and size
+        trace = np.asarray(context.plan.task_path.position)[np.asarray(context.plan.task_path.kind) == Kind.TRACE]
+        self._view = drawing_view(trace)
+        self._joint_names = tuple(robot.joint_names)
         calibration = (camera_calibration(model, self.camera, self.output.width, self.output.height)
                        if self.camera else None)
         self._per_second = PerSecond(static_transforms(frames, model, link_of_body, self.camera), calibration)
@@ -270,8 +276,9 @@ class McapRecorder(SimSubscriber):
         self._outcome = outcome
 
     def close(self, summary: Mapping[str, Any] | None) -> list[Path]:
-        """Write the metadata, finish the summary and index, move the file into place; returns ``[path]``
-        (``[]`` when the run never started)."""
+        """Write the metadata, finish the summary and index, move the file into place, write the run's
+        ``layout.json`` beside it (:mod:`sawyer_trace.record.layout`); returns ``[path, layout]`` (``[]`` when
+        the run never started)."""
         if self._child is not None:
             child, self._child = self._child, None
             self._closed = True
@@ -289,10 +296,14 @@ class McapRecorder(SimSubscriber):
                 self.live.flush(None)  # what is left (a run that ends normally; not on Ctrl-C or failure)
             write_metadata(writer, self.scenario, self._outcome, summary)
             self._io.close()
+            target, extent = self._view
+            hidden = [optical_frame(self.camera)] if self.camera else []  # its TF line would cross the view
+            layout = run_layout(self._channels.topics(), joint_names=self._joint_names, target=target,
+                                extent=extent, hidden_frames=hidden)
         except BaseException:
             with contextlib.suppress(Exception):
                 self._io.close()  # the SDK's writer is never left open (see mcapio)
             stack.__exit__(*sys.exc_info())  # removes the unfinished file
             raise
         stack.close()
-        return [self.path]
+        return [self.path, write_layout(self.path.with_name(LAYOUT_NAME), layout)]
