@@ -235,10 +235,10 @@ def _start_live(args: argparse.Namespace, loaded):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from sawyer_trace.cores import Parallelism
-    from sawyer_trace.record.base import MCAP_NAME, open_hint
     import time
 
+    from sawyer_trace.cores import Parallelism
+    from sawyer_trace.record.base import MCAP_NAME, open_hint
     from sawyer_trace.runner import failure_hint, format_summary, run_report, run_scenario
     from sawyer_trace.scenario import load_scenario
 

@@ -7,8 +7,9 @@ several trials:
   with the metrics plus :class:`~sawyer_trace.record.mcap.McapRecorder` (file closed inside the timing),
   recording where it records by default (``where="auto"``: a forked process where it can) and, for
   comparison, on the loop's thread (``"loop"``) and on a thread of its own (``"thread"``).
-  Printed: the medians and the ratios (target: MCAP on / off >= 0.90), the median of the trials'
-  own on / off ratios, and how long each run goes on after MuJoCo's last chunk (the loop's backlog of
+  Printed: the file's bytes per simulated second, the medians and the ratios (target: MCAP on / off >= 0.90),
+  the median of the trials' own on / off ratios, the CPU time per simulated second of each (steadier than the
+  wall clock on a shared host), and how long each run goes on after MuJoCo's last chunk (the loop's backlog of
   metrics and recording).
 * Video: the states of one closed-loop run are kept; then frames/s, from the first state to the closed
   MP4, of
@@ -173,7 +174,8 @@ def main() -> int:
         size = (tmp / "run.mcap").stat().st_size
         median = {where: statistics.median(r) for where, r in rates.items()}
         print(f"scenario {scenario.name}: {steps} steps ({steps * plant.timestep:.2f} s simulated), "
-              f"{args.trials} trials, run.mcap {size / 1e6:.2f} MB")
+              f"{args.trials} trials, run.mcap {size / 1e6:.2f} MB, {size / (steps * plant.timestep) / 1e3:.1f} kB per "
+              f"simulated second (video off)")
         print(f"closed loop, MCAP off: {median['off']:10.0f} steps/s (median)")
         labels = {"auto": f"MCAP on (default, here {McapRecorder(tmp / 'x', output, scenario).resolved_where()!r})",
                   "loop": "MCAP on the loop's thread", "thread": "MCAP on a thread of its own",

@@ -314,7 +314,8 @@ def test_kill_9_mid_run_then_a_rerun_cleans_up_and_completes(tmp_path):
     notes = [line for line in result.stderr.splitlines() if "temporary file" in line]
     assert len(notes) == 1 and "removed 1 temporary file" in notes[0] and stale[0].name in notes[0], result.stderr
     assert _temporaries(out) == [] and _leftovers(out) == []
-    assert sorted(p.name for p in out.iterdir()) == ["plan.npz", "plots", "run.mcap", "scenario.toml", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["layout.json", "plan.npz", "plots", "run.mcap", "scenario.toml",
+                                                     "summary.json"]
     with open(out / "run.mcap", "rb") as handle:
         summary = make_reader(handle).get_summary()
     assert summary.statistics.message_count > 0

@@ -43,8 +43,8 @@ from sawyer_trace.record.base import layout_path
 from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.mcap.metadata import summary_record
 from sawyer_trace.record.reader import JsonDecoderFactory, load_recording
-from sawyer_trace.record.sampling import ArcSelector, RateSelector
 from sawyer_trace.record.recorders import make_recorders
+from sawyer_trace.record.sampling import ArcSelector, RateSelector
 
 DURATION = 1.5  # s of the planned circle fed to the recorder
 

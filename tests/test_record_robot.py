@@ -337,7 +337,8 @@ def test_scene_holds_the_surface_and_the_path(tmp_path):
     np.testing.assert_allclose(_xyz(tri.pose.position), model.geom_pos[g], rtol=0, atol=1e-12)
     local = np.array([[p.x, p.y, p.z] for p in tri.points])
     world = Rotation.from_quat(_wxyz(tri.pose.orientation), scalar_first=True).apply(local) + model.geom_pos[g]
-    np.testing.assert_allclose(world[:, 2], heights.ravel(), rtol=0, atol=1e-6)
+    # a millimetre under the surface it draws: the path and outlines on it show over it
+    np.testing.assert_allclose(world[:, 2], heights.ravel() - drawing.SURFACE_DROP, rtol=0, atol=1e-6)
     np.testing.assert_allclose(world[:, :2], np.column_stack([xx.ravel(), yy.ravel()]), rtol=0, atol=1e-9)
     assert len(tri.indices) == 6 * (len(x) - 1) * (len(y) - 1)  # two triangles a grid cell
     assert all(abs(c.a - model.geom_rgba[g, 3]) < 1e-6 for c in tri.colors)

@@ -20,10 +20,10 @@ from sawyer_trace.atomic import atomic_path
 from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.record import scene_update
 from sawyer_trace.record.forked import ForkedRecorder
+from sawyer_trace.record.layout import LAYOUT_NAME, drawing_view, run_layout, write_layout
 from sawyer_trace.record.live import LiveServer
 from sawyer_trace.record.mcap.channels import Channels, Topic
 from sawyer_trace.record.mcap.contact import ContactChannels
-from sawyer_trace.record.layout import LAYOUT_NAME, drawing_view, run_layout, write_layout
 from sawyer_trace.record.mcap.encoding import (
     GHOST_PREFIX,
     ChunkEncoder,

@@ -9,7 +9,7 @@ as a ``FileDescriptorSet`` (with ``google/protobuf/timestamp.proto``), so any MC
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import foxglove
 import numpy as np
@@ -54,7 +54,7 @@ def _file(name: str) -> descriptor_pb2.FileDescriptorProto:
     return file
 
 
-@lru_cache(maxsize=None)
+@cache
 def schema(name: str) -> foxglove.Schema:
     """The :class:`foxglove.Schema` of message ``name`` (a key of :data:`MESSAGES`): protobuf, named
     ``sawyer_trace.NAME``, its data a ``FileDescriptorSet``."""
@@ -64,7 +64,7 @@ def schema(name: str) -> foxglove.Schema:
     return foxglove.Schema(name=f"{_PACKAGE}.{name}", encoding="protobuf", data=files.SerializeToString())
 
 
-@lru_cache(maxsize=None)
+@cache
 def encoder(name: str) -> wire.MessageEncoder:
     """Rows of message ``name`` (every field written): input columns in :data:`MESSAGES` order, a vector as
     three; ``sfixed32`` and ``bool`` columns hold the value's int64 bits (see :func:`int_column`)."""

@@ -53,9 +53,9 @@ class VideoRecorder(SimSubscriber):
 
     ``listeners`` get ``(time_s, access_unit_bytes)`` for every encoded frame, in frame order: during the
     run once a frame is ``lag`` (default :data:`LAG_FRAMES`) behind the newest one taken (the simulation waits
-    for it if need be), the rest when the video is closed. ``workers`` render processes (None: :func:`default_workers`; the
-    bytes do not depend on it); ``overlays`` the polylines drawn (their points come from
-    :meth:`overlay_points`; the trail is built in).
+    for it if need be), the rest when the video is closed. ``workers`` render processes (None:
+    :func:`default_workers`; the bytes do not depend on it); ``overlays`` the polylines drawn (their points
+    come from :meth:`overlay_points`; the trail is built in).
     """
 
     def __init__(self, path: str | Path, output: OutputConfig, *, progress: bool = True, workers: int | None = None,
