@@ -66,9 +66,12 @@ def string_message(text: str) -> bytes:
 
 
 def event_message(event: SimEvent) -> tuple[bytes, int]:
-    """An ``/events`` message and its log time (ns)."""
+    """An ``/events`` message and its log time (ns): ``json.dumps`` of ``{"timestamp", "kind", "detail"}``,
+    the fixed part formatted directly (a thousand events a run on coins)."""
     ns = to_ns(event.time)
-    return json.dumps({"timestamp": stamp(ns), "kind": event.kind, "detail": event.detail}).encode(), ns
+    text = '{"timestamp": {"sec": %d, "nsec": %d}, "kind": %s, "detail": %s}' % (
+        ns // 1_000_000_000, ns % 1_000_000_000, json.dumps(event.kind), json.dumps(event.detail))
+    return text.encode(), ns
 
 
 def video_message(camera: str, time: float, data: bytes) -> tuple[bytes, int]:

@@ -136,6 +136,9 @@ class McapRecorder(SimSubscriber):
         stack.callback(self._jobs.stop)
         self._chunks_held = 0  # chunks submitted in place since the jobs last ran
         self._last_end = -1  # the log time of the last chunk's last row (ns)
+        # when the run is planned to end (s; trajectory mode: the plan and the settling; else never known)
+        self._planned_end = (float(context.plan.trajectory.duration) + float(context.scenario.sim.settle_time)
+                             if context.mode == "trajectory" else float("inf"))
         if self.source_image is None and self.scenario.source.kind == "image":
             self.source_image = annotated_source_image(model, context.plan.task_path, self.scenario.mapping)
         pen = context.scenario.tool.kind == "pen"
@@ -196,7 +199,11 @@ class McapRecorder(SimSubscriber):
         self._chunks.add(chunk)
         self._jobs.submit(self._record_chunk, chunk)
         self._chunks_held += 1
-        if self._chunks_held >= self._batch:  # in place: record the chunks held so far, encoded together
+        # in place: record the chunks held so far, encoded together; near the planned end chunk by chunk, so
+        # that the last batch is not left for after MuJoCo's last step (the run's tail)
+        span = float(chunk.time[-1] - chunk.time[0])
+        near_end = chunk.time[-1] + self._batch * span >= self._planned_end
+        if self._chunks_held >= self._batch or near_end:
             self._chunks_held = 0
             self._jobs.run()
         self._flush_live(to_ns(chunk.time[-1]))
