@@ -69,8 +69,9 @@ def event_message(event: SimEvent) -> tuple[bytes, int]:
     """An ``/events`` message and its log time (ns): ``json.dumps`` of ``{"timestamp", "kind", "detail"}``,
     the fixed part formatted directly (a thousand events a run on coins)."""
     ns = to_ns(event.time)
-    text = '{"timestamp": {"sec": %d, "nsec": %d}, "kind": %s, "detail": %s}' % (
-        ns // 1_000_000_000, ns % 1_000_000_000, json.dumps(event.kind), json.dumps(event.detail))
+    sec, nsec = divmod(ns, 1_000_000_000)
+    text = f'{{"timestamp": {{"sec": {sec}, "nsec": {nsec}}}, "kind": {json.dumps(event.kind)}, ' \
+           f'"detail": {json.dumps(event.detail)}}}'
     return text.encode(), ns
 
 
