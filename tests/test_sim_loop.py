@@ -418,7 +418,9 @@ def test_run_cli_writes_summary_and_resolved_scenario(tmp_path):
                 "sim.steps", "sim.time_s", "sim.wall_s", "sim.warnings"):
         section, name = key.split(".")
         assert name in summary[section], key
-    assert "tracking.rms_mm" in result.stdout
+    # the printout for people (at most 15 lines; --verbose: every key, as summary.json has them)
+    assert f"tracking: {summary['tracking']['rms_mm']:.3g} mm rms" in result.stdout
+    assert len(result.stdout.strip().splitlines()) <= 15
     reloaded = load_scenario(out / "scenario.toml")
     assert reloaded.scenario == load_scenario("circle", ["output.mcap=false", "output.video=false",
                                                          "output.plots=false"]).scenario
