@@ -70,7 +70,8 @@ def event_message(event: SimEvent) -> tuple[bytes, int]:
     the fixed part formatted directly (a thousand events a run on coins)."""
     ns = to_ns(event.time)
     sec, nsec = divmod(ns, 1_000_000_000)
-    text = f'{{"timestamp": {{"sec": {sec}, "nsec": {nsec}}}, "kind": {json.dumps(event.kind)}, ' \
+    kind = f'"{event.kind}"' if event.kind.isidentifier() else json.dumps(event.kind)  # run_start, ...
+    text = f'{{"timestamp": {{"sec": {sec}, "nsec": {nsec}}}, "kind": {kind}, ' \
            f'"detail": {json.dumps(event.detail)}}}'
     return text.encode(), ns
 
