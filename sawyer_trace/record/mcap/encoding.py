@@ -1,5 +1,5 @@
 """Chunks of the run as ``run.mcap`` messages, encoded: the high-rate channels of several chunks in one pass
-(/tf, /reference/tf, /joint_states, /ee/pose, /target/pose, /tracking), the growing /trace, the per-second
+(/tf, /reference/tf, /joint_states, /ee/pose, /target/pose, /tracking), /trace as increments, the per-second
 messages (/tf_static, the camera calibration: encoded once, stamped each time), events and video frames.
 
 Every message has the bytes foxglove-sdk's encoder (or ``json.dumps``) gives it, whichever way the chunks
