@@ -122,7 +122,7 @@ class McapRecorder(SimSubscriber):
         stack = contextlib.ExitStack()
         tmp = stack.enter_context(atomic_path(self.path))
         self._ctx = ctx = foxglove.Context()  # held as long as the file is written: its channels close with it
-        # LZ4 chunks: a third of zstd's compression time on this recording for a third more bytes (the
+        # LZ4 chunks: about a fifth of zstd's compression time on this recording for a third more bytes (the
         # compression holds the GIL, on the loop's time; docs/benchmarks.md, issue 24); same bytes anywhere
         options = MCAPWriteOptions(compression=MCAPCompression.Lz4, profile="")
         try:  # through a file object of ours: a failed write stops the run (see mcapio)
