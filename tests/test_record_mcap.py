@@ -44,6 +44,7 @@ from sawyer_trace.record.mcap import McapRecorder
 from sawyer_trace.record.mcap.metadata import summary_record
 from sawyer_trace.record.reader import JsonDecoderFactory, load_recording
 from sawyer_trace.record.recorders import make_recorders
+from sawyer_trace.record.sampling import ArcSelector, RateSelector
 
 DURATION = 1.5  # s of the planned circle fed to the recorder
 
@@ -51,7 +52,7 @@ EXPECTED = {  # topic -> schema name, for a run without video of a parametric sh
     "/robot_description": "std_msgs/String", "/tf": "foxglove.FrameTransforms",
     "/tf_static": "foxglove.FrameTransforms", "/robot": "foxglove.SceneUpdate", "/scene": "foxglove.SceneUpdate",
     "/joint_states": "foxglove.JointStates", "/ee/pose": "foxglove.PoseInFrame",
-    "/target/pose": "foxglove.PoseInFrame", "/tracking": "sawyer_trace/Tracking", "/events": "sawyer_trace/Event",
+    "/target/pose": "foxglove.PoseInFrame", "/tracking": "sawyer_trace.Tracking", "/events": "sawyer_trace/Event",
     "/trace": "foxglove.SceneUpdate", "/reference/robot": "foxglove.SceneUpdate",
     "/reference/tf": "foxglove.FrameTransforms",
 }
@@ -75,7 +76,7 @@ def recording(planned, tmp_path_factory):
     scenario, run = planned
     path = tmp_path_factory.mktemp("mcap") / "run.mcap"
     files = feed([McapRecorder(path, scenario.output, scenario)], run, SUMMARY)
-    assert files == [path]
+    assert files == [path, path.with_name("layout.json")]
     return path
 
 
@@ -124,11 +125,12 @@ def test_line_strip_update_decodes_like_foxglove_sdk(count):
     points = np.random.default_rng(count).normal(size=(count, 3))
     rgba = (0.95, 0.1, 0.85, 1.0)
     reference = SceneUpdate(entities=[SceneEntity(
-        timestamp=Timestamp(sec=3, nsec=200_000_000), frame_id="world", id="trace",
-        lines=[LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.003,
+        timestamp=Timestamp(sec=3, nsec=200_000_000), frame_id="world", id="trace/7",
+        lines=[LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=2.5, scale_invariant=True,
                              points=[Point3(x=x, y=y, z=z) for x, y, z in points.tolist()],
                              color=Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))])])
-    ours = wire.LineStripUpdate("trace", "world", 0.003, rgba).encode(3_200_000_000, wire.line_points(points))
+    ours = wire.LineStripUpdate("world", 2.5, rgba, scale_invariant=True).encode(
+        3_200_000_000, "trace/7", wire.line_points(points[:2]), wire.line_points(points[2:]))
     schema = SceneUpdate.get_schema()
     message = _message_class(schema.data, schema.name)
     assert message.FromString(ours) == message.FromString(reference.encode())
@@ -163,7 +165,8 @@ def test_channels_schemas_and_counts_match_statistics(recording):
     assert by_topic["/tf"] == steps // 20  # 50 Hz on a 1 kHz run
     assert by_topic["/joint_states"] == steps // 20  # 50 Hz
     assert by_topic["/robot"] == by_topic["/tf_static"] == int(np.ceil(DURATION))  # t = 0 and every second
-    assert by_topic["/reference/robot"] == by_topic["/robot"] and by_topic["/reference/tf"] == by_topic["/tf"]
+    assert by_topic["/reference/robot"] == by_topic["/robot"]
+    assert by_topic["/reference/tf"] == steps // 100  # output.reference_rate: 10 Hz
 
 
 def test_log_times_are_simulation_times(recording, planned):
@@ -211,8 +214,12 @@ def test_reader_returns_the_rows_fed_in(recording, planned):
     np.testing.assert_allclose(error, np.broadcast_to(REFERENCE_OFFSET, error.shape), rtol=0, atol=1e-12)
     np.testing.assert_allclose(rec.tracking["error_norm"], np.linalg.norm(REFERENCE_OFFSET), rtol=0, atol=1e-12)
     assert rec.joints.names == load_sawyer().joint_names
-    # the trace: every kept point is a measured end-effector position, the last one the final row's
-    assert np.allclose(rec.trace[-1], rows["ee_pos"][-1 - (len(rows["time"]) - 1) % 200], atol=0)
+    # the trace, its increments joined: the end effector every trace_spacing of path (ArcSelector) and at
+    # every message (5 Hz), in order, from the first row to the last message's
+    picked = set(ArcSelector(0.001).select(rows["ee_pos"]).tolist())
+    messages = RateSelector(5.0).select(rows["time"])
+    picked = sorted((picked | set(messages.tolist())) & set(range(messages[-1] + 1)))
+    np.testing.assert_array_equal(rec.trace, rows["ee_pos"][picked])
     assert len(rec.trace) > 10
     assert rec.robot_description == load_sawyer().urdf_text
     assert rec.attachments["robot_description.urdf"].decode() == load_sawyer().urdf_text
@@ -292,8 +299,8 @@ def test_closing_mid_run_leaves_a_complete_shorter_file(planned, tmp_path):
     for chunk in run.chunks[:3]:  # what an interrupted run has seen
         recorder.on_chunk(chunk)
     assert not path.exists()  # written beside it until closed
-    assert recorder.close(None) == [path]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mcap"]
+    assert recorder.close(None) == [path, tmp_path / "layout.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["layout.json", "run.mcap"]
     summary, messages = _read_all(path)
     assert summary.statistics.message_count == len(messages)
     assert summary.statistics.message_end_time == int(round(run.chunks[2].time[-1] * 1e9 // 1e7 * 1e7))
@@ -423,33 +430,45 @@ def _layout_panels(node) -> list[str]:
 
 
 def test_layout_shows_topics_the_recorder_writes(recording):
-    layout = json.loads(layout_path().read_text())  # valid JSON
-    panels = layout["configById"]
-    assert sorted(_layout_panels(layout["layout"])) == sorted(panels)  # every panel placed once, none missing
-    assert {key.split("!")[0] for key in panels} <= VIEWER_PANEL_TYPES
-    written = set(EXPECTED) | {"/camera/front", "/source/image"}  # video on; image scenarios
-    referenced = set()
-    for key, panel in panels.items():
-        referenced |= set(panel.get("topics", {}))
-        topic = panel.get("imageMode", {}).get("imageTopic")
-        if topic:
-            referenced.add(topic)
-        for series in panel.get("paths", []):
-            referenced.add(series["value"].split(".")[0])
-        if key.split("!")[0] in ("3D", "Image"):  # panels that draw frames preload the transforms
-            assert panel["scene"]["transforms"]["enablePreloading"] is True, key
-    assert referenced <= written
-    scene = panels["3D!sawyer"]
-    assert scene["topics"]["/robot"]["visible"] and scene["topics"]["/reference/robot"]["visible"]
-    for topic in ("/target/pose", "/ee/pose"):  # pose arrows a few cm long (axisScale is in metres)
-        assert 0.01 <= scene["topics"][topic]["axisScale"] <= 0.08
-    assert scene["scene"]["transforms"]["axisScale"] <= 0.08
-    # the camera looks at the tracing area of the embedded scenarios (x 0.43..0.75 m, |y| < 0.22 m)
-    target = scene["cameraState"]["targetOffset"]
-    assert 0.43 <= target[0] <= 0.75 and abs(target[1]) < 0.22 and scene["cameraState"]["distance"] < 2.5
-    names = load_sawyer().joint_names
-    joints = [s["label"] for s in panels["Plot!joints"]["paths"]]
-    assert set(joints) <= set(names)
+    """The run's layout.json (no pen, no camera here) and the shipped one (a pen, the front camera, a picture):
+    valid JSON, every panel placed once and of a type the viewers have, titled where they read titles,
+    only topics the recording has, the 3-D view on the drawing from in front of the robot."""
+    from sawyer_trace.record.layout import layout_topics, run_layout
+
+    from_run = json.loads(recording.with_name("layout.json").read_text())
+    assert layout_topics(from_run) <= set(EXPECTED) and "/ink" not in layout_topics(from_run)
+    shipped = json.loads(layout_path().read_text())
+    every = set(EXPECTED) | {"/camera/front", "/camera/front/calibration", "/source/image", "/ink", "/contact/force"}
+    assert shipped == run_layout(sorted(every), joint_names=load_sawyer().joint_names,
+                                 hidden_frames=["front_optical"])  # the asset is the generator's
+    for layout, written in ((from_run, set(EXPECTED)), (shipped, every)):
+        panels = layout["configById"]
+        assert sorted(_layout_panels(layout["layout"])) == sorted(panels)  # every panel placed once, none missing
+        assert {key.split("!")[0] for key in panels} <= VIEWER_PANEL_TYPES
+        assert layout_topics(layout) <= written
+        for key, panel in panels.items():
+            assert panel["foxglovePanelTitle"] == panel["lichtblickPanelTitle"] != "", key
+            if key.split("!")[0] in ("3D", "Image"):  # panels that draw frames preload the transforms
+                assert panel["scene"]["transforms"]["enablePreloading"] is True, key
+        scene = panels["3D!sawyer"]
+        assert scene["topics"]["/robot"]["visible"] and scene["topics"]["/reference/robot"]["visible"]
+        for topic in ("/target/pose", "/ee/pose"):  # pose arrows a few cm long (axisScale is in metres)
+            assert 0.01 <= scene["topics"][topic]["axisScale"] <= 0.08
+        assert scene["scene"]["transforms"]["axisScale"] <= 0.08
+        # the camera looks at the tracing area (x 0.43..0.75 m, |y| < 0.22 m) from in front of the robot (the
+        # viewer puts it at -sin(theta), -cos(theta) of its distance), above the tray
+        camera = scene["cameraState"]
+        target = camera["targetOffset"]
+        assert 0.43 <= target[0] <= 0.75 and abs(target[1]) < 0.22 and camera["distance"] < 2.5
+        assert -np.sin(np.radians(camera["thetaOffset"])) > 0.8 and 20 <= camera["phi"] <= 70
+        names = load_sawyer().joint_names
+        assert {s["label"] for s in panels["Plot!joints"]["paths"]} == set(names)
+    assert shipped["configById"]["3D!sawyer"]["transforms"]["frame:front_optical"] == {"visible": False}
+    assert shipped["configById"]["Image!camera"]["imageMode"] == {"imageTopic": "/camera/front",
+                                                                  "calibrationTopic": "/camera/front/calibration"}
+    assert {s["value"] for s in shipped["configById"]["Plot!force"]["paths"]} == {"/contact/force.force",
+                                                                                   "/contact/force.setpoint"}
+    assert shipped["configById"]["3D!sawyer"]["topics"]["/ink"] == {"visible": True}
 
 
 def test_default_tf_rate_stays_below_the_viewer_warning():

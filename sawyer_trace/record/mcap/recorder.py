@@ -13,16 +13,17 @@ from typing import Any
 import foxglove
 import mujoco
 import numpy as np
-from foxglove.mcap import MCAPWriteOptions, MCAPWriter
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions, MCAPWriter
 from foxglove.messages import CompressedImage
 
 from sawyer_trace.atomic import atomic_path
-from sawyer_trace.pathtypes import TaskPath
+from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.record import scene_update
 from sawyer_trace.record.forked import ForkedRecorder
-from sawyer_trace.record.ink import ContactChannels
+from sawyer_trace.record.layout import LAYOUT_NAME, drawing_view, run_layout, write_layout
 from sawyer_trace.record.live import LiveServer
 from sawyer_trace.record.mcap.channels import Channels, Topic
+from sawyer_trace.record.mcap.contact import ContactChannels
 from sawyer_trace.record.mcap.encoding import (
     GHOST_PREFIX,
     ChunkEncoder,
@@ -30,6 +31,7 @@ from sawyer_trace.record.mcap.encoding import (
     TraceLine,
     camera_calibration,
     event_message,
+    optical_frame,
     static_transforms,
     string_message,
     video_message,
@@ -120,7 +122,9 @@ class McapRecorder(SimSubscriber):
         stack = contextlib.ExitStack()
         tmp = stack.enter_context(atomic_path(self.path))
         self._ctx = ctx = foxglove.Context()  # held as long as the file is written: its channels close with it
-        options = MCAPWriteOptions(compression_threads=0, profile="")  # one zstd thread: the same bytes anywhere
+        # LZ4 chunks: about a fifth of zstd's compression time on this recording for a third more bytes (the
+        # compression holds the GIL, on the loop's time; docs/benchmarks.md, issue 24); same bytes anywhere
+        options = MCAPWriteOptions(compression=MCAPCompression.Lz4, profile="")
         try:  # through a file object of ours: a failed write stops the run (see mcapio)
             self._io = CheckedMcap(tmp, self.path, context=ctx, writer_options=options)
             self._writer = self._io.writer
@@ -128,28 +132,39 @@ class McapRecorder(SimSubscriber):
             stack.__exit__(*sys.exc_info())
             raise
         self._stack = stack
-        self._jobs = JobQueue(threaded=self.where == "thread")
+        self._jobs = JobQueue(threaded=self.where == "thread", merge=bool(self.camera))  # frames by log time
         stack.callback(self._jobs.stop)
         self._chunks_held = 0  # chunks submitted in place since the jobs last ran
+        self._last_end = -1  # the log time of the last chunk's last row (ns)
+        # when the run is planned to end (s; trajectory mode: the plan and the settling; else never known)
+        self._planned_end = (float(context.plan.trajectory.duration) + float(context.scenario.sim.settle_time)
+                             if context.mode == "trajectory" else float("inf"))
         if self.source_image is None and self.scenario.source.kind == "image":
             self.source_image = annotated_source_image(model, context.plan.task_path, self.scenario.mapping)
-        self._channels = Channels(ctx, self._jobs, self.live, urdf=robot.urdf_text is not None, camera=self.camera,
-                                  source_image=self.source_image is not None)
-        # the pen's /ink and /contact/force (sawyer_trace.record.ink), after the other channels
-        self._contact = (ContactChannels(context, self.output, ctx, WORLD_FRAME)
-                         if context.scenario.tool.kind == "pen" else None)
+        pen = context.scenario.tool.kind == "pen"
+        self._channels = channels = Channels(ctx, self._jobs, self.live, urdf=robot.urdf_text is not None,
+                                             camera=self.camera, source_image=self.source_image is not None, pen=pen)
+        # the pen's /ink and /contact/force (sawyer_trace.record.mcap.contact)
+        self._contact = None
+        if channels.contact_force is not None and channels.ink is not None:
+            self._contact = ContactChannels(context, self.output, channels.contact_force, channels.ink, WORLD_FRAME)
         # where the robot's joints sit in the model's qpos (a pen adds its slide): the ghost's configuration
         arm_qpos = np.array([int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)])
                              for n in robot.joint_names])
         self._chunks = ChunkEncoder(frames, arm_qpos, robot.joint_names, self.output)
         self._trace = TraceLine(self.output)
         self._second_rows = RateSelector(1.0)
+        # the run's layout.json, written with the file: its topics, the drawing's middle and size
+        trace = np.asarray(context.plan.task_path.position)[np.asarray(context.plan.task_path.kind) == Kind.TRACE]
+        self._view = drawing_view(trace)
+        self._joint_names = tuple(robot.joint_names)
         calibration = (camera_calibration(model, self.camera, self.output.width, self.output.height)
                        if self.camera else None)
         self._per_second = PerSecond(static_transforms(frames, model, link_of_body, self.camera), calibration)
         self._robot = scene_update.RobotDrawing(model, link_of_body)
         self._ghost = scene_update.RobotDrawing(model, link_of_body, prefix=GHOST_PREFIX,
-                                                rgba=scene_update.GHOST_RGBA, entity_prefix="")
+                                                rgba=scene_update.GHOST_RGBA, entity_prefix="",
+                                                grow=scene_update.GHOST_GROW)
         # meshes make /robot megabytes: re-log it every ROBOT_PERIOD_LARGE s instead of every second
         large = len(self._robot.encode(0)) > ROBOT_LARGE_BYTES
         self._robot_rows = RateSelector(1.0 / ROBOT_PERIOD_LARGE) if large else RateSelector(1.0)
@@ -184,7 +199,11 @@ class McapRecorder(SimSubscriber):
         self._chunks.add(chunk)
         self._jobs.submit(self._record_chunk, chunk)
         self._chunks_held += 1
-        if self._chunks_held >= self._batch:  # in place: record the chunks held so far, encoded together
+        # in place: record the chunks held so far, encoded together; near the planned end chunk by chunk, so
+        # that the last batch is not left for after MuJoCo's last step (the run's tail)
+        span = float(chunk.time[-1] - chunk.time[0])
+        near_end = chunk.time[-1] + self._batch * span >= self._planned_end
+        if self._chunks_held >= self._batch or near_end:
             self._chunks_held = 0
             self._jobs.run()
         self._flush_live(to_ns(chunk.time[-1]))
@@ -192,6 +211,8 @@ class McapRecorder(SimSubscriber):
     def _record_chunk(self, chunk: StateChunk) -> None:
         channels = self._channels
         time = chunk.time
+        self._jobs.mark(self._last_end)  # the last chunk and its events are in (for the camera's merge)
+        self._last_end = to_ns(time[-1])
         rows = self._chunks.rows_of(chunk)
         # every channel fed from the state stream is fed here, each from the rows its selector picks
         for k in self._second_rows.select(time):
@@ -206,14 +227,14 @@ class McapRecorder(SimSubscriber):
             channels.ghost.log(self._ghost.encode(ns), ns)
         if rows.tf_ns:  # the measured arm on /tf, the ghost at q_ref on /reference/tf
             channels.tf.log_many(rows.tf, rows.tf_ns)
-            channels.ghost_tf.log_many(rows.ghost_tf, rows.tf_ns)
+        if rows.ghost_ns:
+            channels.ghost_tf.log_many(rows.ghost_tf, rows.ghost_ns)
         if rows.state_ns:
             self._log_rows((channels.joints, channels.ee, channels.target, channels.tracking), rows.state,
                            rows.state_ns)
         for data, ns in self._trace.messages(chunk):
             channels.trace.log(data, ns)
-        if self._contact is not None:  # logs to its own channels: after this chunk's other messages
-            self._jobs.flush()
+        if self._contact is not None:  # the pen's channels
             self._contact.log(chunk)
         self._io.check()
 
@@ -262,8 +283,9 @@ class McapRecorder(SimSubscriber):
         self._outcome = outcome
 
     def close(self, summary: Mapping[str, Any] | None) -> list[Path]:
-        """Write the metadata, finish the summary and index, move the file into place; returns ``[path]``
-        (``[]`` when the run never started)."""
+        """Write the metadata, finish the summary and index, move the file into place, write the run's
+        ``layout.json`` beside it (:mod:`sawyer_trace.record.layout`); returns ``[path, layout]`` (``[]`` when
+        the run never started)."""
         if self._child is not None:
             child, self._child = self._child, None
             self._closed = True
@@ -276,14 +298,19 @@ class McapRecorder(SimSubscriber):
         writer, self._writer = self._writer, None
         try:
             self._jobs.drain()
+            self._jobs.release()  # the frames and messages still held for the merge
             if self.live is not None and summary is not None:
                 self.live.flush(None)  # what is left (a run that ends normally; not on Ctrl-C or failure)
             write_metadata(writer, self.scenario, self._outcome, summary)
             self._io.close()
+            target, extent = self._view
+            hidden = [optical_frame(self.camera)] if self.camera else []  # its TF line would cross the view
+            layout = run_layout(self._channels.topics(), joint_names=self._joint_names, target=target,
+                                extent=extent, hidden_frames=hidden)
         except BaseException:
             with contextlib.suppress(Exception):
                 self._io.close()  # the SDK's writer is never left open (see mcapio)
             stack.__exit__(*sys.exc_info())  # removes the unfinished file
             raise
         stack.close()
-        return [self.path]
+        return [self.path, write_layout(self.path.with_name(LAYOUT_NAME), layout)]
