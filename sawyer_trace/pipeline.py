@@ -29,7 +29,7 @@ from sawyer_trace.pathtypes import TaskPath
 from sawyer_trace.plan import Plan, plan_path
 from sawyer_trace.scenario import Scenario
 from sawyer_trace.stroke_order import order_by_joint_time
-from sawyer_trace.surface import contact_surface
+from sawyer_trace.surface import contact_surface, drawing_path
 from sawyer_trace.tool import PenSetup, ik_robot, setup_pen
 
 
@@ -108,12 +108,12 @@ def plan_task_path(scenario: Scenario, robot: Robot | None = None, *, source: st
         order = order_by_joint_time(strokes, plan_robot, scenario)
     else:
         order = task_space_order(strokes, method, scenario.mapping)
-    task_path = compose_strokes(strokes, order, scenario)
+    task_path = drawing_path(compose_strokes(strokes, order, scenario), scenario, source)  # onto a part (issue 25)
     pen = None
     if pen_on:
         assert plan_robot is not None
         pen = setup_pen(scenario.tool, scenario.control, scenario.trajectory.trace_speed,
-                        contact_surface(scenario, task_path), plan_robot, task_path)
+                        contact_surface(scenario, task_path, source), plan_robot, task_path)
     return PlannedPath(task_path=task_path, order=order, robot=robot, plan_robot=plan_robot, pen=pen)
 
 

@@ -40,7 +40,8 @@ from sawyer_trace.model import Robot
 from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.rotations import matrices_to_quats, quat_to_mat
 from sawyer_trace.scenario import ControlConfig, ToolConfig
-from sawyer_trace.surface import CONTACT_BIT, HeightSurface, PlaneSurface
+from sawyer_trace.surface import CONTACT_BIT
+from sawyer_trace.surface.choose import Surface
 
 #: Names of the pen's elements in the model.
 SLIDE_JOINT = "pen:slide"
@@ -346,7 +347,7 @@ class PenSetup:
     robot: Robot
     task_path: ContactPath
     pen: Pen
-    surface: PlaneSurface | HeightSurface
+    surface: Surface
 
     def _rest_tips(self, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rest tip positions (K, 3), rotations (K, 3, 3) and how far each must slide back onto the surface (K,)
@@ -392,7 +393,7 @@ class PenSetup:
         return ContactFeedforward(self.pen, self.surface, self.robot.model)
 
 
-def setup_pen(tool: ToolConfig, control: ControlConfig, trace_speed: float, surface: PlaneSurface | HeightSurface,
+def setup_pen(tool: ToolConfig, control: ControlConfig, trace_speed: float, surface: Surface,
               robot: Robot, task_path: TaskPath) -> PenSetup:
     """The pen of a run: ``robot`` the robot the IK plans with (:func:`ik_robot`: the pen's rest tip as its end
     effector), the drawing path pressing ``task_path``'s trace points on ``surface`` (:func:`contact_path`) with

@@ -48,6 +48,7 @@ from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.rotations import look_at_quat, mat_to_quat, quat_to_mat
 from sawyer_trace.scenario import Scenario
 from sawyer_trace.surface import CONTACT_BIT, PlaneSurface, contact_surface, plane_frame, surface_height
+from sawyer_trace.surface.parts import collision_mode, convex_pieces, load_part, part_pose
 
 #: Grid spacing of the membrane's height field when the pen draws on it (m).
 HFIELD_SPACING = 0.001
@@ -58,6 +59,9 @@ BOARD_THICKNESS = 0.01
 #: Name of the membrane's contact patch (a mocap body and its box) and the box's half sizes (m).
 PATCH = "surface:patch"
 PATCH_HALF = (0.01, 0.01, 0.001)
+#: Name of a part of ``[surface]`` (its visual geom; collision pieces are ``part:<i>``) and its colour.
+PART = "part"
+PART_RGBA = (0.92, 0.9, 0.84, 1.0)
 
 # ------------------------------------------------------------------------------- the world
 
@@ -209,6 +213,54 @@ def add_contact_patch(spec: mujoco.MjSpec) -> None:
     _collide(box)
 
 
+def _mesh_asset(spec: mujoco.MjSpec, name: str, vertices: np.ndarray, faces: np.ndarray) -> None:
+    mesh = spec.add_mesh(name=name)
+    mesh.uservert = np.asarray(vertices, dtype=float).ravel().tolist()
+    mesh.userface = np.asarray(faces, dtype=np.int64).ravel().tolist()
+
+
+def add_part(spec: mujoco.MjSpec, scenario: Scenario, pen: bool, source: str | None = None) -> str:
+    """The part of ``[surface]`` as a fixed body: a visible geom named :data:`PART` (the sphere or cylinder
+    itself, or the mesh) and, with the pen, what the tip collides with (``surface.collision``): the primitive,
+    the mesh's convex hull, its convex pieces (``part:<i>``, hidden) or its SDF. Returns :data:`PART`."""
+    config = scenario.surface
+    rotation, position = part_pose(config)
+    quat = mat_to_quat(rotation).tolist()
+    mode = collision_mode(config, None if config.kind != "mesh" else load_part(config, source))
+    body = spec.worldbody.add_body(name=PART, pos=position.tolist(), quat=quat)
+    visual = {"rgba": list(PART_RGBA), "group": GEOM_GROUP_SURFACE, "contype": 0, "conaffinity": 0}
+    if mode == "primitive":
+        if config.kind == "sphere":
+            geom = body.add_geom(name=PART, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[config.radius, 0, 0], **visual)
+        else:
+            geom = body.add_geom(name=PART, type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                                 size=[config.radius, config.length / 2, 0], **visual)
+        if pen:
+            _collide(geom)
+        return PART
+    part = load_part(config, source)
+    _mesh_asset(spec, PART, part.vertices, part.faces)
+    if mode == "sdf":
+        mesh = spec.mesh(PART)
+        mesh.needsdf = True
+        mesh.octree_maxdepth = config.sdf_depth
+    geom = body.add_geom(name=PART, type=mujoco.mjtGeom.mjGEOM_SDF if mode == "sdf" else mujoco.mjtGeom.mjGEOM_MESH,
+                         meshname=PART, **visual)
+    if not pen:
+        return PART
+    if mode in ("hull", "sdf"):
+        _collide(geom)
+        return PART
+    pieces, _ = convex_pieces(config, part)
+    for i, (vertices, faces) in enumerate(pieces):
+        name = f"{PART}:{i}"
+        _mesh_asset(spec, name, vertices, faces)
+        piece = body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, rgba=[0.8, 0.5, 0.2, 0.0],
+                              group=3)
+        _collide(piece)
+    return PART
+
+
 def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: TaskPath,
                         image_file: str | Path | None = None) -> str | None:
     """Add the scenario's surface to ``spec``; returns the geom name (``image_plane``, ``surface``, ``board``)
@@ -218,6 +270,8 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
     """
     kind = scenario.source.kind
     pen = scenario.tool.kind == "pen"
+    if scenario.surface.kind != "auto":  # a part of [surface]: the one surface, whatever the source
+        return add_part(spec, scenario, pen)
     if kind == "image":
         import cv2
 

@@ -196,6 +196,16 @@ class MappingConfig:
                                   min=0)
     approach_from: Literal["origin", "first"] = option(
         "origin", "Approach from above mapping.origin (as the MATLAB coins example) or above the first trace point.")
+    project: Literal["none", "along", "wrap"] = option(
+        "none", "Put the drawing onto surface (kind sphere, cylinder, mesh): along, each point moved along "
+                "mapping.project_direction onto it; wrap, the plane rolled onto a cylinder's side by arc length.")
+    project_direction: Optional[tuple[float, ...]] = option(
+        None, "World direction of mapping.project = along (unit vector; default: the tool axis).", length=3)
+    tool_axis: Literal["fixed", "normal"] = option(
+        "fixed", "On a projected drawing: fixed, the tool orientation of the mapping; normal, the tool axis turned "
+                 "onto the surface normal at each point (the least rotation from the fixed orientation).")
+    tool_cone: float = option(60.0, "Points whose surface normal leans more than this (deg) from the fixed tool "
+                                    "axis are reported as facing away.", min=0, max=90)
 
     def __post_init__(self) -> None:
         u, v = self.u_axis, self.v_axis
@@ -368,6 +378,48 @@ class ToolConfig:
 
 
 @dataclass(frozen=True)
+class SurfaceConfig:
+    """The surface the pen draws on. ``auto``: the board under the drawing (a plane) or the membrane itself;
+    ``sphere`` and ``cylinder``: a fixed analytic solid; ``mesh``: your own part from an STL, OBJ or PLY file.
+    A part is placed by ``position`` and ``euler_zyx`` (its local z: a cylinder's axis)."""
+
+    kind: Literal["auto", "sphere", "cylinder", "mesh"] = option(
+        "auto", "auto: a board under the drawing, or the membrane; sphere, cylinder: a fixed solid of radius "
+                "surface.radius; mesh: the part in surface.mesh.")
+    position: tuple[float, ...] = option((0.6, 0.0, 0.1), "World position of the part's origin (m): a sphere's "
+                                                           "or a cylinder's centre, a mesh's own origin.", length=3)
+    euler_zyx: tuple[float, ...] = option((0.0, 0.0, 0.0), "The part's orientation as ZYX Euler angles [z, y, x] "
+                                                           "(rad); a cylinder's axis is its local z.", length=3)
+    radius: float = option(0.1, "Radius of the sphere or the cylinder (m).", min=0.005, max=2.0)
+    length: float = option(0.2, "Length of the cylinder along its axis (m).", min=0.005, max=2.0)
+    mesh: Optional[str] = option(None, "The part's mesh file (STL, OBJ or PLY; kind = mesh), in metres before "
+                                       "surface.scale.", path=True)
+    scale: float = option(1.0, "Scale applied to the mesh's coordinates (0.001 for a file in millimetres).",
+                          min=0, exclusive_min=True)
+    collision: Literal["auto", "primitive", "hull", "convex", "sdf"] = option(
+        "auto", "How MuJoCo collides the tip with the part: primitive (sphere, cylinder: exact), hull (the mesh's "
+                "convex hull: exact for a convex part), convex (the mesh split into convex pieces with coacd, cached), "
+                "sdf (MuJoCo's octree signed distance of the mesh); auto: primitive for a sphere or cylinder, hull "
+                "for a convex mesh, else convex. See docs/drawing.md for the measured accuracy of each.")
+    mesh_sections: int = option(512, "Facets around a generated sphere or cylinder mesh (collision = hull or sdf).",
+                                min=16, max=4096)
+    max_faces: int = option(200000, "A mesh with more faces is refused (convex decomposition would take too long).",
+                            min=4)
+    convex_threshold: float = option(0.02, "coacd's concavity threshold for collision = convex (smaller: more, "
+                                           "tighter pieces).", min=0.001, max=1.0)
+    sdf_depth: int = option(8, "Octree depth of collision = sdf.", min=3, max=11)
+    cache_dir: Optional[str] = option(
+        None, "Folder of the prepared-part cache (convex pieces by the mesh's content hash); default "
+              "$SAWYER_TRACE_CACHE or ~/.cache/sawyer-trace/parts.")
+
+    def __post_init__(self) -> None:
+        if self.kind == "mesh" and self.mesh is None:
+            raise ValueError("kind = mesh needs surface.mesh, the part's STL, OBJ or PLY file")
+        if self.collision == "primitive" and self.kind not in ("sphere", "cylinder"):
+            raise ValueError(f"collision = primitive is for a sphere or a cylinder, not kind = {self.kind}")
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """The physics: MuJoCo steps the full rigid-body dynamics, gravity and contacts on."""
 
@@ -484,6 +536,7 @@ class Scenario:
     tool: ToolConfig = section(ToolConfig, "The tool at right_hand: none, or a spring-loaded pen that draws.")
     sim: SimConfig = section(SimConfig, "The physics simulation.")
     robot: RobotConfig = section(RobotConfig, "The robot: embedded Sawyer, your URDF or MJCF, its profile.")
+    surface: SurfaceConfig = section(SurfaceConfig, "The surface the pen draws on: board, sphere, cylinder, mesh.")
 
 
 
