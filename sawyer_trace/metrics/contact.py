@@ -8,6 +8,13 @@ neighbouring pieces; a reference point is *covered* when ink lies within :data:`
 (``coverage`` = covered length / reference length; ``gaps``, the maximal uncovered stretches), an ink point is
 *spill* when no reference lies within it (``spill`` = spilled ink length / ink length). The tracking error is
 split into its part along the surface normal and its tangential rest.
+
+``surface_rms_mm`` / ``surface_max_mm``: where the surface the tip actually met lies against the true surface
+(the planner's geometry: the analytic sphere, cylinder or membrane, the part's mesh), on inked trace steps.
+MuJoCo reports the contact point midway between the tip's deepest point and the surface it meets, so that
+surface point is ``2 p - (c - r n)`` (``c`` the tip sphere's centre, ``r`` its radius, ``n`` the contact normal);
+its distance from the true surface is 0 for an exact collision body, a facet's sag for a mesh, and shows a
+collision body that drags the tip or sits where the plan put it instead of where the part is.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from sawyer_trace.metrics.stats import Stat
 from sawyer_trace.pathtypes import Kind
 from sawyer_trace.plan import trace_steps
 from sawyer_trace.reference import PolylineIndex, PolylineReference
+from sawyer_trace.rotations import quat_to_mat
 from sawyer_trace.sim import SimContext, StateChunk
 from sawyer_trace.surface import contact_surface
 from sawyer_trace.tool import ContactPath
@@ -86,6 +94,8 @@ class ContactMetrics:
         self.tangential = Stat()
         self.normal = Stat()
         self.peak_force = 0.0
+        self.surface_gap = Stat()
+        self.tip_radius = float(scenario.tool.tip_radius)
         path = self.plan.task_path
         self.surface = contact_surface(scenario, path)
         self.curves, self.closed = self._reference_curves(path)
@@ -117,6 +127,12 @@ class ContactMetrics:
         if not on_trace.any():
             return
         self.force_error.add(np.abs(force[on_trace] - self.setpoint))
+        inked = on_trace & (force >= self.ink.threshold) & np.isfinite(chunk.contact_pos).all(axis=1)
+        if inked.any() and chunk.contact_normal is not None:
+            axis = np.array([quat_to_mat(q)[:, 2] for q in chunk.ee_quat[inked]])  # flange -> tip
+            centre = chunk.ee_pos[inked] - self.tip_radius * axis
+            met = 2 * chunk.contact_pos[inked] - (centre - self.tip_radius * chunk.contact_normal[inked])
+            self.surface_gap.add(np.abs(self.surface.signed_distance(met)))
         error = chunk.ee_pos[on_trace] - chunk.ref_ee_pos[on_trace]
         normals = self.surface.normals(chunk.ref_ee_pos[on_trace])
         along = np.einsum("ij,ij->i", error, normals)
@@ -156,6 +172,7 @@ class ContactMetrics:
                "touchdowns": self.ink.touchdowns, "liftoffs": self.ink.liftoffs,
                "planned_touchdowns": self.planned_touchdowns,
                "tangential_rms_mm": self.tangential.rms * 1e3, "tangential_max_mm": self.tangential.max * 1e3,
-               "normal_rms_mm": self.normal.rms * 1e3}
+               "normal_rms_mm": self.normal.rms * 1e3, "surface_rms_mm": self.surface_gap.rms * 1e3,
+               "surface_max_mm": self.surface_gap.max * 1e3}
         out.update(self.ink_against_reference())
         return out

@@ -14,7 +14,9 @@ anti-aliasing so that the same run gives the same bytes):
 * every other source: in surface coordinates, ``tool.ink_pixel`` metres a
   pixel: world x, y for the membrane (column along +x, row along −y, the top-left
   pixel at the largest y), the mapping plane's ``u_axis``, ``v_axis`` for
-  shapes on a board (the board's extent).
+  shapes on a board (the board's extent); a drawing projected onto a part
+  (``mapping.project``) in its own plane (the unrolled cylinder for ``wrap``:
+  :func:`sawyer_trace.surface.projection.flatten`).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from sawyer_trace.record.sampling import RateSelector, to_ns
 from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.scenario import OutputConfig, Scenario
 from sawyer_trace.sim import SimContext, StateChunk
+from sawyer_trace.surface.projection import flatten
 
 #: File name of the drawing in the run folder.
 INK_NAME = "ink.png"
@@ -158,12 +161,16 @@ def ink_frame(scenario: Scenario, task_path: TaskPath,
     u = np.asarray(mapping.u_axis, dtype=float)
     v = np.asarray(mapping.v_axis, dtype=float)
     trace = np.asarray(task_path.position)[np.asarray(task_path.kind) == Kind.TRACE]
+    flat = flatten(scenario)  # a drawing projected onto a part: back into its plane, a cylinder unrolled (issue 25)
+    if flat is not None:
+        trace = flat(trace)
     local = trace @ np.array([u, v]).T
     lo, hi = local.min(axis=0) - 0.02, local.max(axis=0) + 0.02  # the board's extent (world.py)
     size = (round((hi[0] - lo[0]) / pixel) + 1, round((hi[1] - lo[1]) / pixel) + 1)
 
     def to_pixels(points: np.ndarray) -> np.ndarray:
-        return (np.asarray(points) @ np.array([u, v]).T - lo) / pixel
+        points = np.asarray(points) if flat is None else flat(np.asarray(points))
+        return (points @ np.array([u, v]).T - lo) / pixel
 
     return to_pixels, size
 
