@@ -1,0 +1,225 @@
+"""Fixed parts the pen draws on (issue 25): geometry against closed forms, projection, mesh checks, the cache,
+and end-to-end drawings on a sphere mesh and a mug whose exact surfaces are known."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+from conftest import Collect
+
+from sawyer_trace.errors import UserError
+from sawyer_trace.paths import build_strokes
+from sawyer_trace.pathtypes import Kind
+from sawyer_trace.plan import trace_steps
+from sawyer_trace.reference import point_polyline_distance
+from sawyer_trace.rotations import quat_to_mat
+from sawyer_trace.runner import prepare_run, run_scenario
+from sawyer_trace.scenario import load_scenario
+from sawyer_trace.surface import CylinderSurface, MeshSurface, SphereSurface
+from sawyer_trace.surface.parts import convex_pieces, load_part
+from sawyer_trace.surface.projection import project_points
+
+QUIET = ["output.mcap=false", "output.video=false", "output.plots=false"]
+RNG = np.random.default_rng(25)
+
+
+# ------------------------------------------------------------------------------- geometry
+
+
+def test_sphere_and_cylinder_distances_normals_and_rays_match_closed_forms():
+    sphere = SphereSurface(centre=np.array([0.6, 0.0, 0.0]), radius=0.1)
+    points = sphere.centre + RNG.normal(size=(50, 3))
+    assert np.allclose(sphere.signed_distance(points), np.linalg.norm(points - sphere.centre, axis=1) - 0.1)
+    hit, ok = sphere.raycast(np.array([[0.6, 0.03, 1.0]]), np.array([0.0, 0.0, -1.0]))
+    assert ok[0] and hit[0] == pytest.approx([0.6, 0.03, math.sqrt(0.1 ** 2 - 0.03 ** 2)])
+    assert not sphere.raycast(np.array([[0.6, 0.2, 1.0]]), np.array([0.0, 0.0, -1.0]))[1][0]
+    cylinder = CylinderSurface(centre=np.zeros(3), axis=np.array([0.0, 0.0, 1.0]), radius=0.05, length=0.1)
+    hit, ok = cylinder.raycast(np.array([[-1.0, 0.03, 0.02]]), np.array([1.0, 0.0, 0.0]))
+    assert ok[0] and hit[0] == pytest.approx([-math.sqrt(0.05 ** 2 - 0.03 ** 2), 0.03, 0.02])
+    assert cylinder.normals(hit)[0] == pytest.approx(np.r_[hit[0][:2] / 0.05, 0.0])
+    assert not cylinder.raycast(np.array([[-1.0, 0.0, 0.06]]), np.array([1.0, 0.0, 0.0]))[1][0]  # past its end
+
+
+def test_a_fine_sphere_mesh_agrees_with_the_sphere_within_its_facet_sag():
+    mesh = trimesh.creation.icosphere(subdivisions=5, radius=0.1)
+    surface, exact = MeshSurface(mesh), SphereSurface(centre=np.zeros(3), radius=0.1)
+    directions = RNG.normal(size=(40, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    points = directions * 0.101
+    sag = 0.1 * (1 - math.cos(np.max(mesh.edges_unique_length) / 0.1))  # a facet's centre below the sphere
+    assert np.abs(surface.signed_distance(points) - exact.signed_distance(points)).max() <= sag
+    assert np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", surface.normals(points), directions), -1, 1))).max() < 0.5
+    hit, ok = surface.raycast(points * 10, -directions)
+    assert ok.all() and np.abs(np.linalg.norm(hit, axis=1) - 0.1).max() <= sag
+
+
+# ------------------------------------------------------------------------------- projection
+
+
+def test_along_projection_lands_on_the_sphere_below_each_point_and_turns_the_tool_onto_the_normal():
+    scenario = load_scenario("draw-sphere").scenario
+    flat = build_strokes(scenario).traces[0]
+    points, normals, hit = project_points(flat, scenario)
+    assert hit.all()
+    assert np.allclose(points[:, :2], flat[:, :2], atol=1e-12)  # straight down
+    centre = np.asarray(scenario.surface.position)
+    assert np.abs(np.linalg.norm(points - centre, axis=1) - scenario.surface.radius).max() < 1e-12
+    path = prepare_run(load_scenario("draw-sphere", QUIET)).plan.task_path
+    trace = np.asarray(path.kind) == Kind.TRACE
+    axes = np.array([quat_to_mat(q)[:, 2] for q in np.asarray(path.quat)[trace]])
+    normals = (np.asarray(path.contact)[trace] - centre) / scenario.surface.radius
+    assert np.einsum("ij,ij->i", axes, -normals).min() > 1 - 1e-9  # the pen along the normal at each point
+
+
+def test_wrap_keeps_arc_length_and_height():
+    scenario = load_scenario("draw-mug").scenario
+    origin = np.asarray(scenario.mapping.origin)
+    u, v = np.asarray(scenario.mapping.u_axis), np.asarray(scenario.mapping.v_axis)
+    plane = origin + np.array([[s, h] for s in (-0.03, 0.0, 0.05) for h in (-0.01, 0.02)]) @ np.array([u, v])
+    points, normals, hit = project_points(plane, scenario)
+    centre, radius = np.asarray(scenario.surface.position), scenario.surface.radius
+    assert hit.all()
+    radial = points - centre
+    assert np.abs(np.linalg.norm(radial[:, :2], axis=1) - radius).max() < 1e-12
+    assert np.allclose(radial[:, 2], (plane - centre)[:, 2])  # height along the axis kept
+    # arc length from the point facing the robot (-x) = distance along u in the plane; +u (-y) is to the right
+    # of someone outside looking at the mug along +x
+    angle = np.arctan2(-radial[:, 1], -radial[:, 0])
+    assert np.allclose(radius * angle, (plane - origin) @ u)
+
+
+def test_points_that_miss_or_face_away_are_reported_not_dropped():
+    with pytest.raises(UserError, match="cannot be drawn on the part") as error:  # the drawing beyond the cap
+        prepare_run(load_scenario("draw-sphere", [*QUIET, "mapping.fit=[0.4, 0.4]"]))
+    assert "miss" in str(error.value) and "\n" not in str(error.value)
+    with pytest.raises(UserError, match="face away"):
+        prepare_run(load_scenario("draw-sphere", [*QUIET, "mapping.fit=[0.25, 0.25]", "mapping.tool_cone=20"]))
+    with pytest.raises(UserError, match="mapping.project"):
+        prepare_run(load_scenario("draw-circle", [*QUIET, "mapping.project=along"]))
+
+
+# ------------------------------------------------------------------------------- meshes
+
+
+def _write(tmp_path, name, mesh):
+    path = tmp_path / name
+    mesh.export(path)
+    return str(path)
+
+
+def test_bad_meshes_are_one_line_each(tmp_path):
+    def fails(overrides, match):
+        with pytest.raises(UserError, match=match) as error:
+            prepare_run(load_scenario("draw-sphere", [*QUIET, "surface.kind=mesh", *overrides]))
+        assert "\n" not in str(error.value) and "surface.mesh" in str(error.value)
+
+    (tmp_path / "junk.stl").write_text("solid nothing here\nendsolid\n")
+    fails([f"surface.mesh={tmp_path / 'junk.stl'}"], "no triangles|not a readable")
+    open_box = trimesh.creation.box(extents=[0.2, 0.2, 0.2])
+    open_box.update_faces(np.arange(len(open_box.faces)) != 0)
+    fails([f"surface.mesh={_write(tmp_path, 'open.stl', open_box)}", "surface.collision=convex"], "not watertight")
+    big = trimesh.creation.icosphere(subdivisions=4, radius=0.15)
+    fails([f"surface.mesh={_write(tmp_path, 'big.stl', big)}", "surface.max_faces=1000"], "more than")
+    with pytest.raises(UserError, match="surface"):
+        load_scenario("draw-sphere", ["surface.kind=mesh"])  # no file named
+
+
+def test_convex_decomposition_is_cached_by_content(tmp_path):
+    mug = trimesh.creation.annulus(r_min=0.03, r_max=0.04, height=0.05, sections=32)
+    file = _write(tmp_path, "ring.stl", mug)
+    config = load_scenario("draw-sphere", ["surface.kind=mesh", f"surface.mesh={file}", "surface.collision=convex",
+                                           f"surface.cache_dir={tmp_path / 'cache'}",
+                                           "surface.convex_threshold=0.1"]).scenario.surface
+    part = load_part(config)
+    assert not part.convex
+    pieces, cached = convex_pieces(config, part)
+    assert not cached and len(pieces) > 1
+    again, cached = convex_pieces(config, part)
+    assert cached and all(np.array_equal(a[0], b[0]) for a, b in zip(pieces, again))
+    # every piece is convex and together they hold the ring's volume (a decomposition, within coacd's tolerance)
+    hulls = [trimesh.Trimesh(v, f).convex_hull for v, f in pieces]
+    assert sum(h.volume for h in hulls) == pytest.approx(mug.volume, rel=0.15)
+
+
+# ------------------------------------------------------------------------------- drawing
+
+
+def _bounds(contact):
+    setpoint = contact["setpoint_n"]
+    assert contact["force_rms_error_n"] <= 0.10 * setpoint
+    assert contact["force_max_error_n"] <= 0.50 * setpoint
+    assert contact["coverage"] >= 0.99
+    assert contact["longest_gap_mm"] <= 1.0
+    assert contact["touchdowns"] == contact["liftoffs"] == contact["planned_touchdowns"]
+    assert contact["surface_rms_mm"] <= 0.1
+
+
+def _met_surface(collect, result, tip_radius):
+    """The surface point the tip met on inked trace steps (see metrics/contact.py), from the raw chunks."""
+    force = collect.stack("contact_force")
+    on = trace_steps(result.plan, collect.stack("waypoint")) & (force >= 1.0)
+    axis = np.array([quat_to_mat(q)[:, 2] for q in collect.stack("ee_quat")[on]])
+    centre = collect.stack("ee_pos")[on] - tip_radius * axis
+    return 2 * collect.stack("contact_pos")[on] - (centre - tip_radius * collect.stack("contact_normal")[on])
+
+
+def _run(tmp_path, name, *overrides):
+    collect = Collect()
+    result = run_scenario(load_scenario(name, [*QUIET, *overrides]), tmp_path, progress=False,
+                          extra_subscribers=[collect])
+    assert result.outcome.ok, result.outcome.reason
+    return result, collect
+
+
+@pytest.mark.slow
+def test_draw_on_a_sphere_mesh_within_the_issue_bounds_against_the_exact_sphere(tmp_path):
+    scenario = load_scenario("draw-sphere").scenario
+    mesh = trimesh.creation.icosphere(subdivisions=6, radius=scenario.surface.radius)
+    file = _write(tmp_path, "sphere.stl", mesh)
+    result, collect = _run(tmp_path, "draw-sphere", "surface.kind=mesh", f"surface.mesh={file}")
+    contact = result.summary["contact"]
+    _bounds(contact)
+    assert contact["planned_touchdowns"] == 2  # the circle and the star
+    met = _met_surface(collect, result, scenario.tool.tip_radius)
+    gap = np.linalg.norm(met - np.asarray(scenario.surface.position), axis=1) - scenario.surface.radius
+    assert len(gap) > 1000 and np.sqrt(np.mean(gap ** 2)) <= 1e-4
+
+
+@pytest.mark.slow
+def test_a_plan_2_mm_off_the_sphere_lays_no_ink(tmp_path):
+    result, collect = _run(tmp_path, "draw-sphere", "tool.standoff=0.002")
+    assert result.summary["contact"]["touchdowns"] == 0 and result.summary["contact"]["ink_length_mm"] == 0.0
+    assert np.all(collect.stack("contact_force") == 0.0)
+
+
+@pytest.mark.slow
+def test_text_wrapped_on_the_mug_within_the_bounds_and_reading_right_from_outside(tmp_path):
+    result, collect = _run(tmp_path, "draw-mug")
+    scenario = result.summary and load_scenario("draw-mug").scenario
+    contact = result.summary["contact"]
+    _bounds(contact)
+    centre, radius = np.asarray(scenario.surface.position), scenario.surface.radius
+    met = _met_surface(collect, result, scenario.tool.tip_radius)
+    gap = np.linalg.norm((met - centre)[:, :2], axis=1) - radius  # against the exact cylinder, not its mesh
+    assert len(gap) > 1000 and np.sqrt(np.mean(gap ** 2)) <= 1e-4
+    # ink.png against the text's own strokes, both in the text's (u, v) plane: the ink pixels, shifted so their
+    # centroid is the strokes', lie on the strokes; mirrored, they do not
+    mapping = scenario.mapping
+    axes = np.array([mapping.u_axis, mapping.v_axis])
+    strokes = [(np.asarray(p) - mapping.origin) @ axes.T for p in build_strokes(scenario).traces]
+    ink = cv2.imread(str(tmp_path / "ink.png"), cv2.IMREAD_UNCHANGED)
+    rows, cols = np.nonzero(ink[:, :, 3])
+    pixel = scenario.tool.ink_pixel
+    drawn = np.column_stack([cols, rows]) * pixel  # column along u, row along v (record/ink.py)
+    reference = np.vstack(strokes)
+
+    def worst(points):
+        shifted = points - points.mean(axis=0) + reference.mean(axis=0)
+        return point_polyline_distance(shifted, strokes, [False] * len(strokes)).max()
+
+    assert worst(drawn) <= 0.0008
+    assert worst(drawn * [-1.0, 1.0]) > 0.003
