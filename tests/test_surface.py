@@ -22,6 +22,7 @@ from sawyer_trace.scenario import load_scenario
 from sawyer_trace.surface import CylinderSurface, MeshSurface, SphereSurface
 from sawyer_trace.surface.parts import convex_pieces, load_part
 from sawyer_trace.surface.projection import project_points
+from sawyer_trace.tool import Pen
 
 QUIET = ["output.mcap=false", "output.video=false", "output.plots=false"]
 RNG = np.random.default_rng(25)
@@ -191,7 +192,11 @@ def test_draw_on_a_sphere_mesh_within_the_issue_bounds_against_the_exact_sphere(
 
 @pytest.mark.slow
 def test_a_plan_2_mm_off_the_sphere_lays_no_ink(tmp_path):
-    result, collect = _run(tmp_path, "draw-sphere", "tool.standoff=0.002")
+    """The whole pressing plan 2 mm above the part: the planned spring compression (the press goes that far past
+    the contact) plus 2 mm of stand-off. The sphere stays where it is: no contact, no ink."""
+    scenario = load_scenario("draw-sphere").scenario
+    press = float(Pen(scenario.tool).compression_for(scenario.control.contact_force, 1.0))  # the deepest press
+    result, collect = _run(tmp_path, "draw-sphere", f"tool.standoff={press + 0.002}")
     assert result.summary["contact"]["touchdowns"] == 0 and result.summary["contact"]["ink_length_mm"] == 0.0
     assert np.all(collect.stack("contact_force") == 0.0)
 
@@ -207,7 +212,7 @@ def test_text_wrapped_on_the_mug_within_the_bounds_and_reading_right_from_outsid
     gap = np.linalg.norm((met - centre)[:, :2], axis=1) - radius  # against the exact cylinder, not its mesh
     assert len(gap) > 1000 and np.sqrt(np.mean(gap ** 2)) <= 1e-4
     # ink.png against the text's own strokes, both in the text's (u, v) plane: the ink pixels, shifted so their
-    # centroid is the strokes', lie on the strokes; mirrored, they do not
+    # box's centre is the strokes', lie on the strokes; mirrored, they do not
     mapping = scenario.mapping
     axes = np.array([mapping.u_axis, mapping.v_axis])
     strokes = [(np.asarray(p) - mapping.origin) @ axes.T for p in build_strokes(scenario).traces]
@@ -217,8 +222,11 @@ def test_text_wrapped_on_the_mug_within_the_bounds_and_reading_right_from_outsid
     drawn = np.column_stack([cols, rows]) * pixel  # column along u, row along v (record/ink.py)
     reference = np.vstack(strokes)
 
-    def worst(points):
-        shifted = points - points.mean(axis=0) + reference.mean(axis=0)
+    def middle(points):
+        return (points.min(axis=0) + points.max(axis=0)) / 2
+
+    def worst(points):  # aligned by their boxes' centres (the ink line's width spreads both sides alike)
+        shifted = points - middle(points) + middle(reference)
         return point_polyline_distance(shifted, strokes, [False] * len(strokes)).max()
 
     assert worst(drawn) <= 0.0008
