@@ -127,17 +127,24 @@ class ContactMetrics:
         if not on_trace.any():
             return
         self.force_error.add(np.abs(force[on_trace] - self.setpoint))
-        inked = on_trace & (force >= self.ink.threshold) & np.isfinite(chunk.contact_pos).all(axis=1)
-        if inked.any() and chunk.contact_normal is not None:
-            axis = np.array([quat_to_mat(q)[:, 2] for q in chunk.ee_quat[inked]])  # flange -> tip
-            centre = chunk.ee_pos[inked] - self.tip_radius * axis
-            met = 2 * chunk.contact_pos[inked] - (centre - self.tip_radius * chunk.contact_normal[inked])
-            self.surface_gap.add(np.abs(self.surface.signed_distance(met)))
+        contact_pos, contact_normal = chunk.contact_pos, chunk.contact_normal
+        if contact_pos is not None and contact_normal is not None:
+            self._surface_gap(chunk, on_trace & (force >= self.ink.threshold) & np.isfinite(contact_pos).all(axis=1),
+                              contact_pos, contact_normal)
         error = chunk.ee_pos[on_trace] - chunk.ref_ee_pos[on_trace]
         normals = self.surface.normals(chunk.ref_ee_pos[on_trace])
         along = np.einsum("ij,ij->i", error, normals)
         self.normal.add(np.abs(along))
         self.tangential.add(np.linalg.norm(error - along[:, None] * normals, axis=1))
+
+    def _surface_gap(self, chunk: StateChunk, inked: np.ndarray, pos: np.ndarray, normal: np.ndarray) -> None:
+        """The surface point the tip met on ``inked`` steps against the true surface (module docstring)."""
+        if not inked.any():
+            return
+        axis = np.array([quat_to_mat(q)[:, 2] for q in chunk.ee_quat[inked]])  # flange -> tip
+        centre = chunk.ee_pos[inked] - self.tip_radius * axis
+        met = 2 * pos[inked] - (centre - self.tip_radius * normal[inked])
+        self.surface_gap.add(np.abs(self.surface.signed_distance(met)))
 
     def ink_against_reference(self) -> dict:
         """Coverage, gaps and spill of the ink against the reference curves (see the module docstring)."""

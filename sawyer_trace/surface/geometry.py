@@ -18,10 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sawyer_trace.pathtypes import Kind, TaskPath
-from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.rotations import mat_to_quat
-from sawyer_trace.scenario import MappingConfig, Scenario
+from sawyer_trace.scenario import MappingConfig
 
 #: The collision bit the tip and the drawing surface share (the robot's geoms use bit 1).
 CONTACT_BIT = 2

@@ -163,11 +163,11 @@ def convex_pieces(config: SurfaceConfig, part: Part) -> tuple[list[tuple[np.ndar
     pieces = [(np.asarray(v, dtype=float), np.asarray(f, dtype=np.int64)) for v, f in result]
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        arrays = {"count": np.array(len(pieces))}
+        arrays: dict[str, np.ndarray] = {"count": np.array(len(pieces))}
         for i, (v, f) in enumerate(pieces):
             arrays[f"v{i}"], arrays[f"f{i}"] = v, f
         with atomic_open(file, "wb") as handle:
-            np.savez(handle, **arrays)
+            np.savez(handle, **arrays)  # type: ignore[arg-type]
     except OSError:
         pass  # an unwritable cache only costs the next run the decomposition again
     return pieces, False

@@ -60,8 +60,8 @@ def _wrap_frame(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray,
 
 
 def _direction(scenario: Scenario) -> np.ndarray:
-    d = scenario.mapping.project_direction
-    d = _tool_rotation(scenario)[:, 2] if d is None else np.asarray(d, dtype=float)
+    given = scenario.mapping.project_direction
+    d = _tool_rotation(scenario)[:, 2] if given is None else np.asarray(given, dtype=float)
     return d / np.linalg.norm(d)
 
 
