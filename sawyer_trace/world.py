@@ -203,6 +203,40 @@ def membrane_hfield(reference, spacing: float = HFIELD_SPACING,
     return gx, gy, surface_height(reference)(gx, gy)
 
 
+def height_solid(gx: np.ndarray, gy: np.ndarray, gz: np.ndarray, depth: float = BOARD_THICKNESS
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """A closed triangle mesh of the solid under a height grid (rows along y): the surface on top, a flat bottom
+    ``depth`` below its lowest point, four walls. Returns vertices (2 ny nx, 3) and faces (F, 3), outward."""
+    ny, nx = gz.shape
+    top = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+    bottom = top.copy()
+    bottom[:, 2] = float(gz.min()) - depth
+    vertices = np.vstack([top, bottom])
+    index = np.arange(ny * nx).reshape(ny, nx)
+    a, b, c, d = index[:-1, :-1].ravel(), index[:-1, 1:].ravel(), index[1:, 1:].ravel(), index[1:, :-1].ravel()
+    faces = [np.column_stack([a, b, c]), np.column_stack([a, c, d])]  # top, normal up (x, y right-handed)
+    off = ny * nx
+    faces += [np.column_stack([a + off, c + off, b + off]), np.column_stack([a + off, d + off, c + off])]
+    ring = np.r_[index[0, :], index[1:, -1], index[-1, -2::-1], index[-2:0:-1, 0]]  # boundary, counter-clockwise
+    nxt = np.roll(ring, -1)
+    faces += [np.column_stack([ring, ring + off, nxt + off]), np.column_stack([ring, nxt + off, nxt])]
+    return vertices, np.vstack(faces)
+
+
+def add_height_solid(spec: mujoco.MjSpec, gx: np.ndarray, gy: np.ndarray, gz: np.ndarray, sdf_depth: int) -> None:
+    """The membrane as the tip feels it with ``tool.surface_contact = "sdf"``: the solid under the height grid
+    (:func:`height_solid`) as a fixed mesh collided through MuJoCo's octree signed distance field (hidden)."""
+    vertices, faces = height_solid(gx, gy, gz)
+    name = f"{SURFACE}:solid"
+    _mesh_asset(spec, name, vertices, faces)
+    mesh = spec.mesh(name)
+    mesh.needsdf = True
+    mesh.octree_maxdepth = sdf_depth
+    geom = spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_SDF, meshname=name,
+                                   rgba=[0.85, 0.45, 0.15, 0.0], group=3)
+    _collide(geom)
+
+
 def add_contact_patch(spec: mujoco.MjSpec) -> None:
     """The membrane as the tip feels it: a thin box on a mocap body whose top face the run keeps tangent to the
     analytic surface at the planned contact point, every step (:meth:`sawyer_trace.tool.PenSetup.patch_pose`).
@@ -296,6 +330,8 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
         add_height_field(spec, gz, centre_xy, size_xy, (float(gz.min()), float(gz.max())))
         if scenario.tool.surface_contact == "hfield":
             _collide(spec.geom(SURFACE))
+        elif scenario.tool.surface_contact == "sdf":
+            add_height_solid(spec, gx, gy, gz, scenario.surface.sdf_depth)
         else:
             add_contact_patch(spec)
         return SURFACE

@@ -14,6 +14,13 @@ judged against the shape) counted, the share of the closed loop's steps in conta
 loop's last step, and the real-time factor of the closed loop.
 
     python scripts/bench_contact.py [SCENARIO] [--trials 5] [--set KEY=VALUE ...]
+
+With ``--prepare FACES`` (issue 25) it times instead the preparation of a part: a torus mesh of about FACES
+faces (non-convex) split into convex pieces by coacd (``surface.collision = "convex"``) into an empty cache
+folder, then the same again (read back by the mesh's content hash), and MuJoCo compiling the part's octree
+SDF (``surface.collision = "sdf"``) at ``surface.sdf_depth``:
+
+    python scripts/bench_contact.py --prepare 50000
 """
 
 from __future__ import annotations
@@ -57,12 +64,63 @@ class _Middle:
             self.row = (float(chunk.time[k]), chunk.full_qpos[k].copy())
 
 
+def prepare(faces: int, overrides: list[str]) -> int:
+    """Time the preparation of a FACES-face torus: coacd cold, coacd from the cache, the octree SDF build."""
+    import tempfile
+    from pathlib import Path
+
+    import trimesh
+
+    from sawyer_trace.surface.parts import convex_pieces, load_part
+
+    minor = max(8, int(round(np.sqrt(faces / 2 / 2.5))))
+    major = max(8, int(round(faces / 2 / minor)))
+    mesh = trimesh.creation.torus(major_radius=0.06, minor_radius=0.02, major_sections=major, minor_sections=minor)
+    with tempfile.TemporaryDirectory() as folder:
+        file = Path(folder) / "torus.stl"
+        mesh.export(file)
+        cache = Path(folder) / "cache"
+        config = load_scenario("draw-sphere", ["surface.kind=mesh", f"surface.mesh={file}",
+                                              "surface.collision=convex", f"surface.cache_dir={cache}",
+                                              f"surface.max_faces={len(mesh.faces) + 1}", *overrides]).scenario.surface
+        start = time.perf_counter()
+        part = load_part(config)
+        loaded = time.perf_counter() - start
+        start = time.perf_counter()
+        pieces, cached = convex_pieces(config, part)
+        cold = time.perf_counter() - start
+        assert not cached
+        start = time.perf_counter()
+        again, cached = convex_pieces(config, part)
+        warm = time.perf_counter() - start
+        assert cached and len(again) == len(pieces)
+        spec = mujoco.MjSpec()
+        body = spec.worldbody
+        asset = spec.add_mesh(name="part")
+        asset.uservert = part.vertices.ravel().tolist()
+        asset.userface = part.faces.ravel().tolist()
+        asset.needsdf = True
+        asset.octree_maxdepth = config.sdf_depth
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_SDF, meshname="part")
+        start = time.perf_counter()
+        spec.compile()
+        sdf = time.perf_counter() - start
+    print(f"torus of {len(mesh.faces)} faces: read and checked in {loaded:.2f} s")
+    print(f"coacd (threshold {config.convex_threshold}) {cold:8.1f} s -> {len(pieces)} convex pieces")
+    print(f"from the cache    {warm:8.3f} s  (by content hash; {cold / warm:.0f}x faster)")
+    print(f"MuJoCo octree SDF {sdf:8.1f} s  (depth {config.sdf_depth}, not cached: MuJoCo builds it at compile)")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", nargs="?", default="draw-circle")
     parser.add_argument("--trials", type=int, default=5)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--prepare", type=int, default=0, metavar="FACES")
     args = parser.parse_args()
+    if args.prepare:
+        return prepare(args.prepare, args.overrides)
     loaded = load_scenario(args.scenario, args.overrides)
     scenario = loaded.scenario
     if scenario.tool.kind != "pen":

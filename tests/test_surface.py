@@ -231,3 +231,72 @@ def test_text_wrapped_on_the_mug_within_the_bounds_and_reading_right_from_outsid
 
     assert worst(drawn) <= 0.0008
     assert worst(drawn * [-1.0, 1.0]) > 0.003
+
+
+# ------------------------------------------------------------------------------- in the scene
+
+
+def test_the_part_is_a_collision_body_with_the_pen_and_an_entity_of_scene():
+    from foxglove.messages import Color, Point3, Pose, Quaternion, SceneEntity, SpherePrimitive, TriangleListPrimitive
+    from foxglove.messages import Timestamp, Vector3
+
+    from sawyer_trace.record.scene_update import part_entity
+    from sawyer_trace.world import PART
+
+    def head(ns):
+        return {"timestamp": Timestamp(sec=0, nsec=ns), "frame_id": "world", "id": "surface/part"}
+
+    model = prepare_run(load_scenario("draw-sphere", QUIET)).plant.model
+    g = model.geom(PART).id
+    assert model.geom_contype[g] and model.geom_type[g] == mujoco_sphere()
+    centre, radius = load_scenario("draw-sphere").scenario.surface.position, 0.15
+    sdk = SceneEntity(**head(0), spheres=[SpherePrimitive(
+        pose=Pose(position=Vector3(x=centre[0], y=centre[1], z=centre[2]), orientation=Quaternion(x=0, y=0, z=0, w=1)),
+        size=Vector3(x=2 * radius, y=2 * radius, z=2 * radius), color=_colour(model, g, Color))])
+    assert part_entity(model, 0) == sdk.encode()
+    mug = prepare_run(load_scenario("draw-mug", QUIET)).plant.model  # the generated mesh, collided as its hull
+    g = mug.geom(PART).id
+    assert mug.geom_contype[g] and mug.geom_type[g] == mujoco_mesh()
+    part = load_part(load_scenario("draw-mug").scenario.surface)
+    mesh = int(mug.geom_dataid[g])
+    v0, nv = int(mug.mesh_vertadr[mesh]), int(mug.mesh_vertnum[mesh])
+    f0, nf = int(mug.mesh_faceadr[mesh]), int(mug.mesh_facenum[mesh])
+    vertices, faces = mug.mesh_vert[v0:v0 + nv], mug.mesh_face[f0:f0 + nf]
+    # the compiled mesh (MuJoCo recentres it) placed by the geom's pose is the part's mesh placed in the world
+    data_pos, data_quat = _geom_world_pose(mug, g)
+    world = vertices @ quat_to_mat(data_quat).T + data_pos
+    placed = part.vertices @ part.rotation.T + part.position
+    assert np.abs(np.sort(world, axis=0) - np.sort(placed, axis=0)).max() < 1e-7  # MuJoCo keeps float32
+    sdk = SceneEntity(**head(0), triangles=[TriangleListPrimitive(
+        pose=Pose(position=Vector3(x=data_pos[0], y=data_pos[1], z=data_pos[2]),
+                  orientation=Quaternion(w=data_quat[0], x=data_quat[1], y=data_quat[2], z=data_quat[3])),
+        points=[Point3(x=float(x), y=float(y), z=float(z)) for x, y, z in vertices], color=_colour(mug, g, Color),
+        indices=[int(i) for i in faces.ravel()])])
+    assert part_entity(mug, 0) == sdk.encode()
+
+
+def mujoco_sphere():
+    import mujoco
+
+    return int(mujoco.mjtGeom.mjGEOM_SPHERE)
+
+
+def mujoco_mesh():
+    import mujoco
+
+    return int(mujoco.mjtGeom.mjGEOM_MESH)
+
+
+def _colour(model, g, Color):
+    r, gr, b, a = (float(c) for c in model.geom_rgba[g])
+    return Color(r=r, g=gr, b=b, a=a)
+
+
+def _geom_world_pose(model, g):
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
+    return data.geom_xpos[g].copy(), quat

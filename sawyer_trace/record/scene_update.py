@@ -381,12 +381,45 @@ def path_entities(task_path: TaskPath, ns: int) -> list[bytes]:
     return entities
 
 
+def part_entity(model: mujoco.MjModel, ns: int) -> bytes | None:
+    """The part of ``[surface]`` (the fixed body ``part``, issue 25) as an encoded ``foxglove.SceneEntity`` in the
+    world frame: its visible geom, a sphere, a cylinder or the mesh; None when the model has no part."""
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "part")
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "part")
+    if body < 0 or g < 0:
+        return None
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)  # a fixed body: its pose does not depend on the state
+    position = data.geom_xpos[g].copy()
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
+    rgba = geom_rgba(model, g)
+    kind, size = geom_type(model, g), model.geom_size[g]
+    head = {"timestamp": timestamp(ns), "frame_id": WORLD_FRAME, "id": "surface/part"}
+    if kind == GEOM_SPHERE:
+        return SceneEntity(**head, spheres=[SpherePrimitive(pose=pose(position, quat), color=color(rgba),
+                                                            size=_size(np.full(3, 2 * size[0])))]).encode()
+    if kind == GEOM_CYLINDER:
+        return SceneEntity(**head, cylinders=[CylinderPrimitive(
+            pose=pose(position, quat), size=_size([2 * size[0], 2 * size[0], 2 * size[1]]), bottom_scale=1.0,
+            top_scale=1.0, color=color(rgba))]).encode()
+    mesh = int(model.geom_dataid[g])
+    v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+    f0, nf = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
+    triangles = wire.triangle_list(pose(position, quat).encode(), model.mesh_vert[v0:v0 + nv],
+                                   model.mesh_face[f0:f0 + nf], color(rgba).encode())
+    return SceneEntity(**head).encode() + wire.key(12, wire.WIRE_LEN) + wire.varint(len(triangles)) + triangles
+
+
 def scene_update(model: mujoco.MjModel, task_path: TaskPath, ns: int) -> bytes:
     """The encoded ``foxglove.SceneUpdate`` of the scene at ``ns`` (``/scene``): the tracing surface (when
     ``model`` has one, :func:`surface_entity`), then :func:`path_entities`. The surface's megabyte is
     copied once, into the message."""
     surface = _surface_parts(model, ns)
     parts: Parts = [] if surface is None else [wire.field_head(2, sum(len(p) for p in surface)), *surface]
+    part = part_entity(model, ns)  # the part of [surface] (issue 25)
+    if part is not None:
+        parts += [wire.field_head(2, len(part)), part]
     for entity in path_entities(task_path, ns):  # SceneUpdate.entities (2)
         parts += [wire.field_head(2, len(entity)), entity]
     return b"".join(parts)

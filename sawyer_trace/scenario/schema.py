@@ -359,10 +359,11 @@ class ToolConfig:
     ramp_time: float = option(0.15, "Duration of the touch-down and lift-off force ramps (s).", min=0.005, max=5)
     standoff: float = option(0.0, "Plan the tip this far off the surface along its normal (m; > 0 above it: a dry "
                                   "run that must lay no ink).", min=-0.005, max=0.05)
-    surface_contact: Literal["patch", "hfield"] = option(
+    surface_contact: Literal["patch", "hfield", "sdf"] = option(
         "patch", "How the tip meets a curved surface (the membrane): patch, a plane kept tangent to the analytic "
                  "surface at the planned contact point every step; hfield, the collision height field itself "
-                 "(its cell edges drag a sliding tip, see docs/drawing.md).")
+                 "(its cell edges drag a sliding tip, see docs/drawing.md); sdf, the fixed solid under the "
+                 "surface through MuJoCo's octree SDF (surface.sdf_depth).")
     ink_width: float = option(0.0008, "Width of the ink line in ink.png and the video (m).", min=0,
                               exclusive_min=True, max=0.01)
     ink_pixel: float = option(0.0002, "Pixel size of ink.png for sources without an image: membrane and shapes (m).",
