@@ -237,8 +237,17 @@ def test_text_wrapped_on_the_mug_within_the_bounds_and_reading_right_from_outsid
 
 
 def test_the_part_is_a_collision_body_with_the_pen_and_an_entity_of_scene():
-    from foxglove.messages import Color, Point3, Pose, Quaternion, SceneEntity, SpherePrimitive, TriangleListPrimitive
-    from foxglove.messages import Timestamp, Vector3
+    from foxglove.messages import (
+        Color,
+        Point3,
+        Pose,
+        Quaternion,
+        SceneEntity,
+        SpherePrimitive,
+        Timestamp,
+        TriangleListPrimitive,
+        Vector3,
+    )
 
     from sawyer_trace.record.scene_update import part_entity
     from sawyer_trace.world import PART
