@@ -309,3 +309,16 @@ def _geom_world_pose(model, g):
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
     return data.geom_xpos[g].copy(), quat
+
+
+def test_the_solid_under_a_height_grid_is_closed_and_holds_the_volume_under_it():
+    from sawyer_trace.world import height_solid
+
+    gx, gy = np.meshgrid(np.linspace(0.0, 0.1, 21), np.linspace(-0.05, 0.05, 11))
+    gz = 0.2 + 0.05 * gx + 0.02 * gy  # a plane: the grid's triangles hold it exactly
+    vertices, faces = height_solid(gx, gy, gz, depth=0.01)
+    solid = trimesh.Trimesh(vertices, faces, process=False)
+    assert solid.is_watertight and solid.is_winding_consistent and solid.volume > 0
+    floor = gz.min() - 0.01
+    exact = 0.1 * 0.1 * (0.2 + 0.05 * 0.05 + 0.02 * 0.0 - floor)  # mean height over the square times its area
+    assert solid.volume == pytest.approx(exact, rel=1e-9)
