@@ -26,7 +26,6 @@ from sawyer_trace.metrics.stats import Stat
 from sawyer_trace.pathtypes import Kind
 from sawyer_trace.plan import trace_steps
 from sawyer_trace.reference import PolylineIndex, PolylineReference
-from sawyer_trace.rotations import quat_to_mat
 from sawyer_trace.sim import SimContext, StateChunk
 from sawyer_trace.surface import contact_surface
 from sawyer_trace.tool import ContactPath
@@ -141,7 +140,8 @@ class ContactMetrics:
         """The surface point the tip met on ``inked`` steps against the true surface (module docstring)."""
         if not inked.any():
             return
-        axis = np.array([quat_to_mat(q)[:, 2] for q in chunk.ee_quat[inked]])  # flange -> tip
+        w, x, y, z = np.asarray(chunk.ee_quat[inked], dtype=float).T  # the tool's z (flange -> tip), unit quats
+        axis = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
         centre = chunk.ee_pos[inked] - self.tip_radius * axis
         met = 2 * pos[inked] - (centre - self.tip_radius * normal[inked])
         self.surface_gap.add(np.abs(self.surface.signed_distance(met)))
