@@ -33,7 +33,7 @@ def _add_scenario_args(parser: argparse.ArgumentParser, *, required: bool = Fals
     parser.add_argument(
         "scenario", nargs=None if required else "?", metavar="SCENARIO",
         help="scenario TOML file, or the name of an embedded one (coins, membrane, circle, svg-logo, text, "
-             "draw-circle, draw-coins, draw-membrane); default: coins",
+             "draw-circle, draw-coins, draw-membrane, draw-sphere, draw-mug); default: coins",
     )
     parser.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
