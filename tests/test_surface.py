@@ -93,6 +93,22 @@ def test_wrap_keeps_arc_length_and_height():
     assert np.allclose(radius * angle, (plane - origin) @ u)
 
 
+def test_wrap_onto_a_cylinder_mesh_lands_where_it_does_on_the_exact_cylinder(tmp_path):
+    exact = load_scenario("draw-mug").scenario
+    mesh = trimesh.creation.cylinder(radius=exact.surface.radius, height=exact.surface.length, sections=1024)
+    file = _write(tmp_path, "mug.stl", mesh)
+    meshed = load_scenario("draw-mug", ["surface.kind=mesh", f"surface.mesh={file}"]).scenario
+    plane = np.asarray(exact.mapping.origin) + RNG.uniform(-0.03, 0.03, size=(30, 2)) @ np.array(
+        [exact.mapping.u_axis, exact.mapping.v_axis])
+    on_exact, _, hit_exact = project_points(plane, exact)
+    on_mesh, normals, hit_mesh = project_points(plane, meshed)
+    sag = exact.surface.radius * (1 - math.cos(math.pi / 1024))
+    assert hit_exact.all() and hit_mesh.all()
+    assert np.linalg.norm(on_mesh - on_exact, axis=1).max() <= sag + 1e-9
+    radial = (on_exact - exact.surface.position) * [1, 1, 0]
+    assert np.einsum("ij,ij->i", normals, radial / exact.surface.radius).min() > math.cos(math.radians(0.5))
+
+
 def test_points_that_miss_or_face_away_are_reported_not_dropped():
     with pytest.raises(UserError, match="cannot be drawn on the part") as error:  # the drawing beyond the cap
         prepare_run(load_scenario("draw-sphere", [*QUIET, "mapping.fit=[0.4, 0.4]"]))

@@ -141,13 +141,19 @@ class CylinderSurface:
         return points, (disc >= 0) & (a > 1e-12) & (t >= 0) & (along <= self.length / 2)
 
 
+#: Faces meeting at a sharper angle than this (deg) are a crease: a mesh's normals are not smoothed across it.
+CREASE_DEG = 30.0
+
+
 class MeshSurface:
     """A triangle mesh in world coordinates (a :class:`trimesh.Trimesh`): distance to its closest point, signed
-    by the face normal there, and normals interpolated from the vertex normals (smooth across the facets)."""
+    by the face normal there, and normals interpolated across each face from its corners' normals (smooth
+    across the facets of a curved surface, not across a crease: :meth:`corner_normals`)."""
 
     def __init__(self, mesh):
         self.mesh = mesh
         self._query = None
+        self._corners: np.ndarray | None = None
 
     def _closest(self, points: np.ndarray):
         import trimesh
@@ -158,13 +164,35 @@ class MeshSurface:
         closest, _, triangle = self._query.on_surface(p)
         return p, closest, np.asarray(triangle)
 
+    def corner_normals(self) -> np.ndarray:
+        """(F, 3, 3) the normal at each face's corners: the area-weighted mean of the normals of the faces at
+        that vertex that lean less than :data:`CREASE_DEG` from the face's own (a crease, such as a cylinder's
+        rim, keeps each side's normal)."""
+        if self._corners is not None:
+            return self._corners
+        mesh = self.mesh
+        faces, normals, area = np.asarray(mesh.faces), mesh.face_normals, mesh.area_faces
+        incident = mesh.vertex_faces  # (V, K) face indices, padded with -1
+        limit = np.cos(np.radians(CREASE_DEG))
+        out = np.empty((len(faces), 3, 3))
+        for start in range(0, len(faces), 2048):
+            chunk = slice(start, start + 2048)
+            own = normals[chunk]
+            for j in range(3):
+                near = incident[faces[chunk, j]]  # (C, K)
+                n = normals[np.maximum(near, 0)]  # (C, K, 3)
+                weight = np.where((near >= 0) & (np.einsum("ckd,cd->ck", n, own) >= limit),
+                                  area[np.maximum(near, 0)], 0.0)
+                out[chunk, j] = _unit(np.einsum("ck,ckd->cd", weight, n) + 1e-30 * own)
+        self._corners = out
+        return out
+
     def _normal_at(self, closest: np.ndarray, triangle: np.ndarray) -> np.ndarray:
         import trimesh
 
         corners = self.mesh.triangles[triangle]
         weights = trimesh.triangles.points_to_barycentric(corners, closest)
-        normals = self.mesh.vertex_normals[self.mesh.faces[triangle]]
-        return _unit(np.einsum("ij,ijk->ik", weights, normals))
+        return _unit(np.einsum("ij,ijk->ik", weights, self.corner_normals()[triangle]))
 
     def normals(self, points: np.ndarray) -> np.ndarray:
         _, closest, triangle = self._closest(points)
