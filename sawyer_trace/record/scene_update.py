@@ -395,20 +395,21 @@ def part_entity(model: mujoco.MjModel, ns: int) -> bytes | None:
     mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
     rgba = geom_rgba(model, g)
     kind, size = geom_type(model, g), model.geom_size[g]
-    head = {"timestamp": timestamp(ns), "frame_id": WORLD_FRAME, "id": "surface/part"}
+    stamp, entity_id = timestamp(ns), "surface/part"
     if kind == GEOM_SPHERE:
-        return SceneEntity(**head, spheres=[SpherePrimitive(pose=pose(position, quat), color=color(rgba),
-                                                            size=_size(np.full(3, 2 * size[0])))]).encode()
+        sphere = SpherePrimitive(pose=pose(position, quat), size=_size(np.full(3, 2 * size[0])), color=color(rgba))
+        return SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=entity_id, spheres=[sphere]).encode()
     if kind == GEOM_CYLINDER:
-        return SceneEntity(**head, cylinders=[CylinderPrimitive(
-            pose=pose(position, quat), size=_size([2 * size[0], 2 * size[0], 2 * size[1]]), bottom_scale=1.0,
-            top_scale=1.0, color=color(rgba))]).encode()
+        cylinder = CylinderPrimitive(pose=pose(position, quat), size=_size([2 * size[0], 2 * size[0], 2 * size[1]]),
+                                     bottom_scale=1.0, top_scale=1.0, color=color(rgba))
+        return SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=entity_id, cylinders=[cylinder]).encode()
     mesh = int(model.geom_dataid[g])
     v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
     f0, nf = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
     triangles = wire.triangle_list(pose(position, quat).encode(), model.mesh_vert[v0:v0 + nv],
                                    model.mesh_face[f0:f0 + nf], color(rgba).encode())
-    return SceneEntity(**head).encode() + wire.key(12, wire.WIRE_LEN) + wire.varint(len(triangles)) + triangles
+    head = SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=entity_id).encode()
+    return head + wire.key(12, wire.WIRE_LEN) + wire.varint(len(triangles)) + triangles  # SceneEntity.triangles
 
 
 def scene_update(model: mujoco.MjModel, task_path: TaskPath, ns: int) -> bytes:
