@@ -116,7 +116,9 @@ def test_points_that_miss_or_face_away_are_reported_not_dropped():
     with pytest.raises(UserError, match="face away"):
         prepare_run(load_scenario("draw-sphere", [*QUIET, "mapping.fit=[0.25, 0.25]", "mapping.tool_cone=20"]))
     with pytest.raises(UserError, match="mapping.project"):
-        prepare_run(load_scenario("draw-circle", [*QUIET, "mapping.project=along"]))
+        prepare_run(load_scenario("draw-circle", [*QUIET, "mapping.project=along"]))  # no part to project onto
+    with pytest.raises(UserError, match="wrap rolls the drawing onto a cylinder"):
+        prepare_run(load_scenario("draw-sphere", [*QUIET, "mapping.project=wrap"]))
 
 
 # ------------------------------------------------------------------------------- meshes
