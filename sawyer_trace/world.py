@@ -48,6 +48,7 @@ from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.rotations import look_at_quat, mat_to_quat, quat_to_mat
 from sawyer_trace.scenario import Scenario
 from sawyer_trace.surface import CONTACT_BIT, PlaneSurface, contact_surface, plane_frame, surface_height
+from sawyer_trace.surface.parts import collision_mode, convex_pieces, load_part, part_pose
 
 #: Grid spacing of the membrane's height field when the pen draws on it (m).
 HFIELD_SPACING = 0.001
@@ -58,6 +59,9 @@ BOARD_THICKNESS = 0.01
 #: Name of the membrane's contact patch (a mocap body and its box) and the box's half sizes (m).
 PATCH = "surface:patch"
 PATCH_HALF = (0.01, 0.01, 0.001)
+#: Name of a part of ``[surface]`` (its visual geom; collision pieces are ``part:<i>``) and its colour.
+PART = "part"
+PART_RGBA = (0.92, 0.9, 0.84, 1.0)
 
 # ------------------------------------------------------------------------------- the world
 
@@ -199,6 +203,40 @@ def membrane_hfield(reference, spacing: float = HFIELD_SPACING,
     return gx, gy, surface_height(reference)(gx, gy)
 
 
+def height_solid(gx: np.ndarray, gy: np.ndarray, gz: np.ndarray, depth: float = BOARD_THICKNESS
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """A closed triangle mesh of the solid under a height grid (rows along y): the surface on top, a flat bottom
+    ``depth`` below its lowest point, four walls. Returns vertices (2 ny nx, 3) and faces (F, 3), outward."""
+    ny, nx = gz.shape
+    top = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+    bottom = top.copy()
+    bottom[:, 2] = float(gz.min()) - depth
+    vertices = np.vstack([top, bottom])
+    index = np.arange(ny * nx).reshape(ny, nx)
+    a, b, c, d = index[:-1, :-1].ravel(), index[:-1, 1:].ravel(), index[1:, 1:].ravel(), index[1:, :-1].ravel()
+    faces = [np.column_stack([a, b, c]), np.column_stack([a, c, d])]  # top, normal up (x, y right-handed)
+    off = ny * nx
+    faces += [np.column_stack([a + off, c + off, b + off]), np.column_stack([a + off, d + off, c + off])]
+    ring = np.r_[index[0, :], index[1:, -1], index[-1, -2::-1], index[-2:0:-1, 0]]  # boundary, counter-clockwise
+    nxt = np.roll(ring, -1)
+    faces += [np.column_stack([ring, ring + off, nxt + off]), np.column_stack([ring, nxt + off, nxt])]
+    return vertices, np.vstack(faces)
+
+
+def add_height_solid(spec: mujoco.MjSpec, gx: np.ndarray, gy: np.ndarray, gz: np.ndarray, sdf_depth: int) -> None:
+    """The membrane as the tip feels it with ``tool.surface_contact = "sdf"``: the solid under the height grid
+    (:func:`height_solid`) as a fixed mesh collided through MuJoCo's octree signed distance field (hidden)."""
+    vertices, faces = height_solid(gx, gy, gz)
+    name = f"{SURFACE}:solid"
+    _mesh_asset(spec, name, vertices, faces)
+    mesh = spec.mesh(name)
+    mesh.needsdf = True
+    mesh.octree_maxdepth = sdf_depth
+    geom = spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_SDF, meshname=name,
+                                   rgba=[0.85, 0.45, 0.15, 0.0], group=3)
+    _collide(geom)
+
+
 def add_contact_patch(spec: mujoco.MjSpec) -> None:
     """The membrane as the tip feels it: a thin box on a mocap body whose top face the run keeps tangent to the
     analytic surface at the planned contact point, every step (:meth:`sawyer_trace.tool.PenSetup.patch_pose`).
@@ -207,6 +245,54 @@ def add_contact_patch(spec: mujoco.MjSpec) -> None:
     box = body.add_geom(name=PATCH, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(PATCH_HALF),
                         pos=[0.0, 0.0, -PATCH_HALF[2]], rgba=[0.85, 0.45, 0.15, 0.0], group=3)
     _collide(box)
+
+
+def _mesh_asset(spec: mujoco.MjSpec, name: str, vertices: np.ndarray, faces: np.ndarray) -> None:
+    mesh = spec.add_mesh(name=name)
+    mesh.uservert = np.asarray(vertices, dtype=float).ravel().tolist()
+    mesh.userface = np.asarray(faces, dtype=np.int64).ravel().tolist()
+
+
+def add_part(spec: mujoco.MjSpec, scenario: Scenario, pen: bool, source: str | None = None) -> str:
+    """The part of ``[surface]`` as a fixed body: a visible geom named :data:`PART` (the sphere or cylinder
+    itself, or the mesh) and, with the pen, what the tip collides with (``surface.collision``): the primitive,
+    the mesh's convex hull, its convex pieces (``part:<i>``, hidden) or its SDF. Returns :data:`PART`."""
+    config = scenario.surface
+    rotation, position = part_pose(config)
+    quat = mat_to_quat(rotation).tolist()
+    mode = collision_mode(config, None if config.kind != "mesh" else load_part(config, source))
+    body = spec.worldbody.add_body(name=PART, pos=position.tolist(), quat=quat)
+    visual = {"rgba": list(PART_RGBA), "group": GEOM_GROUP_SURFACE, "contype": 0, "conaffinity": 0}
+    if mode == "primitive":
+        if config.kind == "sphere":
+            geom = body.add_geom(name=PART, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[config.radius, 0, 0], **visual)
+        else:
+            geom = body.add_geom(name=PART, type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                                 size=[config.radius, config.length / 2, 0], **visual)
+        if pen:
+            _collide(geom)
+        return PART
+    part = load_part(config, source)
+    _mesh_asset(spec, PART, part.vertices, part.faces)
+    if mode == "sdf":
+        mesh = spec.mesh(PART)
+        mesh.needsdf = True
+        mesh.octree_maxdepth = config.sdf_depth
+    geom = body.add_geom(name=PART, type=mujoco.mjtGeom.mjGEOM_SDF if mode == "sdf" else mujoco.mjtGeom.mjGEOM_MESH,
+                         meshname=PART, **visual)
+    if not pen:
+        return PART
+    if mode in ("hull", "sdf"):
+        _collide(geom)
+        return PART
+    pieces, _ = convex_pieces(config, part)
+    for i, (vertices, faces) in enumerate(pieces):
+        name = f"{PART}:{i}"
+        _mesh_asset(spec, name, vertices, faces)
+        piece = body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, rgba=[0.8, 0.5, 0.2, 0.0],
+                              group=3)
+        _collide(piece)
+    return PART
 
 
 def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: TaskPath,
@@ -218,6 +304,8 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
     """
     kind = scenario.source.kind
     pen = scenario.tool.kind == "pen"
+    if scenario.surface.kind != "auto":  # a part of [surface]: the one surface, whatever the source
+        return add_part(spec, scenario, pen)
     if kind == "image":
         import cv2
 
@@ -242,6 +330,8 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
         add_height_field(spec, gz, centre_xy, size_xy, (float(gz.min()), float(gz.max())))
         if scenario.tool.surface_contact == "hfield":
             _collide(spec.geom(SURFACE))
+        elif scenario.tool.surface_contact == "sdf":
+            add_height_solid(spec, gx, gy, gz, scenario.surface.sdf_depth)
         else:
             add_contact_patch(spec)
         return SURFACE

@@ -8,6 +8,13 @@ neighbouring pieces; a reference point is *covered* when ink lies within :data:`
 (``coverage`` = covered length / reference length; ``gaps``, the maximal uncovered stretches), an ink point is
 *spill* when no reference lies within it (``spill`` = spilled ink length / ink length). The tracking error is
 split into its part along the surface normal and its tangential rest.
+
+``surface_rms_mm`` / ``surface_max_mm``: where the surface the tip actually met lies against the true surface
+(the planner's geometry: the analytic sphere, cylinder or membrane, the part's mesh), on inked trace steps.
+MuJoCo reports the contact point midway between the tip's deepest point and the surface it meets, so that
+surface point is ``2 p - (c - r n)`` (``c`` the tip sphere's centre, ``r`` its radius, ``n`` the contact normal);
+its distance from the true surface is 0 for an exact collision body, a facet's sag for a mesh, and shows a
+collision body that drags the tip or sits where the plan put it instead of where the part is.
 """
 
 from __future__ import annotations
@@ -86,6 +93,8 @@ class ContactMetrics:
         self.tangential = Stat()
         self.normal = Stat()
         self.peak_force = 0.0
+        self.surface_gap = Stat()
+        self.tip_radius = float(scenario.tool.tip_radius)
         path = self.plan.task_path
         self.surface = contact_surface(scenario, path)
         self.curves, self.closed = self._reference_curves(path)
@@ -117,11 +126,25 @@ class ContactMetrics:
         if not on_trace.any():
             return
         self.force_error.add(np.abs(force[on_trace] - self.setpoint))
+        contact_pos, contact_normal = chunk.contact_pos, chunk.contact_normal
+        if contact_pos is not None and contact_normal is not None:
+            self._surface_gap(chunk, on_trace & (force >= self.ink.threshold) & np.isfinite(contact_pos).all(axis=1),
+                              contact_pos, contact_normal)
         error = chunk.ee_pos[on_trace] - chunk.ref_ee_pos[on_trace]
         normals = self.surface.normals(chunk.ref_ee_pos[on_trace])
         along = np.einsum("ij,ij->i", error, normals)
         self.normal.add(np.abs(along))
         self.tangential.add(np.linalg.norm(error - along[:, None] * normals, axis=1))
+
+    def _surface_gap(self, chunk: StateChunk, inked: np.ndarray, pos: np.ndarray, normal: np.ndarray) -> None:
+        """The surface point the tip met on ``inked`` steps against the true surface (module docstring)."""
+        if not inked.any():
+            return
+        w, x, y, z = np.asarray(chunk.ee_quat[inked], dtype=float).T  # the tool's z (flange -> tip), unit quats
+        axis = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+        centre = chunk.ee_pos[inked] - self.tip_radius * axis
+        met = 2 * pos[inked] - (centre - self.tip_radius * normal[inked])
+        self.surface_gap.add(np.abs(self.surface.signed_distance(met)))
 
     def ink_against_reference(self) -> dict:
         """Coverage, gaps and spill of the ink against the reference curves (see the module docstring)."""
@@ -156,6 +179,7 @@ class ContactMetrics:
                "touchdowns": self.ink.touchdowns, "liftoffs": self.ink.liftoffs,
                "planned_touchdowns": self.planned_touchdowns,
                "tangential_rms_mm": self.tangential.rms * 1e3, "tangential_max_mm": self.tangential.max * 1e3,
-               "normal_rms_mm": self.normal.rms * 1e3}
+               "normal_rms_mm": self.normal.rms * 1e3, "surface_rms_mm": self.surface_gap.rms * 1e3,
+               "surface_max_mm": self.surface_gap.max * 1e3}
         out.update(self.ink_against_reference())
         return out
