@@ -19,11 +19,12 @@ file path given with ``--set`` names a file in the working folder when there is
 one there (otherwise it resolves like a path in the file).
 
 The package, bottom up: :mod:`~sawyer_trace.scenario.toml` (the TOML value writer, ``scenario.toml``),
-:mod:`~sawyer_trace.scenario.schema` (the dataclasses and the key table),
+:mod:`~sawyer_trace.scenario.schema` (the dataclasses), :mod:`~sawyer_trace.scenario.keys` (the key table),
 :mod:`~sawyer_trace.scenario.validation` (a table against the schema) and
 :mod:`~sawyer_trace.scenario.loading` (files, embedded scenarios, ``--set``).
 """
 
+from sawyer_trace.scenario.keys import describe_schema
 from sawyer_trace.scenario.loading import (
     LoadedScenario,
     apply_overrides,
@@ -52,7 +53,6 @@ from sawyer_trace.scenario.schema import (
     SurfaceConfig,
     ToolConfig,
     TrajectoryConfig,
-    describe_schema,
 )
 from sawyer_trace.scenario.toml import dumps_toml, scenario_to_dict, toml_value
 

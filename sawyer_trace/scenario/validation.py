@@ -15,7 +15,7 @@ from typing import Any, Literal, NoReturn, get_args, get_origin
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.resources import resolve_data_path
-from sawyer_trace.scenario.schema import type_name
+from sawyer_trace.scenario.keys import type_name
 
 
 class Validator:
