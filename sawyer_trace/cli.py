@@ -272,9 +272,10 @@ def _add_sweep(sub) -> argparse.ArgumentParser:
                     "summary.json and the resolved scenario.toml (recordings off unless --record). Writes "
                     "DIR/results.csv (id, the swept keys, the summary metrics, ok, reason), DIR/results.parquet "
                     "(when pyarrow is installed), DIR/report.md (best and worst by --rank) and DIR/plots/. A variant "
-                    "that is bad input or diverges is a row with ok = false and the reason; the sweep goes on. "
-                    "Exit status 0 when the sweep ran (whatever its variants did), 2 on bad input in the sweep "
-                    "itself, 130 interrupted (the finished rows are written; --resume finishes).")
+                    "that diverges or fails is a row with ok = false and the reason; the sweep goes on. "
+                    "Every variant's scenario is validated before any runs: an unknown key or an invalid value is "
+                    "bad input. Exit status 0 when the sweep ran and at least one variant finished, 1 when every "
+                    "variant failed, 2 on bad input (nothing is written), 130 interrupted (the finished rows are written; --resume finishes).")
     _add_scenario_args(p)
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="sweep a scenario key over these values, every combination with the other --grid keys "
@@ -324,6 +325,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
               f"them (rerun with --resume --rank METRIC to rank)", file=sys.stderr)
     print(f"{len(results)} variants, {len(results) - failed} ok, {failed} failed: "
           f"{out / 'results.csv'}, {out / 'report.md'}")
+    if results and failed == len(results):
+        raise RunFailed(f"sweep: every variant failed ({failed} of {len(results)}; reasons in {out / 'results.csv'})")
     return 0
 
 

@@ -101,16 +101,13 @@ def test_report_ranks_by_the_metric_and_plots_every_key(grid_runs):
     assert [r["trace.rms_mm"] for r in table] == [float(r["trace.rms_mm"]) for r in rows]
 
 
-def test_divergence_and_bad_input_are_rows(tmp_path):
+def test_divergence_is_a_row(tmp_path):
     out = tmp_path / "sweep"
     coarse = ["--set", "sim.timestep=0.01", "--set", "sim.chunk_steps=100"]  # 2000 rad/s diverges in chunk 1 of 6
-    _sweep(out, *coarse, "--grid", "control.natural_frequency=20,2000,fast", "--jobs", "1")
+    _sweep(out, *coarse, "--grid", "control.natural_frequency=20,2000", "--jobs", "1")
     rows = {r["control.natural_frequency"]: r for r in _rows(out / "results.csv")}
     assert rows["20"]["ok"] == "true" and float(rows["20"]["trace.rms_mm"]) > 0
     assert rows["2000"]["ok"] == "false" and "mjWARN_BADQACC" in rows["2000"]["reason"]
-    assert rows["fast"]["ok"] == "false"
-    assert "control.natural_frequency: expected a number, got 'fast'" in rows["fast"]["reason"]
-    assert rows["fast"]["trace.rms_mm"] == ""
     # simulated in one batch: the diverged variant left it, the good one went on; each says what a single run says
     for gain, status in (("2000", 1), ("20", 0)):
         single = tmp_path / f"single-{gain}"
@@ -120,6 +117,33 @@ def test_divergence_and_bad_input_are_rows(tmp_path):
         assert _physics(json.loads((out / rows[gain]["id"] / "summary.json").read_text())) == _physics(expected)
         assert rows[gain]["reason"] == expected["reason"]
     assert "2000" in (out / "report.md").read_text().split("## Failed")[1]
+
+
+@pytest.mark.parametrize("grid, named", [
+    ("control.natural_frequency=20,fast", "control.natural_frequency=fast: control.natural_frequency: expected a "
+                                          "number, got 'fast'"),
+    ("nosuch.key=1,2", "nosuch.key=1: nosuch: unknown key"),
+    ("control.damping_ratio=1,-1", "control.damping_ratio=-1"),
+])
+def test_a_bad_variant_stops_the_sweep_before_any_runs(tmp_path, capsys, grid, named):
+    out = tmp_path / "sweep"
+    assert cli.main(["sweep", "circle", "--grid", grid, "--jobs", "1", "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert named in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()  # nothing ran, nothing written
+    with pytest.raises(UserError, match="variant"):
+        sweep("circle", {grid.split("=")[0]: grid.split("=")[1].split(",")}, jobs=1)
+
+
+def test_a_sweep_whose_every_variant_failed_exits_1(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    coarse = ["--set", "sim.timestep=0.01", "--set", "sim.chunk_steps=100"]  # both gains diverge in chunk 1
+    assert cli.main(["sweep", "circle", *coarse, "--grid", "control.natural_frequency=2000,3000", "--jobs", "1",
+                     "--quiet", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "every variant failed (2 of 2" in err and "Traceback" not in err
+    rows = _rows(out / "results.csv")
+    assert [r["ok"] for r in rows] == ["false", "false"]
 
 
 def test_interrupt_keeps_finished_rows_and_resume_completes(tmp_path):

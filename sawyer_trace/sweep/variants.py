@@ -2,8 +2,9 @@
 
 A *variant* is the scenario with some keys overridden (``--grid KEY=V1,V2``, ``--random KEY=LO:HI``, on
 top of the sweep's own ``--set`` overrides), named by a short stable id (a hash of its resolved overrides).
-Bad input in a variant is its ``error``, not the sweep's; variants that differ only in the controller gains
-(:data:`GAIN_KEYS`) share one plan (:meth:`Variant.plan_key`).
+Every variant is validated before any runs: bad input in one (an unknown key, an invalid value) is the sweep's
+error, one line naming the key and the value (:func:`make_variants`); variants that differ only in the
+controller gains (:data:`GAIN_KEYS`) share one plan (:meth:`Variant.plan_key`).
 """
 
 from __future__ import annotations
@@ -166,8 +167,10 @@ def variant_id(resolved: Mapping[str, Any]) -> str:
 
 def make_variants(scenario: str | Path | None, combos: Sequence[Mapping[str, str]], sets: Sequence[str] = (),
                   record: bool = False) -> list[Variant]:
-    """Load and validate every variant (bad input becomes the variant's ``error``). The sweep's own
-    ``sets`` must be valid on their own (checked first: a bad ``--set`` is the whole sweep's error)."""
+    """Load and validate every variant before any runs. The sweep's own ``sets`` must be valid on their own
+    (checked first); then a variant that is bad input (an unknown key, an invalid value) is the whole sweep's
+    :class:`UserError`, one line naming the variant's swept keys and values and what is wrong: nothing has run
+    and nothing is written."""
     base = tuple(([] if record else list(RECORDINGS_OFF)) + list(sets))
     load_scenario(scenario, base)  # the scenario and --set themselves: bad input stops the sweep
     variants: list[Variant] = []
@@ -177,18 +180,17 @@ def make_variants(scenario: str | Path | None, combos: Sequence[Mapping[str, str
         values = {key: parse_override(f"{key}={text}")[1] for key, text in combo.items()}
         overrides = base + swept
         keys = [parse_override(o)[0] for o in overrides]
-        loaded: LoadedScenario | None
         try:
             loaded = load_scenario(scenario, overrides)
-            error = ""
-            data = scenario_to_dict(loaded.scenario)
-            resolved = {".".join(k): _lookup(data, ".".join(k)) for k in keys}
         except UserError as exc:
-            loaded, error = None, str(exc)
-            resolved = {".".join(k): parse_override(o)[1] for k, o in zip(keys, overrides)}
+            named = ", ".join(f"{key}={text}" for key, text in combo.items())
+            what = ": ".join(p for p in (exc.field, exc.problem) if p)
+            raise UserError(f"variant {named}: {what}", file=exc.file) from None
+        data = scenario_to_dict(loaded.scenario)
+        resolved = {".".join(k): _lookup(data, ".".join(k)) for k in keys}
         vid = variant_id(resolved)
         if vid in seen:
             raise UserError(f"variants {seen[vid]} and {dict(values)} are the same scenario (repeated grid value?)")
         seen[vid] = dict(values)
-        variants.append(Variant(id=vid, values=values, overrides=overrides, loaded=loaded, error=error))
+        variants.append(Variant(id=vid, values=values, overrides=overrides, loaded=loaded))
     return variants
