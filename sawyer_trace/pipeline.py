@@ -20,7 +20,8 @@ needs it); :func:`plan_scenario` runs all five.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.model import Robot, load_robot
@@ -54,10 +55,13 @@ class PlannedPath:
 
 @dataclass(frozen=True)
 class PlannedRun:
-    """A scenario planned: the :class:`PlannedPath` (``path``) and the :class:`~sawyer_trace.plan.Plan`."""
+    """A scenario planned: the :class:`PlannedPath` (``path``) and the :class:`~sawyer_trace.plan.Plan`;
+    ``stage_wall_s`` the wall-clock seconds of its stages (``path``: strokes, order, composition; ``plan``: IK
+    along the path and the trajectory)."""
 
     path: PlannedPath
     plan: Plan
+    stage_wall_s: dict = field(default_factory=dict)
 
     @property
     def robot(self) -> Robot:
@@ -91,10 +95,11 @@ def load_scenario_robot(scenario: Scenario, source: str | None = None) -> Robot:
     return load_robot(scenario.robot, scenario.sim, source=source)
 
 
-def plan_task_path(scenario: Scenario, robot: Robot | None = None, *, source: str | None = None) -> PlannedPath:
+def plan_task_path(scenario: Scenario, robot: Robot | None = None, *, source: str | None = None,
+                   progress: bool = False) -> PlannedPath:
     """Steps 1-4 of the module docstring. ``robot``: the scenario's robot when the caller has it already (else
     it is built here, and only where the order or the pen needs it); ``source`` names the scenario file in
-    error messages."""
+    error messages; ``progress`` shows bars for the IK at the stroke ends and the order of many strokes."""
     check_tool(scenario, source)
     pen_on = scenario.tool.kind == "pen"
     strokes = build_strokes(scenario)
@@ -105,7 +110,7 @@ def plan_task_path(scenario: Scenario, robot: Robot | None = None, *, source: st
     plan_robot = None if robot is None else (ik_robot(robot, scenario.tool) if pen_on else robot)
     if method == "joint_time" and len(strokes):
         assert plan_robot is not None
-        order = order_by_joint_time(strokes, plan_robot, scenario)
+        order = order_by_joint_time(strokes, plan_robot, scenario, progress=progress)
     else:
         order = task_space_order(strokes, method, scenario.mapping)
     task_path = compose_strokes(strokes, order, scenario)
@@ -123,8 +128,11 @@ def plan_scenario(scenario: Scenario, robot: Robot | None = None, *, source: str
     its files, unreachable waypoints) raises :class:`~sawyer_trace.errors.UserError` naming ``source``."""
     if robot is None:
         robot = load_scenario_robot(scenario, source)
-    path = plan_task_path(scenario, robot, source=source)
+    started = time.perf_counter()
+    path = plan_task_path(scenario, robot, source=source, progress=progress)
     assert path.plan_robot is not None
+    planned = time.perf_counter()
     plan = plan_path(path.plan_robot, path.planned_path, scenario.ik, scenario.trajectory, progress=progress,
                      source=source)
-    return PlannedRun(path=path, plan=plan)
+    stages = {"path": planned - started, "plan": time.perf_counter() - planned}
+    return PlannedRun(path=path, plan=plan, stage_wall_s=stages)

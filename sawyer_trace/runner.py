@@ -94,6 +94,7 @@ class RunSetup:
     plan: Plan
     plant: Plant
     context: SimContext
+    stage_wall_s: dict = field(default_factory=dict)  # wall-clock seconds of the planning stages
 
 
 def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
@@ -113,7 +114,7 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
                             contact=pen.feedforward(), reference_pose=pen.reference_pose, patch_pose=pen.patch_pose)
     context = SimContext(robot=robot, model=plant.model, plan=plan, scenario=scenario, timestep=plant.timestep,
                          mode=scenario.control.mode)
-    return RunSetup(robot=robot, plan=plan, plant=plant, context=context)
+    return RunSetup(robot=robot, plan=plan, plant=plant, context=context, stage_wall_s=dict(planned.stage_wall_s))
 
 
 def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool = True, record: bool = True,
@@ -148,6 +149,7 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
         wall = time.perf_counter() - started
         summary = metrics.summary(wall)
         summary["scenario"] = scenario.name
+        closing = time.perf_counter()
         failures: list[BaseException] = []
         while pending:  # every recorder finishes (or removes) its file, even when one fails
             recorder = pending.pop(0)
@@ -157,6 +159,8 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
                 failures.append(error)
         if failures:
             raise failures[0]
+        # wall-clock seconds per stage (the simulation's recorders write as it runs; "record" is their closing)
+        summary["stages_wall_s"] = {**setup.stage_wall_s, "simulate": wall, "record": time.perf_counter() - closing}
         write_plan(plan, out_dir / "plan.npz")  # for `sawyer-trace export`
         write_text(out_dir / "scenario.toml", scenario_text(loaded))
         files[:0] = [out_dir / "plan.npz", out_dir / "summary.json", out_dir / "scenario.toml"]

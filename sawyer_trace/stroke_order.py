@@ -37,15 +37,19 @@ With the pen the stroke ends are solved for the point the plan moves, the pen's 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from sawyer_trace.ik import PathIK
+from sawyer_trace.ik.batched import BatchedQP
+from sawyer_trace.ik.problem import pose_targets
 from sawyer_trace.model import Robot
 from sawyer_trace.paths.build import ShapeStrokes, order_start
+from sawyer_trace.paths import tour
 from sawyer_trace.paths.order import StrokeOrder, nearest_order
 from sawyer_trace.plan import start_configuration
+from sawyer_trace.progress import Progress
 from sawyer_trace.scenario import IKConfig, Scenario
 
 MAX_PASSES = 50
@@ -198,13 +202,17 @@ def search(ends: np.ndarray, closed: np.ndarray | Sequence[bool], vmax: np.ndarr
 
 
 def end_configurations(robot: Robot, strokes: Sequence[np.ndarray], quat: np.ndarray, ik_config: IKConfig,
-                       start_position: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+                       start_position: np.ndarray | None, progress: Callable[[int], None] | None = None
+                       ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
     """IK of every stroke's first and last point: ``(ends (K, 2, 7), start (7,) or None, arm index)``.
 
     All from one seed (the IK of the centroid of the strokes, itself from the IK of the start position,
     which starts from the plan's start configuration, the robot's home pose), so that neighbouring points get
     neighbouring solutions; the tool orientation ``quat`` (w, x, y, z) at every point; unconverged solutions are used
-    as they are (this is an estimate; the path's IK reports unreachable points).
+    as they are (this is an estimate; the path's IK reports unreachable points). Every end is solved from the
+    seed alone, so they are solved together: the batched QP step of :class:`~sawyer_trace.ik.batched.BatchedQP`
+    over :data:`END_BATCH` ends at a time (the same steps and stopping rule as one at a time, equal to rounding;
+    one at a time where the arm is not a chain of hinges). ``progress(n)`` is told the ends done.
     """
     solver = PathIK(robot, ik_config)
     arm = solver.arm
@@ -214,46 +222,98 @@ def end_configurations(robot: Robot, strokes: Sequence[np.ndarray], quat: np.nda
     if start_position is not None:
         q0 = solver.solve_pose(np.asarray(start_position, dtype=float), quat, q0.copy())[0].copy()
         start = q0[arm].copy()
-    centroid = np.vstack([s for s in strokes]).mean(axis=0)
+    k = len(strokes)
+    points = np.empty((k, 2, 3))
+    for i, stroke in enumerate(strokes):
+        points[i, 0], points[i, 1] = stroke[0], stroke[-1]
+    total = sum(len(s) for s in strokes)
+    centroid = sum(np.asarray(s, dtype=float).sum(axis=0) for s in strokes) / max(total, 1)
     seed = solver.solve_pose(centroid, quat, q0.copy())[0].copy()
-    ends = np.empty((len(strokes), 2, len(arm)))
-    for i, points in enumerate(strokes):
-        for e, point in enumerate((points[0], points[-1])):
-            ends[i, e] = solver.solve_pose(point, quat, seed.copy())[0][arm]
-    return ends, start, arm
+    flat = points.reshape(2 * k, 3)
+    out = np.empty((2 * k, len(arm)))
+    chain = solver.chain
+    if chain is None:
+        for i, point in enumerate(flat):
+            out[i] = solver.solve_pose(point, quat, seed.copy())[0][arm]
+            if progress is not None and i % 256 == 255:
+                progress(i + 1)
+    else:
+        qp = BatchedQP(solver.problem, chain)
+        for lo in range(0, 2 * k, END_BATCH):
+            chunk = flat[lo:lo + END_BATCH]
+            n = len(chunk)
+            target, target_mat, direction = pose_targets(chunk, np.tile(quat, (n, 1)))
+            q = np.tile(seed, (n, 1))
+            solved = qp.newton(q, target[:, 4:], target_mat.reshape(n, 3, 3), direction, np.tile(seed[arm], (n, 1)),
+                               solver.problem.max_iterations)[0]
+            out[lo:lo + n] = solved[:, arm]
+            if progress is not None:
+                progress(lo + n)
+    return out.reshape(k, 2, len(arm)), start, arm
+
+
+#: Stroke ends solved together in :func:`end_configurations`.
+END_BATCH = 4096
+#: Up to this many strokes the search also runs the full-matrix search (:func:`search`) and keeps the better.
+EXHAUSTIVE_MAX = 500
 
 
 def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequence[bool], quat: np.ndarray,
                      ik_config: IKConfig, velocity_limits: np.ndarray, start_position: np.ndarray | None,
-                     nearest_from: np.ndarray) -> StrokeOrder:
+                     nearest_from: np.ndarray, *, budget_s: float | None = None,
+                     progress: bool = False) -> StrokeOrder:
     """``source.order = "joint_time"``: closed strokes start where the nearest-neighbour order enters them,
-    then :func:`search` over the IK of the stroke ends, seeded with that order too (so never worse).
+    then the search over the IK of the stroke ends, seeded with that order too (so never worse than it):
+    :func:`sawyer_trace.paths.tour.neighbour_search` on the configurations divided by the velocity limits
+    (its Chebyshev distance is ``T``), and up to :data:`EXHAUSTIVE_MAX` strokes also the full-matrix
+    :func:`search`, the better of the two kept (ties: the full-matrix one).
 
     ``velocity_limits`` (7,) rad/s of the arm joints; ``start_position`` the approach start (m) or None
-    for a free start; ``nearest_from`` where the nearest-neighbour order starts (m). ``input_time`` is the
-    input order's travel with the same loop starts (closed strokes rotated as above)."""
+    for a free start; ``nearest_from`` where the nearest-neighbour order starts (m); ``budget_s`` caps the
+    local search's seconds (``source.order_budget_s``); ``progress`` shows a bar on stderr for the IK of the
+    ends and the search. ``input_time`` is the input order's travel with the same loop starts (closed strokes
+    rotated as above)."""
+    k = len(strokes)
     nearest = nearest_order(strokes, closed, nearest_from)
     rotated = [np.roll(s, -int(r), axis=0) for s, r in zip(strokes, nearest.rotation)]
-    ends, start, _ = end_configurations(robot, rotated, quat, ik_config, start_position)
+    with Progress(2 * k, "IK at the stroke ends", unit="ends", enabled=progress and k >= PROGRESS_MIN) as bar:
+        ends, start, _ = end_configurations(robot, rotated, quat, ik_config, start_position, bar.set)
     closed_arr = np.asarray(closed, dtype=bool)
     ends[closed_arr, 1] = ends[closed_arr, 0]  # a loop ends where it starts
-    order, reverse, time = search(ends, closed_arr, velocity_limits, start,
-                                  candidates=[(nearest.order, nearest.reverse)])
-    matrix = travel_matrix(ends, velocity_limits, start)
-    k = len(strokes)
-    input_time = tour_time(matrix, np.arange(k), np.zeros(k, dtype=bool))
+    vmax = np.asarray(velocity_limits, dtype=float)
+    nodes = ends / vmax
+    scaled_start = None if start is None else start / vmax
+    work = k * (1 + tour.MAX_PASSES)
+    with Progress(work, "stroke order", unit="work", enabled=progress and k >= PROGRESS_MIN) as bar:
+        found = tour.neighbour_search(nodes, closed_arr, scaled_start, budget_s=budget_s, progress=bar.set,
+                                      candidates=((nearest.order, nearest.reverse),))
+        bar.set(work)
+    order, reverse, time = found.order, found.reverse, found.cost
+    if k <= EXHAUSTIVE_MAX:
+        o, r, t = search(ends, closed_arr, vmax, start, candidates=[(nearest.order, nearest.reverse)])
+        if t <= time:
+            order, reverse, time = o, r, t
+    input_time = tour.tour_cost(nodes, scaled_start, np.arange(k), np.zeros(k, dtype=bool))
+    note = "source.order_budget_s ended the search: the order depends on this machine's speed" \
+        if found.budget_hit else ""
     return StrokeOrder(order=order, reverse=reverse, rotation=nearest.rotation, travel_time=time,
-                       input_time=input_time, method="joint_time", end_q=ends, start_q=start)
+                       input_time=input_time, method="joint_time", end_q=ends, start_q=start, note=note)
 
 
-def order_by_joint_time(strokes: ShapeStrokes, robot: Robot, scenario: Scenario) -> StrokeOrder:
+#: Stroke counts from which the IK of the ends and the search show a progress bar.
+PROGRESS_MIN = 1000
+
+
+def order_by_joint_time(strokes: ShapeStrokes, robot: Robot, scenario: Scenario, progress: bool = False
+                        ) -> StrokeOrder:
     """:func:`joint_time_order` of a scenario's strokes on ``robot``, the robot the plan uses (with the pen, the
     one whose end effector is the pen's rest tip), at ``velocity_fraction`` of its joint velocity limits, from
-    the approach start when the approach starts at the mapping origin (else a free start)."""
+    the approach start when the approach starts at the mapping origin (else a free start), within
+    ``source.order_budget_s``."""
     mapping = scenario.mapping
     start = order_start(mapping)
     arm = [robot.joint_names.index(n) for n in robot.arm_joint_names]
     vmax = np.asarray(robot.velocity_limits, dtype=float)[arm] * scenario.trajectory.velocity_fraction
     approach_from_start = start if mapping.approach_from == "origin" and mapping.approach_points > 0 else None
     return joint_time_order(robot, strokes.traces, strokes.closed, strokes.quat, scenario.ik, vmax,
-                            approach_from_start, start)
+                            approach_from_start, start, budget_s=scenario.source.order_budget_s, progress=progress)

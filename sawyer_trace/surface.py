@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sawyer_trace.paths.mapping import plane_frame as mapping_plane_frame
 from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.rotations import mat_to_quat
@@ -92,11 +93,9 @@ def surface_height(reference):
 
 
 def plane_frame(mapping: MappingConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The mapping plane's frame: rotation (columns ``u_axis``, ``v_axis``, their cross product, the normal) and
-    its quaternion (w, x, y, z)."""
-    u = np.asarray(mapping.u_axis, dtype=float)
-    v = np.asarray(mapping.v_axis, dtype=float)
-    rotation = np.column_stack([u, v, np.cross(u, v)])
+    """The mapping plane's frame: rotation (columns ``u_axis``, ``n x u_axis``, the normal ``n`` on the tool's
+    side: :func:`sawyer_trace.paths.mapping.plane_frame`) and its quaternion (w, x, y, z)."""
+    rotation = mapping_plane_frame(mapping)
     return rotation, mat_to_quat(rotation)
 
 

@@ -43,6 +43,7 @@ import numpy as np
 from sawyer_trace.errors import UserError
 from sawyer_trace.model.profile import RobotProfile
 from sawyer_trace.names import FLOOR, GEOM_GROUP_SURFACE, IMAGE_PLANE, SURFACE, WRIST_CAMERA
+from sawyer_trace.paths.mapping import plane_frame as mapping_plane_frame
 from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.reference import SurfaceReference
 from sawyer_trace.rotations import look_at_quat, mat_to_quat, quat_to_mat
@@ -152,17 +153,22 @@ def image_plane_pose(scenario: Scenario, width: int, height: int) -> tuple[np.nd
     """Where the picture lies: centre (m), quaternion (w, x, y, z) and size (m) of the plane.
 
     Pixel ``(u, v)`` maps to ``origin + scale (u u_axis + v v_axis)``; the
-    plane's local axes are x = u_axis, z = u_axis x v_axis (the normal) and
-    y = z x x = v_axis. Image rows therefore run along local +y, while
-    :func:`add_image_plane` shows row 0 at local +y: the caller flips the
-    picture top to bottom.
+    plane's local axes are x = u_axis, z = the normal on the tool's side and
+    y = z x x = ±v_axis (:func:`sawyer_trace.paths.mapping.plane_frame`). Where image rows run
+    along local +y (y = v_axis, as MATLAB's coins axes) while :func:`add_image_plane` shows row 0 at
+    local +y, the caller flips the picture top to bottom (:func:`image_rows_along_local_y`).
     """
     mapping = scenario.mapping
     u = np.asarray(mapping.u_axis, dtype=float)
     v = np.asarray(mapping.v_axis, dtype=float)
-    quat = mat_to_quat(np.column_stack([u, v, np.cross(u, v)]))
+    quat = mat_to_quat(mapping_plane_frame(mapping))
     centre = np.asarray(mapping.origin) + mapping.scale * ((width - 1) / 2 * u + (height - 1) / 2 * v)
     return centre, quat, np.array([width, height]) * mapping.scale
+
+
+def image_rows_along_local_y(scenario: Scenario) -> bool:
+    """Whether image rows run along the image plane's local +y (:func:`image_plane_pose`)."""
+    return float(mapping_plane_frame(scenario.mapping)[:, 1] @ np.asarray(scenario.mapping.v_axis, dtype=float)) > 0
 
 
 def _collide(geom) -> None:
@@ -227,7 +233,7 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
             raise UserError("cannot decode the image for the scene", file=image_file, field="source.image")
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         centre, quat, size = image_plane_pose(scenario, rgb.shape[1], rgb.shape[0])
-        add_image_plane(spec, np.flipud(rgb), centre, size, quat)
+        add_image_plane(spec, np.flipud(rgb) if image_rows_along_local_y(scenario) else rgb, centre, size, quat)
         if pen:  # a board under the picture's thin plate, flush with its top face
             plane = spec.geom(IMAGE_PLANE)
             _collide(plane)

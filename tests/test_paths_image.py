@@ -200,8 +200,8 @@ def test_mapped_to_world_within_bounds_times_scale(drawn, tmp_path):
                                    "mapping": {"origin": [0.4, 0.2, 0.08], "scale": scale}})
     path = build_task_path(scenario)
 
-    def to_world(px):  # columns along -y, rows along +x, at the origin's height (the documented convention)
-        return np.column_stack([0.4 + scale * px[:, 1], 0.2 - scale * px[:, 0], np.full(len(px), 0.08)])
+    def to_world(px):  # columns along -y, rows along -x, at the origin's height (the documented default axes)
+        return np.column_stack([0.4 - scale * px[:, 1], 0.2 - scale * px[:, 0], np.full(len(px), 0.08)])
 
     boundaries = [np.asarray(b) for b in path.reference.boundaries]
     for kind, hausdorff, mean, centre in compare(boundaries, to_world):

@@ -18,7 +18,7 @@ TOL = 5e-5  # m: source.tolerance default, 0.05 mm
 SPACING = 0.002
 PX_PER_MM = 96 / 25.4
 # world = s (x, -y, 0): SVG x along world +x, SVG y (down the page) along world -y
-MAPPING = MappingConfig(origin=(0.0, 0.0, 0.0), scale=1e-3, u_axis=(1.0, 0.0, 0.0), v_axis=(0.0, 1.0, 0.0))
+MAPPING = MappingConfig(origin=(0.0, 0.0, 0.0), scale=1e-3, u_axis=(1.0, 0.0, 0.0), v_axis=(0.0, -1.0, 0.0))
 HEAD = '<svg xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink" {attrs}>'
 
 
@@ -88,7 +88,7 @@ def densify(polyline: np.ndarray, closed: bool, per: int = 40) -> np.ndarray:
 def test_samples_on_the_exact_curve_and_hausdorff(tmp_path, case):
     body, attrs, metres_per_unit, exact_units = CASES[case]
     scale = 0.0254 / 96 if case == "viewbox_mm" else 1e-3
-    mapping = MappingConfig(origin=(0.0, 0.0, 0.0), scale=scale, u_axis=(1.0, 0.0, 0.0), v_axis=(0.0, 1.0, 0.0))
+    mapping = MappingConfig(origin=(0.0, 0.0, 0.0), scale=scale, u_axis=(1.0, 0.0, 0.0), v_axis=(0.0, -1.0, 0.0))
     strokes = svg_strokes(write_svg(tmp_path, body, attrs), SPACING, TOL, mapping)
     assert len(strokes.traces) == 1
     trace = strokes.traces[0]
@@ -113,7 +113,7 @@ def test_samples_on_the_exact_curve_and_hausdorff(tmp_path, case):
 
 def test_fit_centres_and_scales_the_drawing(tmp_path):
     path = write_svg(tmp_path, '<rect x="10" y="20" width="40" height="10"/>')
-    mapping = MappingConfig(origin=(0.6, 0.0, 0.1), fit=(0.1, 0.1), u_axis=(0.0, 1.0, 0.0), v_axis=(-1.0, 0.0, 0.0))
+    mapping = MappingConfig(origin=(0.6, 0.0, 0.1), fit=(0.1, 0.1), u_axis=(0.0, 1.0, 0.0), v_axis=(1.0, 0.0, 0.0))
     trace = svg_strokes(path, SPACING, TOL, mapping).traces[0]
     # 40 x 10 units into 0.1 x 0.1 m: 2.5 mm per unit, limited by the width; centred on the origin
     assert np.allclose(trace.min(axis=0), [0.6 - 0.0125, -0.05, 0.1], atol=1e-12)
@@ -129,7 +129,7 @@ def test_open_and_closed_strokes_in_the_path(tmp_path):
         "mapping": {"origin": [0.5, 0.1, 0.1], "scale": 1e-3, "hover_height": 0.02, "approach_points": 0}})
     path = build_task_path(scenario)
     line, loop = path.trace(0), path.trace(1)
-    # SVG (10, 10) -> origin + 1e-3 (10 u_axis - 10 v_axis), default axes u = -y, v = +x
+    # SVG (10, 10) -> origin + 1e-3 (10 u_axis + 10 v_axis), default axes u = -y, v = -x
     assert np.allclose(line[0], [0.5 - 0.010, 0.1 - 0.010, 0.1], atol=1e-12)
     # the open line: pen down at its start, up at its end, hover points straight above both
     first = np.nonzero(path.segment == 0)[0]

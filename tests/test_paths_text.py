@@ -10,8 +10,8 @@ from sawyer_trace.paths.text import text_strokes
 from sawyer_trace.reference import PolylineIndex
 from sawyer_trace.scenario import FontConfig, MappingConfig
 
-# world = origin + s (x u_axis - y v_axis): with u = +x and v = +y, text runs along +x and its up is +y
-MAPPING = MappingConfig(origin=(0.5, 0.0, 0.1), u_axis=(1.0, 0.0, 0.0), v_axis=(0.0, 1.0, 0.0))
+# world = origin + s (x u_axis + y v_axis): with u = +x and v = -y, text runs along +x and its up is +y
+MAPPING = MappingConfig(origin=(0.5, 0.0, 0.1), u_axis=(1.0, 0.0, 0.0), v_axis=(0.0, -1.0, 0.0))
 
 
 def points(text: str, **font) -> np.ndarray:

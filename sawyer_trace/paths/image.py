@@ -34,8 +34,11 @@ Pipeline (every step configured by :class:`~sawyer_trace.scenario.SegmentationCo
    dim face: ``(rim - object mean) / (object mean - background)`` over 0.2, fully from 0.4) the level
    moves to half-way between the rim (read from the image smoothed by 0.5 px) and the background.
 
-:func:`implausible_boundaries` names the boundaries whose solidity is under 0.8 or whose area
-is under a quarter of the median; the path builder prints them as one warning line.
+:func:`implausible_boundaries` names the boundaries whose area is under a quarter of the median, and,
+in a picture of round objects (at least :data:`MIN_ROUND_OBJECTS` outer boundaries whose median solidity
+is at least :data:`ROUND_SOLIDITY`, as coins), those whose solidity is under 0.8; the path builder prints
+them as one warning line. A letter, a logo or a signature (one boundary, or boundaries that are not round)
+gets no solidity warning: a low solidity means nothing there.
 
 Coordinates: ``(x, y) = (column, row)`` with pixel centres at integer values; pixel
 ``(0, 0)`` is the top-left one.
@@ -73,6 +76,10 @@ _MIN_COVER = 0.98  # an Otsu object covering less of its joined object than this
 MIN_SOLIDITY = 0.8
 #: ... or an area under this fraction of the median boundary area.
 MIN_AREA_OF_MEDIAN = 0.25
+#: The warning judges solidity only in a picture of round objects: at least this many outer boundaries ...
+MIN_ROUND_OBJECTS = 3
+#: ... whose median solidity is at least this (a disc's is 1, a letter F's about 0.6).
+ROUND_SOLIDITY = 0.9
 
 
 @dataclass(frozen=True, eq=False)
@@ -420,19 +427,22 @@ def polygon_solidity(outline: np.ndarray) -> tuple[float, float]:
 
 
 def implausible_boundaries(found: ImageBoundaries) -> list[str]:
-    """A short description of each outer boundary that looks wrong (a split, merged or cut object):
-    solidity under :data:`MIN_SOLIDITY`, or an area under :data:`MIN_AREA_OF_MEDIAN` of the median."""
+    """A short description of each outer boundary that looks wrong (a split, merged or cut object): an area
+    under :data:`MIN_AREA_OF_MEDIAN` of the median, or, in a picture of round objects (module docstring), a
+    solidity under :data:`MIN_SOLIDITY`."""
     outer = [i for i, hole in enumerate(found.holes) if not hole]
     if not outer:
         return []
     stats = np.array([polygon_solidity(found.outlines[i]) for i in outer])
-    flags = implausible(stats[:, 0], stats[:, 1])
+    round_objects = len(outer) >= MIN_ROUND_OBJECTS and float(np.median(stats[:, 1])) >= ROUND_SOLIDITY
+    solidity = stats[:, 1] if round_objects else np.ones(len(outer))
+    flags = implausible(stats[:, 0], solidity)
     median = float(np.median(stats[:, 0]))
     out = []
     for k in np.nonzero(flags)[0]:
         area, solidity = stats[k]
         centre = np.asarray(found.outlines[outer[k]]).mean(axis=0)
-        why = (f"solidity {solidity:.2f} < {MIN_SOLIDITY:g}" if solidity < MIN_SOLIDITY else
+        why = (f"solidity {solidity:.2f} < {MIN_SOLIDITY:g}" if round_objects and solidity < MIN_SOLIDITY else
                f"area {area:.0f} px^2 under a quarter of the median {median:.0f} px^2")
         out.append(f"boundary {outer[k] + 1} of {len(outer)} near column {centre[0]:.0f}, row {centre[1]:.0f} ({why})")
     return out

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sawyer_trace.paths.tour import NearestFree
+
 
 @dataclass(frozen=True, eq=False)
 class StrokeOrder:
@@ -35,6 +37,7 @@ class StrokeOrder:
     method: str = "input"
     end_q: np.ndarray | None = None  # (K, 2, 7) the IK of each stroke's ends (joint_time only), input order
     start_q: np.ndarray | None = None  # (7,) the start configuration, or None for a free start
+    note: str = ""  # what the one-line description adds (a time budget that ended the search)
 
     def apply(self, strokes: Sequence[np.ndarray]) -> list[np.ndarray]:
         """The strokes in this order, rotated and reversed as it says."""
@@ -51,7 +54,8 @@ class StrokeOrder:
         saved = self.input_time - self.travel_time
         share = saved / self.input_time if self.input_time > 0 else 0.0
         return (f"stroke order {self.method}: {len(self.order)} strokes, estimated joint-space travel "
-                f"{self.travel_time:.2f} s (input order {self.input_time:.2f} s, saved {saved:.2f} s, {share:.0%})")
+                f"{self.travel_time:.2f} s (input order {self.input_time:.2f} s, saved {saved:.2f} s, {share:.0%})"
+                + (f"; {self.note}" if self.note else ""))
 
 
 def input_order(count: int) -> StrokeOrder:
@@ -66,7 +70,8 @@ def input_order(count: int) -> StrokeOrder:
 def nearest_order(strokes: Sequence[np.ndarray], closed: Sequence[bool], start: np.ndarray) -> StrokeOrder:
     """Task-space nearest neighbour from ``start`` (m): closed strokes are entered at their nearest
     vertex (and rotated to start there), open ones at their nearer end. Ties: the lowest stroke index,
-    then the first vertex. Each step is one vectorised distance over the candidate points left."""
+    then the first vertex. The candidates come from a k-d tree (:class:`~sawyer_trace.paths.tour.NearestFree`),
+    the same answer as a scan over every candidate point, in ``O(K log K)``."""
     count = len(strokes)
     candidates, owner, vertex = [], [], []
     for i, (points, is_closed) in enumerate(zip(strokes, closed)):
@@ -78,13 +83,13 @@ def nearest_order(strokes: Sequence[np.ndarray], closed: Sequence[bool], start: 
     points_all = np.vstack(candidates)
     owner_all = np.concatenate(owner)
     vertex_all = np.concatenate(vertex)
-    alive = np.ones(len(points_all), dtype=bool)
+    sizes = np.bincount(owner_all, minlength=count)
+    search = NearestFree(points_all, owner_all, 2.0)
     position = np.asarray(start, dtype=float)
     order, reverse = [], []
     rotation = np.zeros(count, dtype=np.int64)
     for _ in range(count):
-        distance = np.where(alive, np.linalg.norm(points_all - position, axis=1), np.inf)
-        best_point = int(np.argmin(distance))
+        best_point = search.nearest(position)
         best, v = int(owner_all[best_point]), int(vertex_all[best_point])
         if closed[best]:
             rotation[best] = v
@@ -94,6 +99,6 @@ def nearest_order(strokes: Sequence[np.ndarray], closed: Sequence[bool], start: 
             reverse.append(v == 1)
             position = np.asarray(strokes[best][0 if v == 1 else -1], dtype=float)
         order.append(best)
-        alive[owner_all == best] = False
+        search.retire(best, int(sizes[best]))
     return StrokeOrder(order=np.array(order, dtype=np.int64), reverse=np.array(reverse, dtype=bool),
                        rotation=rotation, method="nearest")

@@ -1,8 +1,9 @@
 """Parametric shapes for quick runs: circle, rectangle, spiral (world metres).
 
 Each shape lies in the plane through ``centre`` spanned by the mapping's ``u_axis``
-(``e1``) and ``v_axis`` (``e2``), and turns counter-clockwise about the plane normal
-``e1 x e2`` (world +z with the defaults) unless ``direction = "cw"``:
+(``e1``) and ``e2 = n x e1`` (``n`` the plane normal on the tool's side,
+:func:`~sawyer_trace.paths.mapping.plane_normal`: world +z with the defaults, and ``e2`` world
++x), and turns counter-clockwise about ``n`` unless ``direction = "cw"``:
 
 * circle: ``c + r (cos t e1 + sin t e2)``, closed;
 * rectangle: sides ``width`` along ``e1`` and ``height`` along ``e2``, centred on ``c``, closed,
@@ -21,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sawyer_trace.paths.mapping import plane_normal
 from sawyer_trace.paths.resample import resample
 from sawyer_trace.scenario import MappingConfig, ShapeConfig
 
@@ -38,7 +40,7 @@ class ParametricShape:
 
 def _frame(config: ShapeConfig, mapping: MappingConfig, direction: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     e1 = np.asarray(mapping.u_axis, dtype=float)
-    e2 = np.asarray(mapping.v_axis, dtype=float)
+    e2 = np.cross(plane_normal(mapping), e1)
     return np.asarray(config.centre, dtype=float), e1, (e2 if direction == "ccw" else -e2)
 
 

@@ -33,11 +33,11 @@ Spacing and tolerance are metres in the world; they are turned into SVG units wi
 the scale of the mapping.
 
 Placement (see :func:`drawing_to_world`): SVG point ``(x, y)`` maps to
-``origin + s (x - x0) u_axis - s (y - y0) v_axis``: with ``mapping.scale`` ``s`` is the
-scale and ``(x0, y0) = (0, 0)``; with ``mapping.fit = [W, H]`` ``s`` fits the drawing's
-bounding box into W x H and ``(x0, y0)`` is the box's centre, placed on the origin. The
-minus sign makes the drawing read the right way round seen from the tip of the plane
-normal ``u_axis x v_axis``.
+``origin + s (x - x0) u_axis + s (y - y0) v_axis``, as an image pixel (column x, row y) maps
+(:mod:`~sawyer_trace.paths.mapping`): with ``mapping.scale`` ``s`` is the scale and
+``(x0, y0) = (0, 0)``; with ``mapping.fit = [W, H]`` ``s`` fits the drawing's bounding box
+into W x H and ``(x0, y0)`` is the box's centre, placed on the origin. With the default
+axes the drawing reads the right way round seen from the side the tool comes from.
 """
 
 from __future__ import annotations
@@ -223,9 +223,9 @@ def sample_subpath(segments: list, spacing: float, tolerance: float) -> _Stroke2
 def drawing_to_world(points: np.ndarray, mapping: MappingConfig, scale: float,
                      offset: np.ndarray | None = None) -> np.ndarray:
     """Drawing points ``(M, 2)`` (x right, y down) -> world ``(M, 3)``:
-    ``origin + scale ((x - x0) u_axis - (y - y0) v_axis)`` with ``offset = (x0, y0)``."""
+    ``origin + scale ((x - x0) u_axis + (y - y0) v_axis)`` with ``offset = (x0, y0)``."""
     offset = np.zeros(2) if offset is None else np.asarray(offset, dtype=float)
-    local = (np.asarray(points, dtype=float) - offset) * np.array([1.0, -1.0])
+    local = np.asarray(points, dtype=float) - offset
     axes = np.array([mapping.u_axis, mapping.v_axis], dtype=float)
     return np.asarray(mapping.origin, dtype=float) + scale * local @ axes
 

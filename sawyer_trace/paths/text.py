@@ -15,8 +15,8 @@ them). Layout, in font units:
 
 The scale is ``size / cap`` metres per font unit, so a capital letter is ``size``
 high; point (0, 0), the start of the first baseline for left alignment, lands on
-``mapping.origin`` (:func:`~sawyer_trace.paths.svg.drawing_to_world`: the text reads
-the right way round seen from the tip of the plane normal). Every Hershey stroke is
+``mapping.origin`` (:func:`~sawyer_trace.paths.svg.drawing_to_world`: with the default
+axes the text reads the right way round seen from the side the tool comes from). Every Hershey stroke is
 one stroke of the path (open, or closed when it returns to its start); its straight
 pieces are resampled to at most ``source.spacing`` (they are exact: a polyline has no
 chord error).

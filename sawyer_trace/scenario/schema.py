@@ -149,6 +149,17 @@ class SourceConfig:
               "for image, input for the other kinds.")
     direction: Literal["ccw", "cw"] = option(
         "ccw", "Direction closed boundaries are traced, seen from the side the plane normal points to.")
+    # issue 23: drawings of any size (stroke clean-up and order)
+    order_budget_s: Optional[float] = option(
+        None, "Most seconds the joint_time order's local search may take (the best order so far is used); none: "
+              "no limit, the search stops after its passes. A budget that ends the search makes the order depend "
+              "on the machine's speed.", min=0, exclusive_min=True)
+    merge_tolerance: float = option(
+        5e-5, "SVG and text: join open strokes whose ends lie within this distance (m), reversing where needed; "
+              "0 = no joining. Exact duplicate strokes are dropped either way.", min=0)
+    reloop: bool = option(
+        True, "Start each closed stroke at the vertex that makes the travel to it and on from it shortest, once "
+              "the order is known (task space); false: where the order enters it.")
     segmentation: SegmentationConfig = section(SegmentationConfig, "Image segmentation.")
     membrane: MembraneConfig = section(MembraneConfig, "The membrane surface and its path.")
     shape: ShapeConfig = section(ShapeConfig, "Parametric shapes.")
@@ -160,13 +171,11 @@ class MappingConfig:
     """Pixel -> world mapping, tool orientation and the approach/lift structure of the path.
 
     Pixel ``(column u, row v)`` (pixel centres, origin at the top-left pixel) maps to
-    ``origin + scale * (u * u_axis + v * v_axis)``; the plane normal is ``u_axis x v_axis``
-    (world +z with the defaults: columns run along -y, rows along +x). Hover and approach
-    points lie along that normal (for the membrane: along world +z).
-
-    SVG drawings and text (x to the right, y down the page) map to
-    ``origin + s * (x * u_axis - y * v_axis)``, so that they read the right way round seen from
-    the tip of the plane normal (see ``docs/sources.md``).
+    ``origin + scale * (u * u_axis + v * v_axis)``, and so do SVG drawings and text (x to the right,
+    y down the page: ``origin + s * (x * u_axis + y * v_axis)``); the plane normal is
+    ``±(u_axis x v_axis)`` on the side the tool comes from (world +z with the defaults: columns run
+    along -y, rows along -x, and the picture reads the right way round seen from above). Hover and
+    approach points lie along that normal (for the membrane: along world +z). See ``docs/sources.md``.
     """
 
     origin: tuple[float, ...] = option(
@@ -181,7 +190,8 @@ class MappingConfig:
               "centred on mapping.origin; overrides mapping.scale.", min=0, exclusive_min=True, length=2)
     u_axis: tuple[float, ...] = option((0.0, -1.0, 0.0), "World direction of increasing image column (unit vector).",
                                        length=3)
-    v_axis: tuple[float, ...] = option((1.0, 0.0, 0.0), "World direction of increasing image row (unit vector).",
+    v_axis: tuple[float, ...] = option((-1.0, 0.0, 0.0), "World direction of increasing image row, or of SVG "
+                                                         "and text y (down the page) (unit vector).",
                                        length=3)
     tool_euler_zyx: tuple[float, ...] = option(
         (0.0, math.pi, 0.0), "Tool orientation as ZYX Euler angles [z, y, x] (rad); [0, pi, 0] points the tool down.",

@@ -1,0 +1,396 @@
+"""The order of many strokes by a travel cost between their ends: greedy tour and local search on neighbour lists,
+for 10⁴-10⁵ strokes (:func:`neighbour_search`).
+
+Every stroke ``k`` has two end *nodes*, ``2k`` (its first point) and ``2k + 1`` (its last), each a point ``x`` in
+a space whose travel cost is the Chebyshev distance ``T(a, b) = max_j |x_a,j - x_b,j|``; the planning layer
+hands joint configurations divided by the joint velocity limits, so that ``T`` is the joint-time estimate of
+:mod:`sawyer_trace.stroke_order`. A tour starts at the start point (or anywhere with a free start), enters each
+stroke at one end and leaves at the other (a closed stroke's two nodes are one point and it is never reversed);
+its cost is the sum of ``T`` over the moves between strokes.
+
+1. **Greedy**: from the start, the untraced stroke end nearest in ``T`` is next (ties: the lower node); the
+   candidates come from a k-d tree (:class:`scipy.spatial.cKDTree`, Chebyshev metric) of the ends not yet
+   traced, asked for its 16 nearest and more when all are traced, and rebuilt over the ends left once half of
+   those it holds are traced: ``O(K log K)`` instead of the ``O(K²)`` of a full matrix.
+2. **Local search** in passes, each move the first improving one found:
+   *2-opt* reverses the run of strokes at positions ``i .. j`` (each stroke's direction too), which replaces the
+   moves into ``i`` and out of ``j``; *Or-opt* moves a run of 1 to 3 strokes to another gap, forwards or
+   reversed. The candidates ``j`` and gaps come from each end's :data:`NEIGHBOURS` nearest ends (one k-d tree
+   query of all ends), not from all pairs, and each position's candidates are priced in one NumPy expression.
+   A pass that improves nothing ends the search; so do ``max_passes`` passes, or ``budget_s`` seconds of
+   search (the order found so far is returned).
+
+Everything but the time budget is deterministic: the same ends give the same order on any machine. A budget that
+is hit makes the order depend on the machine's speed (:attr:`TourResult.budget_hit` says so).
+"""
+
+from __future__ import annotations
+
+import bisect
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+#: Nearest ends each end is offered as candidates in the local search.
+NEIGHBOURS = 8
+#: Local-search passes at most (each pass: 2-opt, then Or-opt at the positions of the strokes looked at).
+MAX_PASSES = 200
+#: Passes over every stroke at most (the first included); between them, passes over the strokes whose moves
+#: changed, until there are none.
+MAX_FULL_PASSES = 2
+_EPS = 1e-9  # gains below this (s) are rounding: no move, so no cycling between equal tours
+_FIRST_ASK = 16
+
+
+@dataclass(frozen=True)
+class TourResult:
+    """``order`` (K,) the stroke traced k-th, ``reverse`` (K,) whether backwards, ``cost`` the tour's cost,
+    ``passes`` the local-search passes run, ``budget_hit`` whether ``budget_s`` ended the search."""
+
+    order: np.ndarray
+    reverse: np.ndarray
+    cost: float
+    passes: int
+    budget_hit: bool
+
+
+def tour_cost(nodes: np.ndarray, start: np.ndarray | None, order: np.ndarray, reverse: np.ndarray) -> float:
+    """The cost of a tour: ``nodes`` (K, 2, d), from ``start`` (d,) (None: free) to the first stroke, then
+    stroke to stroke."""
+    order = np.asarray(order, dtype=np.int64)
+    reverse = np.asarray(reverse, dtype=np.int64)
+    first = nodes[order, reverse]
+    last = nodes[order, 1 - reverse]
+    cost = float(np.abs(first[1:] - last[:-1]).max(axis=1).sum()) if len(order) > 1 else 0.0
+    if start is not None and len(order):
+        cost += float(np.abs(first[0] - start).max())
+    return cost
+
+
+class NearestFree:
+    """The nearest point whose owner is not yet retired, many times over: a k-d tree of ``points`` (N, d) asked
+    for its 16 nearest and more when all of those are retired, rebuilt over the points left once half of those
+    it holds are retired. The distances of the candidates are recomputed plainly (``p = inf``: max |Δ|; ``p =
+    2``: Euclidean), and ties go to the lower index, so the answer is that of a scan over every point."""
+
+    def __init__(self, points: np.ndarray, owner: np.ndarray, p: float):
+        self.points = np.asarray(points, dtype=float)
+        self.owner = np.asarray(owner, dtype=np.int64)
+        self.p = p
+        self.alive = np.ones(int(self.owner.max(initial=-1)) + 1, dtype=bool)
+        self._build(np.arange(len(self.points)))
+
+    def _build(self, pool: np.ndarray) -> None:
+        self.pool = pool
+        self.tree = cKDTree(self.points[pool])
+        self.held = len(pool)  # live points among those the tree holds
+
+    def _distance(self, index: np.ndarray, x: np.ndarray) -> np.ndarray:
+        d = self.points[index] - x
+        return np.abs(d).max(axis=1) if self.p == np.inf else np.linalg.norm(d, axis=1)
+
+    def nearest(self, x: np.ndarray) -> int:
+        """The index of the nearest live point to ``x``."""
+        ask = _FIRST_ASK
+        while True:
+            count = min(ask, len(self.pool))
+            _, idx = self.tree.query(x, k=count, p=self.p)
+            candidates = self.pool[np.atleast_1d(idx)]
+            candidates = candidates[self.alive[self.owner[candidates]]]
+            if len(candidates):
+                dist = self._distance(candidates, x)
+                best = dist.min()
+                # exact near-ties the tree may order either way: every candidate within rounding of the best
+                return int(candidates[dist <= best].min())
+            if count == len(self.pool):
+                raise ValueError("no live point left")
+            ask *= 4
+
+    def retire(self, owner: int, points: int) -> None:
+        """Owner ``owner`` (holding ``points`` points) is done."""
+        self.alive[owner] = False
+        self.held -= points
+        if 0 < self.held < len(self.pool) // 2:
+            self._build(self.pool[self.alive[self.owner[self.pool]]])
+
+
+def greedy(nodes: np.ndarray, closed: np.ndarray, start: np.ndarray | None,
+           progress: Callable[[int], None] | None = None, near: np.ndarray | None = None
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Step 1 of the module docstring: ``(order, reverse)``. ``near`` (:func:`neighbour_lists`): each end's
+    nearest ends, nearest first; the first untraced one of them is the nearest untraced end, and only where all
+    of them are traced is the k-d tree asked."""
+    k = len(nodes)
+    flat = nodes.reshape(2 * k, -1)
+    search = NearestFree(flat, np.arange(2 * k) // 2, np.inf)
+    order = np.empty(k, dtype=np.int64)
+    reverse = np.zeros(k, dtype=bool)
+    current = None if start is None else np.asarray(start, dtype=float)
+    exit_node = -1
+    for step in range(k):
+        node = -1
+        if exit_node >= 0 and near is not None:
+            listed = near[exit_node]
+            untraced = np.flatnonzero(search.alive[listed // 2])
+            if len(untraced):
+                node = int(listed[untraced[0]])
+        if node < 0:
+            node = 0 if current is None else search.nearest(current)  # a free start: the first stroke as given
+        stroke, end = divmod(node, 2)
+        backwards = bool(end == 1 and not closed[stroke])
+        order[step], reverse[step] = stroke, backwards
+        search.retire(stroke, 2)
+        exit_node = 2 * stroke + (0 if backwards else 1)
+        current = flat[exit_node]
+        if progress is not None and step % 1024 == 1023:
+            progress(step + 1)
+    return order, reverse
+
+
+class _Tour:
+    """The tour as arrays by position: ``first[p]``/``last[p]`` the nodes stroke ``order[p]`` is entered and
+    left at, ``at[stroke]`` its position. In move arrays node ``-1`` is the start and ``-2`` none (the tour's
+    end): moves from or to them cost nothing, except from a given start."""
+
+    def __init__(self, nodes: np.ndarray, closed: np.ndarray, start: np.ndarray | None, order: np.ndarray,
+                 reverse: np.ndarray):
+        k = len(nodes)
+        self.k = k
+        self.closed = closed
+        flat = nodes.reshape(2 * k, -1)
+        self.points = np.vstack([flat, np.zeros((2, flat.shape[1])) if start is None
+                                 else np.vstack([np.zeros(flat.shape[1]), start])])  # rows -2, -1
+        self.free_start = start is None
+        self.order = np.asarray(order, dtype=np.int64).copy()
+        self.reverse = np.asarray(reverse, dtype=bool) & ~closed[self.order]
+        self.refresh()
+
+    def refresh(self) -> None:
+        o, r = self.order, self.reverse.astype(np.int64)
+        self.first = 2 * o + r
+        self.last = 2 * o + 1 - r
+        self.at = np.empty(self.k, dtype=np.int64)
+        self.at[o] = np.arange(self.k)
+
+    def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``T`` between node arrays ``a`` and ``b`` of one shape."""
+        out = np.abs(self.points[a] - self.points[b]).max(axis=-1)
+        none = (a == -2) | (b == -2)
+        if self.free_start:
+            none |= (a == -1) | (b == -1)
+        return np.where(none, 0.0, out)
+
+    def before(self, p: np.ndarray) -> np.ndarray:
+        """The node the move into position ``p`` comes from (-1: the start)."""
+        return np.where(p > 0, self.last[np.clip(p - 1, 0, self.k - 1)], -1)
+
+    def after(self, p: np.ndarray) -> np.ndarray:
+        """The node the move out of position ``p`` goes to (-2: none, the tour ends; -1 before the first)."""
+        return np.where(p < self.k - 1, self.first[np.clip(p + 1, 0, self.k - 1)], -2)
+
+    def apply(self, keys: np.ndarray, flip: np.ndarray) -> None:
+        """Reorder by ``keys`` (positions, moved runs given keys between those of their new neighbours) and
+        reverse the strokes at the positions ``flip``."""
+        reverse = self.reverse ^ flip
+        by = np.argsort(keys, kind="stable")
+        self.order = self.order[by]
+        self.reverse = reverse[by] & ~self.closed[self.order]
+        self.refresh()
+
+
+class _Claims:
+    """Disjoint position intervals taken by the moves of one round (moves that touch no common position are
+    independent: each one's gain holds after the others)."""
+
+    def __init__(self) -> None:
+        self.lo: list[int] = []
+        self.hi: list[int] = []
+
+    def free(self, lo: int, hi: int) -> bool:
+        at = bisect.bisect_right(self.lo, hi) - 1
+        return at < 0 or self.hi[at] < lo
+
+    def take(self, lo: int, hi: int) -> None:
+        at = bisect.bisect_right(self.lo, lo)
+        self.lo.insert(at, lo)
+        self.hi.insert(at, hi)
+
+
+def _best_per_row(gain: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    gain = np.where(valid, gain, -np.inf)
+    col = np.argmax(gain, axis=1)
+    return col, gain[np.arange(len(gain)), col]
+
+
+def _two_opt(tour: _Tour, near: np.ndarray, i: np.ndarray) -> np.ndarray:
+    """2-opt moves at the positions ``i`` at once; the independent improving ones are applied, the largest gain
+    first (ties: the lower position). Returns the strokes at the ends of the moves made."""
+    k = tour.k
+    a = tour.before(i)
+    b = tour.first[i]
+    # j candidates: a stroke whose exit lies near a (the new move a -> last[j]), one whose entry lies near b
+    # (the new move b -> first[j + 1]), and the tail (j = k - 1)
+    ca = near[np.maximum(a, 0)]
+    pa = tour.at[ca // 2]
+    ok_a = (a[:, None] >= 0) & ((ca == tour.last[pa]) | tour.closed[ca // 2])
+    cb = near[b]
+    pb = tour.at[cb // 2]
+    ok_b = (cb == tour.first[pb]) | tour.closed[cb // 2]
+    j = np.concatenate([pa, pb - 1, np.full((len(i), 1), k - 1)], axis=1)
+    valid = np.concatenate([ok_a, ok_b, np.ones((len(i), 1), dtype=bool)], axis=1) & (j >= i[:, None])
+    jc = np.clip(j, 0, k - 1)
+    nxt = tour.after(jc)
+    old = tour.cost(a, b)[:, None] + tour.cost(tour.last[jc], nxt)
+    new = tour.cost(np.broadcast_to(a[:, None], jc.shape), tour.last[jc]) + \
+        tour.cost(np.broadcast_to(b[:, None], jc.shape), nxt)
+    col, gain = _best_per_row(old - new, valid)
+    rows = np.flatnonzero(gain > _EPS)
+    if not len(rows):
+        return np.zeros(0, dtype=np.int64)
+    rows = rows[np.argsort(-gain[rows], kind="stable")]
+    claims = _Claims()
+    keys = np.arange(k, dtype=float)
+    flip = np.zeros(k, dtype=bool)
+    ends = []
+    for r in rows.tolist():
+        ii, jj = int(i[r]), int(jc[r, col[r]])
+        if claims.free(ii - 1, jj + 1):
+            claims.take(ii - 1, jj + 1)
+            keys[ii:jj + 1] = keys[ii:jj + 1][::-1].copy()
+            flip[ii:jj + 1] = True
+            ends.extend((ii - 1, ii, jj, jj + 1))
+        else:  # improving, but not independent of a larger move: looked at again
+            ends.append(ii)
+    touched = tour.order[np.clip(ends, 0, k - 1)]
+    tour.apply(keys, flip)
+    return touched
+
+
+def _or_opt(tour: _Tour, near: np.ndarray, length: int, i: np.ndarray) -> np.ndarray:
+    """Or-opt moves of the runs of ``length`` strokes starting at the positions ``i`` at once (as
+    :func:`_two_opt`)."""
+    k = tour.k
+    i = i[i <= k - length]
+    if k <= length or not len(i):
+        return np.zeros(0, dtype=np.int64)
+    last_p = i + length - 1
+    first, last = tour.first[i], tour.last[last_p]
+    prev, nxt = tour.before(i), tour.after(last_p)
+    removal = tour.cost(prev, first) + tour.cost(last, nxt) - tour.cost(prev, nxt)
+    c = np.concatenate([near[first], near[last]], axis=1)
+    p = tour.at[c // 2]
+    # insert after position gap (-1: first): before a stroke entered near the run's end, after one left near it
+    gaps = np.where((c == tour.first[p]) & ~tour.closed[c // 2], p - 1, p)
+    valid = ((gaps < i[:, None] - 1) | (gaps > last_p[:, None])) & (gaps >= -1) & (gaps < k)
+    left = tour.before(gaps + 1)
+    right = tour.after(gaps)
+    base = tour.cost(left, right)
+    fl = np.broadcast_to(first[:, None], gaps.shape)
+    ll = np.broadcast_to(last[:, None], gaps.shape)
+    forward = removal[:, None] - (tour.cost(left, fl) + tour.cost(ll, right) - base)
+    backward = removal[:, None] - (tour.cost(left, ll) + tour.cost(fl, right) - base)
+    col_f, gain_f = _best_per_row(forward, valid)
+    col_b, gain_b = _best_per_row(backward, valid)
+    backwards = gain_b > gain_f
+    gain = np.where(backwards, gain_b, gain_f)
+    col = np.where(backwards, col_b, col_f)
+    rows = np.flatnonzero(gain > _EPS)
+    if not len(rows):
+        return np.zeros(0, dtype=np.int64)
+    rows = rows[np.argsort(-gain[rows], kind="stable")]
+    claims = _Claims()
+    keys = np.arange(k, dtype=float)
+    flip = np.zeros(k, dtype=bool)
+    step = 1.0 / (length + 1)
+    ends = []
+    for r in rows.tolist():
+        ii, g = int(i[r]), int(gaps[r, col[r]])
+        run = (ii - 1, ii + length)
+        spot = (g, g + 1)
+        lo, hi = (run, spot) if run[0] < spot[0] else (spot, run)
+        if claims.free(*lo) and claims.free(*hi):
+            claims.take(*lo)
+            claims.take(*hi)
+            inside = g + step * np.arange(1, length + 1)
+            keys[ii:ii + length] = inside[::-1] if backwards[r] else inside
+            if backwards[r]:
+                flip[ii:ii + length] = True
+            ends.extend((*run, *spot, ii + length - 1))
+        else:
+            ends.append(ii)
+    touched = tour.order[np.clip(ends, 0, k - 1)]
+    tour.apply(keys, flip)
+    return touched
+
+
+def neighbour_lists(nodes: np.ndarray, count: int = NEIGHBOURS) -> np.ndarray:
+    """``(2K, count)`` the nearest other ends of each end (Chebyshev; the stroke's own other end left out)."""
+    k = len(nodes)
+    flat = nodes.reshape(2 * k, -1)
+    ask = min(count + 2, 2 * k)
+    _, idx = cKDTree(flat).query(flat, k=ask, p=np.inf)
+    idx = np.atleast_2d(idx)
+    own = (idx // 2) == (np.arange(2 * k) // 2)[:, None]
+    # the nearest `count` that are not the node's own stroke (stable: the tree's order)
+    rank = np.cumsum(~own, axis=1)
+    keep = ~own & (rank <= count)
+    out = np.full((2 * k, count), -1, dtype=np.int64)
+    rows, cols = np.nonzero(keep)
+    out[rows, rank[rows, cols] - 1] = idx[rows, cols]
+    # fewer than `count` others (tiny inputs): repeat the nearest
+    missing = out < 0
+    if missing.any():
+        out = np.where(missing, out[:, :1], out)
+    return out
+
+
+def neighbour_search(nodes: np.ndarray, closed: np.ndarray, start: np.ndarray | None, *,
+                     max_passes: int = MAX_PASSES, max_full: int = MAX_FULL_PASSES, budget_s: float | None = None,
+                     progress: Callable[[int], None] | None = None,
+                     candidates: tuple[tuple[np.ndarray, np.ndarray], ...] = ()) -> TourResult:
+    """The tour of the module docstring. ``nodes`` (K, 2, d) the two ends of each stroke (a closed stroke's
+    equal); ``closed`` (K,); ``start`` (d,) or None; ``candidates`` further ``(order, reverse)`` starting tours
+    (the cheapest start is searched from). ``progress(n)`` is told the work done, out of ``K * (1 +
+    max_passes)`` (greedy strokes, then passes over the strokes)."""
+    nodes = np.asarray(nodes, dtype=float)
+    closed = np.asarray(closed, dtype=bool)
+    k = len(nodes)
+    started = time.perf_counter()
+    if k == 0:
+        return TourResult(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool), 0.0, 0, False)
+    near = neighbour_lists(nodes) if k > 1 else np.zeros((2 * k, NEIGHBOURS), dtype=np.int64)
+    tours = [greedy(nodes, closed, start, progress, near)] + [(np.asarray(o, dtype=np.int64), np.asarray(r, dtype=bool))
+                                                        for o, r in candidates]
+    costs = [tour_cost(nodes, start, o, r & ~closed[o]) for o, r in tours]
+    best = int(np.argmin(costs))
+    tour = _Tour(nodes, closed, start, *tours[best])
+    passes, hit = 0, False
+    active = np.ones(k, dtype=bool)  # strokes whose moves are looked at (don't-look bits: the others are not)
+    full = True  # this pass looks at every stroke
+    fulls = 0
+    while passes < max_passes and k > 1:
+        if budget_s is not None and time.perf_counter() - started > budget_s:
+            hit = True
+            break
+        if not active.any():
+            if full or fulls >= max_full:  # a pass over every stroke found nothing (a local optimum), or enough
+                break
+            active[:], full = True, True  # the active strokes are done: a pass over all of them
+        else:
+            full = bool(active.all())
+        fulls += full
+        touched = [_two_opt(tour, near, np.sort(tour.at[active]))]
+        for length in (1, 2, 3):
+            touched.append(_or_opt(tour, near, length, np.sort(tour.at[active])))
+        moved = np.unique(np.concatenate(touched))
+        # the strokes whose moves changed, and their neighbours in the tour, are looked at again
+        around = tour.at[moved]
+        active[:] = False
+        active[tour.order[np.clip(np.concatenate([around - 1, around, around + 1]), 0, k - 1)]] = True
+        passes += 1
+        if progress is not None:
+            progress(min(k * (1 + passes), k * (1 + max_passes)))
+    return TourResult(tour.order, tour.reverse, tour_cost(nodes, start, tour.order, tour.reverse), passes, hit)
