@@ -148,10 +148,12 @@ def _cmd_waypoints(args: argparse.Namespace) -> int:
     from sawyer_trace.scenario import load_scenario
 
     loaded = load_scenario(args.scenario, args.overrides)
-    planned = plan_task_path(loaded.scenario, source=loaded.source)
+    planned = plan_task_path(loaded.scenario, source=loaded.source, progress=True)
     path, order = planned.task_path, planned.order
     out = write_task_path_csv(path, args.output)
     print(f"wrote {out}: {summary(path)}")
+    if planned.cleanup:
+        print(planned.cleanup)
     if order.method == "joint_time" and len(order.order) > 1:
         print(order.describe())
     return 0

@@ -46,6 +46,7 @@ class PlannedPath:
     robot: Robot | None
     plan_robot: Robot | None
     pen: PenSetup | None
+    cleanup: str = ""  # what the stroke clean-up did (one line, or ""): sawyer_trace.paths.cleanup
 
     @property
     def planned_path(self) -> TaskPath:
@@ -119,7 +120,8 @@ def plan_task_path(scenario: Scenario, robot: Robot | None = None, *, source: st
         assert plan_robot is not None
         pen = setup_pen(scenario.tool, scenario.control, scenario.trajectory.trace_speed,
                         contact_surface(scenario, task_path), plan_robot, task_path)
-    return PlannedPath(task_path=task_path, order=order, robot=robot, plan_robot=plan_robot, pen=pen)
+    return PlannedPath(task_path=task_path, order=order, robot=robot, plan_robot=plan_robot, pen=pen,
+                       cleanup=strokes.cleanup)
 
 
 def plan_scenario(scenario: Scenario, robot: Robot | None = None, *, source: str | None = None,

@@ -46,7 +46,7 @@ from sawyer_trace.ik.batched import BatchedQP
 from sawyer_trace.ik.problem import pose_targets
 from sawyer_trace.model import Robot
 from sawyer_trace.paths.build import ShapeStrokes, order_start
-from sawyer_trace.paths import tour
+from sawyer_trace.paths import cleanup, tour
 from sawyer_trace.paths.order import StrokeOrder, nearest_order
 from sawyer_trace.plan import start_configuration
 from sawyer_trace.progress import Progress
@@ -214,42 +214,56 @@ def end_configurations(robot: Robot, strokes: Sequence[np.ndarray], quat: np.nda
     over :data:`END_BATCH` ends at a time (the same steps and stopping rule as one at a time, equal to rounding;
     one at a time where the arm is not a chain of hinges). ``progress(n)`` is told the ends done.
     """
+    solver, seed, start = _end_solver(robot, strokes, quat, ik_config, start_position)
+    k = len(strokes)
+    points = np.empty((k, 2, 3))
+    for i, stroke in enumerate(strokes):
+        points[i, 0], points[i, 1] = stroke[0], stroke[-1]
+    out = solve_from_seed(solver, points.reshape(2 * k, 3), quat, seed, progress)
+    return out.reshape(k, 2, len(solver.arm)), start, solver.arm
+
+
+def _end_solver(robot: Robot, strokes: Sequence[np.ndarray], quat: np.ndarray, ik_config: IKConfig,
+                start_position: np.ndarray | None) -> tuple[PathIK, np.ndarray, np.ndarray | None]:
+    """The solver, the seed (full qpos) and the start configuration (arm, or None) of
+    :func:`end_configurations`."""
     solver = PathIK(robot, ik_config)
-    arm = solver.arm
     q0 = np.array(start_configuration(robot, ik_config), dtype=float)
     quat = np.asarray(quat, dtype=float)
     start = None
     if start_position is not None:
         q0 = solver.solve_pose(np.asarray(start_position, dtype=float), quat, q0.copy())[0].copy()
-        start = q0[arm].copy()
-    k = len(strokes)
-    points = np.empty((k, 2, 3))
-    for i, stroke in enumerate(strokes):
-        points[i, 0], points[i, 1] = stroke[0], stroke[-1]
+        start = q0[solver.arm].copy()
     total = sum(len(s) for s in strokes)
     centroid = sum(np.asarray(s, dtype=float).sum(axis=0) for s in strokes) / max(total, 1)
-    seed = solver.solve_pose(centroid, quat, q0.copy())[0].copy()
-    flat = points.reshape(2 * k, 3)
-    out = np.empty((2 * k, len(arm)))
+    return solver, solver.solve_pose(centroid, quat, q0.copy())[0].copy(), start
+
+
+def solve_from_seed(solver: PathIK, points: np.ndarray, quat: np.ndarray, seed: np.ndarray,
+                    progress: Callable[[int], None] | None = None) -> np.ndarray:
+    """The arm configurations (N, n_arm) of the poses at ``points`` (N, 3) with orientation ``quat``, each
+    solved from ``seed`` alone (:func:`end_configurations`)."""
+    arm = solver.arm
+    quat = np.asarray(quat, dtype=float)
+    out = np.empty((len(points), len(arm)))
     chain = solver.chain
     if chain is None:
-        for i, point in enumerate(flat):
+        for i, point in enumerate(points):
             out[i] = solver.solve_pose(point, quat, seed.copy())[0][arm]
             if progress is not None and i % 256 == 255:
                 progress(i + 1)
-    else:
-        qp = BatchedQP(solver.problem, chain)
-        for lo in range(0, 2 * k, END_BATCH):
-            chunk = flat[lo:lo + END_BATCH]
-            n = len(chunk)
-            target, target_mat, direction = pose_targets(chunk, np.tile(quat, (n, 1)))
-            q = np.tile(seed, (n, 1))
-            solved = qp.newton(q, target[:, 4:], target_mat.reshape(n, 3, 3), direction, np.tile(seed[arm], (n, 1)),
-                               solver.problem.max_iterations)[0]
-            out[lo:lo + n] = solved[:, arm]
-            if progress is not None:
-                progress(lo + n)
-    return out.reshape(k, 2, len(arm)), start, arm
+        return out
+    qp = BatchedQP(solver.problem, chain)
+    for lo in range(0, len(points), END_BATCH):
+        chunk = points[lo:lo + END_BATCH]
+        n = len(chunk)
+        target, target_mat, direction = pose_targets(chunk, np.tile(quat, (n, 1)))
+        solved = qp.newton(np.tile(seed, (n, 1)), target[:, 4:], target_mat.reshape(n, 3, 3), direction,
+                           np.tile(seed[arm], (n, 1)), solver.problem.max_iterations)[0]
+        out[lo:lo + n] = solved[:, arm]
+        if progress is not None:
+            progress(lo + n)
+    return out
 
 
 #: Stroke ends solved together in :func:`end_configurations`.
@@ -260,7 +274,7 @@ EXHAUSTIVE_MAX = 500
 
 def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequence[bool], quat: np.ndarray,
                      ik_config: IKConfig, velocity_limits: np.ndarray, start_position: np.ndarray | None,
-                     nearest_from: np.ndarray, *, budget_s: float | None = None,
+                     nearest_from: np.ndarray, *, budget_s: float | None = None, reloop: bool = False,
                      progress: bool = False) -> StrokeOrder:
     """``source.order = "joint_time"``: closed strokes start where the nearest-neighbour order enters them,
     then the search over the IK of the stroke ends, seeded with that order too (so never worse than it):
@@ -270,14 +284,17 @@ def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequen
 
     ``velocity_limits`` (7,) rad/s of the arm joints; ``start_position`` the approach start (m) or None
     for a free start; ``nearest_from`` where the nearest-neighbour order starts (m); ``budget_s`` caps the
-    local search's seconds (``source.order_budget_s``); ``progress`` shows a bar on stderr for the IK of the
-    ends and the search. ``input_time`` is the input order's travel with the same loop starts (closed strokes
-    rotated as above)."""
+    local search's seconds (``source.order_budget_s``); ``reloop`` (``source.reloop``) then moves each closed
+    stroke's start (:func:`sawyer_trace.paths.cleanup.reloop`, in task space), kept where the joint-time
+    estimate with the IK of the new starts is no worse; ``progress`` shows a bar on stderr for the IK of the
+    ends and the search. ``input_time`` is the input order's travel with the same loop starts."""
     k = len(strokes)
     nearest = nearest_order(strokes, closed, nearest_from)
     rotated = [np.roll(s, -int(r), axis=0) for s, r in zip(strokes, nearest.rotation)]
+    solver, seed, start = _end_solver(robot, rotated, quat, ik_config, start_position)
+    ends_at = np.array([[s[0], s[-1]] for s in rotated], dtype=float).reshape(2 * k, 3)
     with Progress(2 * k, "IK at the stroke ends", unit="ends", enabled=progress and k >= PROGRESS_MIN) as bar:
-        ends, start, _ = end_configurations(robot, rotated, quat, ik_config, start_position, bar.set)
+        ends = solve_from_seed(solver, ends_at, quat, seed, bar.set).reshape(k, 2, len(solver.arm))
     closed_arr = np.asarray(closed, dtype=bool)
     ends[closed_arr, 1] = ends[closed_arr, 0]  # a loop ends where it starts
     vmax = np.asarray(velocity_limits, dtype=float)
@@ -293,10 +310,22 @@ def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequen
         o, r, t = search(ends, closed_arr, vmax, start, candidates=[(nearest.order, nearest.reverse)])
         if t <= time:
             order, reverse, time = o, r, t
-    input_time = tour.tour_cost(nodes, scaled_start, np.arange(k), np.zeros(k, dtype=bool))
+    rotation = nearest.rotation
+    if reloop and closed_arr.any():
+        moved = cleanup.reloop(StrokeOrder(order=order, reverse=reverse, rotation=rotation), strokes, closed,
+                               start_position)
+        changed = np.flatnonzero(moved.rotation != rotation)
+        if len(changed):
+            vertices = np.array([strokes[i][moved.rotation[i]] for i in changed], dtype=float)
+            new_ends = ends.copy()
+            new_ends[changed, 0] = new_ends[changed, 1] = solve_from_seed(solver, vertices, quat, seed)
+            new_time = tour.tour_cost(new_ends / vmax, scaled_start, order, reverse)
+            if new_time <= time:
+                ends, rotation, time = new_ends, moved.rotation, new_time
+    input_time = tour.tour_cost(ends / vmax, scaled_start, np.arange(k), np.zeros(k, dtype=bool))
     note = "source.order_budget_s ended the search: the order depends on this machine's speed" \
         if found.budget_hit else ""
-    return StrokeOrder(order=order, reverse=reverse, rotation=nearest.rotation, travel_time=time,
+    return StrokeOrder(order=order, reverse=reverse, rotation=rotation, travel_time=time,
                        input_time=input_time, method="joint_time", end_q=ends, start_q=start, note=note)
 
 
@@ -316,4 +345,5 @@ def order_by_joint_time(strokes: ShapeStrokes, robot: Robot, scenario: Scenario,
     vmax = np.asarray(robot.velocity_limits, dtype=float)[arm] * scenario.trajectory.velocity_fraction
     approach_from_start = start if mapping.approach_from == "origin" and mapping.approach_points > 0 else None
     return joint_time_order(robot, strokes.traces, strokes.closed, strokes.quat, scenario.ik, vmax,
-                            approach_from_start, start, budget_s=scenario.source.order_budget_s, progress=progress)
+                            approach_from_start, start, budget_s=scenario.source.order_budget_s,
+                            reloop=strokes.reloop, progress=progress)

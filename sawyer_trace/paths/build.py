@@ -38,6 +38,7 @@ import numpy as np
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths import csvfile, parametric
+from sawyer_trace.paths.cleanup import clean_strokes, reloop
 from sawyer_trace.paths.compose import approach_start, compose_path
 from sawyer_trace.paths.image import find_boundaries, plausibility_warning
 from sawyer_trace.paths.mapping import pixels_to_world, plane_normal, tool_quaternion
@@ -77,6 +78,8 @@ class ShapeStrokes:
     surface: SurfaceReference | None = None
     quats: tuple[np.ndarray, ...] | None = None
     path: TaskPath | None = None
+    reloop: bool = False  # source.reloop, for the sources it applies to (svg, text, image)
+    cleanup: str = ""  # what the clean-up did, one line (or "")
 
     def __len__(self) -> int:
         return len(self.traces)
@@ -98,7 +101,10 @@ def task_space_order(strokes: ShapeStrokes, method: str, mapping: MappingConfig)
         return input_order(len(strokes))
     if method not in TASK_SPACE_ORDERS:
         raise ValueError(f"task_space_order orders by {TASK_SPACE_ORDERS}, not {method!r}")
-    return nearest_order(strokes.traces, strokes.closed, order_start(mapping))
+    order = nearest_order(strokes.traces, strokes.closed, order_start(mapping))
+    if strokes.reloop:
+        order = reloop(order, strokes.traces, strokes.closed, order_start(mapping))
+    return order
 
 
 def _image_loops(scenario: Scenario, base_dir: str | Path | None = None) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -144,15 +150,18 @@ def _from_csv(scenario: Scenario, base_dir: str | Path | None) -> ShapeStrokes:
 
 
 def _drawing(strokes: Strokes, scenario: Scenario) -> ShapeStrokes:
-    """The strokes of an SVG or text source, the closed ones oriented by ``source.direction``."""
-    mapping, direction = scenario.mapping, scenario.source.direction
+    """The strokes of an SVG or text source, cleaned up (:func:`~sawyer_trace.paths.cleanup.clean_strokes`:
+    exact duplicates dropped, touching ends joined), the closed ones oriented by ``source.direction``."""
+    source, mapping, direction = scenario.source, scenario.mapping, scenario.source.direction
+    cleaned = clean_strokes(strokes.traces, strokes.closed, strokes.references, source.merge_tolerance)
     normal = plane_normal(mapping)
-    closed = tuple(strokes.closed)
-    traces = tuple(orient(t, normal, direction) if c else t for t, c in zip(strokes.traces, closed))
-    references = tuple(orient(r, normal, direction) if c else r for r, c in zip(strokes.references, closed))
+    closed = tuple(cleaned.closed)
+    traces = tuple(orient(t, normal, direction) if c else t for t, c in zip(cleaned.traces, closed))
+    references = tuple(orient(r, normal, direction) if c else r for r, c in zip(cleaned.references, closed))
     # the reference curves are sampled to the end (a closed one repeats its start): open polylines, all
     return ShapeStrokes(traces=traces, closed=closed, references=references, reference_closed=(False,) * len(closed),
-                        up=normal, quat=tool_quaternion(mapping), default_order="joint_time")
+                        up=normal, quat=tool_quaternion(mapping), default_order="joint_time", reloop=source.reloop,
+                        cleanup=cleaned.describe(source.merge_tolerance))
 
 
 def build_strokes(scenario: Scenario, base_dir: str | Path | None = None) -> ShapeStrokes:
@@ -175,7 +184,7 @@ def build_strokes(scenario: Scenario, base_dir: str | Path | None = None) -> Sha
         traces, references = _image_loops(scenario, base_dir)
         return ShapeStrokes(traces=tuple(traces), closed=(True,) * len(traces), references=tuple(references),
                             reference_closed=(True,) * len(traces), up=plane_normal(mapping), quat=quat,
-                            default_order="nearest")
+                            default_order="nearest", reloop=source.reloop)
     if source.kind == "membrane":
         segments, surface = membrane_segments(source.membrane, source.spacing, source.tolerance)
         return ShapeStrokes(traces=tuple(segments), closed=(False,) * len(segments), references=(),
