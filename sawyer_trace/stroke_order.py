@@ -234,8 +234,7 @@ def _end_solver(robot: Robot, strokes: Sequence[np.ndarray], quat: np.ndarray, i
     if start_position is not None:
         q0 = solver.solve_pose(np.asarray(start_position, dtype=float), quat, q0.copy())[0].copy()
         start = q0[solver.arm].copy()
-    total = sum(len(s) for s in strokes)
-    centroid = sum(np.asarray(s, dtype=float).sum(axis=0) for s in strokes) / max(total, 1)
+    centroid = np.vstack([np.asarray(s, dtype=float) for s in strokes]).mean(axis=0)
     return solver, solver.solve_pose(centroid, quat, q0.copy())[0].copy(), start
 
 
@@ -316,7 +315,7 @@ def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequen
                                start_position)
         changed = np.flatnonzero(moved.rotation != rotation)
         if len(changed):
-            vertices = np.array([strokes[i][moved.rotation[i]] for i in changed], dtype=float)
+            vertices = np.array([np.asarray(strokes[int(i)])[int(moved.rotation[i])] for i in changed], dtype=float)
             new_ends = ends.copy()
             new_ends[changed, 0] = new_ends[changed, 1] = solve_from_seed(solver, vertices, quat, seed)
             new_time = tour.tour_cost(new_ends / vmax, scaled_start, order, reverse)

@@ -129,3 +129,132 @@ def test_stiff_gains_at_a_coarse_timestep_run_or_fail_naming_the_keys(tmp_path):
     if result.returncode != 0:
         assert result.returncode == 1
         assert "control.natural_frequency" in result.stderr and "sim.timestep" in result.stderr, result.stderr
+
+
+# ------------------------------------------------------------------ SVG documents and sweep grids (issue 23)
+
+SVG_NUMBERS = st.one_of(st.sampled_from([0, 1, -1, 0.5, 10, 100, 1e-9, 1e9, 1e12, -1e12, 1e200, 1e308, -1e308,
+                                         5e-324]),
+                        st.floats(allow_nan=False, allow_infinity=False, width=32),
+                        st.integers(min_value=-500, max_value=500))
+SVG_WORDS = st.sampled_from(["nan", "inf", "-inf", "1e", "--1", ".", "1.2.3", "e5", "", ","])
+
+
+def _svg_number(value) -> str:
+    return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+@st.composite
+def path_data(draw) -> str:
+    """Random SVG path data: every command letter, numbers from tiny to absurd, now and then a bad token."""
+    parts = ["M", _svg_number(draw(SVG_NUMBERS)), _svg_number(draw(SVG_NUMBERS))]
+    arity = {"M": 2, "L": 2, "H": 1, "V": 1, "C": 6, "S": 4, "Q": 4, "T": 2, "A": 7, "Z": 0}
+    for _ in range(draw(st.integers(0, 8))):
+        letter = draw(st.sampled_from(sorted(arity)))
+        parts.append(letter if draw(st.booleans()) else letter.lower())
+        for k in range(arity[letter]):
+            if letter == "A" and k in (3, 4):
+                parts.append(draw(st.sampled_from(["0", "1"])))
+            else:
+                parts.append(draw(SVG_WORDS) if draw(st.integers(0, 30)) == 0 else _svg_number(draw(SVG_NUMBERS)))
+    return " ".join(parts)
+
+
+@st.composite
+def transforms(draw) -> str:
+    kind = draw(st.sampled_from(["translate", "scale", "rotate", "skewX", "skewY", "matrix", "bogus"]))
+    count = {"translate": 2, "scale": 2, "rotate": 1, "skewX": 1, "skewY": 1, "matrix": 6, "bogus": 1}[kind]
+    return f"{kind}({', '.join(_svg_number(draw(SVG_NUMBERS)) for _ in range(count))})"
+
+
+@st.composite
+def svg_documents(draw) -> str:
+    unit = draw(st.sampled_from(["", "px", "mm", "cm", "in", "pt", "%", "em", "furlong"]))
+    size = _svg_number(draw(SVG_NUMBERS))
+    head = f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}{unit}" height="{size}{unit}"'
+    if draw(st.booleans()):
+        head += " viewBox=\"" + " ".join(_svg_number(draw(SVG_NUMBERS)) for _ in range(4)) + "\""
+    body = ""
+    for _ in range(draw(st.integers(1, 4))):
+        element = draw(st.sampled_from(["path", "rect", "circle", "line", "polyline"]))
+        if element == "path":
+            shape = f'<path d="{draw(path_data())}"'
+        elif element == "rect":
+            shape = '<rect x="{}" y="{}" width="{}" height="{}" rx="{}"'.format(
+                *(_svg_number(draw(SVG_NUMBERS)) for _ in range(5)))
+        elif element == "circle":
+            shape = '<circle cx="{}" cy="{}" r="{}"'.format(*(_svg_number(draw(SVG_NUMBERS)) for _ in range(3)))
+        elif element == "line":
+            shape = '<line x1="{}" y1="{}" x2="{}" y2="{}"'.format(*(_svg_number(draw(SVG_NUMBERS)) for _ in range(4)))
+        else:
+            shape = '<polyline points="{}"'.format(" ".join(_svg_number(draw(SVG_NUMBERS)) for _ in range(6)))
+        if draw(st.booleans()):
+            shape += f' transform="{draw(transforms())}"'
+        shape += "/>"
+        for _ in range(draw(st.integers(0, 3))):  # nested in groups, each with its own transform
+            shape = f'<g transform="{draw(transforms())}">{shape}</g>'
+        body += shape
+    return head + ">" + body + "</svg>"
+
+
+def _waypoints(args: list[str]) -> tuple[int, str]:
+    import contextlib
+    import io
+
+    from sawyer_trace import cli
+
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        code = cli.main(args)
+    return code, err.getvalue()
+
+
+@settings(max_examples=40, **FUZZ)
+@given(document=svg_documents(), fit=st.booleans())
+@example(document='<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0 L 1e308 10 L 20 20"/></svg>', fit=False)
+@example(document='<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0 L 1e308 10 L 20 20"/></svg>', fit=True)
+@example(document='<svg xmlns="http://www.w3.org/2000/svg"><g transform="scale(1e300)"><path d="M 0 0 L 1 1"/>'
+                  '</g></svg>', fit=False)
+def test_waypoints_of_any_svg_exit_0_or_2_with_one_line(tmp_path_factory, document, fit):
+    folder = tmp_path_factory.mktemp("svg-fuzz")
+    svg = folder / "d.svg"
+    svg.write_text(document, encoding="utf-8")
+    args = ["waypoints", "circle", "--set", "source.kind=svg", "--set", f"source.svg={svg}",
+            "--set", "source.order=nearest", "-o", str(folder / "w.csv")]
+    if fit:
+        args += ["--set", "mapping.fit=[0.1, 0.1]"]
+    code, err = _waypoints(args)
+    assert code in (0, 2), err
+    assert "Traceback" not in err
+    if code == 2:
+        assert len(err.strip().splitlines()) == 1, err
+        assert not (folder / "w.csv").exists()
+
+
+GRID_KEYS = st.one_of(st.sampled_from(KEYS), st.sampled_from(["nosuch.key", "control.nosuch", "control", "a.b.c"]))
+GRID_VALUES = st.one_of(st.sampled_from(["abc", "1", "2", "0", "-1", "1e308", "inf", "nan", "true", "[1,2]",
+                                         "[0.6,0,0.2]", '"x"', "", "none"]),
+                        st.floats(allow_nan=True, allow_infinity=True).map(repr))
+
+
+@settings(max_examples=80, **FUZZ)
+@given(grid=st.dictionaries(GRID_KEYS, st.lists(GRID_VALUES, min_size=1, max_size=3), min_size=1, max_size=2))
+def test_any_sweep_grid_is_refused_in_one_line_before_running_or_every_variant_loads(tmp_path_factory, grid):
+    from sawyer_trace.sweep import parse_grid, points
+    from sawyer_trace.sweep.variants import make_variants
+
+    texts = [f"{key}={','.join(values)}" for key, values in grid.items()]
+    try:
+        variants = make_variants(BASE, points(parse_grid(texts)))
+    except UserError as error:
+        assert "\n" not in str(error)
+        # the command refuses it the same way: exit 2, one line, nothing written, nothing run
+        out = tmp_path_factory.mktemp("sweep-fuzz") / "s"
+        args = ["sweep", BASE, "--quiet", "--jobs", "1", "--out", str(out)]
+        for text in texts:
+            args += ["--grid", text]
+        code, err = _waypoints(args)
+        assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+        assert not out.exists()
+        return
+    assert all(v.loaded is not None for v in variants)

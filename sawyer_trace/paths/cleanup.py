@@ -128,7 +128,8 @@ def merge_strokes(traces: Sequence[np.ndarray], closed: Sequence[bool], referenc
         if done[k]:
             continue
         chain, cycle = chain_from(k)
-        pieces_t, pieces_r = [], []
+        pieces_t: list[np.ndarray] = []
+        pieces_r: list[np.ndarray] = []
         for stroke, backwards in chain:
             done[stroke] = True
             t = np.asarray(traces[open_index[stroke]], dtype=float)

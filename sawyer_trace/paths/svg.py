@@ -52,6 +52,12 @@ import numpy as np
 from sawyer_trace.errors import UserError, read_input
 from sawyer_trace.scenario import MappingConfig
 
+#: SVG coordinates beyond this many user units are absurd (1e9 CSS px is 265 km): refused before any sampling.
+MAX_COORDINATE = 1e9
+#: A drawing placed farther than this from mapping.origin (m) is refused before it is sampled.
+MAX_EXTENT_M = 100.0
+#: The most trace points a drawing may ask for (as the path's own limit, paths.build.MAX_WAYPOINTS).
+MAX_POINTS = 1_000_000
 _DENSE_FRACTION = 1.0 / 20.0  # dense chords deviate less than this fraction of the tolerance
 _MAX_DENSE = 1 << 17
 _MAX_ROUNDS = 60
@@ -256,6 +262,47 @@ def placement(subpaths: list[list], mapping: MappingConfig, file: str | Path | N
     return float(min(ratios)), (lo + hi) / 2
 
 
+def _control_length(segment) -> float:
+    """An upper bound of a segment's length: its control polygon (lines, Béziers), its bounding box's
+    perimeter (an elliptical arc, part of a convex curve inside it)."""
+    import svgelements as se
+
+    if isinstance(segment, se.Arc):
+        box = segment.bbox()
+        return 2.0 * ((box[2] - box[0]) + (box[3] - box[1])) if box is not None else 0.0
+    points = [segment.start] + [getattr(segment, name) for name in ("control", "control1", "control2")
+                                if getattr(segment, name, None) is not None] + [segment.end]
+    xy = np.array([[p.x, p.y] for p in points], dtype=float)
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+
+
+def check_extent(subpaths: list[list], mapping: MappingConfig, spacing: float, file: str | Path | None = None) -> None:
+    """Refuse non-finite or absurd coordinates (beyond :data:`MAX_COORDINATE` user units) before any work:
+    a one-line UserError naming the file."""
+    lo, hi = _bounding_box(subpaths)
+    worst = float(np.max(np.abs(np.concatenate([lo, hi]))))
+    if not np.isfinite(worst) or worst > MAX_COORDINATE:
+        shown = "a non-finite coordinate" if not np.isfinite(worst) else f"a coordinate of {worst:.3g} user units"
+        raise UserError(f"the drawing has {shown} (more than {MAX_COORDINATE:.0e} is refused): check the file's "
+                        f"path data and transforms", file=file, field="source.svg")
+
+
+def check_size(subpaths: list[list], scale: float, offset: np.ndarray, spacing: float,
+               file: str | Path | None = None) -> None:
+    """Refuse a drawing placed more than :data:`MAX_EXTENT_M` from the origin, or one that asks for more than
+    :data:`MAX_POINTS` trace points, before it is sampled (one line each)."""
+    lo, hi = _bounding_box(subpaths)
+    reach = scale * float(np.max(np.abs(np.concatenate([lo - offset, hi - offset]))))
+    if not reach <= MAX_EXTENT_M:
+        raise UserError(f"the drawing reaches {reach:.3g} m from mapping.origin at this scale (more than "
+                        f"{MAX_EXTENT_M:g} m; the Sawyer reaches about 1.3 m): check mapping.scale or the file's "
+                        f"coordinates", file=file, field="mapping.scale")
+    length = scale * sum(_control_length(segment) for segments in subpaths for segment in segments)
+    if not length / spacing <= MAX_POINTS:
+        raise UserError(f"the drawing's {length:.3g} m of strokes give about {length / spacing:.3g} points at "
+                        f"source.spacing = {spacing:g} m, more than {MAX_POINTS:,}", file=file, field="source.spacing")
+
+
 def strokes_2d(subpaths: list[list], spacing: float, tolerance: float) -> list[_Stroke2D]:
     """Sample every subpath (drawing units); zero-length ones are dropped."""
     out = []
@@ -275,7 +322,9 @@ def svg_strokes(path: str | Path, spacing: float, tolerance: float, mapping: Map
     if not subpaths:
         raise UserError("no drawable path (path, line, polyline, polygon, rect, circle, ellipse) in the SVG; "
                         "text elements must be converted to paths", file=path, field="source.svg")
+    check_extent(subpaths, mapping, spacing, path)
     scale, offset = placement(subpaths, mapping, path)
+    check_size(subpaths, scale, offset, spacing, path)
     sampled = strokes_2d(subpaths, spacing / scale, tolerance / scale)
     if not sampled:
         raise UserError("every path in the SVG has zero length: nothing to draw", file=path, field="source.svg")

@@ -30,7 +30,7 @@ import numpy as np
 
 from sawyer_trace.errors import UserError
 from sawyer_trace.paths.resample import resample
-from sawyer_trace.paths.svg import Strokes, drawing_to_world
+from sawyer_trace.paths.svg import MAX_EXTENT_M, MAX_POINTS, Strokes, drawing_to_world
 from sawyer_trace.scenario import FontConfig, MappingConfig
 
 
@@ -93,6 +93,15 @@ def text_strokes(text: str | None, font_config: FontConfig, spacing: float, mapp
     """The strokes of ``text`` in world metres (module docstring); ``spacing`` in m."""
     glyph_strokes, cap = layout(text, font_config)
     scale = font_config.size / cap
+    # before any point is made: the text must lie within reach of sense and ask for a sane number of points
+    reach = scale * max(float(np.abs(points).max()) for points in glyph_strokes)
+    if not reach <= MAX_EXTENT_M:
+        raise UserError(f"the text reaches {reach:.3g} m from mapping.origin at this size (more than "
+                        f"{MAX_EXTENT_M:g} m; the Sawyer reaches about 1.3 m)", field="source.font.size")
+    length = scale * sum(float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p in glyph_strokes)
+    if not length / spacing <= MAX_POINTS:
+        raise UserError(f"the text's {length:.3g} m of strokes give about {length / spacing:.3g} points at "
+                        f"source.spacing = {spacing:g} m, more than {MAX_POINTS:,}", field="source.spacing")
     traces, closed, references = [], [], []
     for points in glyph_strokes:
         steps = np.linalg.norm(np.diff(points, axis=0), axis=1)

@@ -254,7 +254,7 @@ def _two_opt(tour: _Tour, near: np.ndarray, i: np.ndarray) -> np.ndarray:
     claims = _Claims()
     keys = np.arange(k, dtype=float)
     flip = np.zeros(k, dtype=bool)
-    ends = []
+    ends: list[int] = []
     for r in rows.tolist():
         ii, jj = int(i[r]), int(jc[r, col[r]])
         if claims.free(ii - 1, jj + 1):
@@ -305,7 +305,7 @@ def _or_opt(tour: _Tour, near: np.ndarray, length: int, i: np.ndarray) -> np.nda
     keys = np.arange(k, dtype=float)
     flip = np.zeros(k, dtype=bool)
     step = 1.0 / (length + 1)
-    ends = []
+    ends: list[int] = []
     for r in rows.tolist():
         ii, g = int(i[r]), int(gaps[r, col[r]])
         run = (ii - 1, ii + length)
