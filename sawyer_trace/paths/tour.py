@@ -8,17 +8,23 @@ hands joint configurations divided by the joint velocity limits, so that ``T`` i
 stroke at one end and leaves at the other (a closed stroke's two nodes are one point and it is never reversed);
 its cost is the sum of ``T`` over the moves between strokes.
 
-1. **Greedy**: from the start, the untraced stroke end nearest in ``T`` is next (ties: the lower node); the
-   candidates come from a k-d tree (:class:`scipy.spatial.cKDTree`, Chebyshev metric) of the ends not yet
-   traced, asked for its 16 nearest and more when all are traced, and rebuilt over the ends left once half of
-   those it holds are traced: ``O(K log K)`` instead of the ``O(K²)`` of a full matrix.
-2. **Local search** in passes, each move the first improving one found:
-   *2-opt* reverses the run of strokes at positions ``i .. j`` (each stroke's direction too), which replaces the
-   moves into ``i`` and out of ``j``; *Or-opt* moves a run of 1 to 3 strokes to another gap, forwards or
-   reversed. The candidates ``j`` and gaps come from each end's :data:`NEIGHBOURS` nearest ends (one k-d tree
-   query of all ends), not from all pairs, and each position's candidates are priced in one NumPy expression.
-   A pass that improves nothing ends the search; so do ``max_passes`` passes, or ``budget_s`` seconds of
-   search (the order found so far is returned).
+1. **Greedy**: from the start, the untraced stroke end nearest in ``T`` is next: the first untraced one among
+   the current end's :data:`NEIGHBOURS` nearest ends, else the answer of a k-d tree
+   (:class:`scipy.spatial.cKDTree`, Chebyshev metric; :class:`NearestFree`) of the ends not yet traced:
+   ``O(K log K)`` instead of the ``O(K²)`` of a full matrix.
+2. **Local search** in passes. *2-opt* reverses the run of strokes at positions ``i .. j`` (each stroke's
+   direction too), which replaces the moves into ``i`` and out of ``j``; *Or-opt* moves a run of 1 to 3
+   strokes (of one above :data:`LONG_RUNS_UP_TO` strokes) to another gap, forwards or reversed. The candidates ``j`` and gaps come from each end's
+   :data:`NEIGHBOURS` nearest ends (one k-d tree query of all ends), not from all pairs, and every position's
+   candidates are priced at once (NumPy). The improving 2-opt moves are then made one after the other, the
+   largest gain first, each while the two moves it replaces are still in the tour and reconnecting them
+   still makes the two it was priced for; the improving Or-opt moves that touch no common position are made
+   together (:class:`_Claims`). After the first pass over every stroke, only the strokes next to a move in
+   the tour or near it in space (in the neighbour lists of its ends), and those whose improving move was
+   not made, are looked at again; when none are left, another pass over every stroke, at most
+   :data:`MAX_FULL_PASSES` in all. The search ends there, once :data:`MAX_WORK` strokes per stroke have been
+   looked at in all, after ``max_passes`` passes, or after ``budget_s`` seconds (the order found so far is
+   returned).
 
 Everything but the time budget is deterministic: the same ends give the same order on any machine. A budget that
 is hit makes the order depend on the machine's speed (:attr:`TourResult.budget_hit` says so).
@@ -41,6 +47,12 @@ MAX_PASSES = 200
 #: Passes over every stroke at most (the first included); between them, passes over the strokes whose moves
 #: changed, until there are none.
 MAX_FULL_PASSES = 2
+#: The run lengths Or-opt moves, up to :data:`LONG_RUNS_UP_TO` strokes; above, runs of one stroke only (half the
+#: search time, 0.7 % more travel on 10,000 random strokes).
+OR_OPT_LENGTHS = (1, 2, 3)
+LONG_RUNS_UP_TO = 2000
+#: Strokes looked at in all passes together, at most, per stroke (a pass over every stroke is 1).
+MAX_WORK = 30.0
 _EPS = 1e-9  # gains below this (s) are rounding: no move, so no cycling between equal tours
 _FIRST_ASK = 16
 
@@ -175,9 +187,13 @@ class _Tour:
         self.at = np.empty(self.k, dtype=np.int64)
         self.at[o] = np.arange(self.k)
 
-    def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """``T`` between node arrays ``a`` and ``b`` of one shape."""
-        out = np.abs(self.points[a] - self.points[b]).max(axis=-1)
+    def cost(self, a: np.ndarray, b: np.ndarray, pa: np.ndarray | None = None,
+             pb: np.ndarray | None = None) -> np.ndarray:
+        """``T`` between node arrays ``a`` and ``b`` (broadcast together); ``pa``, ``pb`` their points where
+        the caller has them already."""
+        pa = self.points[a] if pa is None else pa
+        pb = self.points[b] if pb is None else pb
+        out = np.abs(pa - pb).max(axis=-1)
         none = (a == -2) | (b == -2)
         if self.free_start:
             none |= (a == -1) | (b == -1)
@@ -190,6 +206,37 @@ class _Tour:
     def after(self, p: np.ndarray) -> np.ndarray:
         """The node the move out of position ``p`` goes to (-2: none, the tour ends; -1 before the first)."""
         return np.where(p < self.k - 1, self.first[np.clip(p + 1, 0, self.k - 1)], -2)
+
+    def boundary(self, a: int, b: int) -> int:
+        """The position boundary ``β`` (between positions ``β - 1`` and ``β``) where the move between nodes ``a``
+        and ``b`` is (in either direction), or -1 when they are not next to each other."""
+        k = self.k
+        for u, v in ((a, b), (b, a)):
+            if u == -1:
+                if k and self.first[0] == v:
+                    return 0
+                continue
+            if u == -2 or v == -1:
+                continue
+            p = int(self.at[u // 2])
+            if self.last[p] == u and ((p + 1 < k and self.first[p + 1] == v) or (p + 1 == k and v == -2)):
+                return p + 1
+        return -1
+
+    def node_left(self, beta: int) -> int:
+        return int(self.last[beta - 1]) if beta > 0 else -1
+
+    def node_right(self, beta: int) -> int:
+        return int(self.first[beta]) if beta < self.k else -2
+
+    def reverse_run(self, lo: int, hi: int) -> None:
+        """Reverse the strokes at positions ``lo .. hi`` (their order and directions)."""
+        self.order[lo:hi + 1] = self.order[lo:hi + 1][::-1].copy()
+        self.reverse[lo:hi + 1] = ~self.reverse[lo:hi + 1][::-1] & ~self.closed[self.order[lo:hi + 1]]
+        o, r = self.order[lo:hi + 1], self.reverse[lo:hi + 1].astype(np.int64)
+        self.first[lo:hi + 1] = 2 * o + r
+        self.last[lo:hi + 1] = 2 * o + 1 - r
+        self.at[o] = np.arange(lo, hi + 1)
 
     def apply(self, keys: np.ndarray, flip: np.ndarray) -> None:
         """Reorder by ``keys`` (positions, moved runs given keys between those of their new neighbours) and
@@ -243,30 +290,33 @@ def _two_opt(tour: _Tour, near: np.ndarray, i: np.ndarray) -> np.ndarray:
     valid = np.concatenate([ok_a, ok_b, np.ones((len(i), 1), dtype=bool)], axis=1) & (j >= i[:, None])
     jc = np.clip(j, 0, k - 1)
     nxt = tour.after(jc)
-    old = tour.cost(a, b)[:, None] + tour.cost(tour.last[jc], nxt)
-    new = tour.cost(np.broadcast_to(a[:, None], jc.shape), tour.last[jc]) + \
-        tour.cost(np.broadcast_to(b[:, None], jc.shape), nxt)
+    exits = tour.last[jc]
+    p_exit, p_next = tour.points[exits], tour.points[nxt]
+    old = tour.cost(a, b)[:, None] + tour.cost(exits, nxt, p_exit, p_next)
+    new = tour.cost(a[:, None], exits, pb=p_exit) + tour.cost(b[:, None], nxt, pb=p_next)
     col, gain = _best_per_row(old - new, valid)
     rows = np.flatnonzero(gain > _EPS)
     if not len(rows):
         return np.zeros(0, dtype=np.int64)
     rows = rows[np.argsort(-gain[rows], kind="stable")]
-    claims = _Claims()
-    keys = np.arange(k, dtype=float)
-    flip = np.zeros(k, dtype=bool)
-    ends: list[int] = []
-    for r in rows.tolist():
-        ii, jj = int(i[r]), int(jc[r, col[r]])
-        if claims.free(ii - 1, jj + 1):
-            claims.take(ii - 1, jj + 1)
-            keys[ii:jj + 1] = keys[ii:jj + 1][::-1].copy()
-            flip[ii:jj + 1] = True
-            ends.extend((ii - 1, ii, jj, jj + 1))
-        else:  # improving, but not independent of a larger move: looked at again
-            ends.append(ii)
-    touched = tour.order[np.clip(ends, 0, k - 1)]
-    tour.apply(keys, flip)
-    return touched
+    # each move replaces the moves a-b and x-y by a-x and b-y; made one after the other, largest gain first,
+    # each while both moves it replaces are still in the tour and reconnecting them still makes a-x and b-y
+    moves = [(int(a[r]), int(b[r]), int(exits[r, col[r]]), int(nxt[r, col[r]])) for r in rows.tolist()]
+    touched: list[int] = []
+    for ma, mb, mx, my in moves:
+        one, two = tour.boundary(ma, mb), tour.boundary(mx, my)
+        if one < 0 or two < 0 or one == two:
+            touched.append(mb // 2)  # stale: looked at again
+            continue
+        lo, hi = min(one, two), max(one, two)
+        made = {frozenset((tour.node_left(lo), tour.node_left(hi))),
+                frozenset((tour.node_right(lo), tour.node_right(hi)))}
+        if made != {frozenset((ma, mx)), frozenset((mb, my))}:
+            touched.append(mb // 2)
+            continue
+        tour.reverse_run(lo, hi - 1)
+        touched.extend(n // 2 for n in (ma, mb, mx, my) if n >= 0)
+    return np.asarray(touched, dtype=np.int64)
 
 
 def _or_opt(tour: _Tour, near: np.ndarray, length: int, i: np.ndarray) -> np.ndarray:
@@ -287,11 +337,12 @@ def _or_opt(tour: _Tour, near: np.ndarray, length: int, i: np.ndarray) -> np.nda
     valid = ((gaps < i[:, None] - 1) | (gaps > last_p[:, None])) & (gaps >= -1) & (gaps < k)
     left = tour.before(gaps + 1)
     right = tour.after(gaps)
-    base = tour.cost(left, right)
-    fl = np.broadcast_to(first[:, None], gaps.shape)
-    ll = np.broadcast_to(last[:, None], gaps.shape)
-    forward = removal[:, None] - (tour.cost(left, fl) + tour.cost(ll, right) - base)
-    backward = removal[:, None] - (tour.cost(left, ll) + tour.cost(fl, right) - base)
+    p_left, p_right = tour.points[left], tour.points[right]
+    fl, ll = first[:, None], last[:, None]
+    p_fl, p_ll = tour.points[fl], tour.points[ll]
+    base = tour.cost(left, right, p_left, p_right)
+    forward = removal[:, None] - (tour.cost(left, fl, p_left, p_fl) + tour.cost(ll, right, p_ll, p_right) - base)
+    backward = removal[:, None] - (tour.cost(left, ll, p_left, p_ll) + tour.cost(fl, right, p_fl, p_right) - base)
     col_f, gain_f = _best_per_row(forward, valid)
     col_b, gain_b = _best_per_row(backward, valid)
     backwards = gain_b > gain_f
@@ -348,7 +399,8 @@ def neighbour_lists(nodes: np.ndarray, count: int = NEIGHBOURS) -> np.ndarray:
 
 
 def neighbour_search(nodes: np.ndarray, closed: np.ndarray, start: np.ndarray | None, *,
-                     max_passes: int = MAX_PASSES, max_full: int = MAX_FULL_PASSES, budget_s: float | None = None,
+                     max_passes: int = MAX_PASSES, max_full: int = MAX_FULL_PASSES, max_work: float = MAX_WORK,
+                     budget_s: float | None = None,
                      progress: Callable[[int], None] | None = None,
                      candidates: tuple[tuple[np.ndarray, np.ndarray], ...] = ()) -> TourResult:
     """The tour of the module docstring. ``nodes`` (K, 2, d) the two ends of each stroke (a closed stroke's
@@ -371,6 +423,7 @@ def neighbour_search(nodes: np.ndarray, closed: np.ndarray, start: np.ndarray | 
     active = np.ones(k, dtype=bool)  # strokes whose moves are looked at (don't-look bits: the others are not)
     full = True  # this pass looks at every stroke
     fulls = 0
+    work = 0  # strokes looked at, over all passes
     while passes < max_passes and k > 1:
         if budget_s is not None and time.perf_counter() - started > budget_s:
             hit = True
@@ -382,14 +435,19 @@ def neighbour_search(nodes: np.ndarray, closed: np.ndarray, start: np.ndarray | 
         else:
             full = bool(active.all())
         fulls += full
+        if work + int(active.sum()) > max_work * k:
+            break
+        work += int(active.sum())
         touched = [_two_opt(tour, near, np.sort(tour.at[active]))]
-        for length in (1, 2, 3):
+        for length in OR_OPT_LENGTHS if k <= LONG_RUNS_UP_TO else OR_OPT_LENGTHS[:1]:
             touched.append(_or_opt(tour, near, length, np.sort(tour.at[active])))
         moved = np.unique(np.concatenate(touched))
-        # the strokes whose moves changed, and their neighbours in the tour, are looked at again
+        # the strokes whose moves changed, their neighbours in the tour and those whose ends lie near theirs
+        # are looked at again
         around = tour.at[moved]
         active[:] = False
         active[tour.order[np.clip(np.concatenate([around - 1, around, around + 1]), 0, k - 1)]] = True
+        active[near[np.concatenate([2 * moved, 2 * moved + 1])].ravel() // 2] = True
         passes += 1
         if progress is not None:
             progress(min(k * (1 + passes), k * (1 + max_passes)))
