@@ -84,20 +84,23 @@ def nearest_order(strokes: Sequence[np.ndarray], closed: Sequence[bool], start: 
     owner_all = np.concatenate(owner)
     vertex_all = np.concatenate(vertex)
     sizes = np.bincount(owner_all, minlength=count)
-    search = NearestFree(points_all, owner_all, 2.0)
+    search = NearestFree(points_all, owner_all, 2.0, neighbours=8)
     position = np.asarray(start, dtype=float)
+    here = -1  # the candidate point the tour is at (-1: the start)
     order, reverse = [], []
     rotation = np.zeros(count, dtype=np.int64)
     for _ in range(count):
-        best_point = search.nearest(position)
+        best_point = search.nearest(position, here)
         best, v = int(owner_all[best_point]), int(vertex_all[best_point])
         if closed[best]:
             rotation[best] = v
             reverse.append(False)
             position = np.asarray(strokes[best][v], dtype=float)
+            here = best_point
         else:
             reverse.append(v == 1)
             position = np.asarray(strokes[best][0 if v == 1 else -1], dtype=float)
+            here = best_point - v + (0 if v == 1 else 1)  # the stroke's other end
         order.append(best)
         search.retire(best, int(sizes[best]))
     return StrokeOrder(order=np.array(order, dtype=np.int64), reverse=np.array(reverse, dtype=bool),

@@ -86,14 +86,22 @@ class NearestFree:
     """The nearest point whose owner is not yet retired, many times over: a k-d tree of ``points`` (N, d) asked
     for its 16 nearest and more when all of those are retired, rebuilt over the points left once half of those
     it holds are retired. The distances of the candidates are recomputed plainly (``p = inf``: max |Δ|; ``p =
-    2``: Euclidean), and ties go to the lower index, so the answer is that of a scan over every point."""
+    2``: Euclidean), and ties go to the lower index, so the answer is that of a scan over every point.
 
-    def __init__(self, points: np.ndarray, owner: np.ndarray, p: float):
+    With ``neighbours``, each point's that many nearest points are listed once (one query of all points);
+    :meth:`nearest` asked from a point of the set looks at its list first: the nearest live point of the list
+    is the nearest live point (up to an exact tie with a point just beyond the list)."""
+
+    def __init__(self, points: np.ndarray, owner: np.ndarray, p: float, neighbours: int = 0):
         self.points = np.asarray(points, dtype=float)
         self.owner = np.asarray(owner, dtype=np.int64)
         self.p = p
         self.alive = np.ones(int(self.owner.max(initial=-1)) + 1, dtype=bool)
         self._build(np.arange(len(self.points)))
+        self.near = None
+        if neighbours and len(self.points) > 1:
+            count = min(neighbours + 1, len(self.points))
+            self.near = np.atleast_2d(self.tree.query(self.points, k=count, p=p)[1])
 
     def _build(self, pool: np.ndarray) -> None:
         self.pool = pool
@@ -104,8 +112,14 @@ class NearestFree:
         d = self.points[index] - x
         return np.abs(d).max(axis=1) if self.p == np.inf else np.linalg.norm(d, axis=1)
 
-    def nearest(self, x: np.ndarray) -> int:
-        """The index of the nearest live point to ``x``."""
+    def nearest(self, x: np.ndarray, at: int = -1) -> int:
+        """The index of the nearest live point to ``x`` (point ``at`` of the set, where it is one)."""
+        if at >= 0 and self.near is not None:
+            listed = self.near[at]
+            listed = listed[self.alive[self.owner[listed]]]
+            if len(listed):
+                dist = self._distance(listed, x)
+                return int(listed[dist <= dist.min()].min())
         ask = _FIRST_ASK
         while True:
             count = min(ask, len(self.pool))
