@@ -29,7 +29,8 @@ WALL = ("wall_s", "real_time_factor")
 
 
 def _without_wall_clock(summary: dict) -> dict:
-    return {k: (_without_wall_clock(v) if isinstance(v, dict) else v) for k, v in summary.items() if k not in WALL}
+    return {k: (_without_wall_clock(v) if isinstance(v, dict) else v) for k, v in summary.items()
+            if not k.endswith(WALL)}
 
 
 @pytest.fixture(scope="module")

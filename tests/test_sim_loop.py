@@ -238,6 +238,7 @@ def test_determinism_bit_identical_histories(circle, tmp_path):
     a, b = dict(circle[0].summary), dict(again.summary)
     for summary in (a, b):
         summary["sim"] = {k: v for k, v in summary["sim"].items() if k not in ("wall_s", "real_time_factor")}
+        summary.pop("stages_wall_s", None)  # the stages' wall-clock seconds
     assert a == b
 
 

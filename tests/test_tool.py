@@ -152,6 +152,7 @@ def test_two_runs_give_the_same_numbers_and_the_same_ink_png(small_circle, tmp_p
         summary = json.loads(json.dumps(summary))
         summary["sim"].pop("wall_s")
         summary["sim"].pop("real_time_factor")
+        summary.pop("stages_wall_s")  # wall-clock seconds of the stages
         return summary
 
     assert numbers(first.summary) == numbers(again.summary)
