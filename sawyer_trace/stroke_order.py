@@ -28,8 +28,11 @@ Search (:func:`search`), deterministic and bounded:
    all ``j`` or insertion points at once (NumPy).
 
 Closed strokes are never reversed (their direction is ``source.direction``'s): their
-start and end are one point. The search works on configurations only, so it costs
-O(passes K²) for K strokes, independent of the IK.
+start and end are one point. This search (:func:`search`, the full K x K matrix, O(passes K²)) is the one
+of before issue 23; :func:`joint_time_order` now orders with
+:func:`sawyer_trace.paths.tour.neighbour_search` (k-d tree candidates, neighbour lists, for 10⁴-10⁵
+strokes) and runs :func:`search` as well up to :data:`EXHAUSTIVE_MAX` strokes, keeping the better order.
+The IK of the ends is solved in batches (:func:`solve_from_seed`).
 
 With the pen the stroke ends are solved for the point the plan moves, the pen's rest tip
 (:func:`order_by_joint_time` takes the robot the plan uses).
