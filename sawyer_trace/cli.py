@@ -277,7 +277,8 @@ def _add_sweep(sub) -> argparse.ArgumentParser:
                     "that diverges or fails is a row with ok = false and the reason; the sweep goes on. "
                     "Every variant's scenario is validated before any runs: an unknown key or an invalid value is "
                     "bad input. Exit status 0 when the sweep ran and at least one variant finished, 1 when every "
-                    "variant failed, 2 on bad input (nothing is written), 130 interrupted (the finished rows are written; --resume finishes).")
+                    "variant failed, 2 on bad input (nothing is written), 130 interrupted (the finished rows are "
+                    "written; --resume finishes).")
     _add_scenario_args(p)
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="sweep a scenario key over these values, every combination with the other --grid keys "

@@ -48,8 +48,8 @@ from sawyer_trace.ik import PathIK
 from sawyer_trace.ik.batched import BatchedQP
 from sawyer_trace.ik.problem import pose_targets
 from sawyer_trace.model import Robot
-from sawyer_trace.paths.build import ShapeStrokes, order_start
 from sawyer_trace.paths import cleanup, tour
+from sawyer_trace.paths.build import ShapeStrokes, order_start
 from sawyer_trace.paths.order import StrokeOrder, nearest_order
 from sawyer_trace.plan import start_configuration
 from sawyer_trace.progress import Progress

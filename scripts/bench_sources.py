@@ -276,7 +276,8 @@ def bench_scale(sizes: list[int]) -> None:
         v_order, v_reverse = vpype_like(strokes, START, passes=10 if count <= 1000 else 2)
         t_vpype = time.perf_counter() - started
         v_time = tour.tour_cost(ends / vmax, q_start / vmax, v_order, v_reverse)
-        print(f"  pen-up travel, {count} strokes: joint_time order {pen_up_distance(strokes, ours.order, ours.reverse, START):.2f} m, "
+        mine = pen_up_distance(strokes, ours.order, ours.reverse, START)
+        print(f"  pen-up travel, {count} strokes: joint_time order {mine:.2f} m, "
               f"estimated {ours.travel_time:.1f} s ({t_ours:.1f} s to order); greedy NN + 2-opt in task space "
               f"{pen_up_distance(strokes, v_order, v_reverse, START):.2f} m, estimated {v_time:.1f} s "
               f"({t_vpype:.1f} s); input order {pen_up_distance(strokes, np.arange(count), closed, START):.2f} m")

@@ -110,15 +110,17 @@ def test_coins_keeps_matlabs_placement_and_the_default_reads_right():
     assert scenario.mapping.v_axis == (-1.0, 0.0, 0.0) and reads_right(scenario.mapping)
     mirrored = build_strokes(scenario)
     assert len(strokes.references) == len(mirrored.references)
+    far = scenario.mapping.origin[0]  # draw-coins puts pixel (0, 0) at the far corner: x = 0.4 + 245 s
+    assert far == pytest.approx(0.4 + 245 * 0.0015)
     for a, b in zip(strokes.references, mirrored.references):
-        # the same pixel (column c, row r): (0.4 + s r, y) under MATLAB's axes, (0.4 - s r, y) under the default:
-        # each boundary reflected in the line x = 0.4 (traced the other way round, so compared as point sets)
-        reflected = a * [-1, 1, 1] + [0.8, 0, 0]
+        # the same pixel (column c, row r): (0.4 + s r, y) under MATLAB's axes, (far - s r, y) under the default:
+        # each boundary reflected in the line x = (0.4 + far) / 2 (traced the other way round: point sets)
+        reflected = a * [-1, 1, 1] + [0.4 + far, 0, 0]
         assert np.allclose(np.sort(reflected, axis=0), np.sort(b, axis=0), atol=1e-12)
     rows = np.concatenate([(a[:, 0] - 0.4) / 0.0015 for a in strokes.references])
     assert rows.min() >= -0.5 and rows.max() <= 246  # rows run along +x from the origin (246 px high)
-    rows_default = np.concatenate([(0.4 - b[:, 0]) / 0.0015 for b in mirrored.references])
-    assert rows_default.min() >= -0.5 and rows_default.max() <= 246  # and along -x by default
+    rows_default = np.concatenate([(far - b[:, 0]) / 0.0015 for b in mirrored.references])
+    assert rows_default.min() >= -0.5 and rows_default.max() <= 246  # and along -x by default: the same footprint
     assert np.allclose(plane_normal(coins), [0, 0, 1]) and np.allclose(plane_normal(scenario.mapping), [0, 0, 1])
 
 

@@ -14,17 +14,17 @@ its cost is the sum of ``T`` over the moves between strokes.
    ``O(K log K)`` instead of the ``O(K²)`` of a full matrix.
 2. **Local search** in passes. *2-opt* reverses the run of strokes at positions ``i .. j`` (each stroke's
    direction too), which replaces the moves into ``i`` and out of ``j``; *Or-opt* moves a run of 1 to 3
-   strokes (of one above :data:`LONG_RUNS_UP_TO` strokes) to another gap, forwards or reversed. The candidates ``j`` and gaps come from each end's
-   :data:`NEIGHBOURS` nearest ends (one k-d tree query of all ends), not from all pairs, and every position's
-   candidates are priced at once (NumPy). The improving 2-opt moves are then made one after the other, the
-   largest gain first, each while the two moves it replaces are still in the tour and reconnecting them
-   still makes the two it was priced for; the improving Or-opt moves that touch no common position are made
-   together (:class:`_Claims`). After the first pass over every stroke, only the strokes next to a move in
-   the tour or near it in space (in the neighbour lists of its ends), and those whose improving move was
-   not made, are looked at again; when none are left, another pass over every stroke, at most
-   :data:`MAX_FULL_PASSES` in all. The search ends there, once :data:`MAX_WORK` strokes per stroke have been
-   looked at in all, after ``max_passes`` passes, or after ``budget_s`` seconds (the order found so far is
-   returned).
+   strokes (of one above :data:`LONG_RUNS_UP_TO` strokes) to another gap, forwards or reversed. The
+   candidates ``j`` and gaps come from each end's :data:`NEIGHBOURS` nearest ends (one k-d tree query of all
+   ends), not from all pairs, and every position's candidates are priced at once (NumPy). The improving
+   2-opt moves are then made one after the other, the largest gain first, each while the two moves it
+   replaces are still in the tour and reconnecting them still makes the two it was priced for; the
+   improving Or-opt moves that touch no common position are made together (:class:`_Claims`). After the
+   first pass over every stroke, only the strokes next to a move in the tour or near it in space (in the
+   neighbour lists of its ends), and those whose improving move was not made, are looked at again; when
+   none are left, another pass over every stroke, at most :data:`MAX_FULL_PASSES` in all. The search ends
+   there, once :data:`MAX_WORK` strokes per stroke have been looked at in all, after ``max_passes``
+   passes, or after ``budget_s`` seconds (the order found so far is returned).
 
 Everything but the time budget is deterministic: the same ends give the same order on any machine. A budget that
 is hit makes the order depend on the machine's speed (:attr:`TourResult.budget_hit` says so).
