@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -147,8 +148,9 @@ def test_a_sweep_whose_every_variant_failed_exits_1(tmp_path, capsys):
 
 
 def test_interrupt_keeps_finished_rows_and_resume_completes(tmp_path):
-    out, tmp = tmp_path / "sweep", tmp_path / "tmp"
-    tmp.mkdir()
+    out = tmp_path / "sweep"
+    # a short TMPDIR of its own: the forkserver's socket lives in it, and AF_UNIX paths end at 107 bytes
+    tmp = Path(tempfile.mkdtemp(prefix="st-sweep-", dir="/tmp"))
     speeds = "0.03,0.031,0.032,0.033"
     args = ["sweep", "circle", "--grid", f"trajectory.trace_speed={speeds}", "--jobs", "2", "--batch", "off",
             "--quiet", "--out", str(out)]
@@ -174,6 +176,7 @@ def test_interrupt_keeps_finished_rows_and_resume_completes(tmp_path):
     assert all(r["ok"] == "true" for r in rows)
     assert not [p for p in out.rglob("*") if p.name.endswith(".part")]
     assert not list(tmp.iterdir())  # the workers' temporary run folders are gone
+    tmp.rmdir()
     stamps = {vid: (out / vid / "summary.json").stat().st_mtime_ns for vid in finished}
     _sweep(out, "--grid", f"trajectory.trace_speed={speeds}", "--jobs", "1", "--resume")
     rows = _rows(out / "results.csv")

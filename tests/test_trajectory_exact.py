@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from sawyer_trace.kinematics import site_poses
+from sawyer_trace.paths.mapping import plane_normal
 from sawyer_trace.pipeline import plan_scenario
 from sawyer_trace.plan import trace_steps, write_plan
 from sawyer_trace.reference import PolylineReference
@@ -94,7 +95,9 @@ def corner_motion(run, vertices: np.ndarray, rate: float = 20000.0):
 def rectangle_vertices(scenario) -> np.ndarray:
     shape = scenario.source.shape
     c = np.asarray(shape.centre)
-    e1, e2 = np.asarray(scenario.mapping.u_axis), np.asarray(scenario.mapping.v_axis)
+    # the rectangle's frame (paths.parametric): e1 = u_axis, e2 = n x e1, n the plane's normal on the tool's side
+    e1 = np.asarray(scenario.mapping.u_axis, dtype=float)
+    e2 = np.cross(plane_normal(scenario.mapping), e1) * (1.0 if scenario.source.direction == "ccw" else -1.0)
     hw, hh = shape.width / 2, shape.height / 2
     return np.array([c + x * e1 + y * e2 for x, y in ((hw, -hh), (hw, hh), (-hw, hh))])  # the start one aside
 
@@ -193,8 +196,11 @@ def test_sliding_min_against_brute_force():
 def test_jerk_bound_costs_time_and_keeps_the_limits(tmp_path):
     """With the bound the profile is smoother (the 99th percentile of its joint jerk between 1 ms samples far
     lower: the corner blends, 0.05 mm across, keep some steep steps), a little longer, and within the limits."""
-    free, _ = planned("text", "trajectory.jerk_limit=0")
-    bound, scenario = planned("text")
+    # Without the stroke clean-up: its joins add corners passed on 0.05 mm blends, whose steep steps are the
+    # path's bending, which the jerk bound does not smooth (it smooths the timing), and which fill the top percentile.
+    whole = ("source.merge_tolerance=0", "source.reloop=false")
+    free, _ = planned("text", "trajectory.jerk_limit=0", *whole)
+    bound, scenario = planned("text", *whole)
     assert scenario.trajectory.jerk_limit > 0
     a, b = free.plan.sample(1000.0), bound.plan.sample(1000.0)
     assert free.plan.trajectory.duration < bound.plan.trajectory.duration < 1.2 * free.plan.trajectory.duration
