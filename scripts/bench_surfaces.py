@@ -27,6 +27,35 @@ r = 0.0005
 F = 2.0
 
 
+def add_tip(s, w):
+    """The pen's tip as a ball of radius r on three slide joints: x, y held on a stiff spring-damper to the
+    commanded point, z pushed down by the commanded force."""
+    b = w.add_body(name="p", pos=[0, 0, 0])
+    for i, ax in enumerate("xyz"):
+        a = [0, 0, 0]
+        a[i] = 1
+        b.add_joint(name=ax, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=a)
+    b.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[r, 0, 0],
+        mass=0.02,
+        friction=[0.3, 0.005, 0.0001],
+        solref=[0.01, 0.7],
+        solimp=[0.9, 0.9, 0.001, 0.5, 2],
+        priority=1,
+        condim=3,
+    )
+    for ax in "xy":
+        s.add_actuator(
+            target=ax,
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            gainprm=[2000] + [0] * 9,
+            biasprm=[0, -2000, -60] + [0] * 7,
+            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+        )
+    s.add_actuator(target="z", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+
+
 def build(rep, shape):
     s = mujoco.MjSpec()
     s.option.timestep = 0.001
@@ -62,30 +91,7 @@ def build(rep, shape):
             g = w.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="m", pos=C.tolist())
             if rep == "margin":
                 g.margin = 0.001
-    b = w.add_body(name="p", pos=[0, 0, 0])
-    for i, ax in enumerate("xyz"):
-        a = [0, 0, 0]
-        a[i] = 1
-        b.add_joint(name=ax, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=a)
-    b.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_SPHERE,
-        size=[r, 0, 0],
-        mass=0.02,
-        friction=[0.3, 0.005, 0.0001],
-        solref=[0.01, 0.7],
-        solimp=[0.9, 0.9, 0.001, 0.5, 2],
-        priority=1,
-        condim=3,
-    )
-    for ax in "xy":
-        s.add_actuator(
-            target=ax,
-            trntype=mujoco.mjtTrn.mjTRN_JOINT,
-            gainprm=[2000] + [0] * 9,
-            biasprm=[0, -2000, -60] + [0] * 7,
-            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
-        )
-    s.add_actuator(target="z", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    add_tip(s, w)
     s.compile()
     return s, C
 
@@ -214,30 +220,7 @@ def run_mug(rep):
             mm.needsdf = True
             mm.octree_maxdepth = 8
             w.add_geom(type=mujoco.mjtGeom.mjGEOM_SDF, meshname="m", pos=(C - [0.05, 0, 0]).tolist())
-        b = w.add_body(name="p")
-        for i, ax in enumerate("xyz"):
-            a = [0, 0, 0]
-            a[i] = 1
-            b.add_joint(name=ax, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=a)
-        b.add_geom(
-            type=mujoco.mjtGeom.mjGEOM_SPHERE,
-            size=[r, 0, 0],
-            mass=0.02,
-            friction=[0.3, 0.005, 0.0001],
-            solref=[0.01, 0.7],
-            solimp=[0.9, 0.9, 0.001, 0.5, 2],
-            priority=1,
-            condim=3,
-        )
-        for ax in "xy":
-            s.add_actuator(
-                target=ax,
-                trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                gainprm=[2000] + [0] * 9,
-                biasprm=[0, -2000, -60] + [0] * 7,
-                biastype=mujoco.mjtBias.mjBIAS_AFFINE,
-            )
-        s.add_actuator(target="z", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        add_tip(s, w)
         return s.compile(), C
 
     if True:
