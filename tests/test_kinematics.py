@@ -89,6 +89,7 @@ def test_cached_chains_do_not_keep_models_alive():
     model = load_sawyer().spec.copy().compile()
     site_poses(model, np.zeros((1, model.nq)), "right_hand")
     assert model in kinematics._CHAINS
+    gc.collect()  # models other tests left in reference cycles go first, so that only this one can leave below
     count = len(kinematics._CHAINS)
     del model
     gc.collect()
