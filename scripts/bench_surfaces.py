@@ -56,6 +56,36 @@ def add_tip(s, w):
     s.add_actuator(target="z", trntype=mujoco.mjtTrn.mjTRN_JOINT)
 
 
+def slide(model, data, xy, distance):
+    """Step the rig with the tip commanded along ``xy`` (n, 2) and pressed with F. Past the first 0.5 s, per
+    step: the tip's distance from the true surface and ``distance(qpos)`` -> (distance, true normal), the
+    normal force, the contact count, the angle (deg) between the last contact's normal and the true one, and
+    the tip's lag behind the commanded point. Returns those as arrays/lists and the steps per second."""
+    err, fn, ncon, ang_err, lag = [], [], [], [], []
+    f = np.zeros(6)
+    wall = time.perf_counter()
+    for k in range(len(xy)):
+        data.ctrl[:] = [xy[k, 0], xy[k, 1], -F]
+        mujoco.mj_step(model, data)
+        c = data.qpos.copy()
+        d, nt = distance(c)
+        tot = 0.0
+        nn = None
+        for i in range(data.ncon):
+            mujoco.mj_contactForce(model, data, i, f)
+            tot += f[0]
+            nn = data.contact[i].frame[:3]
+        if k > 500:
+            err.append(d)
+            fn.append(tot)
+            ncon.append(data.ncon)
+            lag.append(np.hypot(*(c[:2] - xy[k])))
+            if nn is not None:
+                ang_err.append(np.degrees(np.arccos(min(1, abs(nn @ nt)))))
+    wall = time.perf_counter() - wall
+    return np.array(err), np.array(fn), np.array(ncon), ang_err, lag, len(xy) / wall
+
+
 def build(rep, shape):
     s = mujoco.MjSpec()
     s.option.timestep = 0.001
@@ -120,42 +150,17 @@ def run(rep, shape):
 
     data.qpos[:] = [xy[0, 0], xy[0, 1], zs(*xy[0]) + r]
     mujoco.mj_forward(model, data)
-    err = []
-    fn = []
-    ncon = []
-    ang_err = []
-    wall = time.perf_counter()
-    for k in range(n):
-        data.ctrl[:] = [xy[k, 0], xy[k, 1], -F]
-        mujoco.mj_step(model, data)
-        c = data.qpos.copy()
-        if shape == "sphere":
-            d = np.linalg.norm(c - C) - R - r
-            nt = (c - C) / np.linalg.norm(c - C)
-        else:
-            v = c - C
-            v[0] = 0
-            d = np.linalg.norm(v) - R - r
-            nt = v / np.linalg.norm(v)
-        f = np.zeros(6)
-        tot = 0
-        nn = None
-        for i in range(data.ncon):
-            mujoco.mj_contactForce(model, data, i, f)
-            tot += f[0]
-            nn = data.contact[i].frame[:3]
-        if k > 500:
-            err.append(d)
-            fn.append(tot)
-            ncon.append(data.ncon)
-            if nn is not None:
-                ang_err.append(np.degrees(np.arccos(min(1, abs(nn @ nt)))))
-    wall = time.perf_counter() - wall
-    err = np.array(err)
-    fn = np.array(fn)
+
+    def distance(c):
+        v = c - C
+        if shape != "sphere":
+            v[0] = 0  # the cylinder's axis is along x
+        return np.linalg.norm(v) - R - r, v / np.linalg.norm(v)
+
+    err, fn, ncon, ang_err, _, steps_per_s = slide(model, data, xy, distance)
     print(
         f"{shape:8s} {rep:7s} depth median {np.median(err) * 1e3:7.4f} mm; dev rms {np.std(err) * 1e3:.4f} max {np.abs(err - np.median(err)).max() * 1e3:.4f} mm; "  # noqa: E501
-        f"N mean {fn.mean():.3f} std {fn.std():.3f} min {fn.min():.3f} max {fn.max():.3f}; ncon max {max(ncon)} zero {sum(np.array(ncon) == 0)}; normal err max {max(ang_err):.2f} deg; {n / wall:.0f} steps/s"  # noqa: E501
+        f"N mean {fn.mean():.3f} std {fn.std():.3f} min {fn.min():.3f} max {fn.max():.3f}; ncon max {max(ncon)} zero {sum(np.array(ncon) == 0)}; normal err max {max(ang_err):.2f} deg; {steps_per_s:.0f} steps/s"  # noqa: E501
     )
 
 
@@ -223,45 +228,25 @@ def run_mug(rep):
         add_tip(s, w)
         return s.compile(), C
 
-    if True:
-        model, C = build(rep)
-        data = mujoco.MjData(model)
-        T = 4.0
-        n = int(T / 0.001)
-        t = np.arange(n) * 0.001
-        ang = 2 * np.pi * t / T
-        xy = np.c_[C[0] + 0.03 * np.sin(ang), C[1] + 0.025 * np.sin(2 * ang)]
-        data.qpos[:] = [xy[0, 0], xy[0, 1], C[2] + np.sqrt(Rm**2 - (xy[0, 1] - C[1]) ** 2) + r]
-        mujoco.mj_forward(model, data)
-        err = []
-        fn = []
-        nc = []
-        lat = []
-        w0 = time.perf_counter()
-        for k in range(n):
-            data.ctrl[:] = [xy[k, 0], xy[k, 1], -F]
-            mujoco.mj_step(model, data)
-            c = data.qpos.copy()
-            v = c - C
-            v[0] = 0
-            d = np.linalg.norm(v) - Rm - r
-            f = np.zeros(6)
-            tot = 0
-            for i in range(data.ncon):
-                mujoco.mj_contactForce(model, data, i, f)
-                tot += f[0]
-            if k > 500:
-                err.append(d)
-                fn.append(tot)
-                nc.append(data.ncon)
-                lat.append(np.hypot(*(c[:2] - xy[k])))
-        wall = time.perf_counter() - w0
-        err = np.array(err)
-        fn = np.array(fn)
-        nc = np.array(nc)
-        print(
-            f"mug {rep}: {len(parts) if rep == 'coacd' else 1} geoms; depth median {np.median(err) * 1e3:.4f} mm dev rms {np.std(err) * 1e3:.4f} max {np.abs(err - np.median(err)).max() * 1e3:.4f}; N mean {fn.mean():.3f} std {fn.std():.3f} min {fn.min():.3f} max {fn.max():.3f}; ncon max {nc.max()} zero-steps {int((nc == 0).sum())}; xy lag max {max(lat) * 1e3:.3f} mm; {n / wall:.0f} steps/s"  # noqa: E501
-        )
+    model, C = build(rep)
+    data = mujoco.MjData(model)
+    T = 4.0
+    n = int(T / 0.001)
+    t = np.arange(n) * 0.001
+    ang = 2 * np.pi * t / T
+    xy = np.c_[C[0] + 0.03 * np.sin(ang), C[1] + 0.025 * np.sin(2 * ang)]
+    data.qpos[:] = [xy[0, 0], xy[0, 1], C[2] + np.sqrt(Rm**2 - (xy[0, 1] - C[1]) ** 2) + r]
+    mujoco.mj_forward(model, data)
+
+    def distance(c):
+        v = c - C
+        v[0] = 0  # the mug's axis is along x
+        return np.linalg.norm(v) - Rm - r, v / np.linalg.norm(v)
+
+    err, fn, nc, _, lat, steps_per_s = slide(model, data, xy, distance)
+    print(
+        f"mug {rep}: {len(parts) if rep == 'coacd' else 1} geoms; depth median {np.median(err) * 1e3:.4f} mm dev rms {np.std(err) * 1e3:.4f} max {np.abs(err - np.median(err)).max() * 1e3:.4f}; N mean {fn.mean():.3f} std {fn.std():.3f} min {fn.min():.3f} max {fn.max():.3f}; ncon max {nc.max()} zero-steps {int((nc == 0).sum())}; xy lag max {max(lat) * 1e3:.3f} mm; {steps_per_s:.0f} steps/s"  # noqa: E501
+    )
 
 
 if __name__ == "__main__":
