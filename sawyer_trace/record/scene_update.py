@@ -207,6 +207,7 @@ class RobotDrawing:
                 print(f"sawyer-trace: warning: {error}; it is missing from the recording's robot", file=sys.stderr)
         self.frames: list[str] = []
         self._bodies: list[bytes] = []
+        self._heads: dict[int, list[bytes]] = {}  # each entity's key and length, by the stamp's length
         for body, parts in sorted(by_body.items()):
             frame = prefix + link_of_body[body]
             meshes = parts.pop("meshes")
@@ -217,12 +218,13 @@ class RobotDrawing:
             self._bodies.append(entity)
 
     def encode(self, ns: int) -> bytes:
-        """The ``foxglove.SceneUpdate`` at time ``ns``, encoded."""
-        stamp = SceneEntity(timestamp=timestamp(ns)).encode()  # field 1, before every other field of an entity
-        out = bytearray()
-        for body in self._bodies:
-            out += wire.key(2, wire.WIRE_LEN) + wire.varint(len(stamp) + len(body)) + stamp + body
-        return bytes(out)
+        """The ``foxglove.SceneUpdate`` at time ``ns``, encoded: each entity's key and length (they depend only
+        on the stamp's length, kept per length) and the stamp, field 1 of an entity, before its fields."""
+        stamp = wire.timestamp_field(ns)  # what foxglove-sdk writes for SceneEntity(timestamp=...)
+        heads = self._heads.get(len(stamp))
+        if heads is None:
+            heads = self._heads[len(stamp)] = [wire.field_head(2, len(stamp) + len(body)) for body in self._bodies]
+        return b"".join([part for head, body in zip(heads, self._bodies) for part in (head, stamp, body)])
 
 
 def _grid_triangles(rows: int, cols: int) -> np.ndarray:

@@ -14,6 +14,18 @@ joint is then
 poses to rounding error. Joints that move (revolute, prismatic, continuous)
 change with ``q``; fixed joints never do, and ``world -> ROOT`` is the
 identity (MuJoCo's world frame is the root link's frame).
+
+Where every moving edge is one MuJoCo body moved by one hinge or slide joint on the body its parent link
+is (or is a site of), as on the Sawyer and the pen, the transforms need no forward kinematics at all:
+they are MuJoCo's own joint transform, for all rows at once (:class:`JointEdges`). In the parent body,
+
+    hinge:  q = q_b ⊗ q(axis, θ),   p = p_b + R_b a − R(q) a
+    slide:  q = q_b,                p = p_b + R_b (axis d)
+
+with ``p_b``, ``q_b`` the body's pose in its parent (``body_pos``, ``body_quat``), ``a`` the joint's anchor
+and ``axis`` its axis in the body (``jnt_pos``, ``jnt_axis``), and θ or d the joint's ``qpos − qpos0``, as
+``mj_kinematics`` composes them; a parent link that is a site at ``p_s``, ``q_s`` in that body then sees
+``p_rel = R_sᵀ (p − p_s)``, ``q_rel = q_s* ⊗ q`` (the same poses to rounding error).
 """
 
 from __future__ import annotations
@@ -28,7 +40,7 @@ import numpy as np
 from sawyer_trace.model import urdf_joints
 from sawyer_trace.rotations import quat_conjugate, quat_multiply, quat_rotate
 
-__all__ = ["WORLD_FRAME", "Edge", "LinkFrames"]
+__all__ = ["WORLD_FRAME", "Edge", "JointEdges", "LinkFrames"]
 
 #: The fixed frame every world-frame quantity of a recording is expressed in.
 WORLD_FRAME = "world"
@@ -41,6 +53,48 @@ class Edge:
     parent: str
     child: str
     moving: bool
+
+
+class JointEdges:
+    """Transforms of edges that are each one body moved by one hinge or slide joint on its parent body, for
+    many configurations at once, without forward kinematics (the module docstring's formulas). Build it
+    with :meth:`of`, which returns None where some edge is not of that kind."""
+
+    def __init__(self, model: mujoco.MjModel, bodies: list[int], site_pos: np.ndarray, site_quat: np.ndarray):
+        joints = [int(model.body_jntadr[b]) for b in bodies]
+        self.site_pos, self.site_inverse = site_pos, quat_conjugate(site_quat)
+        self.body_pos = model.body_pos[bodies].copy()
+        self.body_quat = model.body_quat[bodies].copy()
+        self.anchor = model.jnt_pos[joints].copy()
+        self.axis = model.jnt_axis[joints].copy()
+        self.qpos = model.jnt_qposadr[joints].astype(np.intp)
+        self.qpos0 = model.qpos0[self.qpos].copy()
+        self.hinge = model.jnt_type[joints] == int(mujoco.mjtJoint.mjJNT_HINGE)
+        self.anchored = self.body_pos + quat_rotate(self.body_quat, self.anchor)  # p_b + R_b a
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, edges: list[tuple[tuple[int, np.ndarray, np.ndarray], int]]
+           ) -> JointEdges | None:
+        """For ``((parent body, offset, rotation), child body)`` pairs (the parent link's body and its pose
+        in it): None unless each child is a body on that body with exactly one joint, a hinge or a slide."""
+        kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        for (parent, _, _), child in edges:
+            if child <= 0 or int(model.body_parentid[child]) != parent or int(model.body_jntnum[child]) != 1 \
+                    or int(model.jnt_type[int(model.body_jntadr[child])]) not in kinds:
+                return None
+        return cls(model, [child for _, child in edges], np.array([o for (_, o, _), _ in edges]).reshape(-1, 3),
+                   np.array([r for (_, _, r), _ in edges]).reshape(-1, 4))
+
+    def transforms(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Translations ``(N, E, 3)`` and quaternions ``(N, E, 4)`` (w, x, y, z) at configurations ``(N, nq)``."""
+        value = np.asarray(qpos, dtype=float)[:, self.qpos] - self.qpos0  # (N, E): θ or d
+        half = np.where(self.hinge, value, 0.0)[..., None] / 2
+        quat = quat_multiply(self.body_quat, np.concatenate([np.cos(half), np.sin(half) * self.axis], axis=2))
+        position = self.anchored - quat_rotate(quat, self.anchor)
+        if not self.hinge.all():
+            slid = self.body_pos + quat_rotate(self.body_quat, np.where(self.hinge, 0.0, value)[..., None] * self.axis)
+            position = np.where(self.hinge[:, None], position, slid)
+        return quat_rotate(self.site_inverse, position - self.site_pos), quat_multiply(self.site_inverse, quat)
 
 
 class LinkFrames:
@@ -61,6 +115,13 @@ class LinkFrames:
             self._from_urdf(model, urdf_text)
         self._data = mujoco.MjData(model)
         self._located: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._joint_edges = None
+        if self.moving:
+            parents = self._locate([e.parent for e in self.moving])
+            children = self._locate([e.child for e in self.moving])
+            if not children[1].any() and np.all(children[2] == [1.0, 0.0, 0.0, 0.0]):  # children are bodies
+                self._joint_edges = JointEdges.of(model, [((int(b), o, r), int(c)) for b, o, r, c in
+                                                          zip(*parents, children[0])])
         xpos, xquat = self._body_poses(self._data.qpos[None].copy())
         between = tuple(e for e in self.fixed if e.parent != WORLD_FRAME or e.child != self.root)
         t, q = self._edge_transforms(between, xpos, xquat) if between else (np.zeros((1, 0, 3)), np.zeros((1, 0, 4)))
@@ -174,6 +235,9 @@ class LinkFrames:
 
     def moving_transforms(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Translations ``(N, E, 3)`` (m) and quaternions ``(N, E, 4)`` (w, x, y, z) of the moving
-        edges for configurations ``qpos`` ``(N, nq)``."""
+        edges for configurations ``qpos`` ``(N, nq)`` (see :class:`JointEdges`: without forward kinematics
+        where the tree allows)."""
+        if self._joint_edges is not None:
+            return self._joint_edges.transforms(np.atleast_2d(qpos))
         xpos, xquat = self._body_poses(np.atleast_2d(qpos))
         return self._edge_transforms(self.moving, xpos, xquat)

@@ -150,31 +150,57 @@ class MessageEncoder:
             self._layouts[widths] = Layout(self._build(*widths), self.n_columns, sec_width)
         return self._layouts[widths]
 
-    def encode(self, ns: np.ndarray, values: np.ndarray) -> list[bytes]:
-        """``ns`` (N,) int64 timestamps; ``values`` (N, C) float64: input column ``c`` of every row."""
-        ns = np.asarray(ns, dtype=np.int64)
-        values = np.ascontiguousarray(values, dtype="<f8").reshape(len(ns), self.n_columns)
-        sec, nsec = ns // NS_PER_S, ns % NS_PER_S
-        sec_width, nsec_width = varint_width(sec), varint_width(nsec)
+    def encode(self, ns: np.ndarray | Stamps, values: np.ndarray) -> list[bytes]:
+        """``ns`` (N,) int64 timestamps (or their :class:`Stamps`, shared by channels logged at the same
+        times); ``values`` (N, C) float64: input column ``c`` of every row. Rows with the same timestamp
+        widths are encoded together; with several widths (rows crossing a second, or 0.268 s, where the
+        nanoseconds' varint grows) the groups are laid out in one padded buffer in row order."""
+        stamps = ns if isinstance(ns, Stamps) else Stamps(ns)
+        n = stamps.count
+        values = np.ascontiguousarray(values, dtype="<f8").reshape(n, self.n_columns)
         value_bytes = values.view(np.uint8)
-        groups = sorted(set(zip(sec_width.tolist(), nsec_width.tolist())))
-        if len(groups) == 1:  # the usual case: every row of a chunk has the same timestamp widths
-            (a, b), = groups
-            return self._encode_rows(a, b, value_bytes, sec, nsec)
-        out: list[bytes] = [b""] * len(ns)
-        for a, b in groups:
-            rows = np.flatnonzero((sec_width == a) & (nsec_width == b))
-            for r, data in zip(rows.tolist(), self._encode_rows(a, b, value_bytes[rows], sec[rows], nsec[rows])):
-                out[r] = data
-        return out
+        if not stamps.groups:
+            return []
+        if len(stamps.groups) == 1:  # every row has the same timestamp widths
+            (a, b), _ = stamps.groups[0]
+            layout = self._layout(a, b)
+            data = layout.encode(np.hstack([value_bytes, *stamps.varints(a, b, None)])).tobytes()
+            size = layout.size
+            return [data[i:i + size] for i in range(0, len(data), size)]
+        sizes = np.zeros(n, dtype=np.intp)
+        layouts = [self._layout(a, b) for (a, b), _ in stamps.groups]
+        width = max(layout.size for layout in layouts)
+        padded = np.empty((n, width), dtype=np.uint8)  # each row's message, then padding
+        for ((a, b), rows), layout in zip(stamps.groups, layouts):
+            padded[rows, :layout.size] = layout.encode(np.hstack([value_bytes[rows], *stamps.varints(a, b, rows)]))
+            sizes[rows] = layout.size
+        data = padded.tobytes()
+        starts = range(0, width * n, width)
+        return [data[a:a + size] for a, size in zip(starts, sizes.tolist())]
 
-    def _encode_rows(self, a: int, b: int, value_bytes: np.ndarray, sec: np.ndarray, nsec: np.ndarray) -> list[bytes]:
-        """The messages of rows whose sec / nsec varints are ``a`` / ``b`` bytes wide."""
-        layout = self._layout(a, b)
-        source = np.hstack([value_bytes, varint_columns(sec, a), varint_columns(nsec, b)])
-        data = layout.encode(source).tobytes()
-        size = layout.size
-        return [data[i:i + size] for i in range(0, len(data), size)]
+
+class Stamps:
+    """The ``google.protobuf.Timestamp`` varints of rows at ``ns`` (int64 ns), grouped by their widths:
+    computed once for every channel logged at the same times."""
+
+    def __init__(self, ns: np.ndarray):
+        ns = np.asarray(ns, dtype=np.int64)
+        self.count = len(ns)
+        self.sec, self.nsec = ns // NS_PER_S, ns % NS_PER_S
+        sec_width, nsec_width = varint_width(self.sec), varint_width(self.nsec)
+        codes = sec_width * 16 + nsec_width  # one code per (sec, nsec) width pair (each at most 10)
+        groups = np.unique(codes).tolist()
+        #: ((sec width, nsec width), rows or None for all rows) per group
+        self.groups: list[tuple[tuple[int, int], np.ndarray | None]] = [
+            (divmod(code, 16), None if len(groups) == 1 else np.flatnonzero(codes == code)) for code in groups]
+        self._varints: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def varints(self, a: int, b: int, rows: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The sec and nsec varint columns (``a`` and ``b`` bytes) of the group's ``rows``."""
+        if (a, b) not in self._varints:
+            sec, nsec = (self.sec, self.nsec) if rows is None else (self.sec[rows], self.nsec[rows])
+            self._varints[a, b] = varint_columns(sec, a), varint_columns(nsec, b)
+        return self._varints[a, b]
 
 
 # ----------------------------------------------------------------------------- Foxglove message shapes
@@ -220,6 +246,8 @@ def pose_in_frame(frame_id: str) -> MessageEncoder:
 
 
 _POINT3 = Layout(nested(5, double(1, 0) + double(2, 1) + double(3, 2)), 3, 0)  # LinePrimitive.points entry
+#: Bytes of one point of :func:`line_points` (every point has the same length: its doubles are written in full).
+POINT_BYTES = _POINT3.size
 
 
 def line_points(points: np.ndarray) -> bytes:

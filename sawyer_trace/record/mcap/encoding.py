@@ -201,8 +201,9 @@ class ChunkEncoder:
         tracking = np.column_stack([error, np.linalg.norm(error, axis=1), np.abs(qpos - q_ref).max(axis=1),
                                     np.linalg.norm(ee_pos - target_pos, axis=1), schemas.int_column(waypoint),
                                     schemas.int_column(saturated)])
-        return (self._joints_encoder.encode(ns, joints), self._pose_encoder.encode(ns, ee),
-                self._pose_encoder.encode(ns, target), self._tracking_encoder.encode(ns, tracking))
+        stamps = wire.Stamps(ns)  # the four channels' rows share their times
+        return (self._joints_encoder.encode(stamps, joints), self._pose_encoder.encode(stamps, ee),
+                self._pose_encoder.encode(stamps, target), self._tracking_encoder.encode(stamps, tracking))
 
 
 #: Width of the /trace line on screen (pixels, whatever the zoom).
@@ -223,27 +224,33 @@ class TraceLine:
         self._encoder = wire.LineStripUpdate(WORLD_FRAME, TRACE_WIDTH_PX, TRACE_COLOUR, scale_invariant=True)
         self._piece = 0
         self._last: bytes = b""  # the previous piece's end point, encoded (the next piece starts there)
-        self._held: list[np.ndarray] = []  # points kept since the last message
+        self._held = b""  # the points kept since the last message, encoded
 
     def messages(self, chunk: StateChunk) -> list[tuple[bytes, int]]:
-        """The ``/trace`` messages of ``chunk`` and their log times (ns)."""
+        """The ``/trace`` messages of ``chunk`` and their log times (ns). The chunk's kept points and the
+        messages' end points are encoded in two passes (each point's bytes are the same however many are
+        encoded together), then cut per message."""
         kept = self._keep.select(chunk.ee_pos)
+        rows = self._rows.select(chunk.time)
+        size = wire.POINT_BYTES
+        points = wire.line_points(chunk.ee_pos[kept])
+        ends = wire.line_points(chunk.ee_pos[rows])
+        # message m takes the kept points before its row (the ones before row k, not k itself)
+        upto = np.searchsorted(kept, rows, side="left").tolist()
+        after = np.searchsorted(kept, rows, side="right").tolist()
         cursor = 0
         out = []
-        for k in self._rows.select(chunk.time).tolist():  # the kept points up to row k, then row k
-            upto = int(np.searchsorted(kept, k, side="left"))  # row k itself ends the piece
-            points = chunk.ee_pos[kept[cursor:upto]]
-            cursor = int(np.searchsorted(kept, k, side="right"))
-            new = wire.line_points(np.vstack([*self._held, points])) if self._held else wire.line_points(points)
-            self._held = []
-            end = wire.line_points(chunk.ee_pos[k])
+        for m, k in enumerate(rows.tolist()):
+            new = points[size * cursor:size * upto[m]]
+            if self._held:
+                new, self._held = self._held + new, b""
+            end = ends[size * m:size * (m + 1)]
             ns = to_ns(chunk.time[k])
             out.append((self._encoder.encode(ns, f"trace/{self._piece}", self._last, new, end), ns))
             self._piece += 1
             self._last = end
-        rest = kept[cursor:]
-        if len(rest):
-            self._held.append(chunk.ee_pos[rest])
+            cursor = after[m]
+        self._held += points[size * cursor:]
         return out
 
 
