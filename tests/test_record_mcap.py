@@ -166,7 +166,7 @@ def test_channels_schemas_and_counts_match_statistics(recording):
     assert by_topic["/joint_states"] == steps // 20  # 50 Hz
     assert by_topic["/robot"] == by_topic["/tf_static"] == int(np.ceil(DURATION))  # t = 0 and every second
     assert by_topic["/reference/robot"] == by_topic["/robot"]
-    assert by_topic["/reference/tf"] == steps // 100  # output.reference_rate: 10 Hz
+    assert by_topic["/reference/tf"] == by_topic["/tf"]  # output.reference_rate: as /tf, at the same instants
 
 
 def test_log_times_are_simulation_times(recording, planned):
@@ -331,9 +331,10 @@ def test_tf_reproduces_the_poses_fed_in(recording, planned):
     """/tf composed from the root gives the end-effector site pose that mj_kinematics gave the chunk."""
     _scenario, run = planned
     rec = load_recording(recording)
-    ee_pos = np.concatenate([c.ee_pos for c in run.chunks])[::20]
-    ee_quat = np.concatenate([c.ee_quat for c in run.chunks])[::20]
-    for i in range(0, len(rec.tf.time), 19):
+    rows = np.round(rec.tf.time * 1000).astype(int)  # the 1 kHz rows /tf was taken from
+    ee_pos = np.concatenate([c.ee_pos for c in run.chunks])[rows]
+    ee_quat = np.concatenate([c.ee_quat for c in run.chunks])[rows]
+    for i in range(0, len(rec.tf.time), 11):
         pos, quat = rec.link_pose("right_hand", i)
         np.testing.assert_allclose(pos, ee_pos[i], atol=1e-9)
         assert abs(abs(np.dot(quat, ee_quat[i])) - 1.0) < 1e-9

@@ -366,7 +366,7 @@ def test_ghost_is_the_plan_at_the_recorded_times(tmp_path):
     path = tmp_path / "run.mcap"
     feed([McapRecorder(path, output, scenario)], run)
     rec = load_recording(path)
-    np.testing.assert_array_equal(rec.reference_tf.time, rec.tf.time[::5])  # 10 Hz, /tf at 50 Hz
+    np.testing.assert_array_equal(rec.reference_tf.time, rec.tf.time)  # the ghost at the arm's instants
     assert rec.reference_tf.edges == tuple((f"reference/{p}", f"reference/{c}") for p, c in rec.tf.edges)
     model = robot.model
     data = mujoco.MjData(model)
@@ -375,7 +375,7 @@ def test_ghost_is_the_plan_at_the_recorded_times(tmp_path):
     assert len(links) >= 8
     for i in range(0, len(rec.reference_tf.time), 3):
         q_d = plan.trajectory.evaluate(np.array([rec.reference_tf.time[i]])).q[0]
-        for q, prefix, index in ((q_d, "reference/", i), (q_d + lag, "", 5 * i)):
+        for q, prefix, index in ((q_d, "reference/", i), (q_d + lag, "", i)):
             data.qpos[:] = q
             mujoco.mj_kinematics(model, data)
             for link in links:
@@ -437,7 +437,8 @@ def test_run_command_with_the_official_urdf_records_its_meshes(tmp_path):
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, setup.robot.ee_site)
     times = rec.reference_tf.time
     q_d = setup.plan.trajectory.evaluate(times).q
-    assert len(times) == len(rec.tf.time[::5]) > 20  # output.reference_rate 10 Hz, /tf 50 Hz
+    np.testing.assert_array_equal(times, rec.tf.time)  # output.reference_rate: as /tf
+    assert len(times) > 20
     for i in range(0, len(times), 25):
         data.qpos[:] = q_d[i]
         mujoco.mj_kinematics(model, data)

@@ -489,9 +489,12 @@ class OutputConfig:
                                 "too; run.mcap always carries it as /reference/robot.")
     plots: bool = option(True,
                          "Write PNG plots into plots/: X-Y or surface plot of the path, tracking error, joint torques.")
-    reference_rate: float = option(10.0, "Rate of /reference/tf, the link transforms of the reference ghost, in "
-                                         "run.mcap (Hz; the viewer interpolates between them).",
-                                   min=0, exclusive_min=True, max=1000)
+    reference_rate: Optional[float] = option(
+        None, "Rate of /reference/tf, the link transforms of the reference ghost, in run.mcap (Hz); default: tf_rate, "
+              "so that the ghost and the arm are drawn at the same instants (the viewer holds each transform until "
+              "the next one: at another rate the ghost is drawn up to 1 / rate away in time from the arm, an offset "
+              "of the tool speed times that).",
+        min=0, exclusive_min=True, max=1000)
 
     def __post_init__(self) -> None:
         if self.width % 2 or self.height % 2:

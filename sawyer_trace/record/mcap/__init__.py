@@ -22,7 +22,7 @@ topic                          schema                       content
 ``/reference/robot``           foxglove.SceneUpdate         the ghost: the same under ``reference/`` frames,
                                                             translucent, 4 mm larger; as ``/robot``
 ``/reference/tf``              foxglove.FrameTransforms     the ``reference/`` transforms at ``q_ref``, at
-                                                            ``output.reference_rate``
+                                                            ``output.reference_rate`` (default: as /tf)
 ``/scene``                     foxglove.SceneUpdate         the surface, the desired path and the reference
                                                             shape, once at t = 0
 ``/joint_states``              foxglove.JointStates         position, velocity, effort per joint (state_rate)

@@ -113,7 +113,7 @@ class ChunkEncoder:
         self._frames = frames
         self._arm_qpos = arm_qpos
         self._tf_rows = RateSelector(output.tf_rate)
-        self._ghost_rows = RateSelector(output.reference_rate)
+        self._ghost_rows = RateSelector(output.tf_rate if output.reference_rate is None else output.reference_rate)
         self._state_rows = RateSelector(output.state_rate)
         edges = tuple((e.parent, e.child) for e in frames.moving)
         self._tf_encoder = wire.frame_transforms(edges)
@@ -166,11 +166,15 @@ class ChunkEncoder:
             reference[:, self._arm_qpos] = gather("q_ref", ghost_rows)
             values = self._transform_values(np.vstack([measured, reference]))
             ns = ns_array(gather("time", tf_rows))
-            tf = split(self._tf_encoder.encode(ns, values[:n_tf]), tf_rows)
+            stamps = wire.Stamps(ns)
+            tf = split(self._tf_encoder.encode(stamps, values[:n_tf]), tf_rows)
             tf_ns = split(ns.tolist(), tf_rows)
-            ns = ns_array(gather("time", ghost_rows))
-            ghost_tf = split(self._ghost_tf_encoder.encode(ns, values[n_tf:]), ghost_rows)
-            ghost_ns = split(ns.tolist(), ghost_rows)
+            same = n_ghost == n_tf and all(np.array_equal(a, b) for a, b in zip(tf_rows, ghost_rows))
+            if not same:  # the ghost at a rate of its own
+                ns = ns_array(gather("time", ghost_rows))
+                stamps = wire.Stamps(ns)
+            ghost_tf = split(self._ghost_tf_encoder.encode(stamps, values[n_tf:]), ghost_rows)
+            ghost_ns = tf_ns if same else split(ns.tolist(), ghost_rows)
         state: list[tuple[list[bytes], ...]] = [()] * len(chunks)
         state_ns = empty
         if sum(len(r) for r in state_rows):
