@@ -142,7 +142,7 @@ def test_mcap_reads_with_every_channel_counts_matching_statistics_and_sim_time(r
     summary, messages = _messages(run_dir / "run.mcap")
     schemas = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
     expected = {"/robot_description", "/tf", "/tf_static", "/robot", "/scene", "/joint_states", "/ee/pose",
-                "/target/pose", "/tracking", "/events", "/trace", "/reference/robot", "/reference/tf"}
+                "/target/pose", "/tracking", "/events", "/trace", "/trace/so_far", "/reference/robot", "/reference/tf"}
     if video_args is VIDEO:
         expected |= {"/camera/front", "/camera/front/calibration"}
         assert schemas["/camera/front"] == "foxglove.CompressedVideo"

@@ -54,7 +54,7 @@ EXPECTED = {  # topic -> schema name, for a run without video of a parametric sh
     "/joint_states": "foxglove.JointStates", "/ee/pose": "foxglove.PoseInFrame",
     "/target/pose": "foxglove.PoseInFrame", "/tracking": "sawyer_trace.Tracking", "/events": "sawyer_trace/Event",
     "/trace": "foxglove.SceneUpdate", "/reference/robot": "foxglove.SceneUpdate",
-    "/reference/tf": "foxglove.FrameTransforms",
+    "/reference/tf": "foxglove.FrameTransforms", "/trace/so_far": "foxglove.SceneUpdate",
 }
 
 
@@ -223,6 +223,30 @@ def test_reader_returns_the_rows_fed_in(recording, planned):
     assert len(rec.trace) > 10
     assert rec.robot_description == load_sawyer().urdf_text
     assert rec.attachments["robot_description.urdf"].decode() == load_sawyer().urdf_text
+
+
+def test_trace_so_far_is_the_joined_increments_up_to_its_time(planned, tmp_path):
+    """/trace/so_far, every snapshot_period s: the increments of /trace up to the same message, joined (what a
+    viewer that seeks to any time shows of the path, up to the snapshot before it), ending at the end effector
+    of that instant; and a last one at the end of the run, the whole trace."""
+    scenario, run = planned
+    output = dataclasses.replace(scenario.output, snapshot_period=0.5)
+    path = tmp_path / "run.mcap"
+    feed([McapRecorder(path, output, dataclasses.replace(scenario, output=output))], run, SUMMARY)
+    rec = load_recording(path)
+    times = np.concatenate([c.time for c in run.chunks])
+    ee_pos = np.concatenate([c.ee_pos for c in run.chunks])
+    messages = np.arange(0.0, times[-1] + 1e-9, 0.2)  # /trace at 5 Hz
+    expected = [messages[messages >= j * 0.5 - 1e-9][0] for j in range(int(times[-1] / 0.5) + 1)
+                if (messages >= j * 0.5 - 1e-9).any()]  # the first message on or after 0, 0.5, 1.0, ...
+    *periodic, (end, whole) = rec.trace_so_far  # and one at the end: every piece sent, joined
+    assert [t for t, _ in periodic] == pytest.approx(expected, abs=1e-9) and expected[-1] < messages[-1]
+    assert len(expected) >= 3 and end == pytest.approx(times[-1], abs=1e-9)
+    for t, points in periodic:
+        np.testing.assert_array_equal(points, rec.trace[:len(points)])
+        np.testing.assert_array_equal(points[-1], ee_pos[int(round(t * 1000))])
+        assert len(points) < len(rec.trace)
+    np.testing.assert_array_equal(whole, rec.trace)
 
 
 def test_metadata_holds_scenario_versions_and_summary_without_wall_clock(recording):
@@ -439,7 +463,8 @@ def test_layout_shows_topics_the_recorder_writes(recording):
     from_run = json.loads(recording.with_name("layout.json").read_text())
     assert layout_topics(from_run) <= set(EXPECTED) and "/ink" not in layout_topics(from_run)
     shipped = json.loads(layout_path().read_text())
-    every = set(EXPECTED) | {"/camera/front", "/camera/front/calibration", "/source/image", "/ink", "/contact/force"}
+    every = set(EXPECTED) | {"/camera/front", "/camera/front/calibration", "/source/image", "/ink", "/ink/so_far",
+                             "/contact/force"}
     assert shipped == run_layout(sorted(every), joint_names=load_sawyer().joint_names,
                                  hidden_frames=["front_optical"])  # the asset is the generator's
     for layout, written in ((from_run, set(EXPECTED)), (shipped, every)):

@@ -251,7 +251,8 @@ def test_mcap_ink_and_contact_force_channels(tmp_path):
     ink the summary judged: on the circle (every point within the ink tolerance of it)."""
     from sawyer_trace.record.reader import load_recording
 
-    loaded = load_scenario("draw-circle", [*SMALL_CIRCLE, "output.video=false", "output.plots=false"])
+    loaded = load_scenario("draw-circle", [*SMALL_CIRCLE, "output.video=false", "output.plots=false",
+                                           "output.snapshot_period=1"])
     result = run_scenario(loaded, tmp_path, progress=False)
     rec = load_recording(tmp_path / "run.mcap")
     duration = result.outcome.time
@@ -264,3 +265,10 @@ def test_mcap_ink_and_contact_force_channels(tmp_path):
     radius = np.linalg.norm(rec.ink[0][:, :2] - np.asarray(shape.centre[:2]), axis=1)
     assert np.abs(radius - shape.radius).max() < 0.0005
     assert len(rec.ink[0]) > 50
+    # /ink/so_far (every output.snapshot_period s): each stroke the /ink increments had by then, joined
+    assert len(rec.ink_so_far) >= 2
+    for _t, strokes in rec.ink_so_far:
+        assert len(strokes) <= len(rec.ink)
+        for so_far, whole in zip(strokes, rec.ink):
+            np.testing.assert_array_equal(so_far, whole[:len(so_far)])
+    assert [len(stroke) for stroke in rec.ink_so_far[-1][1]] == [len(stroke) for stroke in rec.ink]  # the end

@@ -65,6 +65,7 @@ def _image(title: str, topic: str, calibration: str | None = None) -> dict[str, 
 def _scene(topics: set[str], target: Sequence[float], extent: float, hidden_frames: Sequence[str]) -> dict[str, Any]:
     shown = {"/robot": {"visible": True}, "/reference/robot": {"visible": True}, "/scene": {"visible": True},
              "/trace": {"visible": True}, "/ink": {"visible": True},
+             "/trace/so_far": {"visible": True}, "/ink/so_far": {"visible": True},
              "/target/pose": {"visible": True, "type": "axis", "axisScale": 0.04},
              "/ee/pose": {"visible": False, "type": "axis", "axisScale": 0.04},
              "/robot_description": {"visible": False}}

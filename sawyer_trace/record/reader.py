@@ -110,6 +110,9 @@ class Recording:
     #: The pen's ink strokes, each ``(M, 3)`` (m), its /ink increments joined; the contact force series
     #: (``time``, ``force``, ``setpoint``, ``compression``, ``inking``) from /contact/force.
     ink: list[np.ndarray] = field(default_factory=list)
+    #: /trace/so_far and /ink/so_far: (time s, the path so far (K, 3)) and (time, the strokes so far) per message
+    trace_so_far: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    ink_so_far: list[tuple[float, list[np.ndarray]]] = field(default_factory=list)
     contact: dict[str, np.ndarray] = field(default_factory=dict)
     video_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     video_frames: list[bytes] = field(default_factory=list)
@@ -200,7 +203,7 @@ def load_recording(path: str | Path, *, video: bool = False) -> Recording:
     attachments: dict[str, bytes] = {}
     rows: dict[str, list] = defaultdict(list)
     wanted = {"/joint_states", "/ee/pose", "/target/pose", "/tracking", "/tf", "/tf_static", "/reference/tf",
-              "/events", "/trace", "/robot_description", "/ink", "/contact/force"}
+              "/events", "/trace", "/robot_description", "/ink", "/contact/force", "/trace/so_far", "/ink/so_far"}
     camera = next((t for t in channels if t.startswith("/camera/") and not t.endswith("/calibration")), None)
     if video and camera:
         wanted.add(camera)
@@ -256,6 +259,12 @@ def load_recording(path: str | Path, *, video: bool = False) -> Recording:
             points = [(p.x, p.y, p.z) for line in e.lines for p in line.points]
             strokes.setdefault(stroke, []).extend(points if piece == 0 else points[1:])
     rec.ink = [np.array(strokes[k], dtype=float).reshape(-1, 3) for k in sorted(strokes)]
+    def lines(message) -> list[np.ndarray]:
+        return [np.array([(p.x, p.y, p.z) for line in e.lines for p in line.points], dtype=float).reshape(-1, 3)
+                for e in message.entities]
+
+    rec.trace_so_far = [(t, lines(m)[0]) for t, m in rows["/trace/so_far"]]
+    rec.ink_so_far = [(t, lines(m)) for t, m in rows["/ink/so_far"]]
     if rows["/contact/force"]:
         msgs = [m for _, m in rows["/contact/force"]]
         rec.contact = {"time": np.array([t for t, _ in rows["/contact/force"]])}

@@ -469,6 +469,11 @@ class OutputConfig:
     trace_rate: float = option(5.0, "Rate of /trace, the end-effector path as increments (the points since the last "
                                     "message, one line strip each) and of /ink (Hz).",
                                min=0, exclusive_min=True, max=100)
+    snapshot_period: float = option(5.0, "Every this many seconds (simulated) /trace/so_far and /ink/so_far carry the "
+                                          "whole path and ink so far, one message each: a viewer that seeks shows "
+                                          "only the last message of each topic before the new time, so after a seek "
+                                          "the increments of /trace and /ink alone would show one piece (s; 0: off).",
+                                    min=0)
     trace_spacing: float = option(0.001,
                                   "Distance between kept points of the end-effector path in /trace and the video "
                                   "trail (m).",

@@ -34,6 +34,8 @@ topic                          schema                       content
                                                             a persistent line strip ``trace/N`` with the
                                                             points (``output.trace_spacing`` apart) since
                                                             the last
+``/trace/so_far``              foxglove.SceneUpdate         the whole path so far, every
+                                                            ``output.snapshot_period`` s (for seeks)
 ``/camera/NAME``               foxglove.CompressedVideo     H.264 Annex B, one frame a message (video on),
                                                             in log-time order with the rest
 ``/camera/NAME/calibration``   foxglove.CameraCalibration   pinhole model of that camera (every second)

@@ -66,15 +66,18 @@ class Topic:
         self._latch = latch
         self._jobs = jobs
         self._video = video  # camera frames: merged in by log time (JobQueue.pending_video)
+        self.logged = False  # a message was logged (the file has the channel: foxglove-sdk writes it then)
 
     def log(self, data: bytes, ns: int) -> None:
         """Log one encoded message at simulation time ``ns`` (int nanoseconds)."""
+        self.logged = True
         (self._jobs.pending_video if self._video else self._jobs.pending).append((self.write, data, ns))
         if self._mirror is not None and self._live is not None:
             self._live.queue(self._mirror, data, ns, latch=self._latch)
 
     def log_many(self, data: list[bytes], ns: list[int]) -> None:
         """Log encoded messages at their times (lists of equal length)."""
+        self.logged = self.logged or bool(data)
         self._jobs.pending.extend(zip(repeat(self.write), data, ns))
         self.mirror(data, ns)
 
@@ -113,13 +116,16 @@ class Channels:
         self.tracking = topic("/tracking", schemas.schema("Tracking"))
         self.events = topic("/events", EVENT_SCHEMA)
         self.trace = topic("/trace", SceneUpdate)
+        self.trace_so_far = topic("/trace/so_far", SceneUpdate, latch=True)
         self.video = topic(f"/camera/{camera}", CompressedVideo, video=True) if camera else None
         self.calibration = topic(f"/camera/{camera}/calibration", CameraCalibration, latch=True) if camera else None
         self.image = topic("/source/image", CompressedImage, latch=True) if source_image else None
         # the pen's (fed by sawyer_trace.record.mcap.contact.ContactChannels), declared after the others
         self.contact_force = topic("/contact/force", schemas.schema("ContactForce")) if pen else None
         self.ink = topic("/ink", SceneUpdate) if pen else None
+        self.ink_so_far = topic("/ink/so_far", SceneUpdate, latch=True) if pen else None
 
     def topics(self) -> list[str]:
-        """The topics of the file, in the order declared."""
-        return [t.topic for t in vars(self).values() if isinstance(t, Topic)]
+        """The topics of the file (those with a message: foxglove-sdk writes a channel with its first), in the
+        order declared."""
+        return [t.topic for t in vars(self).values() if isinstance(t, Topic) and t.logged]

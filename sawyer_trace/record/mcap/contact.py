@@ -8,7 +8,10 @@
   drawing the contact points kept since (:class:`~sawyer_trace.metrics.ink.InkTrace`, ``output.trace_spacing``
   apart) from where the stroke's previous piece ended; entities persist, so the panel shows the whole
   drawing. Lines :data:`INK_WIDTH_PX` pixels wide in the ink's colour, at the contact points themselves
-  (``/scene`` draws the surface under them, see :mod:`sawyer_trace.record.scene_update`).
+  (``/scene`` draws the surface under them, see :mod:`sawyer_trace.record.scene_update`);
+* ``/ink/so_far`` (foxglove.SceneUpdate, every ``output.snapshot_period`` s): the whole drawing so far, an
+  entity ``ink/so_far/S`` per stroke (each replaces the last of its stroke), the pieces joined: what a viewer
+  that seeks shows, since it shows only the last message of each topic before the new time.
 """
 
 from __future__ import annotations
@@ -33,7 +36,8 @@ class ContactChannels:
     """Feeds ``/contact/force`` and ``/ink`` (``force`` and ``ink``, topics of the file) from the run's chunks
     (see the module docstring); ``frame_id`` is the world frame."""
 
-    def __init__(self, context: SimContext, output: OutputConfig, force: Topic, ink: Topic, frame_id: str):
+    def __init__(self, context: SimContext, output: OutputConfig, force: Topic, ink: Topic, frame_id: str,
+                 ink_so_far: Topic | None = None):
         scenario = context.scenario
         self.plan = context.plan
         self.setpoint = float(scenario.control.contact_force)
@@ -44,6 +48,10 @@ class ContactChannels:
                                           scale_invariant=True)
         self._force_rows = RateSelector(output.state_rate)
         self._ink_rows = RateSelector(output.trace_rate)
+        self._so_far = ink_so_far
+        self._snapshots = RateSelector(1.0 / output.snapshot_period) if output.snapshot_period > 0 else None
+        self._joined: list[bytearray] = []  # per stroke: its pieces' points, each piece's first point once
+        self._snapshot_due = False  # ink was sent since the last snapshot
         self._stroke = 0  # the stroke being sent
         self._kept = 0  # its kept points sent so far
         self._piece = 0  # its next piece
@@ -64,15 +72,20 @@ class ContactChannels:
             ns = [to_ns(t) for t in chunk.time[rows].tolist()]
             self._force.log_many(self._encoder.encode(np.array(ns, dtype=np.int64), values), ns)
         cursor = 0
-        for k in self._ink_rows.select(chunk.time).tolist():
+        rows = self._ink_rows.select(chunk.time)
+        snapshot = np.zeros(len(rows), dtype=bool)
+        if self._snapshots is not None and self._so_far is not None:  # with the first message of each period
+            snapshot[self._snapshots.select(chunk.time[rows])] = True
+        for m, k in enumerate(rows.tolist()):
             self.ink.feed(chunk, cursor, k + 1)
             cursor = k + 1
-            self._send(to_ns(chunk.time[k]))
+            self._send(to_ns(chunk.time[k]), bool(snapshot[m]))
         self.ink.feed(chunk, cursor, len(chunk))
 
-    def _send(self, ns: int) -> None:
+    def _send(self, ns: int, snapshot: bool = False) -> None:
         """One message with what the strokes gained since the last: the rest of each stroke finished since,
-        then the kept points of the one being drawn and its newest contact point."""
+        then the kept points of the one being drawn and its newest contact point; with ``snapshot`` also the
+        ``/ink/so_far`` message."""
         ink = self.ink
         pieces = []
         while self._stroke <= len(ink.strokes):
@@ -85,7 +98,11 @@ class ContactChannels:
                 new.append(np.asarray(ink.unkept)[None])
             points = np.vstack(([] if self._end is None else [self._end[None]]) + new)
             if len(points) > (0 if self._end is None else 1):  # something new
-                pieces.append(self._line.encode(ns, f"ink/{self._stroke}/{self._piece}", wire.line_points(points)))
+                encoded = wire.line_points(points)
+                pieces.append(self._line.encode(ns, f"ink/{self._stroke}/{self._piece}", encoded))
+                while len(self._joined) <= self._stroke:
+                    self._joined.append(bytearray())
+                self._joined[self._stroke] += encoded[0 if self._end is None else wire.POINT_BYTES:]
                 self._piece += 1
                 self._end = points[-1].copy()
             self._kept = len(kept)
@@ -94,3 +111,20 @@ class ContactChannels:
             self._stroke, self._kept, self._piece, self._end = self._stroke + 1, 0, 0, None
         if pieces:  # one SceneUpdate: each piece is a SceneUpdate of one entity; their fields concatenate
             self._ink.log(b"".join(pieces), ns)
+        if pieces:
+            self._snapshot_due = True
+        if snapshot:
+            self._snapshot(ns)
+
+    def _snapshot(self, ns: int) -> None:
+        """The ``/ink/so_far`` message at ``ns``: every stroke's pieces so far, joined (none before any ink)."""
+        if self._so_far is not None and self._joined:
+            self._so_far.log(b"".join(self._line.encode(ns, f"ink/so_far/{stroke}", memoryview(points))
+                                      for stroke, points in enumerate(self._joined) if points), ns)
+            self._snapshot_due = False
+
+    def last(self, ns: int) -> None:
+        """At the end of the run (``ns``, the last row's time): a last ``/ink/so_far`` message if ink was sent
+        since the last one (snapshots on)."""
+        if self._snapshots is not None and self._snapshot_due:
+            self._snapshot(ns)

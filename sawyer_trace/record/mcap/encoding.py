@@ -220,30 +220,41 @@ class TraceLine:
     previous message (``output.trace_spacing`` apart) between the previous message's end point and the end
     effector's current one, so the pieces join into one line. A message carries only what is new: its
     size depends on the interval, not on the path so far. Drawn :data:`TRACE_WIDTH_PX` pixels wide in
-    :data:`TRACE_COLOUR`."""
+    :data:`TRACE_COLOUR`.
+
+    Every ``output.snapshot_period`` s, :meth:`messages` also gives a ``/trace/so_far`` message: one entity
+    ``trace/so_far`` (each replaces the last) holding the pieces so far joined, the point where they meet
+    once; :meth:`last` gives one more at the end. A viewer that seeks shows only the last message of a topic
+    before the new time: with it the path is there again, up to the snapshot."""
 
     def __init__(self, output: OutputConfig):
         self._rows = RateSelector(output.trace_rate)
         self._keep = ArcSelector(output.trace_spacing)
         self._encoder = wire.LineStripUpdate(WORLD_FRAME, TRACE_WIDTH_PX, TRACE_COLOUR, scale_invariant=True)
+        self._snapshots = RateSelector(1.0 / output.snapshot_period) if output.snapshot_period > 0 else None
         self._piece = 0
         self._last: bytes = b""  # the previous piece's end point, encoded (the next piece starts there)
         self._held = b""  # the points kept since the last message, encoded
+        self._joined = bytearray()  # every piece's points but the point it starts from (the last one's end)
+        self._snapshot_due = False  # pieces were sent since the last snapshot
 
-    def messages(self, chunk: StateChunk) -> list[tuple[bytes, int]]:
-        """The ``/trace`` messages of ``chunk`` and their log times (ns). The chunk's kept points and the
-        messages' end points are encoded in two passes (each point's bytes are the same however many are
-        encoded together), then cut per message."""
+    def messages(self, chunk: StateChunk) -> tuple[list[tuple[bytes, int]], list[tuple[bytes, int]]]:
+        """The ``/trace`` messages of ``chunk`` and their log times (ns), and the ``/trace/so_far`` ones.
+        The chunk's kept points and the messages' end points are encoded in two passes (each point's bytes
+        are the same however many are encoded together), then cut per message."""
         kept = self._keep.select(chunk.ee_pos)
         rows = self._rows.select(chunk.time)
         size = wire.POINT_BYTES
         points = wire.line_points(chunk.ee_pos[kept])
         ends = wire.line_points(chunk.ee_pos[rows])
+        snapshot = np.zeros(len(rows), dtype=bool)
+        if self._snapshots is not None:  # with the first message on or after each multiple of the period
+            snapshot[self._snapshots.select(chunk.time[rows])] = True
         # message m takes the kept points before its row (the ones before row k, not k itself)
         upto = np.searchsorted(kept, rows, side="left").tolist()
         after = np.searchsorted(kept, rows, side="right").tolist()
         cursor = 0
-        out = []
+        out, so_far = [], []
         for m, k in enumerate(rows.tolist()):
             new = points[size * cursor:size * upto[m]]
             if self._held:
@@ -251,11 +262,24 @@ class TraceLine:
             end = ends[size * m:size * (m + 1)]
             ns = to_ns(chunk.time[k])
             out.append((self._encoder.encode(ns, f"trace/{self._piece}", self._last, new, end), ns))
+            self._joined += new
+            self._joined += end
+            if snapshot[m]:
+                so_far.append((self._encoder.encode(ns, "trace/so_far", memoryview(self._joined)), ns))
             self._piece += 1
             self._last = end
             cursor = after[m]
         self._held += points[size * cursor:]
-        return out
+        self._snapshot_due = bool(len(rows)) and not snapshot[-1]
+        return out, so_far
+
+    def last(self, ns: int) -> list[tuple[bytes, int]]:
+        """At the end of the run (``ns``, the last row's time): a last ``/trace/so_far`` message, the pieces
+        sent, joined (none when the last message was a snapshot, or with snapshots off)."""
+        if self._snapshots is None or not self._snapshot_due:
+            return []
+        self._snapshot_due = False
+        return [(self._encoder.encode(ns, "trace/so_far", memoryview(self._joined)), ns)]
 
 
 # ------------------------------------------------------------------ every second

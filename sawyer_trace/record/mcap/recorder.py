@@ -147,7 +147,8 @@ class McapRecorder(SimSubscriber):
         # the pen's /ink and /contact/force (sawyer_trace.record.mcap.contact)
         self._contact = None
         if channels.contact_force is not None and channels.ink is not None:
-            self._contact = ContactChannels(context, self.output, channels.contact_force, channels.ink, WORLD_FRAME)
+            self._contact = ContactChannels(context, self.output, channels.contact_force, channels.ink, WORLD_FRAME,
+                                            channels.ink_so_far)
         # where the robot's joints sit in the model's qpos (a pen adds its slide): the ghost's configuration
         arm_qpos = np.array([int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)])
                              for n in robot.joint_names])
@@ -232,8 +233,11 @@ class McapRecorder(SimSubscriber):
         if rows.state_ns:
             self._log_rows((channels.joints, channels.ee, channels.target, channels.tracking), rows.state,
                            rows.state_ns)
-        for data, ns in self._trace.messages(chunk):
+        increments, so_far = self._trace.messages(chunk)
+        for data, ns in increments:
             channels.trace.log(data, ns)
+        for data, ns in so_far:
+            channels.trace_so_far.log(data, ns)
         if self._contact is not None:  # the pen's channels
             self._contact.log(chunk)
         self._io.check()
@@ -243,6 +247,7 @@ class McapRecorder(SimSubscriber):
         self._jobs.pending.extend(chain.from_iterable(zip(*[zip(repeat(topic.write), data, times)
                                                             for topic, data in zip(topics, payloads)])))
         for topic, data in zip(topics, payloads):
+            topic.logged = topic.logged or bool(data)
             topic.mirror(data, times)
 
     def _flush_live(self, until: int | None) -> None:
@@ -280,7 +285,18 @@ class McapRecorder(SimSubscriber):
     def on_finish(self, outcome: SimOutcome) -> None:
         if self._child is not None:
             self._child.call("on_finish", outcome)
+        elif self._writer is not None:
+            self._jobs.submit(self._record_end)
         self._outcome = outcome
+
+    def _record_end(self) -> None:
+        """The last snapshots of the path and the ink (/trace/so_far, /ink/so_far), at the last row's time."""
+        if self._last_end < 0:
+            return
+        for data, ns in self._trace.last(self._last_end):
+            self._channels.trace_so_far.log(data, ns)
+        if self._contact is not None:
+            self._contact.last(self._last_end)
 
     def close(self, summary: Mapping[str, Any] | None) -> list[Path]:
         """Write the metadata, finish the summary and index, move the file into place, write the run's
