@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sawyer_trace.kinematics import site_poses
+from sawyer_trace.kinematics import hinge_chain, site_poses
 from sawyer_trace.model import Robot
 from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.rotations import matrices_to_quats, quat_to_mat
@@ -291,6 +291,16 @@ class ContactFeedforward:
         self.data = mujoco.MjData(kinematics)
         self.site = kinematics.site(REST_SITE).id
         self.body = int(kinematics.site_bodyid[self.site])
+        # the rest tip's chain of hinges, when it is one and the model's qpos are its dofs (an arm without free
+        # or ball joints): its Jacobian columns are the dofs of the chain's hinges, in chain order
+        chain = hinge_chain(kinematics, self.site)
+        if chain is not None and kinematics.nq == kinematics.nv:
+            adrs = [adr for _, _, adr in chain.steps if adr >= 0]
+            joints = [int(np.flatnonzero(kinematics.jnt_qposadr == a)[0]) for a in adrs]
+            self.chain_dofs = np.array([int(kinematics.jnt_dofadr[j]) for j in joints])[np.argsort(chain.columns)]
+        else:
+            chain = None
+        self.chain = chain
 
     def states(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Planned compression (K,) m and the joint torque (K, nv of the kinematics model) the expected contact
@@ -299,15 +309,22 @@ class ContactFeedforward:
         data, model = self.data, self.model
         q, qd = np.atleast_2d(q), np.atleast_2d(qd)
         count = len(q)
-        pole, axis = np.empty((count, 3)), np.empty((count, 3))
-        jacp, jacr = np.empty((count, 3, model.nv)), np.empty((count, 3, model.nv))
-        for k in range(count):  # one pass of kinematics: the rest tip's pose and Jacobians
-            data.qpos[:] = q[k]
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_comPos(model, data)
-            pole[k] = data.site_xpos[self.site]
-            axis[k] = -data.site_xmat[self.site].reshape(3, 3)[:, 2]
-            mujoco.mj_jacSite(model, data, jacp[k], jacr[k], self.site)
+        if self.chain is not None:  # all configurations at once (kinematics.py, checked against MuJoCo's)
+            pole, rotation, jacobian = self.chain.site(q)
+            assert jacobian is not None
+            axis = -rotation[:, :, 2]
+            jacp, jacr = np.zeros((count, 3, model.nv)), np.zeros((count, 3, model.nv))
+            jacp[:, :, self.chain_dofs], jacr[:, :, self.chain_dofs] = jacobian[:, :3], jacobian[:, 3:]
+        else:
+            pole, axis = np.empty((count, 3)), np.empty((count, 3))
+            jacp, jacr = np.empty((count, 3, model.nv)), np.empty((count, 3, model.nv))
+            for k in range(count):  # one pass of kinematics: the rest tip's pose and Jacobians
+                data.qpos[:] = q[k]
+                mujoco.mj_kinematics(model, data)
+                mujoco.mj_comPos(model, data)
+                pole[k] = data.site_xpos[self.site]
+                axis[k] = -data.site_xmat[self.site].reshape(3, 3)[:, 2]
+                mujoco.mj_jacSite(model, data, jacp[k], jacr[k], self.site)
         c = sphere_compression(self.surface, pole, axis, cfg.tip_radius)
         torque = np.zeros((count, model.nv))
         pressed = np.flatnonzero(c > 0)

@@ -60,9 +60,16 @@ BOARD_THICKNESS = 0.01
 #: Name of the membrane's contact patch (a mocap body and its box) and the box's half sizes (m).
 PATCH = "surface:patch"
 PATCH_HALF = (0.01, 0.01, 0.001)
+#: The membrane's convex pieces (``tool.surface_contact = "pieces"``) reach this far below its floor (m).
+PIECE_DEPTH = 0.002
 #: Name of a part of ``[surface]`` (its visual geom; collision pieces are ``part:<i>``) and its colour.
 PART = "part"
 PART_RGBA = (0.92, 0.9, 0.84, 1.0)
+#: The table a part stands on (``surface.table``): name, colour, top thickness and overhang (m).
+TABLE = "table"
+TABLE_RGBA = (0.55, 0.4, 0.28, 1.0)
+TABLE_THICKNESS = 0.02
+TABLE_MARGIN = 0.06
 
 # ------------------------------------------------------------------------------- the world
 
@@ -243,6 +250,60 @@ def add_height_solid(spec: mujoco.MjSpec, gx: np.ndarray, gy: np.ndarray, gz: np
     _collide(geom)
 
 
+def height_pieces(height, x: tuple[float, float], y: tuple[float, float], cell: float, floor: float,
+                  samples: int = 2, depth: float = PIECE_DEPTH) -> list[np.ndarray]:
+    """The solid under ``z = height(x, y)`` over the rectangle ``x`` by ``y`` as convex pieces, one per cell of a
+    grid of an even number of cells per side, each at most ``cell`` wide (so the grid's middle lines, where the
+    membrane has its creases, are cell edges). A piece is the convex hull of ``(samples + 1)²`` points of the
+    surface over its cell and the cell's corners ``depth`` below ``floor``; cells where the surface lies on
+    ``floor`` are left out (:func:`add_height_pieces` lays one box there). Neighbouring pieces share the
+    surface points of their common edge, and the hull of points on one side of a vertical plane meets that
+    plane in the hull of the points on it: the pieces' tops join without a step. Returns each piece's points."""
+    def lines(lo: float, hi: float) -> np.ndarray:
+        n = int(np.ceil((hi - lo) / cell / 2 - 1e-9)) * 2
+        return np.linspace(lo, hi, max(n, 2) + 1)
+
+    xs, ys = lines(*x), lines(*y)
+    t = np.linspace(0.0, 1.0, samples + 1)
+    grid_u, grid_v = np.meshgrid(t, t)
+    u, v = grid_u.ravel(), grid_v.ravel()
+    x0, y0 = np.meshgrid(xs[:-1], ys[:-1])
+    x1, y1 = np.meshgrid(xs[1:], ys[1:])
+    px = x0.ravel()[:, None] + (x1 - x0).ravel()[:, None] * u  # (cells, points)
+    py = y0.ravel()[:, None] + (y1 - y0).ravel()[:, None] * v
+    pz = np.asarray(height(px.ravel(), py.ravel()), dtype=float).reshape(px.shape)
+    bottom = floor - depth
+    pieces = []
+    for k in np.flatnonzero((pz > floor + 1e-9).any(axis=1)):
+        corners = [[x0.flat[k], y0.flat[k]], [x1.flat[k], y0.flat[k]], [x0.flat[k], y1.flat[k]], [x1.flat[k], y1.flat[k]]]
+        top = np.column_stack([px[k], py[k], pz[k]])
+        pieces.append(np.vstack([top, np.column_stack([corners, np.full(4, bottom)])]))
+    return pieces
+
+
+def add_height_pieces(spec: mujoco.MjSpec, reference, cell: float) -> int:
+    """The membrane as the tip feels it with ``tool.surface_contact = "pieces"`` (the default): the solid under
+    the analytic surface as fixed convex pieces (:func:`height_pieces`, hidden, on a body of their own) over the
+    membrane's box, and one box whose top face is the floor (the membrane's boundary value) under it and
+    :data:`HFIELD_MARGIN` beyond. Returns the number of pieces."""
+    height = surface_height(reference)
+    x = (float(reference.grid_x.min()), float(reference.grid_x.max()))
+    y = (float(reference.grid_y.min()), float(reference.grid_y.max()))
+    floor = float(np.nanmin(reference.grid_z))
+    pieces = height_pieces(height, x, y, cell, floor)
+    body = spec.worldbody.add_body(name=f"{SURFACE}:pieces")
+    hidden = {"rgba": [0.85, 0.45, 0.15, 0.0], "group": 3}
+    for i, points in enumerate(pieces):
+        name = f"{SURFACE}:piece:{i}"
+        mesh = spec.add_mesh(name=name)
+        mesh.uservert = points.ravel().tolist()  # no faces: MuJoCo collides the points' convex hull
+        _collide(body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **hidden))
+    half = ((x[1] - x[0]) / 2 + HFIELD_MARGIN, (y[1] - y[0]) / 2 + HFIELD_MARGIN, BOARD_THICKNESS / 2)
+    _collide(body.add_geom(name=f"{SURFACE}:floor", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half),
+                           pos=[(x[0] + x[1]) / 2, (y[0] + y[1]) / 2, floor - half[2]], **hidden))
+    return len(pieces)
+
+
 def add_contact_patch(spec: mujoco.MjSpec) -> None:
     """The membrane as the tip feels it: a thin box on a mocap body whose top face the run keeps tangent to the
     analytic surface at the planned contact point, every step (:meth:`sawyer_trace.tool.PenSetup.patch_pose`).
@@ -259,6 +320,27 @@ def _mesh_asset(spec: mujoco.MjSpec, name: str, vertices: np.ndarray, faces: np.
     mesh.userface = np.asarray(faces, dtype=np.int64).ravel().tolist()
 
 
+def add_table(spec: mujoco.MjSpec, bounds: np.ndarray) -> None:
+    """A table for a part to stand on (``surface.table``), seen only (no contacts): its top face at the part's
+    lowest point, :data:`TABLE_MARGIN` beyond the part's footprint (``bounds``: its world box, (2, 3)), on four
+    legs down to the floor."""
+    (x0, y0, z0), (x1, y1, _) = np.asarray(bounds, dtype=float)
+    half = np.array([(x1 - x0) / 2 + TABLE_MARGIN, (y1 - y0) / 2 + TABLE_MARGIN, TABLE_THICKNESS / 2])
+    centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2, z0 - half[2]])
+    seen = {"rgba": list(TABLE_RGBA), "group": GEOM_GROUP_SURFACE, "contype": 0, "conaffinity": 0}
+    world = spec.worldbody
+    world.add_geom(name=TABLE, type=mujoco.mjtGeom.mjGEOM_BOX, size=half.tolist(), pos=centre.tolist(), **seen)
+    floor = spec.geom(FLOOR)
+    bottom = float(floor.pos[2]) if floor is not None else centre[2] - 0.5
+    leg = (z0 - TABLE_THICKNESS - bottom) / 2
+    if leg <= 0:
+        return
+    for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1))):
+        at = centre + [sx * (half[0] - 0.02), sy * (half[1] - 0.02), 0.0]
+        world.add_geom(name=f"{TABLE}:leg:{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.012, leg, 0],
+                       pos=[at[0], at[1], bottom + leg], **seen)
+
+
 def add_part(spec: mujoco.MjSpec, scenario: Scenario, pen: bool, source: str | None = None) -> str:
     """The part of ``[surface]`` as a fixed body: a visible geom named :data:`PART` (the sphere or cylinder
     itself, or the mesh) and, with the pen, what the tip collides with (``surface.collision``): the primitive,
@@ -269,6 +351,8 @@ def add_part(spec: mujoco.MjSpec, scenario: Scenario, pen: bool, source: str | N
     mode = collision_mode(config, None if config.kind != "mesh" else load_part(config, source))
     body = spec.worldbody.add_body(name=PART, pos=position.tolist(), quat=quat)
     visual = {"rgba": list(PART_RGBA), "group": GEOM_GROUP_SURFACE, "contype": 0, "conaffinity": 0}
+    if config.table:
+        add_table(spec, load_part(config, source).world_mesh().bounds)
     if mode == "primitive":
         if config.kind == "sphere":
             geom = body.add_geom(name=PART, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[config.radius, 0, 0], **visual)
@@ -338,6 +422,8 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
             _collide(spec.geom(SURFACE))
         elif scenario.tool.surface_contact == "sdf":
             add_height_solid(spec, gx, gy, gz, scenario.surface.sdf_depth)
+        elif scenario.tool.surface_contact == "pieces":
+            add_height_pieces(spec, reference, scenario.surface.piece_size)
         else:
             add_contact_patch(spec)
         return SURFACE

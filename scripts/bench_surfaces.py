@@ -12,6 +12,13 @@ true normal, and steps/s.
 
 prim: the MuJoCo primitive; mesh: a fine mesh (its convex hull); margin: the same with margin 1 mm; sdf: the
 mesh's octree SDF (needsdf); hull/coacd on the mug: the ring's convex hull / its coacd pieces (threshold 0.05).
+
+Issue 25, second session: ``pieces`` (the membrane's ``tool.surface_contact = "pieces"``,
+:func:`sawyer_trace.world.height_pieces`): the sphere's top (the 10 cm square around its pole) as a height
+function tiled by convex pieces at most PIECE m wide (``sawyer_trace.world`` default 1 cm; a third argument
+overrides it), and the ``flat`` shape (a 10 cm square board: prim, the box; pieces, the same tiled):
+
+    python scripts/bench_surfaces.py flat,sphere prim,pieces [PIECE]
 """
 
 import sys
@@ -86,6 +93,20 @@ def slide(model, data, xy, distance):
     return np.array(err), np.array(fn), np.array(ncon), ang_err, lag, len(xy) / wall
 
 
+def pieces_of(spec, body, height, centre, piece):
+    """The surface ``z = height(x, y)`` over the 10 cm square around ``centre`` as the membrane's convex pieces."""
+    import sawyer_trace.model  # noqa: F401  (sawyer_trace.world is imported through the model package)
+    from sawyer_trace.world import height_pieces
+
+    x, y = (centre[0] - 0.05, centre[0] + 0.05), (centre[1] - 0.05, centre[1] + 0.05)
+    corners = height(np.array([x[0], x[1], x[0], x[1]]), np.array([y[0], y[0], y[1], y[1]]))
+    floor = float(np.min(corners)) - 0.001  # below the whole square: every cell a piece
+    for i, points in enumerate(height_pieces(height, x, y, piece, floor)):
+        mesh = spec.add_mesh(name=f"piece{i}")
+        mesh.uservert = points.ravel().tolist()
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"piece{i}")
+
+
 def build(rep, shape):
     s = mujoco.MjSpec()
     s.option.timestep = 0.001
@@ -93,6 +114,22 @@ def build(rep, shape):
     s.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     w = s.worldbody
     C = np.array([0.6, 0, 0.1])
+    piece = float(sys.argv[3]) if len(sys.argv) > 3 and rep == "pieces" else 0.01
+    if shape == "flat":
+        if rep == "prim":
+            w.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 0.05, 0.005], pos=[C[0], C[1], C[2] + R - 0.005])
+        else:
+            pieces_of(s, w.add_body(name="pieces"), lambda x, y: np.full(np.shape(x), C[2] + R), C, piece)
+        add_tip(s, w)
+        s.compile()
+        return s, C
+    if shape == "sphere" and rep == "pieces":
+        pieces_of(s, w.add_body(name="pieces"),
+                  lambda x, y: C[2] + np.sqrt(R**2 - (np.asarray(x) - C[0]) ** 2 - (np.asarray(y) - C[1]) ** 2), C,
+                  piece)
+        add_tip(s, w)
+        s.compile()
+        return s, C
     if shape == "sphere":
         if rep == "prim":
             w.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[R, 0, 0], pos=C.tolist())
@@ -136,7 +173,7 @@ def run(rep, shape):
     T = 4.0
     n = int(T / 0.001)
     t = np.arange(n) * 0.001
-    if shape == "sphere":
+    if shape in ("sphere", "flat"):
         ang = 2 * np.pi * t / T
         xy = np.c_[C[0] + 0.03 * np.cos(ang), C[1] + 0.03 * np.sin(ang)]
     else:
@@ -144,6 +181,8 @@ def run(rep, shape):
         xy = np.c_[C[0] + 0.05 * np.sin(ang), C[1] + 0.04 * np.sin(2 * ang)]
 
     def zs(x, y):
+        if shape == "flat":
+            return C[2] + R
         if shape == "sphere":
             return C[2] + np.sqrt(R**2 - (x - C[0]) ** 2 - (y - C[1]) ** 2)
         return C[2] + np.sqrt(R**2 - (y - C[1]) ** 2)
@@ -152,6 +191,8 @@ def run(rep, shape):
     mujoco.mj_forward(model, data)
 
     def distance(c):
+        if shape == "flat":
+            return c[2] - C[2] - R - r, np.array([0.0, 0.0, 1.0])
         v = c - C
         if shape != "sphere":
             v[0] = 0  # the cylinder's axis is along x

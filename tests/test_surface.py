@@ -340,3 +340,75 @@ def test_the_solid_under_a_height_grid_is_closed_and_holds_the_volume_under_it()
     floor = gz.min() - 0.01
     exact = 0.1 * 0.1 * (0.2 + 0.05 * 0.05 + 0.02 * 0.0 - floor)  # mean height over the square times its area
     assert solid.volume == pytest.approx(exact, rel=1e-9)
+
+
+def _membrane_pieces(piece_size):
+    """A bare model of the 10 cm membrane variant as convex pieces, with its reference."""
+    import mujoco
+
+    from sawyer_trace.paths.membrane import membrane_segments
+    from sawyer_trace.scenario import MembraneConfig
+    from sawyer_trace.world import add_height_pieces
+
+    config = MembraneConfig(num_samples=4, box_min=(0.55, -0.05, 0.2), box_max=(0.65, 0.05, 0.212))
+    _, reference = membrane_segments(config)
+    spec = mujoco.MjSpec()
+    count = add_height_pieces(spec, reference, piece_size)
+    return spec.compile(), reference, count
+
+
+def _ray_heights(model, xs, ys):
+    """Where a ray straight down from above meets the model's collision geoms (group 3), at points (xs, ys)."""
+    import mujoco
+
+    model.geom_rgba[:, 3] = 1.0  # rays pass through what is not seen
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    groups = np.array([0, 0, 0, 1, 0, 0], dtype=np.uint8)
+    hit = np.zeros(1, dtype=np.int32)
+    out = np.empty(len(xs))
+    for k, (x, y) in enumerate(zip(xs, ys)):
+        out[k] = 0.3 - mujoco.mj_ray(model, data, np.array([x, y, 0.3]), np.array([0.0, 0.0, -1.0]), groups, 1, -1,
+                                     hit)
+    return out
+
+
+def test_the_membrane_as_convex_pieces_lies_on_the_analytic_surface_and_joins_without_steps():
+    """tool.surface_contact = "pieces": MuJoCo's own rays onto the compiled pieces against the analytic membrane
+    (every 1 mm over the box), and across every seam no step."""
+    from sawyer_trace.surface.geometry import surface_height
+
+    model, reference, count = _membrane_pieces(0.005)
+    assert count == 300 and model.nbody == 2  # 20 x 20 cells of 5 mm, the missing quadrant left to the floor box
+    assert model.nmocap == 0  # nothing moves: no patch
+    xs, ys = np.meshgrid(np.arange(0.5505, 0.6496, 0.001), np.arange(-0.0495, 0.0496, 0.001))
+    xs, ys = xs.ravel(), ys.ravel()
+    gap = _ray_heights(model, xs, ys) - surface_height(reference)(xs, ys)
+    # measured 0.024 mm RMS, 99th percentile 0.086 mm; the hull of a cell's samples bridges a saddle by up to
+    # 0.15 mm away from the re-entrant corner, 0.39 mm at its cusp
+    assert np.sqrt(np.mean(gap ** 2)) < 0.03e-3 and np.percentile(np.abs(gap), 99) < 0.1e-3
+    assert np.abs(gap[np.hypot(xs - 0.6, ys) > 0.005]).max() < 0.2e-3
+    floor = (xs > 0.6) & (ys < 0.0)  # the L's missing quadrant: the floor box's top, exactly
+    assert np.abs(gap[floor]).max() < 1e-9
+    seams = np.linspace(0.55, 0.65, 21)[1:-1]  # cell edges along x, crossed at y = 0.02 (inside the L)
+    before = _ray_heights(model, seams - 1e-7, np.full(len(seams), 0.02))
+    after = _ray_heights(model, seams + 1e-7, np.full(len(seams), 0.02))
+    assert np.abs(after - before).max() < 1e-6  # the slope times 0.2 µm: no step where two pieces meet
+
+
+def test_a_part_on_a_table_stands_on_its_top_face_and_the_table_touches_nothing():
+    import mujoco
+
+    from sawyer_trace.world import TABLE, add_part
+
+    scenario = load_scenario("draw-mug").scenario
+    assert scenario.surface.table
+    spec = mujoco.MjSpec()
+    add_part(spec, scenario, pen=True)
+    model = spec.compile()
+    top = model.geom(TABLE)
+    bottom = scenario.surface.position[2] - scenario.surface.length / 2  # the mug stands upright
+    assert top.pos[2] + top.size[2] == pytest.approx(bottom, abs=1e-12)
+    assert abs(top.pos[0] - scenario.surface.position[0]) < 1e-9 and top.size[0] > scenario.surface.radius
+    tables = [g for g in range(model.ngeom) if model.geom(g).name.startswith(TABLE)]
+    assert len(tables) == 5 and all(model.geom_contype[g] == 0 == model.geom_conaffinity[g] for g in tables)

@@ -381,11 +381,12 @@ class ToolConfig:
     ramp_time: float = option(0.15, "Duration of the touch-down and lift-off force ramps (s).", min=0.005, max=5)
     standoff: float = option(0.0, "Plan the tip this far off the surface along its normal (m; > 0 above it: a dry "
                                   "run that must lay no ink).", min=-0.005, max=0.05)
-    surface_contact: Literal["patch", "hfield", "sdf"] = option(
+    surface_contact: Literal["patch", "hfield", "sdf", "pieces"] = option(
         "patch", "How the tip meets a curved surface (the membrane): patch, a plane kept tangent to the analytic "
                  "surface at the planned contact point every step; hfield, the collision height field itself "
                  "(its cell edges drag a sliding tip, see docs/drawing.md); sdf, the fixed solid under the "
-                 "surface through MuJoCo's octree SDF (surface.sdf_depth).")
+                 "surface through MuJoCo's octree SDF (surface.sdf_depth); pieces, the fixed solid as convex "
+                 "pieces surface.piece_size wide.")
     ink_width: float = option(0.0008, "Width of the ink line in ink.png and the video (m).", min=0,
                               exclusive_min=True, max=0.01)
     ink_pixel: float = option(0.0002, "Pixel size of ink.png for sources without an image: membrane and shapes (m).",
@@ -431,6 +432,9 @@ class SurfaceConfig:
     convex_threshold: float = option(0.02, "coacd's concavity threshold for collision = convex (smaller: more, "
                                            "tighter pieces).", min=0.001, max=1.0)
     sdf_depth: int = option(8, "Octree depth of collision = sdf.", min=3, max=11)
+    table: bool = option(False, "Stand the part on a table (seen in the video, no contacts).")
+    piece_size: float = option(0.01, "Largest width of the membrane's convex pieces (tool.surface_contact = "
+                                     "pieces; m).", min=0.001, max=0.05)
     cache_dir: Optional[str] = option(
         None, "Folder of the prepared-part cache (convex pieces by the mesh's content hash); default "
               "$SAWYER_TRACE_CACHE or ~/.cache/sawyer-trace/parts.")
