@@ -337,7 +337,7 @@ def add_table(spec: mujoco.MjSpec, bounds: np.ndarray) -> None:
         return
     for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1))):
         at = centre + [sx * (half[0] - 0.02), sy * (half[1] - 0.02), 0.0]
-        world.add_geom(name=f"{TABLE}:leg:{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.012, leg, 0],
+        world.add_geom(name=f"{TABLE}:leg:{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.015, leg, 0],
                        pos=[at[0], at[1], bottom + leg], **seen)
 
 
