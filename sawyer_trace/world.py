@@ -26,7 +26,9 @@ forces. With the pen it is a real surface the tip touches (contact bit
   default): a thin box on a mocap body kept tangent to the analytic surface at
   the planned contact point every step, because MuJoCo collides a height field
   cell by cell and the cell edges drag a sliding tip (docs/drawing.md); with
-  ``"hfield"`` the tip collides with the height field itself.
+  ``"hfield"`` the tip collides with the height field itself, with ``"sdf"`` the
+  solid under it through MuJoCo's octree SDF (:func:`add_height_solid`), with
+  ``"pieces"`` the solid as fixed convex pieces (:func:`add_height_pieces`).
 
 :func:`sawyer_trace.surface.contact_surface` is the same surface as geometry for the planner
 (:class:`~sawyer_trace.surface.PlaneSurface` or :class:`~sawyer_trace.surface.HeightSurface`).
