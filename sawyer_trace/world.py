@@ -277,7 +277,8 @@ def height_pieces(height, x: tuple[float, float], y: tuple[float, float], cell: 
     bottom = floor - depth
     pieces = []
     for k in np.flatnonzero((pz > floor + 1e-9).any(axis=1)):
-        corners = [[x0.flat[k], y0.flat[k]], [x1.flat[k], y0.flat[k]], [x0.flat[k], y1.flat[k]], [x1.flat[k], y1.flat[k]]]
+        xa, xb, ya, yb = x0.flat[k], x1.flat[k], y0.flat[k], y1.flat[k]
+        corners = [[xa, ya], [xb, ya], [xa, yb], [xb, yb]]
         top = np.column_stack([px[k], py[k], pz[k]])
         pieces.append(np.vstack([top, np.column_stack([corners, np.full(4, bottom)])]))
     return pieces

@@ -9,32 +9,14 @@ which ``X | None`` (``types.UnionType``) is not.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal, Optional
 
 from sawyer_trace.errors import UserError
+from sawyer_trace.scenario.fields import option, section
+from sawyer_trace.scenario.output import OutputConfig
 
-
-def option(default: Any, doc: str, *, min: float | None = None, max: float | None = None,
-           exclusive_min: bool = False, path: bool = False, length: int | None = None,
-           packages: bool = False) -> Any:
-    """A scenario field: default value, one-line documentation and its valid range.
-
-    ``min``/``max`` bound numbers (and every element of a number list);
-    ``exclusive_min`` makes ``min`` strict; ``path`` marks a file path resolved
-    against the scenario's folder; ``length`` fixes the length of a list; ``packages`` marks a list of
-    ``NAME=DIR`` items whose folders resolve like paths.
-    """
-    meta = {"doc": doc, "min": min, "max": max, "exclusive_min": exclusive_min, "path": path, "length": length,
-            "packages": packages}
-    if isinstance(default, (list, dict)):
-        raise TypeError("use a tuple for list defaults")
-    return field(default=default, metadata=meta)
-
-
-def section(cls: type, doc: str) -> Any:
-    """A nested table of the scenario, with a default built from its own defaults."""
-    return field(default_factory=cls, metadata={"doc": doc, "section": True})
+__all__ = ["OutputConfig", "option", "section"]  # and every section below (the package re-exports them)
 
 
 # --------------------------------------------------------------------------------------
@@ -458,56 +440,6 @@ class SimConfig:
     armature: float = option(0.0, "Rotor inertia added to every joint (kg*m^2).", min=0, max=1e3)
     max_time: float = option(600.0, "A run longer than this (simulated s) is stopped as failed.", min=0,
                              exclusive_min=True)
-
-
-@dataclass(frozen=True)
-class OutputConfig:
-    """What a run records beside summary.json: run.mcap (Foxglove), video.mp4 and plots/."""
-
-    mcap: bool = option(True, "Write run.mcap: the whole run in Foxglove schemas, for Foxglove or Lichtblick.")
-    tf_rate: float = option(50.0, "Rate of /tf (link transforms of the arm) in run.mcap (Hz, simulation time; the "
-                                  "viewer warns above 60 Hz).",
-                            min=0, exclusive_min=True, max=1000)
-    state_rate: float = option(50.0, "Rate of /joint_states, /ee/pose, /target/pose and /tracking in run.mcap (Hz).",
-                               min=0, exclusive_min=True, max=1000)
-    trace_rate: float = option(5.0, "Rate of /trace, the end-effector path as increments (the points since the last "
-                                    "message, one line strip each) and of /ink (Hz).",
-                               min=0, exclusive_min=True, max=100)
-    snapshot_period: float = option(5.0, "Every this many seconds (simulated) /trace/so_far and /ink/so_far carry the "
-                                          "whole path and ink so far, one message each: a viewer that seeks shows "
-                                          "only the last message of each topic before the new time, so after a seek "
-                                          "the increments of /trace and /ink alone would show one piece (s; 0: off).",
-                                    min=0)
-    trace_spacing: float = option(0.001,
-                                  "Distance between kept points of the end-effector path in /trace and the video "
-                                  "trail (m).",
-                                  min=0, exclusive_min=True)
-    video: bool = option(True, "Render video.mp4 (H.264, yuv420p) offscreen; also on /camera/<camera> in run.mcap.")
-    camera: Literal["front", "side", "top", "wrist"] = option("front", "The scene camera the video is rendered from.")
-    width: int = option(640, "Video width (pixels, even).", min=16, max=1920)
-    height: int = option(480, "Video height (pixels, even).", min=16, max=1080)
-    fps: float = option(30.0, "Video frame rate (frames per second of simulation time).", min=1, max=240)
-    crf: int = option(23, "H.264 constant rate factor: lower is better quality and larger files (0-51).", min=0, max=51)
-    shadows: bool = option(False, "Render shadows (slow on a software renderer).")
-    multisamples: int = option(0, "Multisample anti-aliasing samples per pixel (0 = off, fast on a software renderer).",
-                               min=0, max=16)
-    reflections: bool = option(False, "Render the floor's reflection of the robot (draws the scene twice: about 2x the "
-                               "render time on a software renderer).")
-    ghost: bool = option(False,
-                         "Draw the arm at the reference configuration (the plan's q_ref) translucent in the video "
-                                "too; run.mcap always carries it as /reference/robot.")
-    plots: bool = option(True,
-                         "Write PNG plots into plots/: X-Y or surface plot of the path, tracking error, joint torques.")
-    reference_rate: Optional[float] = option(
-        None, "Rate of /reference/tf, the link transforms of the reference ghost, in run.mcap (Hz); default: tf_rate, "
-              "so that the ghost and the arm are drawn at the same instants (the viewer holds each transform until "
-              "the next one: at another rate the ghost is drawn up to 1 / rate away in time from the arm, an offset "
-              "of the tool speed times that).",
-        min=0, exclusive_min=True, max=1000)
-
-    def __post_init__(self) -> None:
-        if self.width % 2 or self.height % 2:
-            raise ValueError(f"width {self.width} and height {self.height} must be even (H.264 yuv420p)")
 
 
 @dataclass(frozen=True)
