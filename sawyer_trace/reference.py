@@ -112,6 +112,33 @@ class PolylineIndex:
         return out
 
 
+    def distance_guided(self, points: np.ndarray, guide: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The distances of ``points`` and of ``guide`` ``(K, D)`` (row by row close to them: the end effector
+        and its reference), from one tree query of ``guide``: as :meth:`distance` gives them, bit for bit.
+
+        A segment outside the guide's ``k`` nearest midpoints has ``|g − m_s| ≥ r_k``, so for the point ``p``
+        of the same row, ``e = |p − g|`` from its guide, ``dist(p, s) ≥ r_k − e − L/2``; a point whose best
+        candidate is nearer than that has its nearest segment among the candidates, and the same distance
+        (each candidate's is computed alike, the minimum is the same). Rows not settled that way are
+        measured by :meth:`distance`."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        guide = np.atleast_2d(np.asarray(guide, dtype=float))
+        if len(points) > QUERY_BATCH or len(points) != len(guide) or not len(points):
+            return self.distance(points), self.distance(guide)
+        k = min(4, len(self.a))
+        radius, near = self.tree.query(guide, k=k)
+        radius, near = radius.reshape(len(guide), -1)[:, -1], near.reshape(len(guide), -1)
+        off = np.linalg.norm(points - guide, axis=1)
+        out = self._distances(points, near), self._distances(guide, near)
+        if k == len(self.a):
+            return out
+        for values, slack, rows in ((out[0], off, points), (out[1], 0.0, guide)):
+            open_ = np.flatnonzero(radius - slack <= values + self.reach)
+            if len(open_):
+                values[open_] = self._distance(rows[open_])
+        return out
+
+
 def point_polyline_distance(points: np.ndarray, polylines: list[np.ndarray] | tuple,
                             closed: list[bool] | tuple) -> np.ndarray:
     """Distance from each of ``points`` ``(K, D)`` to the nearest point on any polyline (see PolylineIndex)."""
@@ -151,6 +178,12 @@ class PolylineReference:
         """Distance (m) from each point ``(K, 3)`` to the nearest point on the boundaries
         (all of them, or only boundary ``segment``)."""
         return self._index(segment).distance(points)
+
+    def distance_guided(self, points: np.ndarray, guide: np.ndarray, segment: int | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """The distances (m) of ``points`` and of ``guide`` (row by row near them) to the boundaries, as
+        :meth:`distance` gives them, from one query (see :meth:`PolylineIndex.distance_guided`)."""
+        return self._index(segment).distance_guided(points, guide)
 
     def distance_from_boundary(self, segment: int, points: np.ndarray, closed: bool = False) -> np.ndarray:
         """Distance (m) from each vertex of boundary ``segment`` to the polyline through ``points``."""

@@ -169,8 +169,8 @@ class RunMetrics(SimSubscriber):
             mine = [(points, ref) for s, points, ref in held if s == seg]
             points = np.concatenate([p for p, _ in mine])
             if isinstance(reference, PolylineReference):  # as self._polylines
-                both = reference.distance(np.concatenate([points, *[r for _, r in mine]]), segment=seg)
-                measured[seg], planned[seg] = both[:len(points)], both[len(points):]
+                refs = np.concatenate([r for _, r in mine])
+                measured[seg], planned[seg] = reference.distance_guided(points, refs, segment=seg)
                 self._keep_traced(reference, seg, points, measured[seg])
             else:
                 measured[seg] = reference.distance(points)
