@@ -268,8 +268,10 @@ def solve_from_seed(solver: PathIK, points: np.ndarray, quat: np.ndarray, seed: 
     return out
 
 
-#: Stroke ends solved together in :func:`end_configurations`.
-END_BATCH = 4096
+#: Stroke ends solved together in :func:`end_configurations` (each end's numbers do not depend on it; larger
+#: batches share the per-step overhead of the few ends that take many steps: 20,000 ends 0.9 s against 1.6 s
+#: in batches of 4,096; about 130 MB at the peak).
+END_BATCH = 32768
 #: Up to this many strokes the search also runs the full-matrix search (:func:`search`) and keeps the better.
 EXHAUSTIVE_MAX = 500
 
@@ -292,7 +294,7 @@ def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequen
     ends and the search. ``input_time`` is the input order's travel with the same loop starts."""
     k = len(strokes)
     nearest = nearest_order(strokes, closed, nearest_from)
-    rotated = [np.roll(s, -int(r), axis=0) for s, r in zip(strokes, nearest.rotation)]
+    rotated = [np.roll(s, -int(r), axis=0) if r else s for s, r in zip(strokes, nearest.rotation)]
     solver, seed, start = _end_solver(robot, rotated, quat, ik_config, start_position)
     ends_at = np.array([[s[0], s[-1]] for s in rotated], dtype=float).reshape(2 * k, 3)
     with Progress(2 * k, "IK at the stroke ends", unit="ends", enabled=progress and k >= PROGRESS_MIN) as bar:

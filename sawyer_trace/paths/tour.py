@@ -186,9 +186,14 @@ class _Tour:
         k = len(nodes)
         self.k = k
         self.closed = closed
+        self.open = ~closed
+        self.positions = np.arange(k, dtype=np.int64)
         flat = nodes.reshape(2 * k, -1)
-        self.points = np.vstack([flat, np.zeros((2, flat.shape[1])) if start is None
-                                 else np.vstack([np.zeros(flat.shape[1]), start])])  # rows -2, -1
+        points = np.vstack([flat, np.zeros((2, flat.shape[1])) if start is None
+                            else np.vstack([np.zeros(flat.shape[1]), start])])  # rows -2, -1
+        # by coordinate (d rows of 2K + 2): gathering from d flat rows and taking T slab by slab is ~8x faster
+        # than gathering (..., d) rows and reducing the short last axis; max and |Δ| are exact: the same numbers
+        self.cols = list(np.ascontiguousarray(points.T))
         self.free_start = start is None
         self.order = np.asarray(order, dtype=np.int64).copy()
         self.reverse = np.asarray(reverse, dtype=bool) & ~closed[self.order]
@@ -201,17 +206,25 @@ class _Tour:
         self.at = np.empty(self.k, dtype=np.int64)
         self.at[o] = np.arange(self.k)
 
-    def cost(self, a: np.ndarray, b: np.ndarray, pa: np.ndarray | None = None,
-             pb: np.ndarray | None = None) -> np.ndarray:
-        """``T`` between node arrays ``a`` and ``b`` (broadcast together); ``pa``, ``pb`` their points where
-        the caller has them already."""
-        pa = self.points[a] if pa is None else pa
-        pb = self.points[b] if pb is None else pb
-        out = np.abs(pa - pb).max(axis=-1)
+    def cost(self, a: np.ndarray, b: np.ndarray, pa: list[np.ndarray] | None = None,
+             pb: list[np.ndarray] | None = None) -> np.ndarray:
+        """``T`` between node arrays ``a`` and ``b`` (broadcast together); ``pa``, ``pb`` their points
+        (:meth:`gather`) where the caller has them already."""
+        pa = self.gather(a) if pa is None else pa
+        pb = self.gather(b) if pb is None else pb
+        out = np.abs(pa[0] - pb[0])
+        for j in range(1, len(pa)):  # slab by slab: the same max as over the axis, without the (d, ...) array
+            diff = pa[j] - pb[j]
+            np.abs(diff, out=diff)
+            np.maximum(out, diff, out=out)
         none = (a == -2) | (b == -2)
         if self.free_start:
             none |= (a == -1) | (b == -1)
         return np.where(none, 0.0, out)
+
+    def gather(self, nodes: np.ndarray) -> list[np.ndarray]:
+        """The points of the node array ``nodes``, by coordinate: ``d`` arrays shaped as ``nodes``."""
+        return [c.take(nodes) for c in self.cols]
 
     def before(self, p: np.ndarray) -> np.ndarray:
         """The node the move into position ``p`` comes from (-1: the start)."""
@@ -245,12 +258,16 @@ class _Tour:
 
     def reverse_run(self, lo: int, hi: int) -> None:
         """Reverse the strokes at positions ``lo .. hi`` (their order and directions)."""
-        self.order[lo:hi + 1] = self.order[lo:hi + 1][::-1].copy()
-        self.reverse[lo:hi + 1] = ~self.reverse[lo:hi + 1][::-1] & ~self.closed[self.order[lo:hi + 1]]
-        o, r = self.order[lo:hi + 1], self.reverse[lo:hi + 1].astype(np.int64)
-        self.first[lo:hi + 1] = 2 * o + r
-        self.last[lo:hi + 1] = 2 * o + 1 - r
-        self.at[o] = np.arange(lo, hi + 1)
+        o = self.order[lo:hi + 1][::-1].copy()
+        r = ~self.reverse[lo:hi + 1][::-1]
+        r &= self.open[o]
+        self.order[lo:hi + 1] = o
+        self.reverse[lo:hi + 1] = r
+        first = 2 * o
+        first += r
+        self.first[lo:hi + 1] = first
+        np.bitwise_xor(first, 1, out=self.last[lo:hi + 1])  # 2o + 1 - r
+        self.at[o] = self.positions[lo:hi + 1]
 
     def apply(self, keys: np.ndarray, flip: np.ndarray) -> None:
         """Reorder by ``keys`` (positions, moved runs given keys between those of their new neighbours) and
@@ -305,7 +322,7 @@ def _two_opt(tour: _Tour, near: np.ndarray, i: np.ndarray) -> np.ndarray:
     jc = np.clip(j, 0, k - 1)
     nxt = tour.after(jc)
     exits = tour.last[jc]
-    p_exit, p_next = tour.points[exits], tour.points[nxt]
+    p_exit, p_next = tour.gather(exits), tour.gather(nxt)
     old = tour.cost(a, b)[:, None] + tour.cost(exits, nxt, p_exit, p_next)
     new = tour.cost(a[:, None], exits, pb=p_exit) + tour.cost(b[:, None], nxt, pb=p_next)
     col, gain = _best_per_row(old - new, valid)
@@ -351,9 +368,9 @@ def _or_opt(tour: _Tour, near: np.ndarray, length: int, i: np.ndarray) -> np.nda
     valid = ((gaps < i[:, None] - 1) | (gaps > last_p[:, None])) & (gaps >= -1) & (gaps < k)
     left = tour.before(gaps + 1)
     right = tour.after(gaps)
-    p_left, p_right = tour.points[left], tour.points[right]
+    p_left, p_right = tour.gather(left), tour.gather(right)
     fl, ll = first[:, None], last[:, None]
-    p_fl, p_ll = tour.points[fl], tour.points[ll]
+    p_fl, p_ll = tour.gather(fl), tour.gather(ll)
     base = tour.cost(left, right, p_left, p_right)
     forward = removal[:, None] - (tour.cost(left, fl, p_left, p_fl) + tour.cost(ll, right, p_ll, p_right) - base)
     backward = removal[:, None] - (tour.cost(left, ll, p_left, p_ll) + tour.cost(fl, right, p_fl, p_right) - base)
