@@ -105,6 +105,7 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
     scenario = loaded.scenario
     planned = plan_scenario(scenario, source=loaded.source, progress=progress)
     robot, plan, pen = planned.plan_robot, planned.plan, planned.path.pen
+    scene_started = time.perf_counter()  # the scene (surface, pen) and the plant: stage "scene"
     spec = robot.spec.copy()
     add_tracing_surface(spec, scenario, plan.task_path)
     if pen is None:
@@ -115,7 +116,8 @@ def prepare_run(loaded: LoadedScenario, *, progress: bool = False) -> RunSetup:
                             contact=pen.feedforward(), reference_pose=pen.reference_pose, patch_pose=pen.patch_pose)
     context = SimContext(robot=robot, model=plant.model, plan=plan, scenario=scenario, timestep=plant.timestep,
                          mode=scenario.control.mode)
-    return RunSetup(robot=robot, plan=plan, plant=plant, context=context, stage_wall_s=dict(planned.stage_wall_s))
+    stages = {**planned.stage_wall_s, "scene": time.perf_counter() - scene_started}
+    return RunSetup(robot=robot, plan=plan, plant=plant, context=context, stage_wall_s=stages)
 
 
 def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool = True, record: bool = True,

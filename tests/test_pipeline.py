@@ -41,6 +41,9 @@ def test_a_joint_time_run_converts_its_robot_once(monkeypatch):
     setup = prepare_run(load_scenario("text", overrides))
     assert calls == [str(embedded_urdf_path())]
     assert setup.plan.task_path.n_segments >= 2
+    # every stage before the simulation is timed, the scene and plant build included (issue 23)
+    assert list(setup.stage_wall_s) == ["path", "plan", "scene"]
+    assert all(np.isfinite(v) and v >= 0 for v in setup.stage_wall_s.values())
     calls.clear()
     planned = plan_scenario(load_scenario("text", overrides).scenario, progress=False)
     assert len(calls) == 1 and planned.path.order.method == "joint_time"
