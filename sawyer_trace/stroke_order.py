@@ -46,7 +46,10 @@ import numpy as np
 
 from sawyer_trace.ik import PathIK
 from sawyer_trace.ik.batched import BatchedQP
+from sawyer_trace.ik.compiled import CompiledLoop
+from sawyer_trace.ik.kernels import require_compiled
 from sawyer_trace.ik.problem import pose_targets
+from sawyer_trace.kinematics import HingeChain
 from sawyer_trace.model import Robot
 from sawyer_trace.paths import cleanup, tour
 from sawyer_trace.paths.build import ShapeStrokes, order_start
@@ -249,6 +252,10 @@ def solve_from_seed(solver: PathIK, points: np.ndarray, quat: np.ndarray, seed: 
     quat = np.asarray(quat, dtype=float)
     out = np.empty((len(points), len(arm)))
     chain = solver.chain
+    if solver.config.compiled:
+        require_compiled()
+    if solver.config.compiled and chain is not None:
+        return _solve_compiled(solver, chain, points, quat, seed, out, progress)
     if chain is None:
         for i, point in enumerate(points):
             out[i] = solver.solve_pose(point, quat, seed.copy())[0][arm]
@@ -268,6 +275,27 @@ def solve_from_seed(solver: PathIK, points: np.ndarray, quat: np.ndarray, seed: 
     return out
 
 
+def _solve_compiled(solver: PathIK, chain: HingeChain, points: np.ndarray, quat: np.ndarray, seed: np.ndarray,
+                    out: np.ndarray, progress: Callable[[int], None] | None) -> np.ndarray:
+    """:func:`solve_from_seed` with ``ik.compiled = true``: the compiled loop of
+    :mod:`sawyer_trace.ik.compiled` with every waypoint blocked as a warm start, so each starts from ``seed``
+    with ``seed``'s arm as its posture target: the batched QP's steps and stopping rule, the numbers equal to
+    rounding (an end that does not converge within ``ik.max_iterations`` may end elsewhere), 10-20 times
+    faster. Being a scenario key, not whether numba is installed, it keeps the order reproducible."""
+    nq = len(seed)
+    for lo in range(0, len(points), END_BATCH):
+        chunk = points[lo:lo + END_BATCH]
+        n = len(chunk)
+        target, target_mat, direction = pose_targets(chunk, np.tile(quat, (n, 1)))
+        loop = CompiledLoop(solver.problem, chain, nq, target[:, 4:], target_mat.reshape(n, 3, 3), direction)
+        loop.blocked[:] = True
+        loop.run(0, seed)
+        out[lo:lo + n] = loop.q[:, solver.arm]
+        if progress is not None:
+            progress(lo + n)
+    return out
+
+
 #: Stroke ends solved together in :func:`end_configurations` (each end's numbers do not depend on it; larger
 #: batches share the per-step overhead of the few ends that take many steps: 20,000 ends 0.9 s against 1.6 s
 #: in batches of 4,096; about 130 MB at the peak).
@@ -281,7 +309,8 @@ def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequen
                      nearest_from: np.ndarray, *, budget_s: float | None = None, reloop: bool = False,
                      progress: bool = False) -> StrokeOrder:
     """``source.order = "joint_time"``: closed strokes start where the nearest-neighbour order enters them,
-    then the search over the IK of the stroke ends, seeded with that order too (so never worse than it):
+    then the search over the IK of the stroke ends, seeded with that order too (so never worse than it; above
+    :data:`EXHAUSTIVE_MAX` strokes that are all open, the nearest-neighbour order is not made):
     :func:`sawyer_trace.paths.tour.neighbour_search` on the configurations divided by the velocity limits
     (its Chebyshev distance is ``T``), and up to :data:`EXHAUSTIVE_MAX` strokes also the full-matrix
     :func:`search`, the better of the two kept (ties: the full-matrix one).
@@ -293,13 +322,22 @@ def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequen
     estimate with the IK of the new starts is no worse; ``progress`` shows a bar on stderr for the IK of the
     ends and the search. ``input_time`` is the input order's travel with the same loop starts."""
     k = len(strokes)
-    nearest = nearest_order(strokes, closed, nearest_from)
-    rotated = [np.roll(s, -int(r), axis=0) if r else s for s, r in zip(strokes, nearest.rotation)]
+    closed_arr = np.asarray(closed, dtype=bool)
+    if k > EXHAUSTIVE_MAX and not closed_arr.any():
+        # open strokes only, many: no loop to enter, and the task-space tour is no start worth its time (it is a
+        # Python loop of K steps; on 1k-10k random strokes the joint-time greedy start is 12-17 % shorter)
+        nearest = None
+        rotation = np.zeros(k, dtype=np.int64)
+        rotated = list(strokes)
+    else:
+        nearest = nearest_order(strokes, closed, nearest_from)
+        rotation = nearest.rotation
+        rotated = [np.roll(s, -int(r), axis=0) if r else s for s, r in zip(strokes, rotation)]
+    starts = () if nearest is None else ((nearest.order, nearest.reverse),)
     solver, seed, start = _end_solver(robot, rotated, quat, ik_config, start_position)
     ends_at = np.array([[s[0], s[-1]] for s in rotated], dtype=float).reshape(2 * k, 3)
     with Progress(2 * k, "IK at the stroke ends", unit="ends", enabled=progress and k >= PROGRESS_MIN) as bar:
         ends = solve_from_seed(solver, ends_at, quat, seed, bar.set).reshape(k, 2, len(solver.arm))
-    closed_arr = np.asarray(closed, dtype=bool)
     ends[closed_arr, 1] = ends[closed_arr, 0]  # a loop ends where it starts
     vmax = np.asarray(velocity_limits, dtype=float)
     nodes = ends / vmax
@@ -307,14 +345,13 @@ def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequen
     work = k * (1 + tour.MAX_PASSES)
     with Progress(work, "stroke order", unit="work", enabled=progress and k >= PROGRESS_MIN) as bar:
         found = tour.neighbour_search(nodes, closed_arr, scaled_start, budget_s=budget_s, progress=bar.set,
-                                      candidates=((nearest.order, nearest.reverse),))
+                                      candidates=starts)
         bar.set(work)
     order, reverse, time = found.order, found.reverse, found.cost
     if k <= EXHAUSTIVE_MAX:
-        o, r, t = search(ends, closed_arr, vmax, start, candidates=[(nearest.order, nearest.reverse)])
+        o, r, t = search(ends, closed_arr, vmax, start, candidates=starts)
         if t <= time:
             order, reverse, time = o, r, t
-    rotation = nearest.rotation
     if reloop and closed_arr.any():
         moved = cleanup.reloop(StrokeOrder(order=order, reverse=reverse, rotation=rotation), strokes, closed,
                                start_position)

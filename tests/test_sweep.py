@@ -276,3 +276,37 @@ def test_worker_runs_have_no_second_thread_and_change_nothing(tmp_path):
         threads.append(any(name.startswith("sawyer-trace-sim") for name in spy.names))
     assert threads == [True, False]
     assert _physics(summaries[0]) == _physics(summaries[1])
+
+
+def _long_folder(base: Path) -> Path:
+    folder = base / ("t" * 60) / ("u" * 60)  # a socket path in it is longer than AF_UNIX's 107 bytes
+    folder.mkdir(parents=True)
+    return folder
+
+
+def test_a_long_tmpdir_still_starts_the_forkserver(tmp_path):
+    # before: `OSError: AF_UNIX path too long` from the forkserver; now its socket goes to a short folder
+    code = ("import time\nfrom sawyer_trace.sweep.local import pool_context\nctx = pool_context()\n"
+            "p = ctx.Process(target=time.sleep, args=(0,))\np.start()\np.join()\nprint(ctx.get_start_method(), p.exitcode)")
+    env = {**os.environ, "TMPDIR": str(_long_folder(tmp_path))}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["forkserver", "0"]
+
+
+def test_a_long_tmpdir_without_a_short_folder_is_one_line(tmp_path, capsys, monkeypatch):
+    from sawyer_trace.sweep import local
+
+    monkeypatch.setattr(tempfile, "tempdir", str(_long_folder(tmp_path)))
+    monkeypatch.setattr(local, "SHORT_FOLDERS", ())
+    out = tmp_path / "s"
+    assert cli.main(["sweep", "circle", "--grid", "control.natural_frequency=20,30", "--jobs", "2", "--quiet",
+                     "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "TMPDIR" in err and "Traceback" not in err
+    assert not out.exists()  # refused before anything was written
+    # a short one is used where there is one; a TMPDIR short enough is used as it is
+    short = str(tmp_path)
+    assert len(short) + local.SOCKET_NAME_LENGTH <= local.SOCKET_PATH_MAX
+    assert local.socket_folder(str(tmp_path / ("v" * 120)), (str(tmp_path / "missing"), short)) == short
+    assert local.socket_folder(short) is None

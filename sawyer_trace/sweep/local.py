@@ -13,6 +13,7 @@ import contextlib
 import multiprocessing as mp
 import os
 import signal
+import tempfile
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
@@ -22,6 +23,7 @@ from types import FrameType
 from typing import Any
 
 from sawyer_trace.cores import Parallelism
+from sawyer_trace.errors import UserError
 from sawyer_trace.sweep.runs import WORKER_PARALLELISM, Outcome
 from sawyer_trace.sweep.signals import SignalsIgnored
 from sawyer_trace.sweep.tasks import Task, run_task
@@ -179,9 +181,61 @@ def pool_context() -> BaseContext:
 
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(["sawyer_trace.sweep"])  # runner, sim, numpy, mujoco
-    with _worker_environment(), SignalsIgnored():
-        forkserver.ensure_running()
+    with _worker_environment(), SignalsIgnored(), _socket_folder():
+        try:
+            forkserver.ensure_running()
+        except OSError as error:  # a socket path too long all the same (a temporary folder made before)
+            if "too long" not in str(error):
+                raise
+            raise UserError(f"the forkserver's socket path is too long ({error}): set TMPDIR to a shorter "
+                            "folder, or run with --jobs 1", field="TMPDIR") from None
     return ctx
+
+
+#: The longest socket path the forkserver can listen on (``sun_path`` is 108 bytes on Linux, 104 on macOS and
+#: the BSDs, the closing NUL included), and its length inside the temporary folder: ``/pymp-XXXXXXXX`` (the
+#: folder multiprocessing makes there) plus ``/listener-XXXXXXXX``.
+SOCKET_PATH_MAX = 103
+SOCKET_NAME_LENGTH = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
+#: Short folders for the socket where TMPDIR is too long for one, the first writable one taken.
+SHORT_FOLDERS = ("/tmp", "/var/tmp", "/dev/shm")
+
+
+def socket_folder(temporary: str, candidates: Sequence[str] | None = None) -> str | None:
+    """Where the forkserver's socket goes: None (the temporary folder ``temporary`` itself) where a socket path
+    in it fits :data:`SOCKET_PATH_MAX`, else the first of ``candidates`` (default :data:`SHORT_FOLDERS`) that is
+    a writable folder short enough. None fits: a :class:`UserError` naming TMPDIR and its length."""
+    candidates = SHORT_FOLDERS if candidates is None else candidates
+
+    def fits(folder: str) -> bool:
+        return len(os.fsencode(folder)) + SOCKET_NAME_LENGTH <= SOCKET_PATH_MAX
+
+    if fits(temporary):
+        return None
+    for folder in candidates:
+        if fits(folder) and os.path.isdir(folder) and os.access(folder, os.W_OK | os.X_OK):
+            return folder
+    raise UserError(f"the temporary folder is {len(os.fsencode(temporary))} characters long, too long for the "
+                    f"forkserver's socket (at most {SOCKET_PATH_MAX - SOCKET_NAME_LENGTH}), and none of "
+                    f"{', '.join(candidates) or 'no short folder'} can be used instead: set TMPDIR to a shorter "
+                    "folder, or run with --jobs 1", field="TMPDIR")
+
+
+@contextlib.contextmanager
+def _socket_folder() -> Iterator[None]:
+    """While the forkserver starts, temporary files go to :func:`socket_folder` where TMPDIR is too long for a
+    socket (``tempfile.tempdir``, restored after; multiprocessing keeps the folder it made there for this
+    process's sockets)."""
+    folder = socket_folder(tempfile.gettempdir())
+    if folder is None:
+        yield
+        return
+    before = tempfile.tempdir
+    tempfile.tempdir = folder
+    try:
+        yield
+    finally:
+        tempfile.tempdir = before
 
 
 def _stop_workers(workers: Sequence[_Worker]) -> None:
