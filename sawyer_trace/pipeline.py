@@ -103,7 +103,7 @@ def plan_task_path(scenario: Scenario, robot: Robot | None = None, *, source: st
     error messages; ``progress`` shows bars for the IK at the stroke ends and the order of many strokes."""
     check_tool(scenario, source)
     pen_on = scenario.tool.kind == "pen"
-    strokes = build_strokes(scenario)
+    strokes = build_strokes(scenario, progress=progress)
     method = strokes.order_method(scenario.source.order)
     needs_robot = pen_on or (method == "joint_time" and len(strokes) > 0)
     if robot is None and needs_robot:

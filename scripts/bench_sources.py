@@ -177,17 +177,27 @@ strokes = random_strokes({count})
 """
 
 
-def _order_child(count: int, only_setup: bool) -> dict:
+def _order_child(count: int, only_setup: bool, compiled: bool = False) -> dict:
+    """The order of ``count`` random strokes in a fresh interpreter: wall and CPU seconds (user + sys) of the
+    order alone, the peak RSS; ``compiled``: ``ik.compiled = true`` (its kernels loaded first, outside the time)."""
     code = _SETUP.format(scripts=str(REPO / "scripts"), count=count)
     if only_setup:
         code += "print(json.dumps({'peak_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))"
     else:
-        code += """
+        code += f"""
+import hashlib
 from sawyer_trace.stroke_order import joint_time_order
-t = time.perf_counter()
-r = joint_time_order(robot, strokes, [False] * len(strokes), TOOL_DOWN, IKConfig(), vmax, START, START)
-print(json.dumps({"seconds": time.perf_counter() - t, "travel": r.travel_time, "input": r.input_time,
-                  "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+config = IKConfig(compiled={compiled})
+if {compiled}:  # numba's cache loaded (or the kernels compiled) before the clock starts
+    joint_time_order(robot, strokes[:3], [False] * 3, TOOL_DOWN, config, vmax, START, START)
+def cpu():
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime
+t, c = time.perf_counter(), cpu()
+r = joint_time_order(robot, strokes, [False] * len(strokes), TOOL_DOWN, config, vmax, START, START)
+print(json.dumps({{"seconds": time.perf_counter() - t, "cpu": cpu() - c, "travel": r.travel_time,
+                  "input": r.input_time, "order": hashlib.sha1(r.order.tobytes() + r.reverse.tobytes()).hexdigest(),
+                  "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
 """
     return _child(code)
 
@@ -251,17 +261,25 @@ def bench_scale(sizes: list[int]) -> None:
     from sawyer_trace.paths import tour
     from sawyer_trace.stroke_order import end_configurations, joint_time_order
 
-    print("stroke order at scale (issue 23): joint_time order of N random 3 cm strokes, each N in a child process")
+    import os
+
+    print("stroke order at scale (issue 23): joint_time order of N random 3 cm strokes, each N in a child process; "
+          f"load average {os.getloadavg()[0]:.1f} at the start")
     for count in sizes:
         base = _order_child(count, only_setup=True)
-        got = _order_child(count, only_setup=False)
         budget = {10_000: (5.0, 500.0), 100_000: (60.0, None)}.get(count)
-        extra = got["peak_mb"] - base["peak_mb"]
         note = "" if budget is None else (f" (budget {budget[0]:g} s" + (f", {budget[1]:g} MB" if budget[1] else "")
                                           + ")")
-        print(f"  {count:>6} strokes: {got['seconds']:.2f} s, peak RSS {got['peak_mb']:.0f} MB ({extra:+.0f} MB over "
-              f"the robot and the strokes alone, {base['peak_mb']:.0f} MB){note}; estimated travel "
-              f"{got['travel']:.1f} s (input order {got['input']:.1f} s)")
+        orders = []
+        for compiled in (False, True):
+            got = _order_child(count, only_setup=False, compiled=compiled)
+            orders.append(got["order"])
+            extra = got["peak_mb"] - base["peak_mb"]
+            print(f"  {count:>6} strokes, ik.compiled = {str(compiled).lower():5}: {got['seconds']:.2f} s wall, "
+                  f"{got['cpu']:.2f} s CPU, peak RSS {got['peak_mb']:.0f} MB ({extra:+.0f} MB over the robot and "
+                  f"the strokes alone, {base['peak_mb']:.0f} MB){note}; estimated travel {got['travel']:.2f} s "
+                  f"(input order {got['input']:.1f} s)")
+        print(f"  {count:>6} strokes: the same order with and without the compiled IK: {orders[0] == orders[1]}")
     robot = load_sawyer()
     arm = [robot.joint_names.index(n) for n in robot.arm_joint_names]
     vmax = np.asarray(robot.velocity_limits)[arm]

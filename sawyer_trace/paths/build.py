@@ -164,11 +164,11 @@ def _drawing(strokes: Strokes, scenario: Scenario) -> ShapeStrokes:
                         cleanup=cleaned.describe(source.merge_tolerance))
 
 
-def build_strokes(scenario: Scenario, base_dir: str | Path | None = None) -> ShapeStrokes:
+def build_strokes(scenario: Scenario, base_dir: str | Path | None = None, *, progress: bool = False) -> ShapeStrokes:
     """The scenario's strokes (module docstring, step 1). ``base_dir`` resolves relative file names (the
     scenario's folder; default the working directory), with the package's ``assets/`` as fallback. A path of
     more than :data:`MAX_WAYPOINTS` points is a UserError naming the key that sizes it, raised before any
-    array is made."""
+    array is made. ``progress``: a bar for the sampling of an SVG of many paths."""
     _check_sizes(scenario)
     source, mapping = scenario.source, scenario.mapping
     quat = tool_quaternion(mapping)
@@ -177,7 +177,7 @@ def build_strokes(scenario: Scenario, base_dir: str | Path | None = None) -> Sha
             raise UserError("source.kind is svg but no file is given; set source.svg = \"drawing.svg\"",
                             field="source.svg")
         return _drawing(svg_strokes(resolve_data_path(source.svg, base_dir), source.spacing, source.tolerance,
-                                    mapping), scenario)
+                                    mapping, progress), scenario)
     if source.kind == "text":
         return _drawing(text_strokes(source.text, source.font, source.spacing, mapping), scenario)
     if source.kind == "image":

@@ -50,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from sawyer_trace.errors import UserError, read_input
+from sawyer_trace.progress import Progress
 from sawyer_trace.scenario import MappingConfig
 
 #: SVG coordinates beyond this many user units are absurd (1e9 CSS px is 265 km): refused before any sampling.
@@ -160,9 +161,12 @@ def dense_curve(segment, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
     by less than ``tolerance / 20`` at its parameter midpoint (or 2^17 pieces)."""
     n = 16
     target = tolerance * _DENSE_FRACTION
+    linear = _is_linear(segment)
     while True:
         t = np.linspace(0.0, 1.0, n + 1)
         p = _points(segment, t)
+        if linear:  # a straight chord is the curve: the check below passes at once (rounding), so skip it
+            return t, p
         mid = _points(segment, 0.5 * (t[:-1] + t[1:]))
         worst = float(_chord_distance(mid, p[:-1], p[1:]).max()) if n else 0.0
         if worst <= target or n >= _MAX_DENSE:
@@ -170,11 +174,18 @@ def dense_curve(segment, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
         n *= 2
 
 
+def _is_linear(segment) -> bool:
+    import svgelements as se
+
+    return isinstance(segment, se.Linear)  # Line, Close
+
+
 def sample_segment(segment, spacing: float, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
     """Points along one segment equally spaced by arc length, at most ``spacing`` apart and with chord
     error at most ``tolerance`` (module docstring); returns ``(samples, dense points)`` or empty arrays for
     a segment of zero length. Units are those of the segment (CSS px)."""
     t_dense, p_dense = dense_curve(segment, tolerance)
+    linear = _is_linear(segment)
     s_dense = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p_dense, axis=0), axis=1))])
     length = float(s_dense[-1])
     if length <= 0.0:
@@ -187,6 +198,8 @@ def sample_segment(segment, spacing: float, tolerance: float) -> tuple[np.ndarra
         t = np.interp(s, s_dense, t_dense)
         t[0], t[-1] = 0.0, 1.0
         samples = _points(segment, t)
+        if linear:  # equal spacing on a straight chord: no chord error (the check would pass, to rounding)
+            break
         piece = np.clip(np.searchsorted(s, s_dense, side="right") - 1, 0, n - 1)
         error = _chord_distance(p_dense, samples[piece], samples[piece + 1])
         worst = float(error.max())
@@ -250,11 +263,12 @@ def _bounding_box(subpaths: list[list]) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def placement(subpaths: list[list], mapping: MappingConfig, file: str | Path | None = None) -> tuple[float, np.ndarray]:
+def placement(subpaths: list[list], mapping: MappingConfig, file: str | Path | None = None,
+              box: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, np.ndarray]:
     """The scale (m per drawing unit) and offset ``(x0, y0)`` of :func:`drawing_to_world` for the mapping."""
     if mapping.fit is None:
         return float(mapping.scale), np.zeros(2)
-    lo, hi = _bounding_box(subpaths)
+    lo, hi = _bounding_box(subpaths) if box is None else box
     size = hi - lo
     ratios = [w / e for w, e in zip(mapping.fit, size) if e > 0]
     if not ratios:
@@ -276,10 +290,11 @@ def _control_length(segment) -> float:
     return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
 
 
-def check_extent(subpaths: list[list], mapping: MappingConfig, spacing: float, file: str | Path | None = None) -> None:
+def check_extent(subpaths: list[list], mapping: MappingConfig, spacing: float, file: str | Path | None = None,
+                 box: tuple[np.ndarray, np.ndarray] | None = None) -> None:
     """Refuse non-finite or absurd coordinates (beyond :data:`MAX_COORDINATE` user units) before any work:
-    a one-line UserError naming the file."""
-    lo, hi = _bounding_box(subpaths)
+    a one-line UserError naming the file. ``box``: the subpaths' bounding box where the caller has it."""
+    lo, hi = _bounding_box(subpaths) if box is None else box
     worst = float(np.max(np.abs(np.concatenate([lo, hi]))))
     if not np.isfinite(worst) or worst > MAX_COORDINATE:
         shown = "a non-finite coordinate" if not np.isfinite(worst) else f"a coordinate of {worst:.3g} user units"
@@ -288,10 +303,10 @@ def check_extent(subpaths: list[list], mapping: MappingConfig, spacing: float, f
 
 
 def check_size(subpaths: list[list], scale: float, offset: np.ndarray, spacing: float,
-               file: str | Path | None = None) -> None:
+               file: str | Path | None = None, box: tuple[np.ndarray, np.ndarray] | None = None) -> None:
     """Refuse a drawing placed more than :data:`MAX_EXTENT_M` from the origin, or one that asks for more than
     :data:`MAX_POINTS` trace points, before it is sampled (one line each)."""
-    lo, hi = _bounding_box(subpaths)
+    lo, hi = _bounding_box(subpaths) if box is None else box
     reach = scale * float(np.max(np.abs(np.concatenate([lo - offset, hi - offset]))))
     if not reach <= MAX_EXTENT_M:
         raise UserError(f"the drawing reaches {reach:.3g} m from mapping.origin at this scale (more than "
@@ -303,18 +318,30 @@ def check_size(subpaths: list[list], scale: float, offset: np.ndarray, spacing: 
                         f"source.spacing = {spacing:g} m, more than {MAX_POINTS:,}", file=file, field="source.spacing")
 
 
-def strokes_2d(subpaths: list[list], spacing: float, tolerance: float) -> list[_Stroke2D]:
-    """Sample every subpath (drawing units); zero-length ones are dropped."""
+def strokes_2d(subpaths: list[list], spacing: float, tolerance: float, progress: bool = False) -> list[_Stroke2D]:
+    """Sample every subpath (drawing units); zero-length ones are dropped. ``progress``: a bar on stderr from
+    :data:`PROGRESS_MIN` subpaths."""
     out = []
-    for segments in subpaths:
-        stroke = sample_subpath(segments, spacing, tolerance)
-        if stroke is not None:
-            out.append(stroke)
+    with Progress(len(subpaths), "SVG paths sampled", unit="paths",
+                  enabled=progress and len(subpaths) >= PROGRESS_MIN) as bar:
+        for i, segments in enumerate(subpaths):
+            stroke = sample_subpath(segments, spacing, tolerance)
+            if stroke is not None:
+                out.append(stroke)
+            if i % 256 == 255:
+                bar.set(i + 1)
+        bar.set(len(subpaths))
     return out
 
 
-def svg_strokes(path: str | Path, spacing: float, tolerance: float, mapping: MappingConfig) -> Strokes:
+#: Subpaths from which sampling them shows a progress bar.
+PROGRESS_MIN = 1000
+
+
+def svg_strokes(path: str | Path, spacing: float, tolerance: float, mapping: MappingConfig,
+                progress: bool = False) -> Strokes:
     """The strokes of an SVG file in world metres (module docstring); ``spacing`` and ``tolerance`` in m.
+    ``progress``: a bar for the sampling of many paths.
 
     A malformed file or one without a drawable path is a one-line UserError.
     """
@@ -322,10 +349,11 @@ def svg_strokes(path: str | Path, spacing: float, tolerance: float, mapping: Map
     if not subpaths:
         raise UserError("no drawable path (path, line, polyline, polygon, rect, circle, ellipse) in the SVG; "
                         "text elements must be converted to paths", file=path, field="source.svg")
-    check_extent(subpaths, mapping, spacing, path)
-    scale, offset = placement(subpaths, mapping, path)
-    check_size(subpaths, scale, offset, spacing, path)
-    sampled = strokes_2d(subpaths, spacing / scale, tolerance / scale)
+    box = _bounding_box(subpaths)
+    check_extent(subpaths, mapping, spacing, path, box)
+    scale, offset = placement(subpaths, mapping, path, box)
+    check_size(subpaths, scale, offset, spacing, path, box)
+    sampled = strokes_2d(subpaths, spacing / scale, tolerance / scale, progress)
     if not sampled:
         raise UserError("every path in the SVG has zero length: nothing to draw", file=path, field="source.svg")
     return Strokes(traces=[drawing_to_world(s.points, mapping, scale, offset) for s in sampled],
