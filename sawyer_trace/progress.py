@@ -69,6 +69,12 @@ class Progress:
         """Add ``count`` items done."""
         self.set(self.done + count)
 
+    def finish(self, note: str | None = None) -> None:
+        """:meth:`close` at the count reached, which becomes the total: for work whose total was an upper
+        bound (a search that ended early)."""
+        self.total = self.done
+        self.close(note)
+
     def close(self, note: str | None = None) -> None:
         """Print the final line (``label: done/total unit[, note]``) once."""
         if self._closed:

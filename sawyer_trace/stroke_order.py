@@ -342,11 +342,12 @@ def joint_time_order(robot: Robot, strokes: Sequence[np.ndarray], closed: Sequen
     vmax = np.asarray(velocity_limits, dtype=float)
     nodes = ends / vmax
     scaled_start = None if start is None else start / vmax
-    work = k * (1 + tour.MAX_PASSES)
-    with Progress(work, "stroke order", unit="work", enabled=progress and k >= PROGRESS_MIN) as bar:
+    work = int(k * (1 + tour.MAX_WORK))  # the greedy tour, then at most MAX_WORK strokes looked at per stroke
+    with Progress(work, "stroke order (greedy, 2-opt, Or-opt)", unit="strokes looked at",
+                  enabled=progress and k >= PROGRESS_MIN) as bar:
         found = tour.neighbour_search(nodes, closed_arr, scaled_start, budget_s=budget_s, progress=bar.set,
                                       candidates=starts)
-        bar.set(work)
+        bar.finish(f"{found.passes} passes, estimated travel {found.cost:.2f} s")
     order, reverse, time = found.order, found.reverse, found.cost
     if k <= EXHAUSTIVE_MAX:
         o, r, t = search(ends, closed_arr, vmax, start, candidates=starts)

@@ -104,12 +104,12 @@ def test_waypoints_reports_the_strokes_it_joined(tmp_path, capsys):
                      "--set", "source.order=nearest", "-o", str(out)])
     printed = capsys.readouterr().out
     assert code == 0
-    assert "on 1 boundaries" in printed
+    assert "on 1 stroke;" in printed
     assert "dropped 1 exact duplicate stroke; joined 4 strokes into 1" in printed
     code = cli.main(["waypoints", "circle", "--set", "source.kind=svg", "--set", f"source.svg={svg}",
                      "--set", "source.order=nearest", "--set", "source.merge_tolerance=0", "-o", str(out)])
     printed = capsys.readouterr().out
-    assert code == 0 and "on 4 boundaries" in printed and "joined" not in printed
+    assert code == 0 and "on 4 strokes;" in printed and "joined" not in printed
 
 
 @pytest.mark.parametrize("seed", [0, 1])

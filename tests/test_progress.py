@@ -51,3 +51,14 @@ def test_disabled_and_interrupted(monkeypatch):
             bar.update(3)
             raise KeyboardInterrupt
     assert stream.getvalue() == "sim: 3/10, interrupted\n"
+
+
+def test_finish_closes_at_the_count_reached(monkeypatch):
+    # a search bounded by 3,000 steps that ended after 1,250: the final line says 1250/1250, not 1250/3000
+    monkeypatch.delenv("CI", raising=False)
+    stream = io.StringIO()
+    bar = Progress(3000, "stroke order", unit="strokes looked at", stream=stream)
+    bar.set(1250)
+    bar.finish("4 passes")
+    bar.close()  # once only
+    assert stream.getvalue() == "stroke order: 1250/1250 strokes looked at, 4 passes\n"

@@ -281,8 +281,9 @@ _PLACING_KEYS = {"image": "mapping.origin, mapping.scale", "membrane": "source.m
 
 
 def summary(path: TaskPath) -> str:
-    """One line: waypoint counts per kind, boundaries and lengths."""
+    """One line: waypoint counts per kind, strokes (boundaries, for an image) and lengths."""
     counts = path.counts()
     per_kind = ", ".join(f"{counts[k]} {k.name.lower()}" for k in Kind)
-    return (f"{len(path)} waypoints ({per_kind}) on {path.n_segments} boundaries; "
+    strokes = f"{path.n_segments} stroke{'s' if path.n_segments != 1 else ''}"
+    return (f"{len(path)} waypoints ({per_kind}) on {strokes}; "
             f"path length {path.length():.3f} m, traced {path.length(trace_only=True):.3f} m")

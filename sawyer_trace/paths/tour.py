@@ -186,7 +186,7 @@ class _Tour:
         k = len(nodes)
         self.k = k
         self.closed = closed
-        self.open = ~closed
+        self.any_closed = bool(closed.any())
         self.positions = np.arange(k, dtype=np.int64)
         flat = nodes.reshape(2 * k, -1)
         points = np.vstack([flat, np.zeros((2, flat.shape[1])) if start is None
@@ -258,16 +258,18 @@ class _Tour:
 
     def reverse_run(self, lo: int, hi: int) -> None:
         """Reverse the strokes at positions ``lo .. hi`` (their order and directions)."""
-        o = self.order[lo:hi + 1][::-1].copy()
-        r = ~self.reverse[lo:hi + 1][::-1]
-        r &= self.open[o]
-        self.order[lo:hi + 1] = o
-        self.reverse[lo:hi + 1] = r
-        first = 2 * o
-        first += r
-        self.first[lo:hi + 1] = first
-        np.bitwise_xor(first, 1, out=self.last[lo:hi + 1])  # 2o + 1 - r
-        self.at[o] = self.positions[lo:hi + 1]
+        run = slice(lo, hi + 1)
+        o = self.order[run][::-1].copy()
+        r = ~self.reverse[run][::-1]
+        # an open stroke turned round is entered where it was left: the node arrays are swapped, reversed copies
+        first, last = self.last[run][::-1].copy(), self.first[run][::-1].copy()
+        if self.any_closed:  # a closed stroke is never reversed: its nodes stay 2s, 2s + 1
+            shut = self.closed[o]
+            r &= ~shut
+            first[shut] = 2 * o[shut]
+            last[shut] = first[shut] + 1
+        self.order[run], self.reverse[run], self.first[run], self.last[run] = o, r, first, last
+        self.at[o] = self.positions[run]
 
     def apply(self, keys: np.ndarray, flip: np.ndarray) -> None:
         """Reorder by ``keys`` (positions, moved runs given keys between those of their new neighbours) and
@@ -436,8 +438,8 @@ def neighbour_search(nodes: np.ndarray, closed: np.ndarray, start: np.ndarray | 
                      candidates: tuple[tuple[np.ndarray, np.ndarray], ...] = ()) -> TourResult:
     """The tour of the module docstring. ``nodes`` (K, 2, d) the two ends of each stroke (a closed stroke's
     equal); ``closed`` (K,); ``start`` (d,) or None; ``candidates`` further ``(order, reverse)`` starting tours
-    (the cheapest start is searched from). ``progress(n)`` is told the work done, out of ``K * (1 +
-    max_passes)`` (greedy strokes, then passes over the strokes)."""
+    (the cheapest start is searched from). ``progress(n)`` is told the work done, out of at most ``K * (1 +
+    max_work)`` (the strokes of the greedy tour, then the strokes looked at in the passes)."""
     nodes = np.asarray(nodes, dtype=float)
     closed = np.asarray(closed, dtype=bool)
     k = len(nodes)
@@ -481,5 +483,5 @@ def neighbour_search(nodes: np.ndarray, closed: np.ndarray, start: np.ndarray | 
         active[near[np.concatenate([2 * moved, 2 * moved + 1])].ravel() // 2] = True
         passes += 1
         if progress is not None:
-            progress(min(k * (1 + passes), k * (1 + max_passes)))
+            progress(k + work)
     return TourResult(tour.order, tour.reverse, tour_cost(nodes, start, tour.order, tour.reverse), passes, hit)
