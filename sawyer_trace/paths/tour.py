@@ -152,28 +152,34 @@ def greedy(nodes: np.ndarray, closed: np.ndarray, start: np.ndarray | None,
     k = len(nodes)
     flat = nodes.reshape(2 * k, -1)
     search = NearestFree(flat, np.arange(2 * k) // 2, np.inf)
-    order = np.empty(k, dtype=np.int64)
-    reverse = np.zeros(k, dtype=bool)
+    order: list[int] = []
+    reverse: list[bool] = []
+    shut = np.asarray(closed, dtype=bool).tolist()
+    # plain Python lists: a step looks at a few small integers, which numpy calls would cost ten times over
+    listed = [] if near is None else np.asarray(near).tolist()
+    untraced = [True] * k
     current = None if start is None else np.asarray(start, dtype=float)
     exit_node = -1
     for step in range(k):
         node = -1
-        if exit_node >= 0 and near is not None:
-            listed = near[exit_node]
-            untraced = np.flatnonzero(search.alive[listed // 2])
-            if len(untraced):
-                node = int(listed[untraced[0]])
+        if exit_node >= 0 and listed:
+            for candidate in listed[exit_node]:  # nearest first: the first untraced one
+                if untraced[candidate >> 1]:
+                    node = candidate
+                    break
         if node < 0:
             node = 0 if current is None else search.nearest(current)  # a free start: the first stroke as given
-        stroke, end = divmod(node, 2)
-        backwards = bool(end == 1 and not closed[stroke])
-        order[step], reverse[step] = stroke, backwards
+        stroke, end = node >> 1, node & 1
+        backwards = end == 1 and not shut[stroke]
+        order.append(stroke)
+        reverse.append(backwards)
+        untraced[stroke] = False
         search.retire(stroke, 2)
         exit_node = 2 * stroke + (0 if backwards else 1)
         current = flat[exit_node]
         if progress is not None and step % 1024 == 1023:
             progress(step + 1)
-    return order, reverse
+    return np.array(order, dtype=np.int64), np.array(reverse, dtype=bool)
 
 
 class _Tour:
