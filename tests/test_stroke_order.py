@@ -204,3 +204,27 @@ def test_a_time_budget_returns_the_best_order_so_far_and_says_so():
     assert cut.budget_hit and cut.passes == 0 and sorted(cut.order.tolist()) == list(range(2000))
     greedy = tour.tour_cost(nodes, start, *tour.greedy(nodes, closed, start))
     assert cut.cost == pytest.approx(greedy, rel=1e-12)  # the greedy tour, unimproved
+
+
+def test_the_compiled_end_ik_gives_the_numpy_ends_and_the_same_order(robot):
+    # ik.compiled = true solves the stroke ends with the compiled loop (numba), each from the one seed: the
+    # numpy batched QP's numbers to rounding, and so the same order (both paths are checked here)
+    pytest.importorskip("numba")
+    count = 700  # above EXHAUSTIVE_MAX: the neighbour-list search alone, no nearest-neighbour tour
+    strokes, _ = random_strokes(count, seed=21)
+    closed = [False] * count
+    arm = [robot.joint_names.index(n) for n in robot.arm_joint_names]
+    vmax = robot.velocity_limits[arm]
+    solver, seed, _ = _end_solver(robot, strokes, TOOL_DOWN, IKConfig(compiled=True), START)
+    points = np.array([s[0] for s in strokes[:200]])
+    compiled = solve_from_seed(solver, points, TOOL_DOWN, seed)
+    plain, _, _ = _end_solver(robot, strokes, TOOL_DOWN, IKConfig(), START)
+    assert np.max(np.abs(compiled - solve_from_seed(plain, points, TOOL_DOWN, seed))) < 1e-9
+    one = joint_time_order(robot, strokes, closed, TOOL_DOWN, IKConfig(compiled=True), vmax, START, START)
+    two = joint_time_order(robot, strokes, closed, TOOL_DOWN, IKConfig(), vmax, START, START)
+    assert np.array_equal(one.order, two.order) and np.array_equal(one.reverse, two.reverse)
+    assert one.travel_time == pytest.approx(two.travel_time, abs=1e-9)
+    # and it is the greedy-then-local-search order: no worse than the greedy tour alone
+    nodes = two.end_q / vmax
+    greedy = tour.greedy(nodes, np.zeros(count, dtype=bool), two.start_q / vmax, None, tour.neighbour_lists(nodes))
+    assert two.travel_time <= tour.tour_cost(nodes, two.start_q / vmax, *greedy) + 1e-12
