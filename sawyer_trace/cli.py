@@ -181,7 +181,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from sawyer_trace.scenario import load_scenario
 
     loaded = load_scenario(args.scenario, args.overrides)
-    plan = plan_scenario(loaded.scenario, source=loaded.source).plan
+    planned = plan_scenario(loaded.scenario, source=loaded.source)
+    plan, path = planned.plan, planned.path
+    if path.cleanup:  # what the stroke clean-up and the order did, as `waypoints` says it (issue 23)
+        print(path.cleanup)
+    if path.order.method == "joint_time" and len(path.order.order) > 1:
+        print(path.order.describe())
     sample = plan.sample()
     print(plan.summary(sample))
     out = write_plan(plan, args.output, sample)

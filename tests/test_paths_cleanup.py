@@ -110,6 +110,13 @@ def test_waypoints_reports_the_strokes_it_joined(tmp_path, capsys):
                      "--set", "source.order=nearest", "--set", "source.merge_tolerance=0", "-o", str(out)])
     printed = capsys.readouterr().out
     assert code == 0 and "on 4 strokes;" in printed and "joined" not in printed
+    # `plan` says the same before its IK report (and, with joint_time, the order's line)
+    code = cli.main(["plan", "circle", "--set", "source.kind=svg", "--set", f"source.svg={svg}",
+                     "--set", "source.order=joint_time", "--set", "source.merge_tolerance=0",
+                     "-o", str(tmp_path / "p.npz")])
+    printed = capsys.readouterr().out
+    assert code == 0 and printed.splitlines()[0] == "stroke clean-up: dropped 1 exact duplicate stroke"
+    assert printed.splitlines()[1].startswith("stroke order joint_time: 4 strokes, estimated joint-space travel")
 
 
 @pytest.mark.parametrize("seed", [0, 1])
