@@ -184,14 +184,14 @@ def test_waypoints_command(tmp_path):
     out = tmp_path / "sub" / "coins.csv"
     result = run_cli("waypoints", "coins", "-o", str(out), timeout=120)
     assert result.returncode == 0, result.stderr
-    assert "100 approach" in result.stdout and "20 travel" in result.stdout and "10 boundaries" in result.stdout
+    assert "100 approach" in result.stdout and "20 travel" in result.stdout and "10 strokes;" in result.stdout
     path = read_task_path_csv(out)
     assert path.n_segments == 10 and path.counts()[Kind.APPROACH] == 100
     assert f"path length {path.length():.3f} m" in result.stdout
     # --set overrides any key; a wrong key is one line naming the valid ones, exit 2
     result = run_cli("waypoints", "coins", "-o", str(tmp_path / "c.csv"), "--set", "source.kind=circle",
                      "--set", "source.shape.radius=0.03", timeout=120)
-    assert result.returncode == 0 and "1 boundaries" in result.stdout
+    assert result.returncode == 0 and "1 stroke;" in result.stdout
     result = run_cli("waypoints", "coins", "-o", str(tmp_path / "x.csv"), "--set", "source.colour=1", timeout=120)
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert "valid keys here: kind, image, csv" in result.stderr and not (tmp_path / "x.csv").exists()
