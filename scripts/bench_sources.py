@@ -258,10 +258,10 @@ def vpype_like(strokes: list[np.ndarray], start: np.ndarray, passes: int = 10) -
 
 
 def bench_scale(sizes: list[int]) -> None:
+    import os
+
     from sawyer_trace.paths import tour
     from sawyer_trace.stroke_order import end_configurations, joint_time_order
-
-    import os
 
     print("stroke order at scale (issue 23): joint_time order of N random 3 cm strokes, each N in a child process; "
           f"load average {os.getloadavg()[0]:.1f} at the start")

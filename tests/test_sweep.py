@@ -287,7 +287,8 @@ def _long_folder(base: Path) -> Path:
 def test_a_long_tmpdir_still_starts_the_forkserver(tmp_path):
     # before: `OSError: AF_UNIX path too long` from the forkserver; now its socket goes to a short folder
     code = ("import time\nfrom sawyer_trace.sweep.local import pool_context\nctx = pool_context()\n"
-            "p = ctx.Process(target=time.sleep, args=(0,))\np.start()\np.join()\nprint(ctx.get_start_method(), p.exitcode)")
+            "p = ctx.Process(target=time.sleep, args=(0,))\np.start()\np.join()\n"
+            "print(ctx.get_start_method(), p.exitcode)")
     env = {**os.environ, "TMPDIR": str(_long_folder(tmp_path))}
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -306,7 +307,10 @@ def test_a_long_tmpdir_without_a_short_folder_is_one_line(tmp_path, capsys, monk
     assert len(err.splitlines()) == 1 and "TMPDIR" in err and "Traceback" not in err
     assert not out.exists()  # refused before anything was written
     # a short one is used where there is one; a TMPDIR short enough is used as it is
-    short = str(tmp_path)
-    assert len(short) + local.SOCKET_NAME_LENGTH <= local.SOCKET_PATH_MAX
-    assert local.socket_folder(str(tmp_path / ("v" * 120)), (str(tmp_path / "missing"), short)) == short
-    assert local.socket_folder(short) is None
+    short = tempfile.mkdtemp(prefix="st-", dir="/tmp")  # tmp_path itself may be too long (under xdist)
+    try:
+        assert len(short) + local.SOCKET_NAME_LENGTH <= local.SOCKET_PATH_MAX
+        assert local.socket_folder(str(tmp_path / ("v" * 120)), (str(tmp_path / "missing"), short)) == short
+        assert local.socket_folder(short) is None
+    finally:
+        os.rmdir(short)
