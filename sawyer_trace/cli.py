@@ -391,7 +391,7 @@ def _add_export(sub) -> argparse.ArgumentParser:
                    help="gripper position for the Intera CSV's right_gripper column, in m (default: open, 0.041667)")
     p.add_argument("--acceleration-limit", type=float, default=None, metavar="RAD/S2",
                    help="joint acceleration limit to check against (default: the run's "
-                        "trajectory.acceleration_limit, else 4)")
+                        "trajectory.acceleration_limit, else its default, 3)")
     return p
 
 

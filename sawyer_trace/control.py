@@ -191,7 +191,9 @@ def _added_sensor(model: mujoco.MjModel, name: str) -> slice:
 
 
 class InverseDynamics:
-    """τ = ID(q, q̇, q̈) of the plant's contact-free dynamics model, for many samples (N*m, qpos order)."""
+    """τ = ID(q, q̇, q̈) of the plant's contact-free dynamics model, for many samples (N*m, qpos order); with
+    ``inertia`` also the joint-space inertia M(q) of the controlled joints that the same ``mj_inverse`` pass
+    computed (``mj_fullM`` of its ``qM``: no second position pass)."""
 
     def __init__(self, plant: Plant):
         self._model = plant.dynamics
@@ -199,11 +201,22 @@ class InverseDynamics:
         assert plant.qpos_index is not None and plant.dof_index is not None  # Plant.__post_init__ fills them
         self._qpos = _as_slice(plant.qpos_index)
         self._dof = _as_slice(plant.dof_index)
+        self._block = np.ix_(plant.dof_index, plant.dof_index)
+        self._full = np.zeros((self._model.nv, self._model.nv))
         self._contact = plant.contact
         if plant.contact is not None:
             self._slide = int(self._model.jnt_qposadr[self._model.joint(SLIDE_JOINT).id])
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        return self._run(q, qd, qdd, None)
+
+    def with_inertia(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """τ (K, n) and M (K, n·n, row-major) of the controlled joints at every sample, from one pass."""
+        q = np.atleast_2d(q)
+        inertia = np.empty((len(q), q.shape[1] ** 2))
+        return self._run(q, qd, qdd, inertia), inertia
+
+    def _run(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, inertia: np.ndarray | None) -> np.ndarray:
         q, qd, qdd = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd)
         out = np.empty_like(q)
         model, data, inverse = self._model, self._data, mujoco.mj_inverse
@@ -211,24 +224,24 @@ class InverseDynamics:
         # pass through here; the joints' addresses are slices where they are consecutive (see _as_slice)
         qpos, qvel, qacc, force = data.qpos, data.qvel, data.qacc, data.qfrc_inverse
         joints, dofs = self._qpos, self._dof
+        full, block, full_m = self._full, self._block, mujoco.mj_fullM
         if self._contact is None:
-            for q_k, qd_k, qdd_k, out_k in zip(q, qd, qdd, out):
-                qpos[joints] = q_k
-                qvel[dofs] = qd_k
-                qacc[dofs] = qdd_k
-                inverse(model, data)
-                out_k[:] = force[dofs]
-            return out
-        compression, wrench = self._contact.states(q, qd)  # the pen at its planned compression
-        slide = self._slide
-        for q_k, qd_k, qdd_k, c_k, out_k in zip(q, qd, qdd, compression, out):
+            compression, wrench = np.zeros(len(q)), None
+        else:  # the pen at its planned compression
+            compression, wrench = self._contact.states(q, qd)
+        slide = self._slide if self._contact is not None else None
+        for k, (q_k, qd_k, qdd_k, c_k, out_k) in enumerate(zip(q, qd, qdd, compression, out)):
             qpos[joints] = q_k
             qvel[dofs] = qd_k
             qacc[dofs] = qdd_k
-            qpos[slide] = c_k
+            if slide is not None:
+                qpos[slide] = c_k
             inverse(model, data)
             out_k[:] = force[dofs]
-        return out + wrench  # and its contact force on the arm
+            if inertia is not None:
+                full_m(model, data, full)
+                inertia[k] = full[block].ravel()
+        return out if wrench is None else out + wrench  # and the pen's contact force on the arm
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:

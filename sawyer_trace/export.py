@@ -55,13 +55,13 @@ from sawyer_trace.atomic import atomic_open
 from sawyer_trace.errors import UserError
 from sawyer_trace.ik import CONTACT_TOLERANCE
 from sawyer_trace.model import load_robot, load_sawyer
-from sawyer_trace.scenario import load_scenario, read_toml
+from sawyer_trace.scenario import TrajectoryConfig, load_scenario, read_toml
 
 FORMATS = ("intera", "ros2", "csv")
 ARM_JOINTS = tuple(f"right_j{i}" for i in range(7))
 GRIPPER_OPEN = 0.041667
 """Open position of the Sawyer electric gripper (m): the upper end of ``right_gripper``'s range (0 to ~0.0417)."""
-DEFAULT_ACCELERATION_LIMIT = 4.0
+DEFAULT_ACCELERATION_LIMIT = TrajectoryConfig().acceleration_limit
 """rad/s², the default ``trajectory.acceleration_limit`` (used for a bare plan.npz without ``--acceleration-limit``)."""
 COLLISION_INTERVAL = 0.01
 """s between the configurations checked for self-collision."""

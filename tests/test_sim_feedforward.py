@@ -57,6 +57,7 @@ def test_inverse_dynamics_is_m_qdd_plus_bias_whichever_way_the_joints_are_addres
     scattered._qpos, scattered._dof = np.arange(nq), np.arange(nq)
     tau = consecutive(q, qd, qdd)
     assert np.array_equal(scattered(q, qd, qdd), tau)
+    tau_m, inertia = scattered.with_inertia(q, qd, qdd)
     data = mujoco.MjData(model)
     mass = np.empty((model.nv, model.nv))
     for k in range(len(q)):
@@ -65,6 +66,10 @@ def test_inverse_dynamics_is_m_qdd_plus_bias_whichever_way_the_joints_are_addres
         mujoco.mj_fullM(model, data, mass)
         expected = mass @ qdd[k] + data.qfrc_bias - data.qfrc_passive
         np.testing.assert_allclose(tau[k], expected, rtol=1e-9, atol=1e-9)
+        # the inertia taken from the same mj_inverse pass is mj_forward's M
+        np.testing.assert_array_equal(inertia[k].reshape(nq, nq), mass)
+    # and the same torques as without it
+    assert np.array_equal(tau_m, tau)
 
 
 def test_knots_prefetched_for_several_chunks_give_the_same_torques_in_one_evaluation():

@@ -143,7 +143,8 @@ def test_trajectory_mode_tracks_within_bounds(name, request):
 def test_membrane_with_matlab_chords_reproduces_the_original_example(tmp_path):
     """follow_surface = false: MATLAB's 7 x 7 samples joined by joint-space chords, which leave the surface
     by up to 18.5 cm (the figures of the release before surface following: 32.67 mm RMS, 184.79 mm max)."""
-    result, _ = _run("membrane", tmp_path, "source.membrane.follow_surface=false", "trajectory.kind=quintic")
+    result, _ = _run("membrane", tmp_path, "source.membrane.follow_surface=false", "trajectory.kind=quintic",
+                     "trajectory.acceleration_limit=4")
     trace = result.summary["trace"]
     assert result.summary["ik"]["waypoints"] == 49 + 7 * 2 + 50
     assert trace["plan_rms_mm"] == pytest.approx(32.674, abs=1e-3)
@@ -469,3 +470,12 @@ def test_a_path_of_one_repeated_pose_is_bad_input(tmp_path):
     errors = [line for line in result.stderr.splitlines() if line.startswith("sawyer-trace: error")]
     assert result.returncode == 2 and len(errors) == 1 and "Traceback" not in result.stderr, result.stderr
     assert "same pose" in errors[0] and not (tmp_path / "plan.npz").exists()
+
+
+def test_the_default_exact_plan_is_traced_within_a_tenth_of_a_millimetre(circle, coins):
+    """issue 22: the default trajectory (kind = "exact", acceleration_limit 3 rad/s²) plans the trace within
+    0.05 mm of the shape and the closed loop executes it within 0.1 mm (coins: 0.112 mm at 4 rad/s²)."""
+    for result, _ in (circle, coins):
+        trace = result.summary["trace"]
+        assert trace["plan_max_mm"] <= 0.05
+        assert trace["max_mm"] <= 0.1

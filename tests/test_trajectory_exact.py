@@ -16,7 +16,14 @@ from sawyer_trace.scenario import load_scenario
 from sawyer_trace.trajectory import ExactTrajectory
 from sawyer_trace.trajectory.topp import interval_times, solve
 
-SCENES = ["circle", "coins", "text", "svg-logo", "membrane", "draw-circle", "draw-coins", "draw-membrane"]
+SCENES = ["circle", "coins", "text", "svg-logo", "membrane", "draw-circle", "draw-coins", "draw-membrane", "draw-mug",
+          "draw-sphere"]
+
+
+def test_the_scenes_are_every_embedded_scene():
+    from sawyer_trace.resources import scene_path  # noqa: PLC0415
+
+    assert sorted(SCENES) == sorted(p.stem for p in scene_path().glob("*.toml"))
 
 
 def planned(name: str, *overrides: str):
@@ -63,13 +70,17 @@ def test_every_scene_plans_exact_within_its_limits(name, tmp_path):
     # torques by MuJoCo's inverse dynamics (damping included) within the effort limits
     model = robot.model
     mdata = mujoco.MjData(model)
-    tau = np.empty((len(q[::5]), model.nv))
-    for k, (a, b, c) in enumerate(zip(q[::5], qd[::5], qdd[::5])):
+    tau = np.empty((len(q), model.nv))
+    for k, (a, b, c) in enumerate(zip(q, qd, qdd)):
         mdata.qpos[:], mdata.qvel[:], mdata.qacc[:] = a, b, c
         mujoco.mj_inverse(model, mdata)
         tau[k] = mdata.qfrc_inverse
     effort = np.asarray(robot.effort_limits)
     assert np.all(np.abs(tau[:, arm]) <= effort[arm])
+    # the tool (FK of the samples: the IK's point) within travel_speed everywhere, trace_speed on trace steps
+    pos, _ = site_poses(robot.model, q, robot.ee_site)
+    speed = np.linalg.norm(np.diff(pos, axis=0), axis=1) / np.diff(data["t"])
+    assert speed.max() <= scenario.trajectory.travel_speed * (1 + 1e-3)
     # at rest at both ends
     np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-12)
     if scenario.tool.kind != "pen":
@@ -168,13 +179,15 @@ def test_topp_double_integrator_is_bang_bang():
 
 
 @pytest.mark.slow
-def test_text_is_drawn_within_a_tenth_of_a_millimetre(tmp_path):
-    """The glyphs' corners under the closed loop: the planned path within 0.05 mm of the strokes (the spline
-    timing: 0.44 mm), the executed one within 0.1 mm, every waypoint's planned time kept."""
+@pytest.mark.parametrize("name", ["text", "svg-logo"])
+def test_text_is_drawn_within_a_tenth_of_a_millimetre(name, tmp_path):
+    """The glyphs' and the logo's corners under the closed loop: the planned path within 0.05 mm of the strokes
+    (the spline timing: 0.44 mm on text), the executed one within 0.1 mm (coins and circle: tests/test_sim_loop.py,
+    on its module's runs)."""
     from sawyer_trace.runner import run_scenario  # noqa: PLC0415 (the test's own import, not the package's)
 
-    loaded = load_scenario("text", ["output.mcap=false", "output.video=false", "output.plots=false"])
-    result = run_scenario(loaded, tmp_path / "text", progress=False)
+    loaded = load_scenario(name, ["output.mcap=false", "output.video=false", "output.plots=false"])
+    result = run_scenario(loaded, tmp_path / name, progress=False)
     s = result.summary
     assert s["ok"], s["reason"]
     assert s["trace"]["plan_max_mm"] <= 0.05
@@ -209,3 +222,29 @@ def test_jerk_bound_costs_time_and_keeps_the_limits(tmp_path):
     assert jerk_bound < 0.25 * jerk_free
     assert np.all(np.abs(b.qd) <= bound.plan.velocity_limits)
     assert np.all(np.abs(b.qdd) <= bound.plan.acceleration_limits)
+
+
+def test_sampled_check_sees_what_a_dense_sampling_of_the_trajectory_sees():
+    """The timing's check between grid points (trajectory.sampled) against the trajectory itself sampled at
+    20 kHz (ExactTrajectory.evaluate): the largest joint acceleration it finds is the dense sampling's, within
+    0.1 %, and the plan keeps within the limit."""
+    from sawyer_trace.trajectory.exact import Limits  # noqa: PLC0415
+    from sawyer_trace.trajectory.sampled import SAMPLED_AIM, sampled_ratios  # noqa: PLC0415
+
+    run, scenario = planned("text", "trajectory.jerk_limit=0", "trajectory.torque_fraction=0",
+                            "source.merge_tolerance=0", "source.reloop=false")
+    plan = run.plan
+    traj = plan.trajectory
+    amax = scenario.trajectory.acceleration_limit
+    limits = Limits(velocity=np.full(7, np.inf), acceleration=np.full(7, amax), torque=np.full(7, np.inf),
+                    trace_speed=np.inf, travel_speed=np.inf)
+    checked = 0.0
+    for piece in traj.timed_pieces:
+        table = (np.r_[0.0, np.cumsum(interval_times(piece.path.h, piece.x))], piece.path.s - piece.path.s[0],
+                 np.sqrt(np.maximum(piece.x, 0.0)))
+        checked = max(checked, float(sampled_ratios(piece.path, table, limits, np.arange(7)).max()) * SAMPLED_AIM)
+    dense = plan.trajectory.sample(20000.0)
+    arm = [list(run.plan_robot.joint_names).index(j) for j in run.plan_robot.arm_joint_names]
+    seen = float(np.abs(dense.qdd[:, arm]).max()) / amax
+    assert seen == pytest.approx(checked, rel=1e-3)
+    assert seen <= 1.0

@@ -283,7 +283,7 @@ class TrajectoryConfig:
                                  max=100)
     velocity_fraction: float = option(1.0, "Fraction of each joint's URDF velocity limit the trajectory may use.",
                                       min=1e-6, max=1)
-    acceleration_limit: float = option(4.0, "Joint acceleration limit (rad/s^2), every arm joint.", min=1e-6,
+    acceleration_limit: float = option(3.0, "Joint acceleration limit (rad/s^2), every arm joint.", min=1e-6,
                                        max=1e6)
     sample_rate: Optional[float] = option(
         None, "Rate plan.npz (sawyer-trace plan) is sampled at (Hz); default: the simulation rate, 1 / sim.timestep.",

@@ -9,14 +9,15 @@ What does not change slowly is the reference's acceleration where a time-optimal
 lags. Given the steps' own q̈ (``qdd``), the interpolation adds the inertia times the part of q̈ that the
 interpolation of the knots' q̈ misses: ``τ(t) = lerp(τ_k) + lerp(M_k) (q̈(t) − lerp(q̈_k))``, equal to the
 knots' values at the knots and exact for a piecewise-constant q̈ at a constant configuration. ``M_k`` is the
-joint-space inertia of the dynamics model at the knot (``mj_fullM``, the controlled joints).
+joint-space inertia of the dynamics model at the knot (the controlled joints), taken from the knot's own
+``mj_inverse`` pass (:meth:`~sawyer_trace.control.InverseDynamics.with_inertia`; with the pen, at its planned
+compression, like the torque).
 """
 
 from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
 from sawyer_trace.control import InverseDynamics, Plant
@@ -38,12 +39,6 @@ class Feedforward:
         self._first = 0
         self._values: np.ndarray | None = None
         self._extra: np.ndarray | None = None  # per knot: q̈ (nq) and M (nq × nq), flattened
-        self._model = plant.dynamics
-        self._data = mujoco.MjData(plant.dynamics)
-        assert plant.qpos_index is not None and plant.dof_index is not None
-        self._qpos = np.asarray(plant.qpos_index)
-        self._dof = np.asarray(plant.dof_index)
-        self._full = np.zeros((plant.dynamics.nv, plant.dynamics.nv))
 
     def _span(self, t: np.ndarray) -> tuple[int, int]:
         """The first and last knot the times ``t`` (increasing) are interpolated between."""
@@ -60,22 +55,11 @@ class Feedforward:
         if lo + len(values) <= hi:
             missing = np.arange(lo + len(values), hi + 1)
             q, qd, qdd = reference(missing * self.interval)
-            values = np.concatenate([values, self.inverse(q, qd, qdd)])
-            extra = np.concatenate([extra, np.hstack([qdd, self._inertia(q)])])
+            tau, inertia = self.inverse.with_inertia(q, qd, qdd)
+            values = np.concatenate([values, tau])
+            extra = np.concatenate([extra, np.hstack([qdd, inertia])])
         self._values, self._extra = values, extra
         return values[:hi + 1 - lo]
-
-    def _inertia(self, q: np.ndarray) -> np.ndarray:
-        """(K, nq·nq) the joint-space inertia of the controlled joints at the configurations ``q`` (K, nq)."""
-        model, data, full = self._model, self._data, self._full
-        out = np.empty((len(q), len(self._dof) ** 2))
-        cols = np.ix_(self._dof, self._dof)
-        for k, row in enumerate(q):
-            data.qpos[self._qpos] = row
-            mujoco.mj_fwdPosition(model, data)
-            mujoco.mj_fullM(model, data, full)
-            out[k] = full[cols].ravel()
-        return out
 
     def prefetch(self, reference: Reference, t: np.ndarray, nq: int) -> None:
         """Compute now the knots of the steps ``t`` (several chunks) for the calls that follow: the same

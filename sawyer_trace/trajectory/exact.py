@@ -42,7 +42,8 @@ from sawyer_trace.trajectory.geometry import MIN_SEGMENT, PathSamples, corner_st
 from sawyer_trace.trajectory.jerk import TIME_STEP, sliding_min, smooth_profile, uniform_slowdown, window
 from sawyer_trace.trajectory.path import ExactTrajectory, HermitePath, hermite_coefficients
 from sawyer_trace.trajectory.spline import rest_points
-from sawyer_trace.trajectory.topp import solve, static_bounds
+from sawyer_trace.trajectory.sampled import sampled_ratios
+from sawyer_trace.trajectory.topp import interval_times, solve, static_bounds
 
 LIMIT_MARGIN = 0.98
 """The timing aims at this fraction of each joint limit (the constraints hold on the grid; between grid points
@@ -52,6 +53,8 @@ DENSE_POSITION_TOLERANCE = 1e-7
 DENSE_ITERATIONS = 30
 JERK_ROUNDS = 6
 """Rounds of lowering the bounds where the smoothed profile breaks a limit (then a uniform slow-down)."""
+CHECK_ROUNDS = 6
+"""The same without a jerk bound, where the sampled optimum passes a limit between grid points."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +165,12 @@ def _undamped(model: mujoco.MjModel) -> mujoco.MjModel:
 
 def constraint_rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
     """The constraint rows of every interval (see :func:`sawyer_trace.trajectory.topp.solve`)."""
+    return _rows(path, limits, torque, joints)[:4]
+
+
+def _rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
+    """:func:`constraint_rows` and the torque coefficients at the intervals' ends with their limits
+    (``((a, b, c) at the starts, (a, b, c) at the ends)``, the limit (R,)), or None, None without them."""
     dq0, ddq0, dq1, ddq1 = path.end_derivatives()
     h = path.h[:, None]
     amax = limits.acceleration[joints] * LIMIT_MARGIN
@@ -170,14 +179,17 @@ def constraint_rows(path: HermitePath, limits: Limits, torque: TorqueModel | Non
     b_rows = [ddq0[:, joints], ddq1[:, joints]]
     bound = [np.broadcast_to(amax, a_rows[0].shape)] * 2
     c_rows = [np.zeros_like(a_rows[0])] * 2
+    ends, torque_limit = [], None
     if torque is not None:
         limit = limits.torque[joints] * LIMIT_MARGIN
         finite = np.isfinite(limit)
         if finite.any():
             cols = joints[finite]
+            torque_limit = limits.torque[cols]
             for q_end, dq, ddq, shift in ((path.q0, dq0, ddq0, False), (path.q1, dq1, ddq1, True)):
                 ta, tb, tc = torque.coefficients(q_end, dq, ddq)
                 ta, tb, tc = ta[:, cols], tb[:, cols], tc[:, cols]
+                ends.append((ta, tb, tc))
                 a_rows.append(ta + (2.0 * h * tb if shift else 0.0))
                 b_rows.append(tb)
                 c_rows.append(tc)
@@ -186,7 +198,7 @@ def constraint_rows(path: HermitePath, limits: Limits, torque: TorqueModel | Non
     b = np.concatenate(b_rows, axis=1)
     c = np.concatenate(c_rows, axis=1)
     bnd = np.concatenate(bound, axis=1)
-    return a, b, -bnd - c, bnd - c
+    return a, b, -bnd - c, bnd - c, (tuple(ends) if ends else None), torque_limit
 
 
 def speed_bounds(path: HermitePath, caps: np.ndarray, limits: Limits, joints: np.ndarray) -> np.ndarray:
@@ -238,39 +250,62 @@ class PieceTiming:
     table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
+def knot_table(path: HermitePath, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The table (t, s from the piece's start, ṡ) of a profile with constant s̈ on each interval: its knots."""
+    dt = interval_times(path.h, x)
+    return np.r_[0.0, np.cumsum(dt)], path.s - path.s[0], np.sqrt(np.maximum(x, 0.0))
+
+
 def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: Limits,
                torque: TorqueModel | None, joints: np.ndarray) -> PieceTiming:
-    """Dense IK, q(s) and its time-optimal timing for one piece."""
+    """Dense IK, q(s) and its time-optimal timing for one piece, within the limits wherever it is sampled
+    (:mod:`~sawyer_trace.trajectory.sampled`: where the sampled trajectory passes a limit between grid points,
+    the bound on ṡ² is lowered at the knots around it and the timing solved again; a uniform slow-down after
+    :data:`CHECK_ROUNDS`)."""
     q = _dense_ik(robot, ik_config, samples)
     dq = _slopes(robot, ik_config, samples, q)
     path = HermitePath(samples.s, *hermite_coefficients(samples.s, q, dq))
-    a, b, lo, hi = constraint_rows(path, limits, torque, joints)
+    a, b, lo, hi, torque_ends, torque_limit = _rows(path, limits, torque, joints)
     free = speed_bounds(path, samples.cap, limits, joints)
     x_max = free.copy()
     x_max[0] = x_max[-1] = 0.0
+
+    def ratios(x, table):
+        return sampled_ratios(path, knot_table(path, x) if table is None else table, limits, joints,
+                              torque_ends, torque_limit, samples.cap)
+
     x, u = solve(path.h, a, b, lo, hi, x_max)
     table = None
-    if limits.jerk > 0:
-        width = window(path, x, u, limits.jerk, joints)
-        if width > TIME_STEP:
-            # the optimum again under the bounds eroded by the window's reach, then averaged over the window
-            static = static_bounds(a, b, lo, hi)
-            knot_bound = np.minimum(free, np.minimum(np.r_[static, np.inf], np.r_[np.inf, static]))
-            reach = 0.5 * width * float(np.sqrt(x.max()))
-            for _ in range(JERK_ROUNDS):
-                eroded = sliding_min(path.s, knot_bound, reach)
-                eroded[0] = eroded[-1] = 0.0
-                x, u = solve(path.h, a, b, lo, hi, eroded)
-                x, u, table = smooth_profile(path, x, u, width)
-                ratio = _excess_per_knot(x, u, a, b, lo, hi, x_max)
-                over = ratio > 1.0 + 1e-9  # (a profile at its bound is at it to rounding)
-                if not over.any():
-                    break
-                # where the smoothed profile breaks a limit, lower the bound there (x scales as 1/k²)
-                knot_bound = np.where(over, knot_bound / (1.1 * ratio), knot_bound)
-            factor = _excess(path, x, u, a, b, lo, hi, x_max)
-            if factor > 1.0 + 1e-9:
-                x, u, table = uniform_slowdown(x, u, table, factor)
+    width = window(path, x, u, limits.jerk, joints) if limits.jerk > 0 else 0.0
+    if width > TIME_STEP:
+        # the optimum again under the bounds eroded by the window's reach, then averaged over the window
+        static = static_bounds(a, b, lo, hi)
+        knot_bound = np.minimum(free, np.minimum(np.r_[static, np.inf], np.r_[np.inf, static]))
+        reach = 0.5 * width * float(np.sqrt(x.max()))
+        for _ in range(JERK_ROUNDS):
+            eroded = sliding_min(path.s, knot_bound, reach)
+            eroded[0] = eroded[-1] = 0.0
+            x, u = solve(path.h, a, b, lo, hi, eroded)
+            x, u, table = smooth_profile(path, x, u, width)
+            ratio = np.maximum(_excess_per_knot(x, u, a, b, lo, hi, x_max), ratios(x, table))
+            over = ratio > 1.0 + 1e-9  # (a profile at its bound is at it to rounding)
+            if not over.any():
+                break
+            # where the smoothed profile breaks a limit, lower the bound there (x scales as 1/k²)
+            knot_bound = np.where(over, knot_bound / (1.1 * ratio), knot_bound)
+    else:
+        for _ in range(CHECK_ROUNDS):
+            ratio = ratios(x, None)
+            over = ratio > 1.0
+            if not over.any():
+                break
+            x_max = np.where(over, np.minimum(x_max, x / (1.02 * ratio)), x_max)
+            x, u = solve(path.h, a, b, lo, hi, x_max)
+    worst = float(ratios(x, table).max())
+    factor = max(_excess(path, x, u, a, b, lo, hi, x_max) if table is not None else 1.0,
+                 float(np.sqrt(worst)) if np.isfinite(worst) else 1.0)
+    if factor > 1.0 + 1e-9:
+        x, u, table = uniform_slowdown(x, u, table, factor * (1.0 + 1e-6))
     return PieceTiming(path=path, samples=samples, x=x, u=u, table=table)
 
 

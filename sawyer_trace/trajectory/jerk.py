@@ -87,4 +87,4 @@ def smooth_profile(path, x: np.ndarray, u: np.ndarray, width: float):
 def uniform_slowdown(x: np.ndarray, u: np.ndarray, table, factor: float):
     """The profile (and its table) run ``factor`` (≥ 1) times slower: t·k, ṡ / k, s̈ / k²."""
     k2 = factor * factor
-    return x / k2, u / k2, (table[0] * factor, table[1], table[2] / factor)
+    return x / k2, u / k2, None if table is None else (table[0] * factor, table[1], table[2] / factor)

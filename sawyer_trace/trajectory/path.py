@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from sawyer_trace.trajectory.sampled import table_parameter
 from sawyer_trace.trajectory.spline import JointTrajectory, TrajectorySample
 from sawyer_trace.trajectory.topp import interval_times
 
@@ -125,16 +126,7 @@ class ExactTrajectory(JointTrajectory):
     def path_parameter(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """s (from the start of the whole path), ṡ and s̈ at times ``t`` (clipped to [0, duration]): the cubic
         Hermite of (s, ṡ) between the table's times (exact where s̈ is constant between them)."""
-        tt, ts, tv = self.table
-        j = np.clip(np.searchsorted(tt, t, side="right") - 1, 0, len(tt) - 2)
-        span = tt[j + 1] - tt[j]
-        r = (t - tt[j]) / span
-        s0, s1, v0, v1 = ts[j], ts[j + 1], tv[j] * span, tv[j + 1] * span
-        r2, r3 = r * r, r * r * r
-        s = (2 * r3 - 3 * r2 + 1) * s0 + (r3 - 2 * r2 + r) * v0 + (-2 * r3 + 3 * r2) * s1 + (r3 - r2) * v1
-        sd = ((6 * r2 - 6 * r) * s0 + (3 * r2 - 4 * r + 1) * v0 + (-6 * r2 + 6 * r) * s1 + (3 * r2 - 2 * r) * v1) / span
-        sdd = ((12 * r - 6) * s0 + (6 * r - 4) * v0 + (-12 * r + 6) * s1 + (6 * r - 2) * v1) / (span * span)
-        return s, np.maximum(sd, 0.0), sdd
+        return table_parameter(self.table, t)
 
     def evaluate(self, t: float | np.ndarray) -> TrajectorySample:
         t_in = np.asarray(t, dtype=float)
