@@ -202,6 +202,7 @@ class InverseDynamics:
         self._qpos = _as_slice(plant.qpos_index)
         self._dof = _as_slice(plant.dof_index)
         self._block = np.ix_(plant.dof_index, plant.dof_index)
+        self._whole = np.array_equal(plant.dof_index, np.arange(self._model.nv))  # M is the whole of mj_fullM's
         self._full = np.zeros((self._model.nv, self._model.nv))
         self._contact = plant.contact
         if plant.contact is not None:
@@ -213,8 +214,8 @@ class InverseDynamics:
     def with_inertia(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """τ (K, n) and M (K, n·n, row-major) of the controlled joints at every sample, from one pass."""
         q = np.atleast_2d(q)
-        inertia = np.empty((len(q), q.shape[1] ** 2))
-        return self._run(q, qd, qdd, inertia), inertia
+        inertia = np.empty((len(q), q.shape[1], q.shape[1]))
+        return self._run(q, qd, qdd, inertia), inertia.reshape(len(q), -1)
 
     def _run(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, inertia: np.ndarray | None) -> np.ndarray:
         q, qd, qdd = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd)
@@ -224,7 +225,7 @@ class InverseDynamics:
         # pass through here; the joints' addresses are slices where they are consecutive (see _as_slice)
         qpos, qvel, qacc, force = data.qpos, data.qvel, data.qacc, data.qfrc_inverse
         joints, dofs = self._qpos, self._dof
-        full, block, full_m = self._full, self._block, mujoco.mj_fullM
+        full, block, full_m, whole = self._full, self._block, mujoco.mj_fullM, self._whole
         if self._contact is None:
             compression, wrench = np.zeros(len(q)), None
         else:  # the pen at its planned compression
@@ -238,9 +239,13 @@ class InverseDynamics:
                 qpos[slide] = c_k
             inverse(model, data)
             out_k[:] = force[dofs]
-            if inertia is not None:
+            if inertia is None:
+                continue
+            if whole:  # straight into the output row
+                full_m(model, data, inertia[k])
+            else:
                 full_m(model, data, full)
-                inertia[k] = full[block].ravel()
+                inertia[k] = full[block]
         return out if wrench is None else out + wrench  # and the pen's contact force on the arm
 
 

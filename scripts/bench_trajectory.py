@@ -14,7 +14,16 @@ constraint rows):
   (target ≤ 1);
 * the plan against the spline timing of the same scene (``trajectory.kind = "quintic"``, the previous default):
   whole, trace and travel durations (expected: shorter on travel, equal on trace);
-* ``--jerk J``: the cost of a jerk bound of J rad/s³ (the duration with it / without).
+* ``--jerk J``: the cost of a jerk bound of J rad/s³ (the duration with it / without);
+* the pen-up travel pieces (no trace interval, at rest at both ends) of the default plan (its jerk bound) against
+  a jerk-limited joint-space move between the same two configurations (``ruckig``, time-synchronised, the plan's
+  joint velocity and acceleration limits at the 98 % aim and the scenario's ``jerk_limit``), with the tool's
+  least clearance above the drawing plane along the move (FK every 2 ms; planar scenes), the time the plan
+  would save by taking every move that keeps at least the hover clearance, and the tool's top speed on them
+  (``travel_speed`` does not bind a joint-space move). Also each move from its first hover point to its last
+  (the lift and the descent kept on the path, each then from and to rest: a lower bound of that variant's time).
+* the cost of the check between grid points (:mod:`sawyer_trace.trajectory.sampled`) per 1,000 samples, which
+  the plan pays once per piece and round on top of the solve timed above.
 
     python scripts/bench_trajectory.py [--scenes coins text svg-logo draw-coins] [--jerk 0]
 """
@@ -25,16 +34,20 @@ import argparse
 import time
 
 import numpy as np
+import ruckig
 import toppra
 import toppra.algorithm
 import toppra.constraint
 from toppra.interpolator import AbstractGeometricPath
 
-from sawyer_trace.pathtypes import trace_segments
+from sawyer_trace.kinematics import site_poses
+from sawyer_trace.paths.mapping import plane_normal
+from sawyer_trace.pathtypes import Kind, trace_segments
 from sawyer_trace.pipeline import plan_scenario
 from sawyer_trace.scenario import load_scenario
 from sawyer_trace.trajectory import ExactTrajectory, Limits, torque_limits
-from sawyer_trace.trajectory.exact import LIMIT_MARGIN, TorqueModel, constraint_rows, speed_bounds
+from sawyer_trace.trajectory.exact import LIMIT_MARGIN, TorqueModel, constraint_rows, knot_table, speed_bounds
+from sawyer_trace.trajectory.sampled import sampled_ratios
 from sawyer_trace.trajectory.topp import interval_times, solve
 
 BIG = 1e6
@@ -131,6 +144,91 @@ def ours_piece(piece, limits: Limits, torque: TorqueModel, arm):
     return x, time.perf_counter() - start
 
 
+def ruckig_move(q0, q1, vmax, amax, jmax, step=0.002):
+    """A time-synchronised jerk-limited rest-to-rest move q0 -> q1: its duration and its samples every ``step``."""
+    n = len(q0)
+    otg, inp, out = ruckig.Ruckig(n), ruckig.InputParameter(n), ruckig.Trajectory(n)
+    inp.current_position, inp.target_position = list(q0), list(q1)
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = list(vmax), list(amax), [jmax] * n
+    otg.calculate(inp, out)
+    times = np.r_[np.arange(0.0, out.duration, step), out.duration]
+    return out.duration, np.array([out.at_time(t)[0] for t in times]), times
+
+
+def travel_moves(name: str) -> None:
+    """The default plan's pen-up travel pieces against ruckig joint-space moves (see the module)."""
+    loaded = load_scenario(name, [])
+    scenario = loaded.scenario
+    run = plan_scenario(scenario, source=loaded.source, progress=False)
+    plan, robot = run.plan, run.plan_robot
+    traj = plan.trajectory
+    assert isinstance(traj, ExactTrajectory)
+    from sawyer_trace.ik import PathIK  # noqa: PLC0415 (a script)
+    arm = PathIK(robot, scenario.ik).problem.arm
+    vmax = plan.velocity_limits[arm] * LIMIT_MARGIN
+    amax = plan.acceleration_limits[arm] * LIMIT_MARGIN
+    jmax = scenario.trajectory.jerk_limit or 1e4
+    kind = np.asarray(plan.task_path.kind)[plan.waypoint_index]
+    wpos = np.asarray(plan.task_path.position)[plan.waypoint_index]
+    normal = plane_normal(scenario.mapping)
+    floor = float((wpos[kind == Kind.TRACE] @ normal).min())
+    planar = float((wpos[kind == Kind.TRACE] @ normal).max()) - floor < 1e-4
+    hover = scenario.mapping.hover_height
+    traced = trace_segments(kind, np.asarray(plan.task_path.segment)[plan.waypoint_index])
+    times = traj.waypoint_times
+    path_t = ruck_t = saved = 0.0
+    moves = taken = 0
+    worst_clear, top_speed = np.inf, 0.0
+    hop_path = hop_best = hop_dip = hop_speed = 0.0
+    stops = list(traj.stops)
+    for a, b in zip(stops[:-1], stops[1:]):
+        if traced[a:b].any():
+            continue  # a piece with trace segments
+        t_path = float(times[b] - times[a])
+        q0, q1 = traj.waypoint_q[a][arm], traj.waypoint_q[b][arm]
+        t_r, qs, ts = ruckig_move(q0, q1, vmax, amax, jmax)
+        full = np.repeat(np.asarray(traj.waypoint_q[a])[None], len(qs), axis=0)
+        full[:, arm] = qs
+        pos, _ = site_poses(robot.model, full, robot.ee_site)
+        clear = float((pos @ normal).min()) - floor
+        speed = float((np.linalg.norm(np.diff(pos, axis=0), axis=1) / np.diff(ts)).max()) if len(ts) > 1 else 0.0
+        moves += 1
+        path_t += t_path
+        ruck_t += t_r
+        worst_clear = min(worst_clear, clear)
+        if planar and clear >= hover * (1 - 1e-3) and t_r < t_path:
+            taken += 1
+            saved += t_path - t_r
+            top_speed = max(top_speed, speed)
+        # from the first hover point to the last: lift and descent on the path (rest to rest, here at best the
+        # path's own time on them), the move between by ruckig
+        inner = [k for k in range(a + 1, b) if kind[k] == Kind.TRAVEL]
+        if len(inner) >= 2:
+            h0, h1 = inner[0], inner[-1]
+            t_hop, hq, hts = ruckig_move(traj.waypoint_q[h0][arm], traj.waypoint_q[h1][arm], vmax, amax, jmax)
+            full = np.repeat(np.asarray(traj.waypoint_q[h0])[None], len(hq), axis=0)
+            full[:, arm] = hq
+            pos, _ = site_poses(robot.model, full, robot.ee_site)
+            ends = min(float(wpos[h0] @ normal), float(wpos[h1] @ normal))
+            hop_dip = max(hop_dip, ends - float((pos @ normal).min()))
+            if len(hts) > 1:
+                hop_speed = max(hop_speed, float((np.linalg.norm(np.diff(pos, axis=0), axis=1) / np.diff(hts)).max()))
+            hop_path += t_path
+            hop_best += float(times[h0] - times[a]) + t_hop + float(times[b] - times[h1])
+    if moves == 0:
+        print(f"  {name}: no pen-up travel pieces")
+        return
+    print(f"  {name}: {moves} travel pieces: path {path_t:.2f} s, ruckig joint-space {ruck_t:.2f} s (ratio "
+          f"{ruck_t / path_t:.3f}); least clearance along the ruckig moves {worst_clear * 1e3:.2f} mm "
+          f"(hover {hover * 1e3:.0f} mm{'' if planar else '; the surface is not a plane: not taken'}); taken "
+          f"{taken}, saving {saved:.2f} s of {traj.duration:.2f} s" + (f", tool up to {top_speed:.3f} m/s "
+                                                                       f"(travel_speed {scenario.trajectory.travel_speed})" if taken else ""))
+    if hop_path > 0:
+        print(f"    hover to hover by ruckig, lift and descent at the path's times: {hop_best:.2f} s against "
+              f"{hop_path:.2f} s (ratio {hop_best / hop_path:.3f}, a lower bound); the moves dip up to "
+              f"{hop_dip * 1e3:.2f} mm below the lower hover point, tool up to {hop_speed:.3f} m/s")
+
+
 def split(plan):
     """(whole, trace, travel) durations (s) of a plan, by its waypoint times."""
     index = plan.waypoint_index
@@ -156,11 +254,14 @@ def bench(name: str, jerk: float) -> None:
     from sawyer_trace.ik import PathIK  # noqa: PLC0415 (a script)
     arm = PathIK(robot, loaded.scenario.ik).problem.arm
     template = np.asarray(traj.waypoint_q[0])
-    ours_t = theirs_t = 0.0
+    ours_t = theirs_t = check_t = 0.0
     ours_d = theirs_d = 0.0
     samples = 0
     for piece in traj.timed_pieces:
         x, dt = ours_piece(piece, limits, torque, arm)
+        start = time.perf_counter()
+        sampled_ratios(piece.path, knot_table(piece.path, x), limits, arm, None, None, piece.samples.cap)
+        check_t += time.perf_counter() - start
         xt, dtt = toppra_piece(piece, limits, torque, arm, template)
         ours_t += dt
         theirs_t += dtt
@@ -173,7 +274,8 @@ def bench(name: str, jerk: float) -> None:
     print(f"{name}: {samples} path samples in {len(traj.timed_pieces)} pieces; plan {plan_wall:.2f} s wall")
     print(f"  duration: ours {ours_d:.3f} s, toppra {theirs_d:.3f} s: ratio {ours_d / theirs_d:.4f} (target <= 1.02)")
     print(f"  solve time per 1000 samples: ours {1e3 * ours_t / samples * 1e3:.1f} ms, toppra "
-          f"{1e3 * theirs_t / samples * 1e3:.1f} ms: ratio {ours_t / theirs_t:.3f} (target <= 1)")
+          f"{1e3 * theirs_t / samples * 1e3:.1f} ms: ratio {ours_t / theirs_t:.3f} (target <= 1); the check between "
+          f"grid points {1e3 * check_t / samples * 1e3:.1f} ms per 1000 samples and round")
     print(f"  against the spline timing (quintic): whole {whole:.2f} / {s_whole:.2f} s = {whole / s_whole:.3f}; "
           f"trace {trace:.2f} / {s_trace:.2f} s = {trace / s_trace:.3f}; travel {travel:.2f} / {s_travel:.2f} s = "
           f"{travel / s_travel:.3f}")
@@ -191,6 +293,9 @@ def main() -> None:
     args = parser.parse_args()
     for name in args.scenes:
         bench(name, args.jerk)
+    print("pen-up travel: the default plan's pieces against ruckig joint-space moves")
+    for name in args.scenes:
+        travel_moves(name)
 
 
 if __name__ == "__main__":
