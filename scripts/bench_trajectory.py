@@ -218,11 +218,11 @@ def travel_moves(name: str) -> None:
     if moves == 0:
         print(f"  {name}: no pen-up travel pieces")
         return
+    fast = f", tool up to {top_speed:.3f} m/s (travel_speed {scenario.trajectory.travel_speed})" if taken else ""
     print(f"  {name}: {moves} travel pieces: path {path_t:.2f} s, ruckig joint-space {ruck_t:.2f} s (ratio "
           f"{ruck_t / path_t:.3f}); least clearance along the ruckig moves {worst_clear * 1e3:.2f} mm "
           f"(hover {hover * 1e3:.0f} mm{'' if planar else '; the surface is not a plane: not taken'}); taken "
-          f"{taken}, saving {saved:.2f} s of {traj.duration:.2f} s" + (f", tool up to {top_speed:.3f} m/s "
-                                                                       f"(travel_speed {scenario.trajectory.travel_speed})" if taken else ""))
+          f"{taken}, saving {saved:.2f} s of {traj.duration:.2f} s{fast}")
     if hop_path > 0:
         print(f"    hover to hover by ruckig, lift and descent at the path's times: {hop_best:.2f} s against "
               f"{hop_path:.2f} s (ratio {hop_best / hop_path:.3f}, a lower bound); the moves dip up to "
@@ -272,7 +272,9 @@ def bench(name: str, jerk: float) -> None:
     whole, trace, travel = split(plan)
     s_whole, s_trace, s_travel = split(spline)
     print(f"{name}: {samples} path samples in {len(traj.timed_pieces)} pieces; plan {plan_wall:.2f} s wall")
-    print(f"  duration: ours {ours_d:.3f} s, toppra {theirs_d:.3f} s: ratio {ours_d / theirs_d:.4f} (target <= 1.02)")
+    print(f"  duration: ours {ours_d:.3f} s, toppra {theirs_d:.3f} s: ratio {ours_d / theirs_d:.4f} (target <= 1.02); "
+          f"the plan itself (held within the limits between grid points too) {traj.duration:.3f} s: "
+          f"{traj.duration / theirs_d:.4f}")
     print(f"  solve time per 1000 samples: ours {1e3 * ours_t / samples * 1e3:.1f} ms, toppra "
           f"{1e3 * theirs_t / samples * 1e3:.1f} ms: ratio {ours_t / theirs_t:.3f} (target <= 1); the check between "
           f"grid points {1e3 * check_t / samples * 1e3:.1f} ms per 1000 samples and round")

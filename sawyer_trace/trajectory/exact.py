@@ -41,8 +41,8 @@ from sawyer_trace.scenario import IKConfig, TrajectoryConfig
 from sawyer_trace.trajectory.geometry import MIN_SEGMENT, PathSamples, corner_stops, sample_piece, turning_angles
 from sawyer_trace.trajectory.jerk import TIME_STEP, sliding_min, smooth_profile, uniform_slowdown, window
 from sawyer_trace.trajectory.path import ExactTrajectory, HermitePath, hermite_coefficients
-from sawyer_trace.trajectory.spline import rest_points
 from sawyer_trace.trajectory.sampled import sampled_ratios
+from sawyer_trace.trajectory.spline import rest_points
 from sawyer_trace.trajectory.topp import interval_times, solve, static_bounds
 
 LIMIT_MARGIN = 0.98

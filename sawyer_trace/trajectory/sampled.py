@@ -12,6 +12,8 @@ units of x = ṡ² (a speed ratio squared), so that the timing can lower its bou
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
 SAMPLED_AIM = 0.999
@@ -23,8 +25,8 @@ CAP_TOLERANCE = 1e-4
 """The tool speed may pass its cap by this fraction (the jerk smoothing's rescaling of s to the path's length)."""
 
 
-def table_parameter(table: tuple[np.ndarray, np.ndarray, np.ndarray] | np.ndarray,
-                    t: np.ndarray, side: str = "right") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def table_parameter(table: tuple[np.ndarray, np.ndarray, np.ndarray] | np.ndarray, t: np.ndarray,
+                    side: Literal["left", "right"] = "right") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """s, ṡ and s̈ at times ``t`` of a table (t, s, ṡ): the cubic Hermite of (s, ṡ) between its times (exact
     where s̈ is constant between them). ṡ is clipped at 0. At a table time s̈ is the step's after it
     (``side = "right"``) or before it (``"left"``)."""
