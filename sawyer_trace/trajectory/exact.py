@@ -14,8 +14,9 @@
    ends of every interval), torque limit (MuJoCo's inverse dynamics along the path, ``a(s) s̈ + b(s) ṡ² + c(s)``
    within ``torque_fraction`` of the effort limit, at both ends), the tool-speed cap (ṡ ≤ ``trace_speed`` on
    trace segments, ``travel_speed`` elsewhere; s is the tool's arc length) and the pen's ramp durations (a cap
-   of length / minimum duration on those segments). The limits are aimed at :data:`LIMIT_MARGIN` of their value
-   so that the trajectory between grid points stays within them.
+   of length / minimum duration on those segments). The limits are aimed at :data:`LIMIT_MARGIN` of their value,
+   and every timed piece is checked between its grid points as it will be sampled
+   (:mod:`~sawyer_trace.trajectory.sampled`), its bound lowered where it passes a limit there.
 4. **Jerk** (``trajectory.jerk_limit`` > 0, :mod:`~sawyer_trace.trajectory.jerk`): the optimal profile's
    speed is lowered until the joint jerk between grid points stays within the bound.
 """
@@ -154,6 +155,34 @@ class TorqueModel:
             out[1, i] = d.qfrc_inverse - out[2, i]
         return out[0], out[1], out[2]
 
+    def knot_coefficients(self, q: np.ndarray, dq: np.ndarray, ddq_start: np.ndarray, ddq_end: np.ndarray):
+        """(a, b, c) at the starts and at the ends of the intervals of a C1 path: ``q`` and ``dq`` (K, nq) at its
+        knots, ``ddq_start`` / ``ddq_end`` (K-1, nq) the curvature on either side. Three ``mj_inverse`` per knot
+        (c; a = M q′; the velocity product), and b = M q″ + (the velocity product) on each side, with M from the
+        same pass: half the calls of :meth:`coefficients` at both ends of every interval."""
+        m, d = self.model, self.data
+        k, nv = len(q), m.nv
+        c, a, quad = np.empty((3, k, nv))
+        mass = np.empty((k, nv, nv))
+        zero = np.zeros(nv)
+        for i in range(k):
+            d.qpos[:] = q[i]
+            d.qvel[:] = zero
+            d.qacc[:] = zero
+            mujoco.mj_inverse(m, d)
+            c[i] = d.qfrc_inverse
+            mujoco.mj_fullM(m, d, mass[i])
+            d.qacc[:] = dq[i]
+            mujoco.mj_inverse(m, d)
+            a[i] = d.qfrc_inverse - c[i]
+            d.qvel[:] = dq[i]
+            d.qacc[:] = zero
+            mujoco.mj_inverse(m, d)
+            quad[i] = d.qfrc_inverse - c[i]
+        b0 = np.einsum("kij,kj->ki", mass[:-1], ddq_start) + quad[:-1]
+        b1 = np.einsum("kij,kj->ki", mass[1:], ddq_end) + quad[1:]
+        return (a[:-1], b0, c[:-1]), (a[1:], b1, c[1:])
+
 
 def _undamped(model: mujoco.MjModel) -> mujoco.MjModel:
     copy = model.__copy__()
@@ -186,8 +215,8 @@ def _rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints:
         if finite.any():
             cols = joints[finite]
             torque_limit = limits.torque[cols]
-            for q_end, dq, ddq, shift in ((path.q0, dq0, ddq0, False), (path.q1, dq1, ddq1, True)):
-                ta, tb, tc = torque.coefficients(q_end, dq, ddq)
+            both = torque.knot_coefficients(path.knots(), path.knot_slopes(), ddq0, ddq1)
+            for (ta, tb, tc), shift in zip(both, (False, True)):
                 ta, tb, tc = ta[:, cols], tb[:, cols], tc[:, cols]
                 ends.append((ta, tb, tc))
                 a_rows.append(ta + (2.0 * h * tb if shift else 0.0))
