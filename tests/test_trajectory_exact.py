@@ -248,3 +248,18 @@ def test_sampled_check_sees_what_a_dense_sampling_of_the_trajectory_sees():
     seen = float(np.abs(dense.qdd[:, arm]).max()) / amax
     assert seen == pytest.approx(checked, rel=1e-3)
     assert seen <= 1.0
+
+
+def test_torque_rows_from_the_knots_equal_those_at_both_ends_of_every_interval():
+    """TorqueModel.knot_coefficients (three mj_inverse per knot, M q″ on each side) against coefficients (three
+    at each end of every interval, each side's curvature passed to mj_inverse itself)."""
+    from sawyer_trace.trajectory.exact import TorqueModel  # noqa: PLC0415
+
+    run, _ = planned("circle", "source.kind=rectangle")
+    path = run.plan.trajectory.timed_pieces[0].path
+    model = TorqueModel(run.plan_robot.model)
+    dq0, ddq0, dq1, ddq1 = path.end_derivatives()
+    starts, ends = model.knot_coefficients(path.knots(), path.knot_slopes(), ddq0, ddq1)
+    expected = model.coefficients(path.q0, dq0, ddq0) + model.coefficients(path.q1, dq1, ddq1)
+    for got, want in zip(starts + ends, expected):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
