@@ -111,7 +111,9 @@ def test_torque_panels_show_the_rows_and_the_limits(tmp_path):
 
 
 def test_membrane_run_plots_the_path_through_the_surface_points(tmp_path):
-    loaded = load_scenario("membrane", ["mapping.approach_points=5"])
+    # the timing these figures were measured with (the default before issue 22's second session): where the
+    # samples fall along the path is the timing's
+    loaded = load_scenario("membrane", ["mapping.approach_points=5", "trajectory.acceleration_limit=4"])
     plan = plan_scenario(loaded.scenario, progress=False).plan
     run = planned_run(loaded.scenario, plan, load_sawyer(), plan.trajectory.duration, chunk_steps=1000)
     recorder = _recorder(loaded.scenario, run, tmp_path)

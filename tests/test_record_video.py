@@ -28,7 +28,8 @@ WIDTH, HEIGHT, FPS, DURATION = 320, 240, 10.0, 2.5
 def video(gl, tmp_path_factory):
     # the spline timing the trail check below was laid out on (its first 2.5 s); on the exact plan's first 2.5 s
     # 89 % of the checked points lie by the drawn trail against the 90 % asked (issue 22; not looked into)
-    loaded, plan = circle_plan("trajectory.kind=quintic")
+    # and its acceleration limit then (4 rad/s²; the default is 3 since issue 22's second session)
+    loaded, plan = circle_plan("trajectory.kind=quintic", "trajectory.acceleration_limit=4")
     output = dataclasses.replace(loaded.scenario.output, width=WIDTH, height=HEIGHT, fps=FPS, camera="front")
     scenario = dataclasses.replace(loaded.scenario, output=output)
     run = planned_run(scenario, plan, load_sawyer(), DURATION)

@@ -34,7 +34,9 @@ SHORT_TRAIL = (Overlay("trail", TRAIL_RGBA, max_segments=12),)
 
 @pytest.fixture(scope="module")
 def run(gl):
-    loaded, plan = circle_plan()
+    # the timing the frames below were laid out on (the default before issue 22's second session: where the arm
+    # and the target are in the first seconds is the timing's)
+    loaded, plan = circle_plan("trajectory.acceleration_limit=4")
     output = dataclasses.replace(loaded.scenario.output, width=WIDTH, height=HEIGHT, fps=FPS, camera="front",
                                  ghost=True)
     scenario = dataclasses.replace(loaded.scenario, output=output)
