@@ -14,8 +14,9 @@
    ends of every interval), torque limit (MuJoCo's inverse dynamics along the path, ``a(s) s̈ + b(s) ṡ² + c(s)``
    within ``torque_fraction`` of the effort limit, at both ends), the tool-speed cap (ṡ ≤ ``trace_speed`` on
    trace segments, ``travel_speed`` elsewhere; s is the tool's arc length) and the pen's ramp durations (a cap
-   of length / minimum duration on those segments). The limits are aimed at :data:`LIMIT_MARGIN` of their value
-   so that the trajectory between grid points stays within them.
+   of length / minimum duration on those segments). The limits are aimed at :data:`LIMIT_MARGIN` of their value,
+   and every timed piece is checked between its grid points as it will be sampled
+   (:mod:`~sawyer_trace.trajectory.sampled`), its bound lowered where it passes a limit there.
 4. **Jerk** (``trajectory.jerk_limit`` > 0, :mod:`~sawyer_trace.trajectory.jerk`): the optimal profile's
    speed is lowered until the joint jerk between grid points stays within the bound.
 """
@@ -41,8 +42,9 @@ from sawyer_trace.scenario import IKConfig, TrajectoryConfig
 from sawyer_trace.trajectory.geometry import MIN_SEGMENT, PathSamples, corner_stops, sample_piece, turning_angles
 from sawyer_trace.trajectory.jerk import TIME_STEP, sliding_min, smooth_profile, uniform_slowdown, window
 from sawyer_trace.trajectory.path import ExactTrajectory, HermitePath, hermite_coefficients
+from sawyer_trace.trajectory.sampled import sampled_ratios
 from sawyer_trace.trajectory.spline import rest_points
-from sawyer_trace.trajectory.topp import solve, static_bounds
+from sawyer_trace.trajectory.topp import interval_times, solve, static_bounds
 
 LIMIT_MARGIN = 0.98
 """The timing aims at this fraction of each joint limit (the constraints hold on the grid; between grid points
@@ -52,6 +54,8 @@ DENSE_POSITION_TOLERANCE = 1e-7
 DENSE_ITERATIONS = 30
 JERK_ROUNDS = 6
 """Rounds of lowering the bounds where the smoothed profile breaks a limit (then a uniform slow-down)."""
+CHECK_ROUNDS = 6
+"""The same without a jerk bound, where the sampled optimum passes a limit between grid points."""
 
 
 @dataclass(frozen=True)
@@ -151,6 +155,34 @@ class TorqueModel:
             out[1, i] = d.qfrc_inverse - out[2, i]
         return out[0], out[1], out[2]
 
+    def knot_coefficients(self, q: np.ndarray, dq: np.ndarray, ddq_start: np.ndarray, ddq_end: np.ndarray):
+        """(a, b, c) at the starts and at the ends of the intervals of a C1 path: ``q`` and ``dq`` (K, nq) at its
+        knots, ``ddq_start`` / ``ddq_end`` (K-1, nq) the curvature on either side. Three ``mj_inverse`` per knot
+        (c; a = M q′; the velocity product), and b = M q″ + (the velocity product) on each side, with M from the
+        same pass: half the calls of :meth:`coefficients` at both ends of every interval."""
+        m, d = self.model, self.data
+        k, nv = len(q), m.nv
+        c, a, quad = np.empty((3, k, nv))
+        mass = np.empty((k, nv, nv))
+        zero = np.zeros(nv)
+        for i in range(k):
+            d.qpos[:] = q[i]
+            d.qvel[:] = zero
+            d.qacc[:] = zero
+            mujoco.mj_inverse(m, d)
+            c[i] = d.qfrc_inverse
+            mujoco.mj_fullM(m, d, mass[i])
+            d.qacc[:] = dq[i]
+            mujoco.mj_inverse(m, d)
+            a[i] = d.qfrc_inverse - c[i]
+            d.qvel[:] = dq[i]
+            d.qacc[:] = zero
+            mujoco.mj_inverse(m, d)
+            quad[i] = d.qfrc_inverse - c[i]
+        b0 = np.einsum("kij,kj->ki", mass[:-1], ddq_start) + quad[:-1]
+        b1 = np.einsum("kij,kj->ki", mass[1:], ddq_end) + quad[1:]
+        return (a[:-1], b0, c[:-1]), (a[1:], b1, c[1:])
+
 
 def _undamped(model: mujoco.MjModel) -> mujoco.MjModel:
     copy = model.__copy__()
@@ -162,6 +194,12 @@ def _undamped(model: mujoco.MjModel) -> mujoco.MjModel:
 
 def constraint_rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
     """The constraint rows of every interval (see :func:`sawyer_trace.trajectory.topp.solve`)."""
+    return _rows(path, limits, torque, joints)[:4]
+
+
+def _rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
+    """:func:`constraint_rows` and the torque coefficients at the intervals' ends with their limits
+    (``((a, b, c) at the starts, (a, b, c) at the ends)``, the limit (R,)), or None, None without them."""
     dq0, ddq0, dq1, ddq1 = path.end_derivatives()
     h = path.h[:, None]
     amax = limits.acceleration[joints] * LIMIT_MARGIN
@@ -170,14 +208,17 @@ def constraint_rows(path: HermitePath, limits: Limits, torque: TorqueModel | Non
     b_rows = [ddq0[:, joints], ddq1[:, joints]]
     bound = [np.broadcast_to(amax, a_rows[0].shape)] * 2
     c_rows = [np.zeros_like(a_rows[0])] * 2
+    ends, torque_limit = [], None
     if torque is not None:
         limit = limits.torque[joints] * LIMIT_MARGIN
         finite = np.isfinite(limit)
         if finite.any():
             cols = joints[finite]
-            for q_end, dq, ddq, shift in ((path.q0, dq0, ddq0, False), (path.q1, dq1, ddq1, True)):
-                ta, tb, tc = torque.coefficients(q_end, dq, ddq)
+            torque_limit = limits.torque[cols]
+            both = torque.knot_coefficients(path.knots(), path.knot_slopes(), ddq0, ddq1)
+            for (ta, tb, tc), shift in zip(both, (False, True)):
                 ta, tb, tc = ta[:, cols], tb[:, cols], tc[:, cols]
+                ends.append((ta, tb, tc))
                 a_rows.append(ta + (2.0 * h * tb if shift else 0.0))
                 b_rows.append(tb)
                 c_rows.append(tc)
@@ -186,7 +227,7 @@ def constraint_rows(path: HermitePath, limits: Limits, torque: TorqueModel | Non
     b = np.concatenate(b_rows, axis=1)
     c = np.concatenate(c_rows, axis=1)
     bnd = np.concatenate(bound, axis=1)
-    return a, b, -bnd - c, bnd - c
+    return a, b, -bnd - c, bnd - c, (tuple(ends) if ends else None), torque_limit
 
 
 def speed_bounds(path: HermitePath, caps: np.ndarray, limits: Limits, joints: np.ndarray) -> np.ndarray:
@@ -238,39 +279,62 @@ class PieceTiming:
     table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
+def knot_table(path: HermitePath, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The table (t, s from the piece's start, ṡ) of a profile with constant s̈ on each interval: its knots."""
+    dt = interval_times(path.h, x)
+    return np.r_[0.0, np.cumsum(dt)], path.s - path.s[0], np.sqrt(np.maximum(x, 0.0))
+
+
 def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: Limits,
                torque: TorqueModel | None, joints: np.ndarray) -> PieceTiming:
-    """Dense IK, q(s) and its time-optimal timing for one piece."""
+    """Dense IK, q(s) and its time-optimal timing for one piece, within the limits wherever it is sampled
+    (:mod:`~sawyer_trace.trajectory.sampled`: where the sampled trajectory passes a limit between grid points,
+    the bound on ṡ² is lowered at the knots around it and the timing solved again; a uniform slow-down after
+    :data:`CHECK_ROUNDS`)."""
     q = _dense_ik(robot, ik_config, samples)
     dq = _slopes(robot, ik_config, samples, q)
     path = HermitePath(samples.s, *hermite_coefficients(samples.s, q, dq))
-    a, b, lo, hi = constraint_rows(path, limits, torque, joints)
+    a, b, lo, hi, torque_ends, torque_limit = _rows(path, limits, torque, joints)
     free = speed_bounds(path, samples.cap, limits, joints)
     x_max = free.copy()
     x_max[0] = x_max[-1] = 0.0
+
+    def ratios(x, table):
+        return sampled_ratios(path, knot_table(path, x) if table is None else table, limits, joints,
+                              torque_ends, torque_limit, samples.cap)
+
     x, u = solve(path.h, a, b, lo, hi, x_max)
     table = None
-    if limits.jerk > 0:
-        width = window(path, x, u, limits.jerk, joints)
-        if width > TIME_STEP:
-            # the optimum again under the bounds eroded by the window's reach, then averaged over the window
-            static = static_bounds(a, b, lo, hi)
-            knot_bound = np.minimum(free, np.minimum(np.r_[static, np.inf], np.r_[np.inf, static]))
-            reach = 0.5 * width * float(np.sqrt(x.max()))
-            for _ in range(JERK_ROUNDS):
-                eroded = sliding_min(path.s, knot_bound, reach)
-                eroded[0] = eroded[-1] = 0.0
-                x, u = solve(path.h, a, b, lo, hi, eroded)
-                x, u, table = smooth_profile(path, x, u, width)
-                ratio = _excess_per_knot(x, u, a, b, lo, hi, x_max)
-                over = ratio > 1.0 + 1e-9  # (a profile at its bound is at it to rounding)
-                if not over.any():
-                    break
-                # where the smoothed profile breaks a limit, lower the bound there (x scales as 1/k²)
-                knot_bound = np.where(over, knot_bound / (1.1 * ratio), knot_bound)
-            factor = _excess(path, x, u, a, b, lo, hi, x_max)
-            if factor > 1.0 + 1e-9:
-                x, u, table = uniform_slowdown(x, u, table, factor)
+    width = window(path, x, u, limits.jerk, joints) if limits.jerk > 0 else 0.0
+    if width > TIME_STEP:
+        # the optimum again under the bounds eroded by the window's reach, then averaged over the window
+        static = static_bounds(a, b, lo, hi)
+        knot_bound = np.minimum(free, np.minimum(np.r_[static, np.inf], np.r_[np.inf, static]))
+        reach = 0.5 * width * float(np.sqrt(x.max()))
+        for _ in range(JERK_ROUNDS):
+            eroded = sliding_min(path.s, knot_bound, reach)
+            eroded[0] = eroded[-1] = 0.0
+            x, u = solve(path.h, a, b, lo, hi, eroded)
+            x, u, table = smooth_profile(path, x, u, width)
+            ratio = np.maximum(_excess_per_knot(x, u, a, b, lo, hi, x_max), ratios(x, table))
+            over = ratio > 1.0 + 1e-9  # (a profile at its bound is at it to rounding)
+            if not over.any():
+                break
+            # where the smoothed profile breaks a limit, lower the bound there (x scales as 1/k²)
+            knot_bound = np.where(over, knot_bound / (1.1 * ratio), knot_bound)
+    else:
+        for _ in range(CHECK_ROUNDS):
+            ratio = ratios(x, None)
+            over = ratio > 1.0
+            if not over.any():
+                break
+            x_max = np.where(over, np.minimum(x_max, x / (1.02 * ratio)), x_max)
+            x, u = solve(path.h, a, b, lo, hi, x_max)
+    worst = float(ratios(x, table).max())
+    factor = max(_excess(path, x, u, a, b, lo, hi, x_max) if table is not None else 1.0,
+                 float(np.sqrt(worst)) if np.isfinite(worst) else 1.0)
+    if factor > 1.0 + 1e-9:
+        x, u, table = uniform_slowdown(x, u, table, factor * (1.0 + 1e-6))
     return PieceTiming(path=path, samples=samples, x=x, u=u, table=table)
 
 
