@@ -210,10 +210,11 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
                         torque=torque_limits(robot, trajectory_config.torque_fraction),
                         trace_speed=trajectory_config.trace_speed, travel_speed=trajectory_config.travel_speed,
                         jerk=trajectory_config.jerk_limit)
-        trajectory = exact_trajectory(robot, ik_config, trajectory_config, result.q, task_path.position[index],
-                                      task_path.quat[index], traced, limits,
-                                      kinks=reference_kinks(task_path.reference, task_path.position[index]),
-                                      **_contact_timing(task_path, index))
+        with Progress(len(result.q), "trajectory", unit="waypoints", enabled=progress) as bar:
+            trajectory = exact_trajectory(robot, ik_config, trajectory_config, result.q, task_path.position[index],
+                                          task_path.quat[index], traced, limits,
+                                          kinks=reference_kinks(task_path.reference, task_path.position[index]),
+                                          progress=bar.set, **_contact_timing(task_path, index))
     else:
         trajectory = time_path(result.q, task_path.position[index], traced,
                                kind=trajectory_config.kind, degree=trajectory_config.bspline_degree,

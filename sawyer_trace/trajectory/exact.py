@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -341,11 +342,13 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
 def exact_trajectory(robot: Robot, ik_config: IKConfig, config: TrajectoryConfig, waypoint_q: np.ndarray,
                      position: np.ndarray, quat: np.ndarray, trace_segment: np.ndarray, limits: Limits,
                      min_durations: np.ndarray | None = None,
-                     rests: np.ndarray | None = None, kinks: np.ndarray | None = None) -> ExactTrajectory:
+                     rests: np.ndarray | None = None, kinks: np.ndarray | None = None,
+                     progress: Callable[[int], None] | None = None) -> ExactTrajectory:
     """The exact trajectory through the reachable waypoints (see the module): ``waypoint_q`` (M, nq) their IK
     solutions, ``position`` (M, 3), ``quat`` (M, 4), ``trace_segment`` (M-1,) bool; ``min_durations`` (M-1,) s and
     ``rests`` (M,) bool of the pen's ramps; ``kinks`` (M,) bool waypoints that are corners of the exact shape
-    (:func:`reference_kinks`) whatever their turn."""
+    (:func:`reference_kinks`) whatever their turn; ``progress`` is told the waypoints timed so far after each
+    piece."""
     waypoint_q = np.asarray(waypoint_q, dtype=float)
     position = np.asarray(position, dtype=float)
     m = len(position)
@@ -378,6 +381,8 @@ def exact_trajectory(robot: Robot, ik_config: IKConfig, config: TrajectoryConfig
                                trace[a:b], cap[a:b], kink[a:b + 1], config.corner_tolerance,
                                config.travel_corner_tolerance)
         pieces.append(time_piece(robot, ik_config, samples, limits, torque, arm))
+        if progress is not None:
+            progress(int(kept[b]) + 1)
     return ExactTrajectory.from_pieces(pieces, waypoint_q, owner, stops, kept)
 
 
