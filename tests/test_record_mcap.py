@@ -501,3 +501,29 @@ def test_default_tf_rate_stays_below_the_viewer_warning():
     from sawyer_trace.scenario import OutputConfig
 
     assert OutputConfig().tf_rate <= 60  # Foxglove and Lichtblick flag topics above 60 Hz
+
+
+def test_on_a_thread_of_its_own_only_that_thread_hands_messages_over():
+    """``where = "thread"``: the loop's ``run()`` (after every batch) leaves the messages to the recording
+    thread. When the loop's thread logged them too, the two deadlocked in foxglove-sdk's writer (its lock
+    against the GIL its file's write needs), a hang in one bench run of ten."""
+    import threading
+
+    from sawyer_trace.record.mcap.scheduling import JobQueue
+
+    jobs = JobQueue(threaded=True)
+    writers: list[int] = []
+    filled, release = threading.Event(), threading.Event()
+
+    def job() -> None:  # a batch's messages collected, still on the recording thread
+        jobs.pending.extend((lambda data, t: writers.append(threading.get_ident()), b"x", k) for k in range(100))
+        filled.set()
+        release.wait(5)
+
+    jobs.submit(job)
+    assert filled.wait(5)
+    jobs.run()  # the loop's thread, at the end of a batch, while the recording thread holds messages
+    release.set()
+    jobs.drain()
+    jobs.stop()
+    assert len(writers) == 100 and threading.get_ident() not in writers

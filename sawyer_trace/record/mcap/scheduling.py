@@ -140,7 +140,11 @@ class JobQueue:
             self._queue.put((fn, args))
 
     def run(self) -> None:
-        """In place: run the jobs submitted so far (on a thread of its own they are already under way)."""
+        """In place: run the jobs submitted so far (on a thread of its own they are already under way, and
+        only that thread hands messages to foxglove-sdk: a second thread logging into the same writer
+        deadlocks with it, the writer's lock against the GIL its file's ``write`` needs)."""
+        if self._thread is not None:
+            return
         while self._jobs:
             jobs, self._jobs = self._jobs, []
             for fn, args in jobs:
