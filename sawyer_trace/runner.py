@@ -154,12 +154,16 @@ def run_scenario(loaded: LoadedScenario, out_dir: str | Path, *, progress: bool 
         summary["scenario"] = scenario.name
         closing = time.perf_counter()
         failures: list[BaseException] = []
-        while pending:  # every recorder finishes (or removes) its file, even when one fails
-            recorder = pending.pop(0)
-            try:
-                files.extend(recorder.close(None if failures and not isinstance(failures[0], Exception) else summary))
-            except BaseException as error:  # noqa: BLE001 - re-raised below, after the others closed
-                failures.append(error)
+        with Progress(len(pending), "closing the recordings", unit="recorders",
+                      enabled=progress and bool(pending)) as closed:
+            while pending:  # every recorder finishes (or removes) its file, even when one fails
+                recorder = pending.pop(0)
+                try:
+                    files.extend(recorder.close(None if failures and not isinstance(failures[0], Exception)
+                                                else summary))
+                except BaseException as error:  # noqa: BLE001 - re-raised below, after the others closed
+                    failures.append(error)
+                closed.set(len(recorders) - len(pending))
         if failures:
             raise failures[0]
         # wall-clock seconds per stage (the simulation's recorders write as it runs; "record" is their closing)
