@@ -111,7 +111,6 @@ class ContactChannels:
             self._stroke, self._kept, self._piece, self._end = self._stroke + 1, 0, 0, None
         if pieces:  # one SceneUpdate: each piece is a SceneUpdate of one entity; their fields concatenate
             self._ink.log(b"".join(pieces), ns)
-        if pieces:
             self._snapshot_due = True
         if snapshot:
             self._snapshot(ns)
