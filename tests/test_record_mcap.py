@@ -527,3 +527,23 @@ def test_on_a_thread_of_its_own_only_that_thread_hands_messages_over():
     jobs.drain()
     jobs.stop()
     assert len(writers) == 100 and threading.get_ident() not in writers
+
+
+def test_trace_so_far_at_the_end_after_chunks_without_a_message(planned):
+    """The last /trace/so_far holds every piece sent, also when the chunks after the last piece sent no
+    message (here: chunks of 10 rows, /trace at 5 Hz, snapshots every 60 s)."""
+    from sawyer_trace.record.mcap.encoding import TraceLine
+
+    scenario, run = planned
+    output = dataclasses.replace(scenario.output, snapshot_period=60.0)
+    line = TraceLine(output)
+    pieces = []
+    for chunk in run.chunks:
+        for a in range(0, len(chunk), 10):
+            increments, _ = line.messages(dataclasses.replace(chunk, **{
+                f.name: getattr(chunk, f.name)[a:a + 10] for f in dataclasses.fields(chunk)
+                if isinstance(getattr(chunk, f.name), np.ndarray) and len(getattr(chunk, f.name)) == len(chunk)}))
+            pieces += increments
+    assert len(pieces) >= 3
+    (data, ns), = line.last(10**9)
+    assert ns == 10**9 and len(data) > len(pieces[-1][0])

@@ -270,7 +270,8 @@ class TraceLine:
             self._last = end
             cursor = after[m]
         self._held += points[size * cursor:]
-        self._snapshot_due = bool(len(rows)) and not snapshot[-1]
+        if len(rows):  # a chunk without a message leaves it as it was
+            self._snapshot_due = not snapshot[-1]
         return out, so_far
 
     def last(self, ns: int) -> list[tuple[bytes, int]]:
