@@ -160,6 +160,18 @@ def _contact_timing(task_path: TaskPath, index: np.ndarray) -> dict:
     return {"min_durations": spans, "rests": np.asarray(task_path.rest)[index]}
 
 
+def _drawn_points(task_path: TaskPath) -> np.ndarray:
+    """The points of the path that lie on its shape: the waypoints, or with the pen (a
+    :class:`sawyer_trace.tool.ContactPath`) the surface points its tip touches, where it touches one (the
+    waypoints are the rest tip, pressed past them)."""
+    position = np.asarray(task_path.position, dtype=float)
+    contact = task_path.contact if isinstance(task_path, ContactPath) else None
+    if contact is None:
+        return position
+    contact = np.asarray(contact, dtype=float)
+    return np.where(np.isfinite(contact).all(axis=1, keepdims=True), contact, position)
+
+
 def start_configuration(robot: Robot, ik_config: IKConfig) -> np.ndarray:
     """Where a plan starts: the robot's home pose, its held joints at their profile angles (``ik.head_pan``
     for a held ``head_pan``)."""
@@ -213,7 +225,7 @@ def plan_path(robot: Robot, task_path: TaskPath, ik_config: IKConfig = IKConfig(
         with Progress(len(result.q), "trajectory", unit="waypoints", enabled=progress) as bar:
             trajectory = exact_trajectory(robot, ik_config, trajectory_config, result.q, task_path.position[index],
                                           task_path.quat[index], traced, limits,
-                                          kinks=reference_kinks(task_path.reference, task_path.position[index]),
+                                          kinks=reference_kinks(task_path.reference, _drawn_points(task_path)[index]),
                                           progress=bar.set, **_contact_timing(task_path, index))
     else:
         trajectory = time_path(result.q, task_path.position[index], traced,

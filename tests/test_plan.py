@@ -158,3 +158,26 @@ def test_cli_plan_bad_kind_names_the_field(tmp_path):
     assert result.returncode == 2
     assert "trajectory.kind" in result.stderr and "'quintic'" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_the_pen_finds_the_corners_of_its_drawing_where_the_bare_tool_does():
+    """The corners the exact trajectory blends (``reference_kinks``) are the drawing's vertices the path passes.
+    With the pen, the waypoints are the rest tip, pressed millimetres past the surface, so they are looked up by
+    the surface points the tip touches: on the mug's wrapped text it finds the same corners as the bare tool,
+    whose waypoints are those points."""
+    from sawyer_trace.pipeline import plan_task_path  # noqa: PLC0415 (the test's own import)
+    from sawyer_trace.plan import _drawn_points  # noqa: PLC0415
+    from sawyer_trace.trajectory import reference_kinks  # noqa: PLC0415
+
+    found = {}
+    for tool in ("pen", "none"):
+        scenario = load_scenario("draw-mug", [f"tool.kind={tool}"]).scenario
+        planned = plan_task_path(scenario)
+        path = planned.task_path if planned.pen is None else planned.pen.task_path  # the pen: its rest tip's
+        kinks = reference_kinks(path.reference, _drawn_points(path))
+        # the corners, as points: the pen's ramps add waypoints at the same surface points
+        found[tool] = np.unique(np.round(_drawn_points(path)[kinks], 10), axis=0)
+        if tool == "pen":  # the rest tips themselves lie on few of them (where the pen just touches)
+            missed = reference_kinks(path.reference, path.position).sum()
+    assert len(found["pen"]) > 50 and missed < len(found["pen"]) / 10
+    np.testing.assert_allclose(found["pen"], found["none"], atol=1e-12)

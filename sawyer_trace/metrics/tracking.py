@@ -43,6 +43,7 @@ import numpy as np
 
 from sawyer_trace.metrics.contact import ContactMetrics
 from sawyer_trace.metrics.stats import Stat
+from sawyer_trace.pathtypes import Kind
 from sawyer_trace.plan import Plan, trace_steps
 from sawyer_trace.reference import PolylineReference, SurfaceReference
 from sawyer_trace.rotations import quat_angles
@@ -93,6 +94,10 @@ class RunMetrics(SimSubscriber):
         self._segment = np.asarray(path.segment)
         self._reference = path.reference
         self._polylines = isinstance(path.reference, PolylineReference)
+        self._pen = context.scenario.tool.kind == "pen"
+        if self._pen and isinstance(path.reference, SurfaceReference) and getattr(path, "contact", None) is not None:
+            self._reference = drawn_lines(path)  # a line drawn on the surface is the shape, not the surface
+            self._polylines = True
         n = len(self.joint_names)
         self.joint_sum_sq = np.zeros(n)
         self.joint_max = np.zeros(n)
@@ -141,6 +146,9 @@ class RunMetrics(SimSubscriber):
         self.steps += bounds[-1]
         self.saturated_steps += int(stack("saturated").sum())
         if self._reference is not None:
+            if self.contact is not None:  # the pen: where its ink lies, planned and measured
+                ref_pos = ink_points(self.contact.surface, ref_pos, stack("ref_ee_quat"), self.contact.tip_radius)
+                ee_pos = ink_points(self.contact.surface, ee_pos, ee_quat, self.contact.tip_radius)
             self._trace_rows(self._reference, spans, stack("waypoint"), ee_pos, ref_pos, ee_quat,
                              stack("target_quat"))
 
@@ -242,7 +250,7 @@ class RunMetrics(SimSubscriber):
             "mode": self.mode,
             "tracking": {"rms_mm": self.tracking.rms * 1e3, "max_mm": self.tracking.max * 1e3},
             "trace": {
-                "metric": "distance to boundary" if self._polylines else "vertical distance to surface",
+                "metric": _metric(self._polylines, self._pen, isinstance(plan.task_path.reference, PolylineReference)),
                 "samples": self.trace.count,
                 "rms_mm": self.trace.rms * 1e3, "max_mm": self.trace.max * 1e3,
                 "hausdorff_mm": None if hausdorff is None else hausdorff * 1e3,
@@ -275,3 +283,39 @@ class RunMetrics(SimSubscriber):
                                      # the reached waypoints are the plan's, in plan order, none skipped
                                      "in_order": self.reached == planned[:len(self.reached)]}
         return summary
+
+
+def ink_points(surface, tips: np.ndarray, quats: np.ndarray, radius: float) -> np.ndarray:
+    """Where a pen's tips lay their ink: the surface point nearest each tip sphere's centre, where the sphere
+    touches it (pressed in, by the felt's squish in the soft contact, ``tool.solref``: about 0.2 mm at 2 N
+    without sliding; on a slope, ``radius`` times the tilt away from the lowest point along the axis); off
+    the surface, the sphere's point nearest it, as far above it as the tip is.
+
+    ``surface``: the contact surface (``signed_distance``, ``normals``); ``tips`` (K, 3) m: the tip sphere's
+    lowest point along the tool axis; ``quats`` (K, 4) w, x, y, z: the tool orientation (z from the flange to
+    the tip); ``radius`` m: the tip sphere's.
+    """
+    w, x, y, z = np.asarray(quats, dtype=float).T
+    axis = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    centre = tips - radius * axis
+    normal = surface.normals(centre)
+    return centre - np.minimum(surface.signed_distance(centre), radius)[:, None] * normal
+
+
+def drawn_lines(path) -> PolylineReference:
+    """The lines a pen draws on a surface (a membrane's trace segments) as boundaries: each trace segment's
+    planned contact points, in order, indexed by segment (empty for the segments that draw nothing)."""
+    kind, seg = np.asarray(path.kind), np.asarray(path.segment)
+    contact = np.asarray(path.contact, dtype=float)
+    count = int(seg.max()) + 1 if len(seg) else 0
+    lines = tuple(contact[(kind == Kind.TRACE) & (seg == b)] for b in range(count))
+    return PolylineReference(lines, (False,) * count)
+
+
+def _metric(polylines: bool, pen: bool, boundary: bool) -> str:
+    """``trace.metric``: what the shape error measures."""
+    if not polylines:
+        return "vertical distance to surface"
+    if not pen:
+        return "distance to boundary"
+    return "ink point to boundary" if boundary else "ink point to the line drawn on the surface"

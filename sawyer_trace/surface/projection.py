@@ -90,6 +90,37 @@ def project_points(points: np.ndarray, scenario: Scenario, source: str | None = 
     return out, surface.normals(out), hit
 
 
+#: Most halvings of one edge of a reference boundary by :func:`project_curve` (2^12 pieces).
+MAX_HALVINGS = 12
+
+
+def project_curve(points: np.ndarray, closed: bool, scenario: Scenario, source: str | None = None) -> np.ndarray:
+    """A polyline of the drawing (K, 3) put onto the part as the curve it becomes, within ``source.tolerance``.
+
+    A straight edge of the drawing becomes a curve on a curved part (a glyph's stroke wrapped round a mug), and
+    the chord between its projected ends cuts under the surface by up to ``L² / 8R``: 0.2 mm for an 8 mm stroke
+    on a 40 mm radius. So an edge is halved, and its middle projected, while that middle lies more than
+    ``source.tolerance`` from the chord of the projected ends (at most :data:`MAX_HALVINGS` times): the curve
+    the pen follows on the part, against which its shape error is measured.
+    """
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    if len(points) < 2:
+        return project_points(points, scenario, source)[0]
+    flat = np.vstack([points, points[:1]]) if closed else points
+    world = project_points(flat, scenario, source)[0]
+    tolerance = scenario.source.tolerance
+    for _ in range(MAX_HALVINGS):
+        middle = 0.5 * (flat[:-1] + flat[1:])
+        onto = project_points(middle, scenario, source)[0]
+        sag = np.linalg.norm(onto - 0.5 * (world[:-1] + world[1:]), axis=1)
+        split = np.flatnonzero(sag > tolerance)
+        if not len(split):
+            break
+        flat = np.insert(flat, split + 1, middle[split], axis=0)
+        world = np.insert(world, split + 1, onto[split], axis=0)
+    return world[:-1] if closed else world
+
+
 def flatten(scenario: Scenario) -> Callable[[np.ndarray], np.ndarray] | None:
     """World points on the part -> points of the mapping plane (the unrolled cylinder for ``wrap``); None
     where the drawing is not projected (module docstring)."""
@@ -168,6 +199,7 @@ def project_path(path: TaskPath, scenario: Scenario, source: str | None = None) 
         quat = matrices_to_quats(turn @ current)
     reference = path.reference
     if isinstance(reference, PolylineReference):
-        boundaries = tuple(project_points(b, scenario, source)[0] for b in reference.boundaries)
+        boundaries = tuple(project_curve(b, closed, scenario, source)
+                           for b, closed in zip(reference.boundaries, reference.closed))
         reference = PolylineReference(boundaries=boundaries, closed=reference.closed)
     return TaskPath(position=out, quat=quat, kind=path.kind, segment=path.segment, reference=reference)
