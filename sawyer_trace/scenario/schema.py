@@ -316,8 +316,9 @@ class ControlConfig:
                                       min=0, exclusive_min=True, max=1e5)
     damping_ratio: float = option(1.0, "Damping ratio zeta of every joint loop.", min=0, max=1e3)
     feedforward_interval: float = option(
-        0.005, "Inverse dynamics of the plan is evaluated at this spacing (s) and interpolated linearly in between; "
-               "the timestep evaluates it at every step.", min=0, exclusive_min=True)
+        0.01, "Inverse dynamics of the plan is evaluated at this spacing (s) and interpolated linearly in between, "
+              "with the knots' inertia times the steps' own acceleration change; the timestep evaluates it at every "
+              "step.", min=0, exclusive_min=True)
     contact_force: float = option(
         2.0, "Normal force the pen presses with while drawing (N, along the surface normal at the contact; "
              "tool.kind = pen only); 0 = touch without pressing.", min=0)
