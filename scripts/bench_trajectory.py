@@ -9,7 +9,9 @@ damping, and the tool-speed cap as a velocity limit on an extra path coordinate 
 as the plan uses) is timed beside this package's solver (:func:`sawyer_trace.trajectory.topp.solve` with its
 constraint rows):
 
-* duration: the plan's solver / toppra's (target ≤ 1.02);
+* duration: the plan's solver / toppra's (target ≤ 1.02), and / toppra's on the same grid with every interior
+  knot split into two points either side of it (toppra's one evaluation per grid point mixes two pieces' q″ at a
+  knot and slows it there; split, it sees each piece's own, and the two solvers agree);
 * planning time per 1,000 path samples, both including the inverse dynamics along the path: ours / toppra's
   (target ≤ 1);
 * the plan against the spline timing of the same scene (``trajectory.kind = "quintic"``, the previous default):
@@ -86,19 +88,34 @@ class HermiteForToppra(AbstractGeometricPath):
         return out
 
 
-def toppra_piece(piece, limits: Limits, torque: TorqueModel, arm, template):
-    """toppra's optimal x = ṡ² on the piece's grid, and the seconds it took (constraints and solve)."""
+#: With ``split``, each interior knot of the path is two grid points this far (in s, m) either side of it.
+SPLIT = 1e-9
+
+
+def toppra_piece(piece, limits: Limits, torque: TorqueModel, arm, template, split: bool = False):
+    """toppra's optimal x = ṡ² on the piece's grid, the grid, and the seconds it took (constraints and solve).
+
+    toppra evaluates the path once per grid point. Where q″ jumps (a knot of the C1 Hermite path, a blend's end),
+    its interpolation discretization then checks the end of interval i with interval i+1's q″ and interval i's
+    s̈, an acceleration the path never has, and it slows down there for nothing. ``split`` gives it each interior
+    knot as two points :data:`SPLIT` either side, so every interval sees its own one-sided derivatives, as this
+    package's solver does."""
     path = piece.path
-    knot_cap = np.minimum(np.r_[piece.samples.cap, np.inf], np.r_[np.inf, piece.samples.cap])
+    cap_of = np.asarray(piece.samples.cap, dtype=float)
+    knot_cap = np.minimum(np.r_[cap_of, np.inf], np.r_[np.inf, cap_of])
     vmax = limits.velocity[arm] * LIMIT_MARGIN
     amax = limits.acceleration[arm] * LIMIT_MARGIN
     tmax = limits.torque[arm] * LIMIT_MARGIN
     start = time.perf_counter()
     s = path.s
+    grid = np.sort(np.r_[s[[0, -1]], s[1:-1] - SPLIT, s[1:-1] + SPLIT]) if split else s
 
     def vlim(at):
         k = min(int(np.searchsorted(s, at - 1e-12)), len(s) - 1)
-        cap = knot_cap[k]
+        if abs(at - s[k]) <= 1e-12:
+            cap = knot_cap[k]
+        else:  # inside an interval (a split knot's side): that interval's cap
+            cap = cap_of[min(max(int(np.searchsorted(s, at, side="right")) - 1, 0), len(cap_of) - 1)]
         return np.vstack([np.c_[-vmax, vmax], [[-cap, cap]]])
 
     model, data = torque.model, torque.data
@@ -129,10 +146,10 @@ def toppra_piece(piece, limits: Limits, torque: TorqueModel, arm, template):
         constraints.append(toppra.constraint.JointTorqueConstraint(
             inverse_dynamics, np.vstack([np.c_[-tmax, tmax], [[-BIG, BIG]]]), np.zeros(len(arm) + 1),
             discretization_scheme=interp))
-    algorithm = toppra.algorithm.TOPPRA(constraints, HermiteForToppra(path, arm), gridpoints=s,
+    algorithm = toppra.algorithm.TOPPRA(constraints, HermiteForToppra(path, arm), gridpoints=grid,
                                         solver_wrapper="seidel")
     _, sd, _ = algorithm.compute_parameterization(0, 0)
-    return np.asarray(sd) ** 2, time.perf_counter() - start
+    return np.asarray(sd) ** 2, grid, time.perf_counter() - start
 
 
 def ours_piece(piece, limits: Limits, torque: TorqueModel, arm):
@@ -255,18 +272,20 @@ def bench(name: str, jerk: float) -> None:
     arm = PathIK(robot, loaded.scenario.ik).problem.arm
     template = np.asarray(traj.waypoint_q[0])
     ours_t = theirs_t = check_t = 0.0
-    ours_d = theirs_d = 0.0
+    ours_d = theirs_d = split_d = 0.0
     samples = 0
     for piece in traj.timed_pieces:
         x, dt = ours_piece(piece, limits, torque, arm)
         start = time.perf_counter()
         sampled_ratios(piece.path, knot_table(piece.path, x), limits, arm, None, None, piece.samples.cap)
         check_t += time.perf_counter() - start
-        xt, dtt = toppra_piece(piece, limits, torque, arm, template)
+        xt, _, dtt = toppra_piece(piece, limits, torque, arm, template)
+        xs, grid, _ = toppra_piece(piece, limits, torque, arm, template, split=True)
         ours_t += dt
         theirs_t += dtt
         ours_d += interval_times(piece.path.h, x).sum()
         theirs_d += interval_times(piece.path.h, np.maximum(xt, 0.0)).sum()
+        split_d += interval_times(np.diff(grid), np.maximum(xs, 0.0)).sum()
         samples += len(piece.path.s)
     spline = plan_scenario(load_scenario(name, ["trajectory.kind=quintic"]).scenario, progress=False).plan
     whole, trace, travel = split(plan)
@@ -275,6 +294,8 @@ def bench(name: str, jerk: float) -> None:
     print(f"  duration: ours {ours_d:.3f} s, toppra {theirs_d:.3f} s: ratio {ours_d / theirs_d:.4f} (target <= 1.02); "
           f"the plan itself (held within the limits between grid points too) {traj.duration:.3f} s: "
           f"{traj.duration / theirs_d:.4f}")
+    print(f"  toppra on the grid with its knots split (one-sided q'' at each, see toppra_piece) {split_d:.3f} s: "
+          f"ours / that {ours_d / split_d:.4f}")
     print(f"  solve time per 1000 samples: ours {1e3 * ours_t / samples * 1e3:.1f} ms, toppra "
           f"{1e3 * theirs_t / samples * 1e3:.1f} ms: ratio {ours_t / theirs_t:.3f} (target <= 1); the check between "
           f"grid points {1e3 * check_t / samples * 1e3:.1f} ms per 1000 samples and round")
