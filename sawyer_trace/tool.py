@@ -113,6 +113,7 @@ def add_pen(spec: mujoco.MjSpec, ee_site: str, config: ToolConfig) -> None:
     # elliptic friction cones: the normal force's softness does not depend on the friction coefficient (a
     # pyramidal cone's facets scale its regularisation by mu^2, which makes a frictionless contact rigid)
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = config.impratio
     if spec.site(REST_SITE) is None:
         add_rest_site(spec, ee_site, config)
     quat = list(site.quat)

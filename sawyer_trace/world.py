@@ -21,14 +21,16 @@ forces. With the pen it is a real surface the tip touches (contact bit
 * parametric shapes and CSV paths: a white board in the mapping plane under the shape;
 * the membrane: a height field sampled from the analytic surface every
   :data:`HFIELD_SPACING` m (and :data:`HFIELD_MARGIN` beyond the box, where the
-  membrane is 0); :func:`hfield_gap` measures how closely it matches. The tip
-  meets it through a contact patch (``tool.surface_contact = "patch"``, the
-  default): a thin box on a mocap body kept tangent to the analytic surface at
-  the planned contact point every step, because MuJoCo collides a height field
-  cell by cell and the cell edges drag a sliding tip (docs/drawing.md); with
-  ``"hfield"`` the tip collides with the height field itself, with ``"sdf"`` the
-  solid under it through MuJoCo's octree SDF (:func:`add_height_solid`), with
-  ``"pieces"`` the solid as fixed convex pieces (:func:`add_height_pieces`).
+  membrane is 0), seen only; :func:`hfield_gap` measures how closely it
+  matches. The tip meets the solid under the analytic surface as fixed convex
+  pieces (``tool.surface_contact = "pieces"``, the default,
+  :func:`add_height_pieces`, their contacts solved with ``surface.piece_solimp``:
+  :func:`piece_contact`), because MuJoCo collides a height field cell by cell
+  and the cell edges drag a sliding tip (docs/drawing.md).
+  With ``"patch"`` it meets a thin box on a mocap body kept tangent to the
+  analytic surface at the planned contact point every step, with ``"hfield"``
+  the height field itself, with ``"sdf"`` the solid through MuJoCo's octree SDF
+  (:func:`add_height_solid`).
 
 :func:`sawyer_trace.surface.contact_surface` is the same surface as geometry for the planner
 (:class:`~sawyer_trace.surface.PlaneSurface` or :class:`~sawyer_trace.surface.HeightSurface`).
@@ -284,11 +286,12 @@ def height_pieces(height, x: tuple[float, float], y: tuple[float, float], cell: 
     return pieces
 
 
-def add_height_pieces(spec: mujoco.MjSpec, reference, cell: float) -> int:
+def add_height_pieces(spec: mujoco.MjSpec, reference, cell: float, contact: dict | None = None) -> int:
     """The membrane as the tip feels it with ``tool.surface_contact = "pieces"`` (the default): the solid under
     the analytic surface as fixed convex pieces (:func:`height_pieces`, hidden, on a body of their own) over the
     membrane's box, and one box whose top face is the floor (the membrane's boundary value) under it and
-    :data:`HFIELD_MARGIN` beyond. Returns the number of pieces."""
+    :data:`HFIELD_MARGIN` beyond. ``contact``: geom attributes of all of them (:func:`piece_contact`). Returns
+    the number of pieces."""
     height = surface_height(reference)
     x = (float(reference.grid_x.min()), float(reference.grid_x.max()))
     y = (float(reference.grid_y.min()), float(reference.grid_y.max()))
@@ -296,15 +299,32 @@ def add_height_pieces(spec: mujoco.MjSpec, reference, cell: float) -> int:
     pieces = height_pieces(height, x, y, cell, floor)
     body = spec.worldbody.add_body(name=f"{SURFACE}:pieces")
     hidden = {"rgba": [0.85, 0.45, 0.15, 0.0], "group": 3}
+    geoms = []
     for i, points in enumerate(pieces):
         name = f"{SURFACE}:piece:{i}"
         mesh = spec.add_mesh(name=name)
         mesh.uservert = points.ravel().tolist()  # no faces: MuJoCo collides the points' convex hull
-        _collide(body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **hidden))
+        geoms.append(body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **hidden))
     half = ((x[1] - x[0]) / 2 + HFIELD_MARGIN, (y[1] - y[0]) / 2 + HFIELD_MARGIN, BOARD_THICKNESS / 2)
-    _collide(body.add_geom(name=f"{SURFACE}:floor", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half),
-                           pos=[(x[0] + x[1]) / 2, (y[0] + y[1]) / 2, floor - half[2]], **hidden))
+    geoms.append(body.add_geom(name=f"{SURFACE}:floor", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half),
+                               pos=[(x[0] + x[1]) / 2, (y[0] + y[1]) / 2, floor - half[2]], **hidden))
+    for geom in geoms:
+        _collide(geom)
+        for key, value in (contact or {}).items():
+            setattr(geom, key, value)
     return len(pieces)
+
+
+def piece_contact(scenario: Scenario) -> dict:
+    """How the tip's contacts with the membrane's pieces are solved: the tool's friction and solref, and
+    ``surface.piece_solimp``, on geoms of a priority above the tip's (so MuJoCo takes theirs). Where the tip
+    slides along a seam, two pieces share its load; with the tip's solimp (a constant impedance) each contact
+    is then half as deep, and the soft contact's sliding friction lifts the tip out of both for a step (7
+    touch-downs for 6 on draw-membrane). An impedance that is lower when shallow keeps a shared contact deep
+    enough (docs/drawing.md)."""
+    tool = scenario.tool
+    return {"priority": 2, "friction": [tool.friction, 0.005, 0.0001], "condim": 3 if tool.friction > 0 else 1,
+            "solref": list(tool.solref), "solimp": list(scenario.surface.piece_solimp)}
 
 
 def add_contact_patch(spec: mujoco.MjSpec) -> None:
@@ -425,10 +445,10 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
             _collide(spec.geom(SURFACE))
         elif scenario.tool.surface_contact == "sdf":
             add_height_solid(spec, gx, gy, gz, scenario.surface.sdf_depth)
-        elif scenario.tool.surface_contact == "pieces":
-            add_height_pieces(spec, reference, scenario.surface.piece_size)
-        else:
+        elif scenario.tool.surface_contact == "patch":
             add_contact_patch(spec)
+        else:
+            add_height_pieces(spec, reference, scenario.surface.piece_size, piece_contact(scenario))
         return SURFACE
     if kind == "membrane" and isinstance(reference, SurfaceReference):
         gx, gy = reference.grid_x, reference.grid_y

@@ -1,5 +1,6 @@
 """Fixed parts the pen draws on (issue 25): geometry against closed forms, projection, mesh checks, the cache,
-and end-to-end drawings on a sphere mesh and a mug whose exact surfaces are known."""
+and end-to-end drawings on a sphere mesh, a mug and the membrane (fixed convex pieces) whose exact surfaces are
+known."""
 
 from __future__ import annotations
 
@@ -249,6 +250,25 @@ def test_text_wrapped_on_the_mug_within_the_bounds_and_reading_right_from_outsid
 
     assert worst(drawn) <= 0.0008
     assert worst(drawn * [-1.0, 1.0]) > 0.003
+
+
+@pytest.mark.slow
+def test_draw_membrane_on_the_fixed_surface_within_the_issue_bounds_against_the_analytic_membrane(tmp_path):
+    """draw-membrane as it ships: the tip on the solid under the membrane as fixed convex pieces (the default,
+    nothing moves), within the issue's figures; the surface the tip met, from the raw contacts, against the
+    analytic membrane's height straight below it (the MATLAB membrane's own series, not the pieces)."""
+    from sawyer_trace.surface.geometry import surface_height
+
+    scenario = load_scenario("draw-membrane").scenario
+    assert scenario.tool.surface_contact == "pieces"
+    result, collect = _run(tmp_path, "draw-membrane")
+    assert collect.context.model.nmocap == 0  # no patch: the surface does not move to meet the pen
+    contact = result.summary["contact"]
+    _bounds(contact)
+    assert contact["planned_touchdowns"] == 6  # the six segments of num_samples = 6
+    met = _met_surface(collect, result, scenario.tool.tip_radius)
+    gap = met[:, 2] - surface_height(result.plan.task_path.reference)(met[:, 0], met[:, 1])
+    assert len(gap) > 10000 and np.sqrt(np.mean(gap ** 2)) <= 1e-4
 
 
 # ------------------------------------------------------------------------------- in the scene

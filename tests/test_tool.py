@@ -207,10 +207,12 @@ SMALL_MEMBRANE = ["source.membrane.box_min=[0.55, -0.05, 0.2]", "source.membrane
 
 @pytest.fixture(scope="module")
 def small_membrane(tmp_path_factory):
-    return run(tmp_path_factory.mktemp("membrane"), "draw-membrane", *SMALL_MEMBRANE, collect=True)
+    """The small membrane with the moving patch (an option; the fixed pieces, the default, are in test_surface)."""
+    return run(tmp_path_factory.mktemp("membrane"), "draw-membrane", *SMALL_MEMBRANE, "tool.surface_contact=patch",
+               collect=True)
 
 
-def test_draw_membrane_within_the_issue_bounds(small_membrane):
+def test_draw_membrane_on_the_patch_within_the_issue_bounds(small_membrane):
     result, _ = small_membrane
     assert_draws_within_the_issue_bounds(result.summary["contact"])
     assert result.summary["contact"]["planned_touchdowns"] == 4
@@ -224,7 +226,7 @@ def test_membrane_contact_patch_lies_on_the_analytic_surface_where_the_tip_is(sm
     from sawyer_trace.world import surface_height
 
     result, collect = small_membrane
-    setup = prepare_run(load_scenario("draw-membrane", SMALL_MEMBRANE))
+    setup = prepare_run(load_scenario("draw-membrane", [*SMALL_MEMBRANE, "tool.surface_contact=patch"]))
     on_trace = trace_steps(result.plan, collect.cat("waypoint"))
     q_ref, tip = collect.cat("q_ref")[on_trace], collect.cat("ee_pos")[on_trace]
     point, quat = setup.plant.patch_pose(q_ref)

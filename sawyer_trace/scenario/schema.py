@@ -364,11 +364,15 @@ class ToolConfig:
     standoff: float = option(0.0, "Plan the tip this far off the surface along its normal (m; > 0 above it: a dry "
                                   "run that must lay no ink).", min=-0.005, max=0.05)
     surface_contact: Literal["patch", "hfield", "sdf", "pieces"] = option(
-        "patch", "How the tip meets a curved surface (the membrane): patch, a plane kept tangent to the analytic "
-                 "surface at the planned contact point every step; hfield, the collision height field itself "
-                 "(its cell edges drag a sliding tip, see docs/drawing.md); sdf, the fixed solid under the "
-                 "surface through MuJoCo's octree SDF (surface.sdf_depth); pieces, the fixed solid as convex "
-                 "pieces surface.piece_size wide.")
+        "pieces", "How the tip meets a curved surface (the membrane): pieces, the fixed solid under the surface as "
+                  "convex pieces surface.piece_size wide; patch, a plane kept tangent to the analytic surface at "
+                  "the planned contact point every step (it moves: a plan that misses the surface still finds it); "
+                  "hfield, the collision height field itself (its cell edges drag a sliding tip, see "
+                  "docs/drawing.md); sdf, the fixed solid through MuJoCo's octree SDF (surface.sdf_depth).")
+    impratio: float = option(
+        1.0, "MuJoCo's option.impratio: the friction-to-normal impedance ratio of the tip's contacts (MuJoCo's "
+             "default 1; docs/drawing.md measures others on the membrane's pieces).", min=0, exclusive_min=True,
+        max=100)
     ink_width: float = option(0.0008, "Width of the ink line in ink.png and the video (m).", min=0,
                               exclusive_min=True, max=0.01)
     ink_pixel: float = option(0.0002, "Pixel size of ink.png for sources without an image: membrane and shapes (m).",
@@ -417,6 +421,11 @@ class SurfaceConfig:
     table: bool = option(False, "Stand the part on a table (seen in the video, no contacts).")
     piece_size: float = option(0.01, "Largest width of the membrane's convex pieces (tool.surface_contact = "
                                      "pieces; m).", min=0.001, max=0.05)
+    piece_solimp: tuple[float, ...] = option(
+        (0.8, 0.95, 0.0005, 0.5, 2.0), "MuJoCo solimp of the tip's contacts with the membrane's convex pieces "
+                                       "[dmin, dmax, width (m), midpoint, power] (their solref and friction are "
+                                       "the tool's): softer when shallow, so that where two pieces share the tip "
+                                       "at a seam it stays on them (docs/drawing.md).", min=0, length=5)
     cache_dir: Optional[str] = option(
         None, "Folder of the prepared-part cache (convex pieces by the mesh's content hash); default "
               "$SAWYER_TRACE_CACHE or ~/.cache/sawyer-trace/parts.")
@@ -426,6 +435,8 @@ class SurfaceConfig:
             raise ValueError("kind = mesh needs surface.mesh, the part's STL, OBJ or PLY file")
         if self.collision == "primitive" and self.kind not in ("sphere", "cylinder"):
             raise ValueError(f"collision = primitive is for a sphere or a cylinder, not kind = {self.kind}")
+        if not (0 < self.piece_solimp[0] <= self.piece_solimp[1] < 1):
+            raise ValueError(f"piece_solimp {list(self.piece_solimp)}: need 0 < dmin <= dmax < 1")
 
 
 @dataclass(frozen=True)
