@@ -68,13 +68,12 @@ def test_draw_circle_shape_error_from_the_analytic_circle(circle):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["draw-coins", "draw-mug", "draw-sphere"])
-def test_the_pen_draws_within_a_tenth_of_a_millimetre(name, tmp_path):
-    """issue 22 on the pen scenes: the planned ink within 0.05 mm of the shape (draw-mug: the wrapped glyphs'
-    corners found on the surface, its boundaries wrapped as curves), the executed within 0.1 mm, every stroke
-    one touch-down."""
-    loaded = load_scenario(name, ["output.mcap=false", "output.video=false", "output.plots=false"])
-    s = run_scenario(loaded, tmp_path / name, progress=False, record=False).summary
+def test_the_pen_draws_on_the_sphere_within_a_tenth_of_a_millimetre(tmp_path):
+    """issue 22 on draw-sphere (a circle and a star on a sphere cap): the planned ink within 0.05 mm of the shape,
+    the executed within 0.1 mm, every stroke one touch-down. draw-coins: tests/test_tool.py; draw-mug and
+    draw-membrane: tests/test_surface.py, on their own runs."""
+    loaded = load_scenario("draw-sphere", ["output.mcap=false", "output.video=false", "output.plots=false"])
+    s = run_scenario(loaded, tmp_path / "draw-sphere", progress=False, record=False).summary
     assert s["ok"], s["reason"]
     assert s["trace"]["plan_max_mm"] <= 0.05
     assert s["trace"]["max_mm"] <= 0.1

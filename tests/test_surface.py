@@ -226,6 +226,8 @@ def test_text_wrapped_on_the_mug_within_the_bounds_and_reading_right_from_outsid
     scenario = result.summary and load_scenario("draw-mug").scenario
     contact = result.summary["contact"]
     _bounds(contact)
+    trace = result.summary["trace"]  # issue 22: the ink within 0.1 mm of the wrapped glyphs, the plan within 0.05
+    assert trace["max_mm"] <= 0.1 and trace["plan_max_mm"] <= 0.05
     centre, radius = np.asarray(scenario.surface.position), scenario.surface.radius
     met = _met_surface(collect, result, scenario.tool.tip_radius)
     gap = np.linalg.norm((met - centre)[:, :2], axis=1) - radius  # against the exact cylinder, not its mesh

@@ -83,6 +83,8 @@ def test_draw_coins_within_the_issue_bounds_and_ink_png_over_the_photo(tmp_path)
     result = run(tmp_path, "draw-coins")
     contact = result.summary["contact"]
     assert_draws_within_the_issue_bounds(contact)
+    trace = result.summary["trace"]  # issue 22: the ink within 0.1 mm of the coins' boundaries, the plan within 0.05
+    assert trace["metric"] == "ink point to boundary" and trace["max_mm"] <= 0.1 and trace["plan_max_mm"] <= 0.05
     assert contact["planned_touchdowns"] == len(result.plan.task_path.reference.boundaries) == 10
     scenario = load_scenario("draw-coins").scenario
     photo = cv2.imread(scenario.source.image, cv2.IMREAD_UNCHANGED)
