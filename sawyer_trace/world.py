@@ -320,8 +320,8 @@ def piece_contact(scenario: Scenario) -> dict:
     ``surface.piece_solimp``, on geoms of a priority above the tip's (so MuJoCo takes theirs). Where the tip
     slides along a seam, two pieces share its load; with the tip's solimp (a constant impedance) each contact
     is then half as deep, and the soft contact's sliding friction lifts the tip out of both for a step (7
-    touch-downs for 6 on draw-membrane). An impedance that is lower when shallow keeps a shared contact deep
-    enough (docs/drawing.md)."""
+    touch-downs for 6 on draw-membrane). An impedance rising from 0.8 at first touch to 0.99 within 0.1 mm
+    keeps it on them, measured at every piece size from 2.4 mm to 1 cm (docs/drawing.md)."""
     tool = scenario.tool
     return {"priority": 2, "friction": [tool.friction, 0.005, 0.0001], "condim": 3 if tool.friction > 0 else 1,
             "solref": list(tool.solref), "solimp": list(scenario.surface.piece_solimp)}

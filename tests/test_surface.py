@@ -377,6 +377,12 @@ def _membrane_pieces(piece_size):
     return spec.compile(), reference, count
 
 
+def surface_height_at(reference, x, y):
+    from sawyer_trace.surface.geometry import surface_height
+
+    return surface_height(reference)(np.array([x]), np.array([y]))[0]
+
+
 def _ray_heights(model, xs, ys):
     """Where a ray straight down from above meets the model's collision geoms (group 3), at points (xs, ys)."""
     import mujoco
@@ -414,6 +420,38 @@ def test_the_membrane_as_convex_pieces_lies_on_the_analytic_surface_and_joins_wi
     before = _ray_heights(model, seams - 1e-7, np.full(len(seams), 0.02))
     after = _ray_heights(model, seams + 1e-7, np.full(len(seams), 0.02))
     assert np.abs(after - before).max() < 1e-6  # the slope times 0.2 µm: no step where two pieces meet
+
+
+def test_the_tip_meets_the_membrane_pieces_with_their_impedance_and_the_tools_friction():
+    """surface.piece_solimp (not the tip's tool.solimp) is what MuJoCo solves a tip's contact with a piece with;
+    friction and solref stay the tool's."""
+    import mujoco
+
+    from sawyer_trace.paths.membrane import membrane_segments
+    from sawyer_trace.scenario import MembraneConfig
+    from sawyer_trace.surface import CONTACT_BIT
+    from sawyer_trace.world import add_height_pieces, piece_contact
+
+    scenario = load_scenario("draw-membrane", ["surface.piece_solimp=[0.7, 0.98, 0.0002, 0.5, 2]",
+                                               "tool.friction=0.2", "tool.solref=[0.012, 0.8]"]).scenario
+    _, reference = membrane_segments(MembraneConfig(num_samples=4, box_min=(0.55, -0.05, 0.2),
+                                                    box_max=(0.65, 0.05, 0.212)))
+    spec = mujoco.MjSpec()
+    add_height_pieces(spec, reference, 0.01, piece_contact(scenario))
+    ball = spec.worldbody.add_body(pos=[0.575, -0.025, 0.3])  # over the L, on the surface after the fall below
+    ball.add_freejoint()
+    ball.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.0005, 0, 0], priority=1, solimp=[0.9, 0.9, 0.001, 0.5, 2],
+                  solref=[0.02, 1.0], friction=[0.9, 0.005, 0.0001], condim=3, contype=CONTACT_BIT,
+                  conaffinity=CONTACT_BIT, mass=0.001)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    height = float(surface_height_at(reference, 0.575, -0.025))
+    data.qpos[2] = height + 0.0004  # the ball 0.1 mm into the surface
+    mujoco.mj_forward(model, data)
+    assert data.ncon >= 1
+    for contact in data.contact[:data.ncon]:
+        assert np.allclose(contact.solimp, [0.7, 0.98, 0.0002, 0.5, 2])
+        assert np.allclose(contact.solref, [0.012, 0.8]) and contact.friction[0] == pytest.approx(0.2)
 
 
 def test_a_part_on_a_table_stands_on_its_top_face_and_the_table_touches_nothing():

@@ -422,10 +422,11 @@ class SurfaceConfig:
     piece_size: float = option(0.01, "Largest width of the membrane's convex pieces (tool.surface_contact = "
                                      "pieces; m).", min=0.001, max=0.05)
     piece_solimp: tuple[float, ...] = option(
-        (0.8, 0.95, 0.0005, 0.5, 2.0), "MuJoCo solimp of the tip's contacts with the membrane's convex pieces "
+        (0.8, 0.99, 0.0001, 0.5, 2.0), "MuJoCo solimp of the tip's contacts with the membrane's convex pieces "
                                        "[dmin, dmax, width (m), midpoint, power] (their solref and friction are "
-                                       "the tool's): softer when shallow, so that where two pieces share the tip "
-                                       "at a seam it stays on them (docs/drawing.md).", min=0, length=5)
+                                       "the tool's): a soft first touch, stiff within 0.1 mm, so that the tip "
+                                       "stays on two pieces that share it at a seam (docs/drawing.md).", min=0,
+        length=5)
     cache_dir: Optional[str] = option(
         None, "Folder of the prepared-part cache (convex pieces by the mesh's content hash); default "
               "$SAWYER_TRACE_CACHE or ~/.cache/sawyer-trace/parts.")
