@@ -271,6 +271,19 @@ def test_draw_membrane_on_the_fixed_surface_within_the_issue_bounds_against_the_
     assert len(gap) > 10000 and np.sqrt(np.mean(gap ** 2)) <= 1e-4
 
 
+@pytest.mark.slow
+def test_a_plan_2_mm_off_the_membrane_lays_no_ink(tmp_path):
+    """The 10 cm membrane variant with its whole press planned 2 mm above the surface: the fixed pieces stay
+    where the membrane is (none reaches up to the pen): no contact, no ink."""
+    small = ["source.membrane.box_min=[0.55, -0.05, 0.2]", "source.membrane.box_max=[0.65, 0.05, 0.212]",
+             "source.membrane.num_samples=4"]
+    scenario = load_scenario("draw-membrane", small).scenario
+    press = float(Pen(scenario.tool).compression_for(scenario.control.contact_force, 1.0))
+    result, collect = _run(tmp_path, "draw-membrane", *small, f"tool.standoff={press + 0.002}")
+    assert result.summary["contact"]["touchdowns"] == 0 and result.summary["contact"]["ink_length_mm"] == 0.0
+    assert np.all(collect.stack("contact_force") == 0.0)
+
+
 # ------------------------------------------------------------------------------- in the scene
 
 
