@@ -547,3 +547,26 @@ def test_trace_so_far_at_the_end_after_chunks_without_a_message(planned):
     assert len(pieces) >= 3
     (data, ns), = line.last(10**9)
     assert ns == 10**9 and len(data) > len(pieces[-1][0])
+
+
+def test_a_topic_is_marked_logged_by_its_rows_only_when_they_hold_a_message():
+    """Topic.rows is the one place a message is logged: ``log``, ``log_many`` and ``log_interleaved`` go
+    through it, so the channel list of the layout (``Channels.topics``) holds exactly the topics with a
+    message, and the interleaved rows reach the job queue row by row."""
+    import foxglove
+
+    from sawyer_trace.record.mcap.channels import Topic, log_interleaved
+    from sawyer_trace.record.mcap.scheduling import JobQueue
+
+    jobs = JobQueue()
+    ctx = foxglove.Context()
+    schema = {"type": "object", "title": "t"}
+    a, b, c, d = (Topic(f"/{name}", schema, ctx, jobs) for name in "abcd")
+    a.log_many([], [])
+    log_interleaved(jobs, (a, b), ([], []), [])
+    assert not a.logged and not b.logged and jobs.pending == []
+    log_interleaved(jobs, (a, b), ([b"a0", b"a1"], [b"b0", b"b1"]), [10, 20])
+    c.log(b"c0", 30)
+    assert a.logged and b.logged and c.logged and not d.logged
+    assert [(w, data, t) for w, data, t in jobs.pending] == [
+        (a.write, b"a0", 10), (b.write, b"b0", 10), (a.write, b"a1", 20), (b.write, b"b1", 20), (c.write, b"c0", 30)]

@@ -4,7 +4,8 @@ and :class:`Topic`, one channel logged with encoded bytes (into the file and, wi
 from __future__ import annotations
 
 import json
-from itertools import repeat
+from collections.abc import Iterator, Sequence
+from itertools import chain, repeat
 from typing import Any
 
 import foxglove
@@ -21,7 +22,7 @@ from foxglove.messages import (
 from sawyer_trace._compat import channel_logger
 from sawyer_trace.record.live import LiveServer
 from sawyer_trace.record.mcap import schemas
-from sawyer_trace.record.mcap.scheduling import JobQueue
+from sawyer_trace.record.mcap.scheduling import JobQueue, Pending
 
 STRING_SCHEMA = foxglove.Schema(name="std_msgs/String", encoding="jsonschema", data=json.dumps({
     "type": "object", "properties": {"data": {"type": "string"}}}).encode())
@@ -68,24 +69,31 @@ class Topic:
         self._video = video  # camera frames: merged in by log time (JobQueue.pending_video)
         self.logged = False  # a message was logged (the file has the channel: foxglove-sdk writes it then)
 
-    def log(self, data: bytes, ns: int) -> None:
-        """Log one encoded message at simulation time ``ns`` (int nanoseconds)."""
-        self.logged = True
-        (self._jobs.pending_video if self._video else self._jobs.pending).append((self.write, data, ns))
-        if self._mirror is not None and self._live is not None:
-            self._live.queue(self._mirror, data, ns, latch=self._latch)
-
-    def log_many(self, data: list[bytes], ns: list[int]) -> None:
-        """Log encoded messages at their times (lists of equal length)."""
-        self.logged = self.logged or bool(data)
-        self._jobs.pending.extend(zip(repeat(self.write), data, ns))
-        self.mirror(data, ns)
-
-    def mirror(self, data: list[bytes], ns: list[int]) -> None:
-        """Hand messages the file has (logged by the caller) to the live view, if there is one."""
+    def rows(self, data: Sequence[bytes], ns: Sequence[int]) -> Iterator[Pending]:
+        """The one place a message is logged: marks the topic as logged (when ``data`` is not empty), hands the
+        messages to the live view, if there is one, and returns the file's entries for them (the channel's
+        write, the bytes, the time), for the caller to put in the job queue's list in its own order."""
+        if len(data):
+            self.logged = True
         if self._mirror is not None and self._live is not None:
             for d, t in zip(data, ns):
                 self._live.queue(self._mirror, d, t, latch=self._latch)
+        return zip(repeat(self.write), data, ns)
+
+    def log(self, data: bytes, ns: int) -> None:
+        """Log one encoded message at simulation time ``ns`` (int nanoseconds)."""
+        (self._jobs.pending_video if self._video else self._jobs.pending).extend(self.rows((data,), (ns,)))
+
+    def log_many(self, data: list[bytes], ns: list[int]) -> None:
+        """Log encoded messages at their times (lists of equal length)."""
+        self._jobs.pending.extend(self.rows(data, ns))
+
+
+def log_interleaved(jobs: JobQueue, topics: Sequence[Topic], payloads: Sequence[list[bytes]],
+                    times: list[int]) -> None:
+    """Row by row, one message on each of ``topics`` (``payloads[i][row]`` on ``topics[i]``) at ``times[row]``:
+    in the file, the rows' messages one instant after the other, as if logged one by one."""
+    jobs.pending.extend(chain.from_iterable(zip(*[topic.rows(data, times) for topic, data in zip(topics, payloads)])))
 
 
 class Channels:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import contextlib
 import sys
 from collections.abc import Mapping
-from itertools import chain, repeat
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +21,7 @@ from sawyer_trace.record import scene_update
 from sawyer_trace.record.forked import ForkedRecorder
 from sawyer_trace.record.layout import LAYOUT_NAME, drawing_view, run_layout, write_layout
 from sawyer_trace.record.live import LiveServer
-from sawyer_trace.record.mcap.channels import Channels, Topic
+from sawyer_trace.record.mcap.channels import Channels, log_interleaved
 from sawyer_trace.record.mcap.contact import ContactChannels
 from sawyer_trace.record.mcap.encoding import (
     GHOST_PREFIX,
@@ -231,8 +230,8 @@ class McapRecorder(SimSubscriber):
         if rows.ghost_ns:
             channels.ghost_tf.log_many(rows.ghost_tf, rows.ghost_ns)
         if rows.state_ns:
-            self._log_rows((channels.joints, channels.ee, channels.target, channels.tracking), rows.state,
-                           rows.state_ns)
+            log_interleaved(self._jobs, (channels.joints, channels.ee, channels.target, channels.tracking),
+                            rows.state, rows.state_ns)
         increments, so_far = self._trace.messages(chunk)
         for data, ns in increments:
             channels.trace.log(data, ns)
@@ -241,14 +240,6 @@ class McapRecorder(SimSubscriber):
         if self._contact is not None:  # the pen's channels
             self._contact.log(chunk)
         self._io.check()
-
-    def _log_rows(self, topics: tuple[Topic, ...], payloads: tuple[list[bytes], ...], times: list[int]) -> None:
-        """Row by row, one message on each of ``topics`` (payloads[i][row] on topics[i]) at ``times[row]``."""
-        self._jobs.pending.extend(chain.from_iterable(zip(*[zip(repeat(topic.write), data, times)
-                                                            for topic, data in zip(topics, payloads)])))
-        for topic, data in zip(topics, payloads):
-            topic.logged = topic.logged or bool(data)
-            topic.mirror(data, times)
 
     def _flush_live(self, until: int | None) -> None:
         if self.live is not None:
