@@ -268,3 +268,63 @@ def test_the_scene_picture_lies_where_the_traced_boundaries_are(name):
         gaps = np.linalg.norm(np.array(outlines)[:, :2] - blob[:2], axis=1)
         assert gaps.min() <= pixel, f"{name}: a coin of the picture lies {gaps.min() / pixel:.1f} px from its outline"
         assert abs(blob[2] - (origin[2] - scene_update.SURFACE_DROP)) < 1e-9  # a millimetre under the path
+
+
+# ---------------------------------------------------------------- the table under the part
+
+
+def _decoded_entities(update: bytes) -> dict:
+    """The entities of an encoded /scene message by id (the protobuf runtime decodes it)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    schema = SceneUpdate.get_schema()
+    pool = descriptor_pool.DescriptorPool()
+    for fd in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(fd)
+    message = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name)).FromString(update)
+    return {e.id: e for e in message.entities}
+
+
+def test_the_table_under_the_mug_is_in_the_scene_where_mujoco_has_it():
+    """draw-mug (``surface.table``): /scene holds the table as MuJoCo's model has it, the top a cube of the
+    geom's size at its place and each leg a cylinder, in the world; its top face is where the mug's lowest
+    point is and the legs stand on the floor. A scene without a table has none."""
+    import mujoco
+
+    from sawyer_trace.names import FLOOR
+    from sawyer_trace.runner import prepare_run
+    from sawyer_trace.surface.parts import load_part
+
+    loaded = load_scenario("draw-mug", ["output.mcap=false", "output.video=false", "output.plots=false"])
+    prepared = prepare_run(loaded)
+    model = prepared.plant.model
+    table = _decoded_entities(scene_update.scene_update(model, prepared.plan.task_path, 0))["surface/table"]
+    assert table.frame_id == WORLD_FRAME
+
+    def geom(name: str) -> tuple[np.ndarray, np.ndarray, int]:
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        assert g >= 0 and model.geom_bodyid[g] == 0  # on the world body: its pos is its place in the world
+        return np.array(model.geom_pos[g]), np.array(model.geom_size[g]), int(model.geom_type[g])
+
+    def vec(v) -> np.ndarray:
+        return np.array([v.x, v.y, v.z])
+
+    (top,) = table.cubes
+    pos, size, kind = geom("table")
+    assert kind == int(mujoco.mjtGeom.mjGEOM_BOX)
+    assert np.abs(vec(top.pose.position) - pos).max() < 1e-12 and np.abs(vec(top.size) - 2 * size).max() < 1e-12
+    assert (top.pose.orientation.w, top.pose.orientation.x, top.pose.orientation.y, top.pose.orientation.z) == (1, 0, 0, 0)
+    legs = sorted(table.cylinders, key=lambda c: (c.pose.position.x, c.pose.position.y))
+    expected = sorted((geom(f"table:leg:{i}") for i in range(4)), key=lambda g: (g[0][0], g[0][1]))
+    assert len(legs) == 4
+    for leg, (pos, size, kind) in zip(legs, expected):
+        assert kind == int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+        assert np.abs(vec(leg.pose.position) - pos).max() < 1e-12
+        assert np.abs(vec(leg.size) - [2 * size[0], 2 * size[0], 2 * size[1]]).max() < 1e-12
+    mug_bottom = load_part(loaded.scenario.surface).world_mesh().bounds[0][2]
+    assert abs(top.pose.position.z + top.size.z / 2 - mug_bottom) < 1e-6  # MuJoCo keeps float32 sizes
+    floor = model.geom_pos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)][2]
+    assert all(abs(leg.pose.position.z - leg.size.z / 2 - floor) < 1e-6 for leg in legs)
+    assert abs(top.pose.position.z - top.size.z / 2 - (legs[0].pose.position.z + legs[0].size.z / 2)) < 1e-6
+    _, coins, _ = surface_scene("coins")
+    assert scene_update.table_entity(coins, 0) is None

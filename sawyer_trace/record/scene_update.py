@@ -55,6 +55,7 @@ from sawyer_trace.record.sampling import NS_PER_S
 from sawyer_trace.record.tf import WORLD_FRAME
 from sawyer_trace.reference import PolylineReference
 from sawyer_trace.rotations import quat_rotate
+from sawyer_trace.world import TABLE
 
 #: Vertices along the longer side of the grid that draws a surface.
 SURFACE_GRID = 120
@@ -123,26 +124,28 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
 
 
-def _triangle_list(model: mujoco.MjModel, g: int, rgba: np.ndarray, grow: float = 0.0) -> bytes:
-    """A ``foxglove.TriangleListPrimitive`` (encoded) of the compiled mesh of geom ``g``, in the body frame;
-    ``grow`` (m) moves every vertex that far out along its normal (:func:`vertex_normals`)."""
+def _triangle_list(model: mujoco.MjModel, g: int, rgba: np.ndarray, grow: float = 0.0, pos=None, quat=None) -> bytes:
+    """A ``foxglove.TriangleListPrimitive`` (encoded) of the compiled mesh of geom ``g``, in the body frame (or at
+    ``pos``, ``quat``); ``grow`` (m) moves every vertex that far out along its normal (:func:`vertex_normals`)."""
     mesh = int(model.geom_dataid[g])
     v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
     f0, nf = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
     vertices, faces = model.mesh_vert[v0:v0 + nv], model.mesh_face[f0:f0 + nf]
     if grow:
         vertices = vertices + grow * vertex_normals(vertices, faces)
-    return wire.triangle_list(pose(model.geom_pos[g], model.geom_quat[g]).encode(), vertices, faces,
-                              color(rgba).encode())
+    at = pose(model.geom_pos[g] if pos is None else pos, model.geom_quat[g] if quat is None else quat)
+    return wire.triangle_list(at.encode(), vertices, faces, color(rgba).encode())
 
 
-def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list], rgba=None, grow: float = 0.0) -> None:
-    """Append the primitive(s) that draw geom ``g`` (pose in its body frame) to ``parts``, in the geom's
-    colour or ``rgba``, ``grow`` (m) larger on every side. Meshes go in as encoded bytes (``parts["meshes"]``).
+def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list], rgba=None, grow: float = 0.0,
+              at: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+    """Append the primitive(s) that draw geom ``g`` (pose in its body frame, or ``at``: a position and a w, x, y, z
+    quaternion) to ``parts``, in the geom's colour or ``rgba``, ``grow`` (m) larger on every side. Meshes go in as
+    encoded bytes (``parts["meshes"]``).
     Raises :class:`UnsupportedGeom` for any other type than box, sphere, ellipsoid, cylinder, capsule and mesh."""
     kind = geom_type(model, g)
     size = np.asarray(model.geom_size[g], dtype=float) + grow  # half-sizes and radii, grown
-    pos, quat = model.geom_pos[g], model.geom_quat[g]
+    pos, quat = (model.geom_pos[g], model.geom_quat[g]) if at is None else at
     rgba = np.asarray(geom_rgba(model, g) if rgba is None else rgba, dtype=float)
     fill = color(rgba)
     if kind == GEOM_BOX:
@@ -161,7 +164,7 @@ def _add_geom(model: mujoco.MjModel, g: int, parts: dict[str, list], rgba=None, 
                 parts["spheres"].append(SpherePrimitive(pose=pose(end, quat), size=_size(np.full(3, 2 * r)),
                                                         color=fill))
     elif kind == GEOM_MESH:
-        parts["meshes"].append(_triangle_list(model, g, rgba, grow))
+        parts["meshes"].append(_triangle_list(model, g, rgba, grow, pos, quat))
     else:
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}"
         raise UnsupportedGeom(f"geom {name!r} has type {mujoco.mjtGeom(kind).name}, which the robot drawing "
@@ -451,15 +454,41 @@ def part_entity(model: mujoco.MjModel, ns: int) -> bytes | None:
     return head + wire.key(12, wire.WIRE_LEN) + wire.varint(len(triangles)) + triangles  # SceneEntity.triangles
 
 
+def table_geoms(model: mujoco.MjModel) -> list[int]:
+    """The geoms of the table a part stands on (``surface.table``: :func:`sawyer_trace.world.add_table`): the top
+    :data:`~sawyer_trace.world.TABLE` and its legs ``table:leg:I``; none without a table."""
+    names = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(model.ngeom))
+    return [g for g, name in enumerate(names) if name == TABLE or name.startswith(TABLE + ":")]
+
+
+def table_entity(model: mujoco.MjModel, ns: int) -> bytes | None:
+    """The table of ``surface.table`` as an encoded ``foxglove.SceneEntity`` in the world frame (``surface/table``):
+    each of its geoms where MuJoCo places it (the top a cube, the legs cylinders), in its colour; None without."""
+    geoms = table_geoms(model)
+    if not geoms:
+        return None
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)  # fixed geoms: their poses do not depend on the state
+    parts: dict[str, list] = {"cubes": [], "spheres": [], "cylinders": [], "meshes": []}
+    for g in geoms:
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
+        _add_geom(model, g, parts, at=(data.geom_xpos[g].copy(), quat))
+    head = SceneEntity(timestamp=timestamp(ns), frame_id=WORLD_FRAME, id="surface/table", cubes=parts["cubes"],
+                       spheres=parts["spheres"], cylinders=parts["cylinders"]).encode()
+    return head + b"".join(wire.key(12, wire.WIRE_LEN) + wire.varint(len(m)) + m for m in parts["meshes"])
+
+
 def scene_update(model: mujoco.MjModel, task_path: TaskPath, ns: int) -> bytes:
     """The encoded ``foxglove.SceneUpdate`` of the scene at ``ns`` (``/scene``): the tracing surface (when
-    ``model`` has one, :func:`surface_entity`), then :func:`path_entities`. The surface's megabyte is
+    ``model`` has one, :func:`surface_entity`), the part and its table (:func:`part_entity`,
+    :func:`table_entity`, when it has them), then :func:`path_entities`. The surface's megabyte is
     copied once, into the message."""
     surface = _surface_parts(model, ns)
     parts: Parts = [] if surface is None else [wire.field_head(2, sum(len(p) for p in surface)), *surface]
-    part = part_entity(model, ns)  # the part of [surface] (issue 25)
-    if part is not None:
-        parts += [wire.field_head(2, len(part)), part]
+    for part in (part_entity(model, ns), table_entity(model, ns)):  # the part of [surface] and its table (issue 25)
+        if part is not None:
+            parts += [wire.field_head(2, len(part)), part]
     for entity in path_entities(task_path, ns):  # SceneUpdate.entities (2)
         parts += [wire.field_head(2, len(entity)), entity]
     return b"".join(parts)

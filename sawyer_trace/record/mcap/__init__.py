@@ -23,8 +23,8 @@ topic                          schema                       content
                                                             translucent, 4 mm larger; as ``/robot``
 ``/reference/tf``              foxglove.FrameTransforms     the ``reference/`` transforms at ``q_ref``, at
                                                             ``output.reference_rate`` (default: as /tf)
-``/scene``                     foxglove.SceneUpdate         the surface, the desired path and the reference
-                                                            shape, once at t = 0
+``/scene``                     foxglove.SceneUpdate         the surface, the part and its table, the desired
+                                                            path and the reference shape, once at t = 0
 ``/joint_states``              foxglove.JointStates         position, velocity, effort per joint (state_rate)
 ``/ee/pose``, ``/target/pose`` foxglove.PoseInFrame         measured end effector, current waypoint (world)
 ``/tracking``                  ``sawyer_trace.Tracking``    end-effector error to the reference pose (m) and
