@@ -474,9 +474,12 @@ def test_layout_shows_topics_the_recorder_writes(recording):
         assert layout_topics(layout) <= written
         for key, panel in panels.items():
             assert panel["foxglovePanelTitle"] == panel["lichtblickPanelTitle"] != "", key
-            if key.split("!")[0] in ("3D", "Image"):  # panels that draw frames preload the transforms
+            if key.split("!")[0] == "Image":  # the image panels preload the transforms (the viewer advises it)
                 assert panel["scene"]["transforms"]["enablePreloading"] is True, key
         scene = panels["3D!sawyer"]
+        # the 3D panel does not: while preloading, Lichtblick draws the arm and the ghost at the transforms
+        # loaded so far, not at the seek's time (seen in Lichtblick 1.28.1)
+        assert scene["scene"]["transforms"]["enablePreloading"] is False
         assert scene["topics"]["/robot"]["visible"] and scene["topics"]["/reference/robot"]["visible"]
         for topic in ("/target/pose", "/ee/pose"):  # pose arrows a few cm long (axisScale is in metres)
             assert 0.01 <= scene["topics"][topic]["axisScale"] <= 0.08

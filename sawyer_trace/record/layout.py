@@ -76,8 +76,13 @@ def _scene(topics: set[str], target: Sequence[float], extent: float, hidden_fram
                         "targetOffset": [round(float(c), 4) for c in target], "target": [0, 0, 0],
                         "targetOrientation": [0, 0, 0, 1], "fovy": 45, "near": 0.01, "far": 5000},
         "followMode": "follow-none", "followTf": "world",
+        # no transform preloading here: while Lichtblick preloads, each batch loaded resets its transform tree to
+        # the transforms preloaded so far, /tf and /reference/tf each at its own pace, so after a seek the arm and
+        # the ghost stand where they were early in the run (and apart) until the whole file is read (checked in
+        # Lichtblick 1.28.1, issue 24). Without it, a seek shows the last /tf and /reference/tf before the new
+        # time at once; every entity here is frame-locked or in the world, so nothing needs older transforms.
         "scene": {"enableStats": False,
-                  "transforms": {"enablePreloading": True, "showLabel": False, "axisScale": 0.05, "lineWidth": 1}},
+                  "transforms": {"enablePreloading": False, "showLabel": False, "axisScale": 0.05, "lineWidth": 1}},
         "transforms": {f"frame:{frame}": {"visible": False} for frame in hidden_frames},
         "topics": {t: v for t, v in shown.items() if t in topics},
         "layers": {"grid": {"layerId": "foxglove.Grid", "visible": True, "frameId": "world", "size": 4,
