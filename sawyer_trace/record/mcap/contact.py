@@ -28,8 +28,11 @@ from sawyer_trace.record.sampling import RateSelector, to_ns
 from sawyer_trace.scenario import OutputConfig
 from sawyer_trace.sim import SimContext, StateChunk
 
-#: Width of the ink lines on screen (pixels, whatever the zoom).
-INK_WIDTH_PX = 3.0
+#: Width of the ink lines on screen (pixels, whatever the zoom). Wider than the trace and the reference outlines
+#: it lies on: the viewers draw lines without depth writes, one over the other in an order of their own (in
+#: Lichtblick 1.28.1 the 3 px ink was hidden under the 2 px outlines and the 2.5 px trace after a seek), so the
+#: ink shows as a band along both edges of whichever is drawn over it (issue 24).
+INK_WIDTH_PX = 5.0
 
 
 class ContactChannels:
