@@ -577,10 +577,11 @@ def test_a_topic_is_marked_logged_by_its_rows_only_when_they_hold_a_message():
 
 def test_the_ink_is_wider_than_the_lines_it_lies_on():
     """The viewers draw lines without depth writes, in an order of their own (Lichtblick 1.28.1 hid the ink under
-    the reference outlines and the trace, which lie on it): the ink is wider than both by a pixel or more on each
-    side, so it shows along their edges whichever is drawn last."""
+    the reference outlines and the trace, which lie on it, and two coins' outlines over the trace): the widths
+    nest, each wider than the one inside by at least half a pixel on each side (the ink by a pixel), so each
+    shows along the edges of whichever is drawn last."""
     from sawyer_trace.record import scene_update
     from sawyer_trace.record.mcap.contact import INK_WIDTH_PX
     from sawyer_trace.record.mcap.encoding import TRACE_WIDTH_PX
 
-    assert INK_WIDTH_PX - max(TRACE_WIDTH_PX, scene_update.REFERENCE_WIDTH_PX) >= 2.0
+    assert INK_WIDTH_PX - TRACE_WIDTH_PX >= 2.0 and TRACE_WIDTH_PX - scene_update.REFERENCE_WIDTH_PX >= 1.0

@@ -66,7 +66,7 @@ def sdk_path_entities(task_path, ns: int) -> list[SceneEntity]:
     if getattr(reference, "boundaries", None):
         yellow = Color(**dict(zip("rgba", scene_update.REFERENCE_COLOUR)))
         lines = [LinePrimitive(type=LinePrimitiveLineType.LineLoop if closed else LinePrimitiveLineType.LineStrip,
-                               thickness=2.0, scale_invariant=True, points=sdk_points(b), color=yellow)
+                               thickness=1.5, scale_invariant=True, points=sdk_points(b), color=yellow)
                  for b, closed in zip(reference.boundaries, reference.closed)]
         entities.append(SceneEntity(timestamp=scene_update.timestamp(ns), frame_id=WORLD_FRAME, id="path/reference",
                                     lines=lines))

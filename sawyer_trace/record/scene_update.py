@@ -381,7 +381,7 @@ PATH_COLOURS = {0: (0.55, 0.55, 0.60, 0.8), 1: (0.30, 0.55, 0.95, 0.9), 2: (0.10
 REFERENCE_COLOUR = (0.95, 0.85, 0.10, 0.9)
 #: Widths on screen (pixels, whatever the zoom) of the desired path and of the reference outlines.
 PATH_WIDTH_PX = 1.5
-REFERENCE_WIDTH_PX = 2.0
+REFERENCE_WIDTH_PX = 1.5  # under the trace (3 px) and the ink (6 px): see INK_WIDTH_PX
 
 
 def path_colours(kinds) -> np.ndarray:

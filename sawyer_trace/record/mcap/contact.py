@@ -28,11 +28,12 @@ from sawyer_trace.record.sampling import RateSelector, to_ns
 from sawyer_trace.scenario import OutputConfig
 from sawyer_trace.sim import SimContext, StateChunk
 
-#: Width of the ink lines on screen (pixels, whatever the zoom). Wider than the trace and the reference outlines
-#: it lies on: the viewers draw lines without depth writes, one over the other in an order of their own (in
-#: Lichtblick 1.28.1 the 3 px ink was hidden under the 2 px outlines and the 2.5 px trace after a seek), so the
-#: ink shows as a band along both edges of whichever is drawn over it (issue 24).
-INK_WIDTH_PX = 5.0
+#: Width of the ink lines on screen (pixels, whatever the zoom). The ink, the pen's trace and the reference
+#: outlines lie on one another; the viewers draw lines without depth writes, one over the other in an order of
+#: their own (in Lichtblick 1.28.1, after a seek, the 3 px ink was hidden under the 2 px outlines and the 2.5 px
+#: trace, and the outlines of two coins of ten over the trace). So the widths nest, ink 6 px > trace 3 px >
+#: outlines 1.5 px: whichever is drawn last, the wider ones show as bands along its edges (issue 24).
+INK_WIDTH_PX = 6.0
 
 
 class ContactChannels:

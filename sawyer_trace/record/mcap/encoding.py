@@ -211,7 +211,7 @@ class ChunkEncoder:
 
 
 #: Width of the /trace line on screen (pixels, whatever the zoom).
-TRACE_WIDTH_PX = 2.5
+TRACE_WIDTH_PX = 3.0  # between the reference outlines (1.5 px) and the ink (6 px): see INK_WIDTH_PX
 
 
 class TraceLine:
