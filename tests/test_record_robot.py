@@ -459,3 +459,46 @@ def test_robot_without_a_urdf_is_drawn_from_its_body_tree(tmp_path):
     match_one_to_one(expected_primitives(model, link_of_body), decoded_primitives(update), atol=1e-9)
     assert len(rec.tf.edges) == sum(int(model.body_jntnum[b]) > 0 for b in range(1, model.nbody))
     _check_world_poses(robot, path, run, samples=(0, 31))
+
+
+def test_the_pen_on_its_slide_has_a_frame_and_is_drawn():
+    """The pen (issue 25) is a body of its own on a slide joint under right_l6, not a URDF link: it gets a frame
+    ``pen``, a moving edge right_l6 -> pen, and /robot draws its geoms frame-locked to it. Composed from the
+    recorded edges, the pen frame is where MuJoCo's forward kinematics puts the pen body, with the arm anywhere
+    and the spring compressed (it was left out of /robot before: the 3D panel showed the hand without the pen)."""
+    from sawyer_trace.record.tf import LinkFrames
+    from sawyer_trace.rotations import quat_multiply, quat_rotate
+    from sawyer_trace.runner import prepare_run
+    from sawyer_trace.scenario import load_scenario
+
+    prepared = prepare_run(load_scenario("draw-circle", ["output.mcap=false", "output.video=false",
+                                                         "output.plots=false"]))
+    model, urdf = prepared.plant.model, prepared.robot.urdf_text
+    frames = LinkFrames(model, urdf)
+    pen = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "pen")
+    assert pen >= 0 and frames.link_of_body()[pen] == "pen"
+    assert [(e.parent, e.child) for e in frames.moving if e.child == "pen"] == [("right_l6", "pen")]
+    drawing_ = drawing.RobotDrawing(model, frames.link_of_body())
+    assert "pen" in drawing_.frames and not drawing_.skipped
+    slide = int(model.jnt_qposadr[model.body_jntadr[pen]])
+    rng = np.random.default_rng(3)
+    data = mujoco.MjData(model)
+    for _ in range(3):
+        qpos = model.qpos0.copy()
+        qpos[: slide] += rng.uniform(-0.5, 0.5, size=slide)
+        qpos[slide] = model.qpos0[slide] - 0.004  # 4 mm pushed in
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        translation, quat = frames.moving_transforms(qpos[None])
+        parent_of = {e.child: (e.parent, t, q) for e, t, q in zip(frames.fixed, frames.fixed_translation,
+                                                                  frames.fixed_quat)}
+        parent_of |= {e.child: (e.parent, t, q) for e, t, q in zip(frames.moving, translation[0], quat[0])}
+        chain, frame = [], "pen"
+        while frame in parent_of:
+            frame, t, q = parent_of[frame][0], parent_of[frame][1], parent_of[frame][2]
+            chain.append((t, q))
+        position, orientation = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+        for t, q in reversed(chain):
+            position, orientation = position + quat_rotate(orientation, t), quat_multiply(orientation, q)
+        np.testing.assert_allclose(position, data.xpos[pen], rtol=0, atol=1e-12)
+        assert abs(abs(float(np.dot(orientation, data.xquat[pen]))) - 1) < 1e-12

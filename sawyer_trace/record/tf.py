@@ -151,9 +151,23 @@ class LinkFrames:
             elif site >= 0:
                 self._where[name] = ("site", site)
         usable = [j for j in joints if j.parent in self._where and j.child in self._where]
-        self.moving = tuple(Edge(j.parent, j.child, True) for j in usable if j.type != "fixed")
+        self.moving = tuple(Edge(j.parent, j.child, True) for j in usable if j.type != "fixed") + self._tools(model)
         self.fixed = (Edge(WORLD_FRAME, self.root, False),) + tuple(
             Edge(j.parent, j.child, False) for j in usable if j.type == "fixed")
+
+    def _tools(self, model: mujoco.MjModel) -> tuple[Edge, ...]:
+        """Bodies the model adds to the URDF's robot, each moved by one joint of its own on a link's body (the
+        pen on its slide, issue 25): a frame each, named as the body, a moving edge from that link, so the
+        recording poses and draws them too (they were left out of /robot before)."""
+        link_of = {index: name for name, (kind, index) in self._where.items() if kind == "body" and index > 0}
+        edges = []
+        for b in range(1, model.nbody):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or ""
+            parent = int(model.body_parentid[b])
+            if name and name not in self._where and parent in link_of and int(model.body_jntnum[b]) == 1:
+                self._where[name] = ("body", b)
+                edges.append(Edge(link_of[parent], name, True))
+        return tuple(edges)
 
     def _from_bodies(self, model: mujoco.MjModel) -> None:
         """A robot without a URDF (an MJCF robot): one frame per MuJoCo body, named as the body
