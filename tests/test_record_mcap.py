@@ -474,9 +474,12 @@ def test_layout_shows_topics_the_recorder_writes(recording):
         assert layout_topics(layout) <= written
         for key, panel in panels.items():
             assert panel["foxglovePanelTitle"] == panel["lichtblickPanelTitle"] != "", key
-            if key.split("!")[0] in ("3D", "Image"):  # panels that draw frames preload the transforms
+            if key.split("!")[0] == "Image":  # the image panels preload the transforms (the viewer advises it)
                 assert panel["scene"]["transforms"]["enablePreloading"] is True, key
         scene = panels["3D!sawyer"]
+        # the 3D panel does not: while preloading, Lichtblick draws the arm and the ghost at the transforms
+        # loaded so far, not at the seek's time (seen in Lichtblick 1.28.1)
+        assert scene["scene"]["transforms"]["enablePreloading"] is False
         assert scene["topics"]["/robot"]["visible"] and scene["topics"]["/reference/robot"]["visible"]
         for topic in ("/target/pose", "/ee/pose"):  # pose arrows a few cm long (axisScale is in metres)
             assert 0.01 <= scene["topics"][topic]["axisScale"] <= 0.08
@@ -547,3 +550,38 @@ def test_trace_so_far_at_the_end_after_chunks_without_a_message(planned):
     assert len(pieces) >= 3
     (data, ns), = line.last(10**9)
     assert ns == 10**9 and len(data) > len(pieces[-1][0])
+
+
+def test_a_topic_is_marked_logged_by_its_rows_only_when_they_hold_a_message():
+    """Topic.rows is the one place a message is logged: ``log``, ``log_many`` and ``log_interleaved`` go
+    through it, so the channel list of the layout (``Channels.topics``) holds exactly the topics with a
+    message, and the interleaved rows reach the job queue row by row."""
+    import foxglove
+
+    from sawyer_trace.record.mcap.channels import Topic, log_interleaved
+    from sawyer_trace.record.mcap.scheduling import JobQueue
+
+    jobs = JobQueue()
+    ctx = foxglove.Context()
+    schema = {"type": "object", "title": "t"}
+    a, b, c, d = (Topic(f"/{name}", schema, ctx, jobs) for name in "abcd")
+    a.log_many([], [])
+    log_interleaved(jobs, (a, b), ([], []), [])
+    assert not a.logged and not b.logged and jobs.pending == []
+    log_interleaved(jobs, (a, b), ([b"a0", b"a1"], [b"b0", b"b1"]), [10, 20])
+    c.log(b"c0", 30)
+    assert a.logged and b.logged and c.logged and not d.logged
+    assert [(w, data, t) for w, data, t in jobs.pending] == [
+        (a.write, b"a0", 10), (b.write, b"b0", 10), (a.write, b"a1", 20), (b.write, b"b1", 20), (c.write, b"c0", 30)]
+
+
+def test_the_ink_is_wider_than_the_lines_it_lies_on():
+    """The viewers draw lines without depth writes, in an order of their own (Lichtblick 1.28.1 hid the ink under
+    the reference outlines and the trace, which lie on it, and two coins' outlines over the trace): the widths
+    nest, each wider than the one inside by at least half a pixel on each side (the ink by a pixel), so each
+    shows along the edges of whichever is drawn last."""
+    from sawyer_trace.record import scene_update
+    from sawyer_trace.record.mcap.contact import INK_WIDTH_PX
+    from sawyer_trace.record.mcap.encoding import TRACE_WIDTH_PX
+
+    assert INK_WIDTH_PX - TRACE_WIDTH_PX >= 2.0 and TRACE_WIDTH_PX - scene_update.REFERENCE_WIDTH_PX >= 1.0
