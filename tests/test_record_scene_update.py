@@ -313,7 +313,8 @@ def test_the_table_under_the_mug_is_in_the_scene_where_mujoco_has_it():
     pos, size, kind = geom("table")
     assert kind == int(mujoco.mjtGeom.mjGEOM_BOX)
     assert np.abs(vec(top.pose.position) - pos).max() < 1e-12 and np.abs(vec(top.size) - 2 * size).max() < 1e-12
-    assert (top.pose.orientation.w, top.pose.orientation.x, top.pose.orientation.y, top.pose.orientation.z) == (1, 0, 0, 0)
+    turn = top.pose.orientation
+    assert (turn.w, turn.x, turn.y, turn.z) == (1, 0, 0, 0)
     legs = sorted(table.cylinders, key=lambda c: (c.pose.position.x, c.pose.position.y))
     expected = sorted((geom(f"table:leg:{i}") for i in range(4)), key=lambda g: (g[0][0], g[0][1]))
     assert len(legs) == 4
