@@ -59,6 +59,51 @@ def _basis(lam: float, alphas: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.n
     return special.jv(alphas[None, :], np.sqrt(lam) * r[:, None]) * np.sin(alphas[None, :] * theta[:, None])
 
 
+#: :meth:`Membrane.series` reads its Bessel factors from a table out to this radius (of the ``[-1, 1]²`` square;
+#: the corners are at √2) at this step; beyond it, and for other orders, it evaluates them.
+TABLE_RADIUS = 1.5
+TABLE_STEP = 1e-4
+
+
+@functools.lru_cache(maxsize=8)
+def _bessel_table(lam: float, alphas: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``g_j(r) = J_αj(k r) / (k r)^αj`` (``k = √λ``) and its slope ``g_j′(r) = −k J_αj+1(k r) / (k r)^αj`` on
+    ``r = 0, TABLE_STEP, … TABLE_RADIUS``: smooth (entire) functions of r, interpolated as cubic Hermite pieces
+    (accurate to about ``TABLE_STEP⁴ λ² / 384`` relative: to rounding)."""
+    a = np.asarray(alphas)
+    k = np.sqrt(lam)
+    r = np.arange(0.0, TABLE_RADIUS + TABLE_STEP / 2, TABLE_STEP)
+    z = k * r[1:, None]
+    value, slope = np.empty((len(r), len(a))), np.zeros((len(r), len(a)))
+    scale = z ** a[None, :]
+    value[1:] = special.jv(a[None, :], z) / scale
+    slope[1:] = -k * special.jv(a[None, :] + 1.0, z) / scale
+    value[0] = 1.0 / (2.0 ** a * special.gamma(a + 1.0))  # the limits at 0 (the slope's is 0)
+    return value, slope
+
+
+def _series_fast(lam: float, alphas: np.ndarray, coefficients: np.ndarray, x: np.ndarray,
+                 y: np.ndarray) -> np.ndarray:
+    """``Σ_j c_j J_αj(√λ r) sin(αj θ)`` for the orders ``αj = 2(2j − 1)/3`` (:func:`orders`), with ``r ≤
+    TABLE_RADIUS``: ``J_αj(√λ r) sin(αj θ) = g_j(r) Im(w^(2j−1))`` with ``w = (√λ r)^(2/3) e^(i 2θ/3)``, so one
+    complex power and a multiplication per order replace the Bessel function and the sine."""
+    r, theta = _polar(x, y)
+    value, slope = _bessel_table(lam, tuple(float(a) for a in alphas))
+    at = r / TABLE_STEP  # the uniform grid: each row's interval and where in it, for all orders at once
+    i = np.minimum(at.astype(np.int64), len(value) - 2)
+    t = (at - i)[:, None]
+    t2, t3 = t * t, t * t * t
+    g = ((2 * t3 - 3 * t2 + 1) * value[i] + (t3 - 2 * t2 + t) * TABLE_STEP * slope[i]
+         + (3 * t2 - 2 * t3) * value[i + 1] + (t3 - t2) * TABLE_STEP * slope[i + 1])
+    w = np.cbrt(np.sqrt(lam) * r) ** 2 * np.exp(2j / 3 * theta)
+    powers = np.empty((len(r), len(alphas)), dtype=complex)
+    powers[:, 0] = w
+    step = w * w
+    for j in range(1, len(alphas)):
+        powers[:, j] = powers[:, j - 1] * step
+    return (g * powers.imag) @ coefficients
+
+
 def _sample_points(count: int) -> tuple[np.ndarray, np.ndarray]:
     """Boundary points on the outer edges of one half of the L (the other half follows by
     symmetry): ``x = 1, y ∈ (0, 1]`` and ``y = 1, x ∈ [−1, 1]``; interior points in the L."""
@@ -112,8 +157,16 @@ class Membrane:
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
         shape = np.broadcast(x, y).shape
-        x, y = np.broadcast_to(x, shape), np.broadcast_to(y, shape)
-        return (self.gain * (_basis(self.lam, self.alphas, x, y) @ self.coefficients)).reshape(shape)
+        x, y = np.ravel(np.broadcast_to(x, shape)), np.ravel(np.broadcast_to(y, shape))
+        near = np.hypot(x, y) <= TABLE_RADIUS
+        if not np.array_equal(self.alphas, orders(len(self.alphas))):  # not this basis: evaluated as it is
+            near[:] = False
+        out = np.empty(len(x))
+        out[near] = _series_fast(self.lam, self.alphas, self.coefficients, x[near], y[near])
+        far = ~near
+        if far.any():
+            out[far] = _basis(self.lam, self.alphas, x[far], y[far]) @ self.coefficients
+        return (self.gain * out).reshape(shape)
 
     def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The membrane height: the series inside the L, clipped at 0 (the first mode is positive
