@@ -134,3 +134,20 @@ def test_membrane_scene_path():
     w, x, y, z = path.quat[0]
     tool_z = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
     assert np.allclose(tool_z, [0, 0, -1])
+
+
+def test_the_tabled_series_equals_scipys_bessel_functions():
+    """Membrane.series reads J_a(kr)/(kr)^a from a table and builds sin(a theta) (kr)^a as complex powers; scipy's
+    jv and numpy's sin (the basis the coefficients were solved with) give the same heights, also near the corner
+    (r -> 0, where J_2/3 grows like r^(2/3)) and beyond the table (r > TABLE_RADIUS)."""
+    from sawyer_trace.paths.membrane import TABLE_RADIUS, _basis  # noqa: PLC0415 (the test's own import)
+
+    rng = np.random.default_rng(11)
+    x, y = rng.uniform(-1, 1, (2, 20000))
+    x = np.r_[x, 0.0, 1e-9, -3e-7, 1.2, -1.3]
+    y = np.r_[y, 0.0, 2e-9, 5e-7, 1.2, -0.9]
+    assert np.hypot(x, y).max() > TABLE_RADIUS
+    for terms in (9, 24):
+        shape = membrane(terms)
+        direct = shape.gain * (_basis(shape.lam, shape.alphas, x, y) @ shape.coefficients)
+        np.testing.assert_allclose(shape.series(x, y), direct, rtol=0, atol=1e-13)
