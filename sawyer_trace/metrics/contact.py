@@ -26,6 +26,7 @@ from sawyer_trace.metrics.stats import Stat
 from sawyer_trace.pathtypes import Kind
 from sawyer_trace.plan import trace_steps
 from sawyer_trace.reference import PolylineIndex, PolylineReference
+from sawyer_trace.rotations import quat_rotate
 from sawyer_trace.sim import SimContext, StateChunk
 from sawyer_trace.surface import contact_surface
 from sawyer_trace.tool import ContactPath
@@ -140,9 +141,7 @@ class ContactMetrics:
         """The surface point the tip met on ``inked`` steps against the true surface (module docstring)."""
         if not inked.any():
             return
-        w, x, y, z = np.asarray(chunk.ee_quat[inked], dtype=float).T  # the tool's z (flange -> tip), unit quats
-        axis = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
-        centre = chunk.ee_pos[inked] - self.tip_radius * axis
+        centre = tip_centres(chunk.ee_pos[inked], chunk.ee_quat[inked], self.tip_radius)
         met = 2 * pos[inked] - (centre - self.tip_radius * normal[inked])
         self.surface_gap.add(np.abs(self.surface.signed_distance(met)))
 
@@ -183,3 +182,10 @@ class ContactMetrics:
                "surface_max_mm": self.surface_gap.max * 1e3}
         out.update(self.ink_against_reference())
         return out
+
+
+def tip_centres(tips: np.ndarray, quats: np.ndarray, radius: float) -> np.ndarray:
+    """The tip sphere's centre (K, 3) m from its lowest point along the tool axis ``tips`` (K, 3) m, the tool
+    orientation ``quats`` (K, 4) w, x, y, z (its z from the flange to the tip) and the sphere's ``radius`` m."""
+    axis = quat_rotate(np.asarray(quats, dtype=float), np.array([0.0, 0.0, 1.0]))
+    return np.asarray(tips, dtype=float) - radius * axis

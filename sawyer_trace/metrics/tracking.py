@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sawyer_trace.metrics.contact import ContactMetrics
+from sawyer_trace.metrics.contact import ContactMetrics, tip_centres
 from sawyer_trace.metrics.stats import Stat
 from sawyer_trace.pathtypes import Kind
 from sawyer_trace.plan import Plan, trace_steps
@@ -295,9 +295,7 @@ def ink_points(surface, tips: np.ndarray, quats: np.ndarray, radius: float) -> n
     lowest point along the tool axis; ``quats`` (K, 4) w, x, y, z: the tool orientation (z from the flange to
     the tip); ``radius`` m: the tip sphere's.
     """
-    w, x, y, z = np.asarray(quats, dtype=float).T
-    axis = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
-    centre = tips - radius * axis
+    centre = tip_centres(tips, quats, radius)
     normal = surface.normals(centre)
     return centre - np.minimum(surface.signed_distance(centre), radius)[:, None] * normal
 
