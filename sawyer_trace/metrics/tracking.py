@@ -48,6 +48,7 @@ from sawyer_trace.plan import Plan, trace_steps
 from sawyer_trace.reference import PolylineReference, SurfaceReference
 from sawyer_trace.rotations import quat_angles
 from sawyer_trace.sim import SimContext, SimEvent, SimOutcome, SimSubscriber, StateChunk
+from sawyer_trace.tool import ContactPath
 
 #: Chunks reduced together (see RunMetrics._reduce_held): numpy's and the k-d tree's overhead per call is then
 #: paid once per batch.
@@ -95,7 +96,7 @@ class RunMetrics(SimSubscriber):
         self._reference = path.reference
         self._polylines = isinstance(path.reference, PolylineReference)
         self._pen = context.scenario.tool.kind == "pen"
-        if self._pen and isinstance(path.reference, SurfaceReference) and getattr(path, "contact", None) is not None:
+        if isinstance(path, ContactPath) and isinstance(path.reference, SurfaceReference) and path.contact is not None:
             self._reference = drawn_lines(path)  # a line drawn on the surface is the shape, not the surface
             self._polylines = True
         n = len(self.joint_names)
