@@ -1,11 +1,11 @@
-"""The world around the robot: floor, sky, lights, cameras, and the shape being traced shown as a surface.
+"""The world around the robot: floor, sky, lights, and the shape being traced shown as a surface.
 
 Kept apart from the robot (:mod:`sawyer_trace.model`), as MuJoCo Menagerie
 keeps ``scene.xml`` apart from ``sawyer.xml``:
 
-* :func:`add_world`: the floor under the robot, the sky, two lights, the
-  profile's cameras around the workspace and the wrist camera (called by the
-  robot loaders unless ``ConvertOptions.scene`` is off);
+* :func:`add_world`: the floor under the robot, the sky, two lights (called by
+  the robot loaders unless ``ConvertOptions.scene`` is off, which then add the
+  profile's cameras: :func:`sawyer_trace.model.robot.add_cameras`);
 * :func:`add_tracing_surface`: the scenario's shape as a visual-only surface:
   for image sources the photo itself on a thin plane where the pixel -> world
   mapping puts it (:func:`add_image_plane`), for the membrane a height field
@@ -45,12 +45,11 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.errors import UserError
-from sawyer_trace.model.profile import RobotProfile
-from sawyer_trace.names import FLOOR, GEOM_GROUP_SURFACE, IMAGE_PLANE, SURFACE, WRIST_CAMERA
+from sawyer_trace.names import FLOOR, GEOM_GROUP_SURFACE, IMAGE_PLANE, SURFACE
 from sawyer_trace.paths.mapping import plane_frame as mapping_plane_frame
 from sawyer_trace.pathtypes import Kind, TaskPath
 from sawyer_trace.reference import SurfaceReference
-from sawyer_trace.rotations import look_at_quat, mat_to_quat, quat_to_mat
+from sawyer_trace.rotations import mat_to_quat, quat_to_mat
 from sawyer_trace.scenario import Scenario
 from sawyer_trace.surface import CONTACT_BIT, PlaneSurface, contact_surface, plane_frame, surface_height
 from sawyer_trace.surface.parts import collision_mode, convex_pieces, load_part, part_pose
@@ -78,8 +77,9 @@ TABLE_MARGIN = 0.06
 # ------------------------------------------------------------------------------- the world
 
 
-def add_world(spec: mujoco.MjSpec, floor_z: float, profile: RobotProfile) -> None:
-    """Floor at height ``floor_z`` (m), sky, lights, the profile's cameras and the wrist camera."""
+def add_world(spec: mujoco.MjSpec, floor_z: float) -> None:
+    """Floor at height ``floor_z`` (m), sky, lights; the robot's own cameras are
+    :func:`~sawyer_trace.model.robot.add_cameras`."""
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
     spec.visual.headlight.specular = [0.1, 0.1, 0.1]
@@ -100,17 +100,6 @@ def add_world(spec: mujoco.MjSpec, floor_z: float, profile: RobotProfile) -> Non
                     castshadow=True)
     world.add_light(name="fill", pos=[-1.0, 1.5, 2.0], dir=[0.4, -0.6, -0.7], diffuse=[0.3, 0.3, 0.3],
                     castshadow=False)
-    for name, camera in profile.cameras.items():
-        world.add_camera(name=name, pos=list(camera.eye), quat=look_at_quat(camera.eye, camera.target).tolist(),
-                         fovy=camera.fovy)
-    site = spec.site(profile.ee_site)
-    if site is not None and profile.wrist_camera is not None:
-        # behind the tool point, looking along the tool axis (+z of the site): camera -z = site +z
-        frame = quat_to_mat(np.array(site.quat))
-        rotation = frame @ np.diag([1.0, -1.0, -1.0])
-        offset = frame @ np.array(profile.wrist_camera.offset)
-        site.parent.add_camera(name=WRIST_CAMERA, pos=(np.array(site.pos) + offset).tolist(),
-                               quat=mat_to_quat(rotation).tolist(), fovy=profile.wrist_camera.fovy)
 
 
 # ------------------------------------------------------------------------------- tracing surfaces

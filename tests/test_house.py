@@ -59,6 +59,15 @@ def test_no_import_cycles_not_even_through_imports_in_functions():
     modules = sorted(m for m in graph.modules if m != "sawyer_trace")
     edges = {m: {i for i in graph.find_modules_directly_imported_by(m) if i != "sawyer_trace" and i in graph.modules}
              for m in modules}
+    # importing a.b.c runs a.b's __init__ first: an edge to every package above an imported module, except the
+    # importer's own packages (already being imported), so a cycle through a package's __init__ counts too
+    for m in modules:
+        for i in list(edges[m]):
+            parts = i.split(".")
+            for k in range(2, len(parts)):
+                package = ".".join(parts[:k])
+                if package in graph.modules and not (m + ".").startswith(package + "."):
+                    edges[m].add(package)
     # a module importing the package root imports the whole public API: a cycle through the root
     roots = sorted(m for m in modules if "sawyer_trace" in graph.find_modules_directly_imported_by(m))
     assert roots == [], f"modules that import the package root: {roots}"
@@ -91,6 +100,21 @@ def test_no_import_cycles_not_even_through_imports_in_functions():
         if module not in index:
             visit(module)
     assert cycles == []
+
+
+def test_every_module_imports_on_its_own():
+    # what the cycle test reasons out, seen: a fresh interpreter imports each module first (a cycle through a
+    # package's __init__ fails as "partially initialized module")
+    code = "\n".join([
+        "import importlib, sys", "failed = []", "for name in sys.argv[1:]:",
+        "    for loaded in [k for k in sys.modules if k.startswith('sawyer_trace')]:",
+        "        del sys.modules[loaded]",
+        "    try:", "        importlib.import_module(name)", "    except ImportError as error:",
+        "        failed.append(f'{name}: {error}')", "print('\\n'.join(failed))"])
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    result = subprocess.run([sys.executable, "-c", code, *sorted(_modules())], env=env, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.strip() == ""
 
 
 def test_no_module_is_over_600_lines():

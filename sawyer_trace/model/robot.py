@@ -17,7 +17,8 @@ import mujoco
 import numpy as np
 
 from sawyer_trace.model.profile import RobotProfile
-from sawyer_trace.names import VELOCITY_LIMIT_PREFIX
+from sawyer_trace.names import VELOCITY_LIMIT_PREFIX, WRIST_CAMERA
+from sawyer_trace.rotations import look_at_quat, mat_to_quat, quat_to_mat
 from sawyer_trace.scenario import SimConfig
 
 _SIM = SimConfig()  # the schema states the defaults
@@ -169,3 +170,20 @@ def joint_ranges(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper joint limits (rad or m) in qpos order; -inf / inf for unlimited joints."""
     limited = model.jnt_limited.astype(bool)
     return (np.where(limited, model.jnt_range[:, 0], -np.inf), np.where(limited, model.jnt_range[:, 1], np.inf))
+
+
+def add_cameras(spec: mujoco.MjSpec, profile: RobotProfile) -> None:
+    """The profile's cameras around the workspace (on the world body) and its wrist camera (behind the tool point,
+    on the end-effector site's body), as the robot's part of the scene :func:`sawyer_trace.world.add_world` lays."""
+    world = spec.worldbody
+    for name, camera in profile.cameras.items():
+        world.add_camera(name=name, pos=list(camera.eye), quat=look_at_quat(camera.eye, camera.target).tolist(),
+                         fovy=camera.fovy)
+    site = spec.site(profile.ee_site)
+    if site is not None and profile.wrist_camera is not None:
+        # behind the tool point, looking along the tool axis (+z of the site): camera -z = site +z
+        frame = quat_to_mat(np.array(site.quat))
+        rotation = frame @ np.diag([1.0, -1.0, -1.0])
+        offset = frame @ np.array(profile.wrist_camera.offset)
+        site.parent.add_camera(name=WRIST_CAMERA, pos=(np.array(site.pos) + offset).tolist(),
+                               quat=mat_to_quat(rotation).tolist(), fovy=profile.wrist_camera.fovy)

@@ -17,8 +17,9 @@ other, e.g. Rethink's official one with its STL meshes) into a compiled
    effort; joint damping and armature as asked; 1 ms timestep; the
    ``implicitfast`` integrator (implicit in velocity-dependent forces, so
    actuator damping and joint damping stay stable at 1 ms).
-5. The world around the robot (:func:`sawyer_trace.world.add_world`): floor
-   under the lowest point of the robot, lights, the cameras of the profile;
+5. The world around the robot (:func:`sawyer_trace.world.add_world`: floor
+   under the lowest point of the robot, lights) and the cameras of the profile
+   (:func:`~sawyer_trace.model.robot.add_cameras`);
    the profile's home pose as the keyframe ``home``.
 6. Collision pairs that overlap in every sampled configuration become excludes.
 
@@ -42,7 +43,14 @@ import numpy as np
 from sawyer_trace.errors import UserError, read_xml
 from sawyer_trace.model import repair
 from sawyer_trace.model.profile import RobotProfile, sawyer_profile
-from sawyer_trace.model.robot import ConversionReport, ConvertOptions, Robot, add_torque_actuators, joint_ranges
+from sawyer_trace.model.robot import (
+    ConversionReport,
+    ConvertOptions,
+    Robot,
+    add_cameras,
+    add_torque_actuators,
+    joint_ranges,
+)
 from sawyer_trace.names import HOME_KEYFRAME, VELOCITY_LIMIT_PREFIX
 from sawyer_trace.resources import embedded_urdf_path
 from sawyer_trace.world import add_world
@@ -251,7 +259,8 @@ def finish_robot(spec: mujoco.MjSpec, model: mujoco.MjModel, path: Path, options
             spec.add_exclude(bodyname1=a, bodyname2=b)
             report.excludes.append((a, b, "the robot profile's collision_excludes"))
     if options.scene:
-        add_world(spec, repair.lowest_static_point(model), profile)
+        add_world(spec, repair.lowest_static_point(model))
+        add_cameras(spec, profile)
     set_home_keyframe(spec, home)
     model = repair.compile_spec(spec, path)
     repair.exclude_permanent_overlaps(spec, model, options, report, home)
