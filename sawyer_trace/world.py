@@ -53,6 +53,7 @@ from sawyer_trace.rotations import mat_to_quat, quat_to_mat
 from sawyer_trace.scenario import Scenario
 from sawyer_trace.surface import CONTACT_BIT, PlaneSurface, contact_surface, plane_frame, surface_height
 from sawyer_trace.surface.parts import collision_mode, convex_pieces, load_part, part_pose
+from sawyer_trace.surface.pieces import cell_lines, height_pieces
 
 #: Grid spacing of the membrane's height field when the pen draws on it (m).
 HFIELD_SPACING = 0.001
@@ -243,49 +244,23 @@ def add_height_solid(spec: mujoco.MjSpec, gx: np.ndarray, gy: np.ndarray, gz: np
     _collide(geom)
 
 
-def height_pieces(height, x: tuple[float, float], y: tuple[float, float], cell: float, floor: float,
-                  samples: int = 2, depth: float = PIECE_DEPTH) -> list[np.ndarray]:
-    """The solid under ``z = height(x, y)`` over the rectangle ``x`` by ``y`` as convex pieces, one per cell of a
-    grid of an even number of cells per side, each at most ``cell`` wide (so the grid's middle lines, where the
-    membrane has its creases, are cell edges). A piece is the convex hull of ``(samples + 1)²`` points of the
-    surface over its cell and the cell's corners ``depth`` below ``floor``; cells where the surface lies on
-    ``floor`` are left out (:func:`add_height_pieces` lays one box there). Neighbouring pieces share the
-    surface points of their common edge, and the hull of points on one side of a vertical plane meets that
-    plane in the hull of the points on it: the pieces' tops join without a step. Returns each piece's points."""
-    def lines(lo: float, hi: float) -> np.ndarray:
-        n = int(np.ceil((hi - lo) / cell / 2 - 1e-9)) * 2
-        return np.linspace(lo, hi, max(n, 2) + 1)
-
-    xs, ys = lines(*x), lines(*y)
-    t = np.linspace(0.0, 1.0, samples + 1)
-    grid_u, grid_v = np.meshgrid(t, t)
-    u, v = grid_u.ravel(), grid_v.ravel()
-    x0, y0 = np.meshgrid(xs[:-1], ys[:-1])
-    x1, y1 = np.meshgrid(xs[1:], ys[1:])
-    px = x0.ravel()[:, None] + (x1 - x0).ravel()[:, None] * u  # (cells, points)
-    py = y0.ravel()[:, None] + (y1 - y0).ravel()[:, None] * v
-    pz = np.asarray(height(px.ravel(), py.ravel()), dtype=float).reshape(px.shape)
-    bottom = floor - depth
-    pieces = []
-    for k in np.flatnonzero((pz > floor + 1e-9).any(axis=1)):
-        xa, xb, ya, yb = x0.flat[k], x1.flat[k], y0.flat[k], y1.flat[k]
-        corners = [[xa, ya], [xb, ya], [xa, yb], [xb, yb]]
-        top = np.column_stack([px[k], py[k], pz[k]])
-        pieces.append(np.vstack([top, np.column_stack([corners, np.full(4, bottom)])]))
-    return pieces
-
-
-def add_height_pieces(spec: mujoco.MjSpec, reference, cell: float, contact: dict | None = None) -> int:
+def add_height_pieces(spec: mujoco.MjSpec, reference, cell: float, contact: dict | None = None,
+                      strokes: Sequence[float] = (), tolerance: float = np.inf, margin: float = HFIELD_MARGIN) -> int:
     """The membrane as the tip feels it with ``tool.surface_contact = "pieces"`` (the default): the solid under
-    the analytic surface as fixed convex pieces (:func:`height_pieces`, hidden, on a body of their own) over the
-    membrane's box, and one box whose top face is the floor (the membrane's boundary value) under it and
-    :data:`HFIELD_MARGIN` beyond. ``contact``: geom attributes of all of them (:func:`piece_contact`). Returns
-    the number of pieces."""
+    the analytic surface as fixed convex pieces (:func:`sawyer_trace.surface.pieces.height_pieces`, hidden, on a
+    body of their own) over the membrane's box, and one box whose top face is the floor (the membrane's boundary
+    value) under it and ``margin`` beyond. The cells are at most ``cell`` wide, the box's middle lines (the
+    membrane's creases) are cell edges, every one of ``strokes`` (the y of a stroke along x) runs along the
+    middle of a row of cells, and the cells it runs over are split while their hull lies more than ``tolerance``
+    from the surface. ``contact``: geom attributes of all of them (:func:`piece_contact`). Returns the number of
+    pieces."""
     height = surface_height(reference)
     x = (float(reference.grid_x.min()), float(reference.grid_x.max()))
     y = (float(reference.grid_y.min()), float(reference.grid_y.max()))
     floor = float(np.nanmin(reference.grid_z))
-    pieces = height_pieces(height, x, y, cell, floor)
+    xs = cell_lines(*x, cell, fixed=[(x[0] + x[1]) / 2])
+    ys = cell_lines(*y, cell, fixed=[(y[0] + y[1]) / 2], centred=strokes)
+    pieces = height_pieces(height, xs, ys, floor, PIECE_DEPTH, tolerance, rows=strokes)
     body = spec.worldbody.add_body(name=f"{SURFACE}:pieces")
     hidden = {"rgba": [0.85, 0.45, 0.15, 0.0], "group": 3}
     geoms = []
@@ -294,7 +269,7 @@ def add_height_pieces(spec: mujoco.MjSpec, reference, cell: float, contact: dict
         mesh = spec.add_mesh(name=name)
         mesh.uservert = points.ravel().tolist()  # no faces: MuJoCo collides the points' convex hull
         geoms.append(body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **hidden))
-    half = ((x[1] - x[0]) / 2 + HFIELD_MARGIN, (y[1] - y[0]) / 2 + HFIELD_MARGIN, BOARD_THICKNESS / 2)
+    half = ((x[1] - x[0]) / 2 + margin, (y[1] - y[0]) / 2 + margin, BOARD_THICKNESS / 2)
     geoms.append(body.add_geom(name=f"{SURFACE}:floor", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half),
                                pos=[(x[0] + x[1]) / 2, (y[0] + y[1]) / 2, floor - half[2]], **hidden))
     for geom in geoms:
@@ -302,6 +277,21 @@ def add_height_pieces(spec: mujoco.MjSpec, reference, cell: float, contact: dict
         for key, value in (contact or {}).items():
             setattr(geom, key, value)
     return len(pieces)
+
+
+def strokes_along_x(task_path: TaskPath) -> list[float]:
+    """The y (m) of every trace segment that runs along x at one y (the membrane's strokes), in order: its
+    median y, where its points stay within 1 mm of one y (a pen's rest tip, pressed past the surface along the
+    tool axis, leans a little off its stroke's line on a slope)."""
+    trace = np.asarray(task_path.kind) == Kind.TRACE
+    segment = np.asarray(task_path.segment)
+    position = np.asarray(task_path.position)
+    out = []
+    for k in np.unique(segment[trace]):
+        y = position[trace & (segment == k), 1]
+        if np.ptp(y) < 1e-3:
+            out.append(float(np.median(y)))
+    return out
 
 
 def piece_contact(scenario: Scenario) -> dict:
@@ -426,7 +416,8 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
         return IMAGE_PLANE
     reference = task_path.reference
     if kind == "membrane" and isinstance(reference, SurfaceReference) and pen:
-        gx, gy, gz = membrane_hfield(reference)
+        margin = HFIELD_MARGIN + scenario.source.membrane.overrun  # the floor reaches past the strokes' ends
+        gx, gy, gz = membrane_hfield(reference, margin=margin)
         centre_xy = ((gx.min() + gx.max()) / 2, (gy.min() + gy.max()) / 2)
         size_xy = (gx.max() - gx.min(), gy.max() - gy.min())
         add_height_field(spec, gz, centre_xy, size_xy, (float(gz.min()), float(gz.max())))
@@ -437,7 +428,8 @@ def add_tracing_surface(spec: mujoco.MjSpec, scenario: Scenario, task_path: Task
         elif scenario.tool.surface_contact == "patch":
             add_contact_patch(spec)
         else:
-            add_height_pieces(spec, reference, scenario.surface.piece_size, piece_contact(scenario))
+            add_height_pieces(spec, reference, scenario.surface.piece_size, piece_contact(scenario),
+                              strokes_along_x(task_path), scenario.surface.piece_tolerance, margin)
         return SURFACE
     if kind == "membrane" and isinstance(reference, SurfaceReference):
         gx, gy = reference.grid_x, reference.grid_y

@@ -113,6 +113,26 @@ def test_surface_following_segments_stay_on_the_surface_between_their_points():
         assert np.isclose(segments[i][:, 0], kink_x, atol=1e-12).any()
 
 
+def test_side_margin_and_overrun_keep_the_strokes_off_the_creases_and_carry_them_onto_the_floor():
+    """source.membrane.side_margin / overrun: the rows move inside the sides by the margin; each stroke runs on
+    past both ends of the box by the overrun at the floor's height, the box's edges (where the membrane meets
+    the floor) points of it."""
+    config = MembraneConfig(num_samples=5, side_margin=0.02, overrun=0.004)
+    segments, surface = membrane_segments(config)
+    lo, hi = np.array(config.box_min), np.array(config.box_max)
+    assert np.allclose([s[0, 1] for s in segments], np.linspace(lo[1] + 0.02, hi[1] - 0.02, 5), atol=1e-12)
+    for seg in segments:
+        assert sorted([seg[0, 0], seg[-1, 0]]) == pytest.approx([lo[0] - 0.004, hi[0] + 0.004], abs=1e-12)
+        off = (seg[:, 0] < lo[0]) | (seg[:, 0] > hi[0])
+        assert off.sum() >= 4 and np.abs(seg[off, 2] - lo[2]).max() < 1e-12  # on the floor past the ends
+        inside = ~off
+        assert np.abs(surface.distance(seg[inside])).max() < 1e-12  # on the membrane between
+        for edge in (lo[0], hi[0]):
+            assert np.isclose(seg[:, 0], edge, atol=1e-12).any()
+    with pytest.raises(ValueError, match="side_margin"):
+        MembraneConfig(side_margin=0.125)  # the box is 0.25 m wide along y
+
+
 def test_matlab_chords_leave_the_surface():
     """The original example's sparse chords: half-way between neighbouring samples the straight line
     is more than 4 cm off the surface (what follow_surface fixes)."""

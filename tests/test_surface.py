@@ -268,6 +268,9 @@ def test_draw_membrane_on_the_fixed_surface_within_the_issue_bounds_against_the_
     contact = result.summary["contact"]
     _bounds(contact)
     assert contact["planned_touchdowns"] == 6  # the six segments of num_samples = 6
+    # issue 22: the ink within 0.1 mm of the line drawn on the surface (measured 0.090 mm, where a stroke climbs
+    # from the floor onto the membrane and the tip sphere cannot reach into the crease)
+    assert result.summary["trace"]["max_mm"] <= 0.1
     met = _met_surface(collect, result, scenario.tool.tip_radius)
     gap = met[:, 2] - surface_height(result.plan.task_path.reference)(met[:, 0], met[:, 1])
     assert len(gap) > 10000 and np.sqrt(np.mean(gap ** 2)) <= 1e-4
@@ -485,3 +488,41 @@ def test_a_part_on_a_table_stands_on_its_top_face_and_the_table_touches_nothing(
     assert abs(top.pos[0] - scenario.surface.position[0]) < 1e-9 and top.size[0] > scenario.surface.radius
     tables = [g for g in range(model.ngeom) if model.geom(g).name.startswith(TABLE)]
     assert len(tables) == 5 and all(model.geom_contype[g] == 0 == model.geom_conaffinity[g] for g in tables)
+
+
+def test_the_strokes_run_along_the_middle_of_pieces_whose_tops_keep_within_the_tolerance():
+    """surface.piece_tolerance: on the 10 cm membrane with four strokes along x, every piece a stroke runs over
+    has the stroke on its middle line (no seam along a stroke), and MuJoCo's rays down each stroke's line onto
+    the compiled pieces meet the analytic membrane within the tolerance (measured 0.009 mm; whole 1 cm cells 0.55 mm
+    off, near the re-entrant corner)."""
+    import mujoco
+
+    from sawyer_trace.paths.membrane import membrane_segments
+    from sawyer_trace.scenario import MembraneConfig
+    from sawyer_trace.surface.geometry import surface_height
+    from sawyer_trace.world import add_height_pieces
+
+    config = MembraneConfig(num_samples=4, box_min=(0.55, -0.05, 0.2), box_max=(0.65, 0.05, 0.212),
+                            side_margin=0.005)
+    segments, reference = membrane_segments(config)
+    strokes = [float(s[0, 1]) for s in segments]
+    assert np.allclose(strokes, np.linspace(-0.045, 0.045, 4))
+    height = surface_height(reference)
+    gaps = {}
+    for tolerance in (np.inf, 1e-5):
+        spec = mujoco.MjSpec()
+        count = add_height_pieces(spec, reference, 0.01, strokes=strokes, tolerance=tolerance)
+        model = spec.compile()
+        for g in range(model.ngeom):
+            if model.geom(g).name.startswith("surface:piece:"):
+                mesh = model.geom_dataid[g]
+                v = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+                lo, hi = v[:, 1].min(), v[:, 1].max()
+                for y in strokes:
+                    if lo < y < hi:
+                        assert abs((lo + hi) / 2 - y) < 1e-9  # the stroke on the piece's middle line
+        xs = np.concatenate([np.linspace(0.5505, 0.6495, 991)] * len(strokes))
+        ys = np.repeat(strokes, 991)
+        gaps[tolerance] = (count, np.abs(_ray_heights(model, xs, ys) - height(xs, ys)).max())
+    assert gaps[np.inf][1] > 5e-5  # whole cells bridge the membrane's saddles
+    assert gaps[1e-5][1] < 1.5e-5 and gaps[1e-5][0] > gaps[np.inf][0]

@@ -256,12 +256,16 @@ def membrane_segments(config: MembraneConfig, spacing: float = 0.002,
     """The path across the surface and the surface itself, in world metres.
 
     Segment ``i`` (``i = 0 .. num_samples-1``) runs along x at ``y_i = linspace(−1, 1, num_samples)[i]``
-    (every other one reversed when ``serpentine``). With ``config.follow_surface`` (the default) its
-    points follow the surface curve ``(x, y_i, u(x, y_i))`` spaced ``spacing`` metres apart along it,
-    every chord within ``tolerance`` metres of the surface (:func:`_sample_surface_line`; the kink where
-    the line crosses the L's boundary is a point of the path). Without it the segment has MATLAB's
-    ``num_samples`` points ``x_k = linspace(−1, 1, num_samples)[k]`` at height ``u(x_k, y_i)``, joined
-    by chords that cut through the surface (the original example). The square maps linearly onto the
+    (every other one reversed when ``serpentine``), or ``side_margin`` metres inside the box's sides: at
+    ``linspace(−1 + m, 1 − m, num_samples)`` with ``m`` that margin in the square's units. With ``overrun``
+    each follows the surface on past ``x = ±1`` onto the floor (``u = 0``) for that many metres, so it
+    crosses the crease where the membrane meets the floor (a kink of the path) instead of ending in it.
+    With ``config.follow_surface`` (the default) its points follow the surface curve ``(x, y_i, u(x, y_i))`` spaced
+    ``spacing`` metres apart along it, every chord within ``tolerance`` metres of the surface
+    (:func:`_sample_surface_line`; the kink where the line crosses the L's boundary is a point of the path). Without
+    it the segment has MATLAB's ``num_samples`` points ``x_k = linspace(−1, 1, num_samples)[k]``
+    at height ``u(x_k, y_i)``,
+    joined by chords that cut through the surface (the original example). The square maps linearly onto the
     box ``box_min .. box_max``: ``[-1, 1] -> [x0, x1]``, ``[-1, 1] -> [y0, y1]``, ``u ∈ [0, 1] -> [z0, z1]``.
     The reference's ``height(x, y)`` is NaN outside the box's footprint.
     """
@@ -283,17 +287,24 @@ def membrane_segments(config: MembraneConfig, spacing: float = 0.002,
     gx, gy, gz = world(xx, yy, uu)
     reference = SurfaceReference(height=height, grid_x=gx, grid_y=gy, grid_z=gz)
 
+    def u_on(x: np.ndarray, y: float) -> np.ndarray:  # the membrane, and its boundary value 0 past the box's ends
+        inside = np.abs(x) <= 1.0
+        return np.where(inside, shape(np.clip(x, -1.0, 1.0), np.full_like(x, y)), 0.0)
+
     s = np.linspace(-1.0, 1.0, config.num_samples)
+    margin = 2 * config.side_margin / (hi[1] - lo[1])
+    ys = np.linspace(-1.0 + margin, 1.0 - margin, config.num_samples)
+    over = 2 * config.overrun / (hi[0] - lo[0]) if config.follow_surface else 0.0
     segments = []
-    for i, y in enumerate(s):
+    for i, y in enumerate(ys):
         if config.follow_surface:
             def curve(x, y=y):
-                return np.column_stack(world(x, np.full_like(x, y), shape(x, np.full_like(x, y))))
-            x = _sample_surface_line(curve, -1.0, 1.0, (0.0,), spacing, tolerance)
+                return np.column_stack(world(x, np.full_like(x, y), u_on(x, y)))
+            kinks = (-1.0, 0.0, 1.0) if over > 0 else (0.0,)  # the ends are kinks only when the line runs on
+            x = _sample_surface_line(curve, -1.0 - over, 1.0 + over, kinks, spacing, tolerance)
         else:
             x = s
         if config.serpentine and i % 2 == 1:
             x = x[::-1]
-        u = shape(x, np.full_like(x, y))
-        segments.append(np.column_stack(world(x, np.full_like(x, y), u)))
+        segments.append(np.column_stack(world(x, np.full_like(x, y), u_on(x, y))))
     return segments, reference

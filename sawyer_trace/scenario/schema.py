@@ -73,9 +73,21 @@ class MembraneConfig:
               "source.tolerance of it; false: MATLAB's num_samples points per segment joined by chords that cut "
               "through the surface (the original example).")
 
+    side_margin: float = option(
+        0.0, "Keep the segments this far (m) inside the box's sides along y: they run at y = linspace(y0 + margin, "
+             "y1 - margin, num_samples); 0: along the sides themselves (MATLAB's lines), where the membrane is 0 and "
+             "meets the floor in a crease.", min=0)
+    overrun: float = option(
+        0.0, "Carry each segment this far (m) past the box's ends along x, onto the floor (the membrane's boundary "
+             "value), so that a pen crosses the crease where the membrane meets the floor instead of starting and "
+             "stopping in it (with follow_surface).", min=0, max=0.05)
+
     def __post_init__(self) -> None:
         if any(hi <= lo for lo, hi in zip(self.box_min, self.box_max)):
             raise ValueError(f"box_max {list(self.box_max)} must exceed box_min {list(self.box_min)} on every axis")
+        if 2 * self.side_margin >= self.box_max[1] - self.box_min[1]:
+            raise ValueError(f"side_margin {self.side_margin} must be under half the box's width along y "
+                             f"({(self.box_max[1] - self.box_min[1]) / 2:g} m)")
 
 
 @dataclass(frozen=True)
@@ -422,6 +434,10 @@ class SurfaceConfig:
     table: bool = option(False, "Stand the part on a table (seen in the video, no contacts).")
     piece_size: float = option(0.01, "Largest width of the membrane's convex pieces (tool.surface_contact = "
                                      "pieces; m).", min=0.001, max=0.05)
+    piece_tolerance: float = option(
+        1e-5, "Cells of the membrane's convex pieces that a stroke runs over are split (in two along x, three along "
+              "y) while the top of their hull lies more than this (m) above or below the analytic surface "
+              "(tool.surface_contact = \"pieces\").", min=0, exclusive_min=True)
     piece_solimp: tuple[float, ...] = option(
         (0.8, 0.99, 0.0001, 0.5, 2.0), "MuJoCo solimp of the tip's contacts with the membrane's convex pieces "
                                        "[dmin, dmax, width (m), midpoint, power] (their solref and friction are "
