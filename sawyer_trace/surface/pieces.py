@@ -55,8 +55,8 @@ def cell_lines(lo: float, hi: float, cell: float, fixed: Sequence[float] = (),
 
 def _points(height: Callable, box: tuple[float, float, float, float], samples: int) -> np.ndarray:
     xa, xb, ya, yb = box
-    gx, gy = np.meshgrid(np.linspace(xa, xb, samples + 1), np.linspace(ya, yb, samples + 1))
-    gx, gy = gx.ravel(), gy.ravel()
+    grid_x, grid_y = np.meshgrid(np.linspace(xa, xb, samples + 1), np.linspace(ya, yb, samples + 1))
+    gx, gy = grid_x.ravel(), grid_y.ravel()
     return np.column_stack([gx, gy, np.asarray(height(gx, gy), dtype=float)])
 
 
