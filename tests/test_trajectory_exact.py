@@ -67,6 +67,9 @@ def test_every_scene_plans_exact_within_its_limits(name, tmp_path):
     assert np.all(np.abs(qd) <= vmax + 1e-12)
     arm = [names.index(j) for j in robot.arm_joint_names]
     assert np.abs(qdd[:, arm]).max() <= scenario.trajectory.acceleration_limit
+    # the joint jerk, from the file's accelerations differenced between its samples, within the bound
+    jerk = np.abs(np.diff(qdd[:, arm], axis=0)) / np.diff(data["t"])[:, None]
+    assert scenario.trajectory.jerk_limit > 0 and jerk.max() <= scenario.trajectory.jerk_limit
     # torques by MuJoCo's inverse dynamics (damping included) within the effort limits
     model = robot.model
     mdata = mujoco.MjData(model)
@@ -133,6 +136,35 @@ def test_square_blends_its_corners_within_the_tolerance_without_stopping():
     # the planned path stays within 0.2 mm of the square's sides
     sample = run.plan.sample(2000.0)
     assert plan_error(run, sample).max() <= 2e-4 + 1e-6
+
+
+@pytest.mark.parametrize("turn_deg", [30.0, 90.0, 150.0])
+def test_a_corner_blend_is_curvature_continuous_and_passes_the_corner_at_its_tolerance(turn_deg):
+    """The blend between two straight segments (trajectory.geometry): its curvature is 0 where it meets them (so
+    the joint accelerations do not jump there), its closest point to the vertex lies BLEND_AIM of the tolerance
+    from it, and its peak curvature is the double-control-point cubic's, (2/3) tan²(φ/2) / d (d that distance)."""
+    from sawyer_trace.trajectory.geometry import ARC_STEP_ANGLE, BLEND_AIM, sample_piece  # noqa: PLC0415
+
+    phi = np.radians(turn_deg)
+    vertex = np.array([0.01, 0.0, 0.3])
+    position = np.array([[0.0, 0.0, 0.3], vertex, vertex + 0.01 * np.array([np.cos(phi), np.sin(phi), 0.0])])
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+    tolerance = 2e-4
+    samples = sample_piece(position, quat, np.zeros((3, 7)), np.ones(2, dtype=bool), np.full(2, 0.05),
+                           np.zeros(3, dtype=bool), tolerance, 0.002)
+    p, s = samples.position, samples.s
+    gap = np.linalg.norm(p - vertex, axis=1).min()
+    assert gap == pytest.approx(BLEND_AIM * tolerance, rel=1e-3)
+    # curvature from the unit tangents' turn per arc length between samples
+    t = samples.tangent
+    turn = np.arccos(np.clip(np.einsum("ij,ij->i", t[1:], t[:-1]), -1.0, 1.0))
+    kappa = turn / np.diff(s)
+    on = samples.blend
+    assert turn.max() <= ARC_STEP_ANGLE * (1 + 1e-6)  # the samples closest where it turns fastest
+    first, last = np.flatnonzero(on)[[0, -1]]
+    assert kappa[first] < 0.05 * kappa[on].max() and kappa[last] < 0.05 * kappa[on].max()
+    assert kappa[~on].max() < 1e-6  # the straight runs
+    assert kappa[on].max() == pytest.approx(2.0 / 3.0 * np.tan(phi / 2) ** 2 / gap, rel=0.03)
 
 
 def test_straight_side_runs_at_trace_speed_with_loose_limits():
@@ -207,19 +239,18 @@ def test_sliding_min_against_brute_force():
 
 
 def test_jerk_bound_costs_time_and_keeps_the_limits(tmp_path):
-    """With the bound the profile is smoother (the 99th percentile of its joint jerk between 1 ms samples far
-    lower: the corner blends, 0.05 mm across, keep some steep steps), a little longer, and within the limits."""
-    # Without the stroke clean-up: its joins add corners passed on 0.05 mm blends, whose steep steps are the
-    # path's bending, which the jerk bound does not smooth (it smooths the timing), and which fill the top percentile.
+    """With the bound the joint jerk between 1 ms samples stays within it everywhere (without it, it reaches 10x
+    that at the ends of the corner blends and in the bang-bang timing); the plan is longer, and within the
+    limits."""
     whole = ("source.merge_tolerance=0", "source.reloop=false")
     free, _ = planned("text", "trajectory.jerk_limit=0", *whole)
     bound, scenario = planned("text", *whole)
     assert scenario.trajectory.jerk_limit > 0
     a, b = free.plan.sample(1000.0), bound.plan.sample(1000.0)
     assert free.plan.trajectory.duration < bound.plan.trajectory.duration < 1.2 * free.plan.trajectory.duration
-    jerk_free = np.percentile(np.abs(np.diff(a.qdd, axis=0)).max(axis=1), 99) * 1000.0
-    jerk_bound = np.percentile(np.abs(np.diff(b.qdd, axis=0)).max(axis=1), 99) * 1000.0
-    assert jerk_bound < 0.25 * jerk_free
+    jerk_free = np.abs(np.diff(a.qdd, axis=0)).max() * 1000.0
+    jerk_bound = np.abs(np.diff(b.qdd, axis=0)).max() * 1000.0
+    assert jerk_bound <= scenario.trajectory.jerk_limit < 0.25 * jerk_free
     assert np.all(np.abs(b.qd) <= bound.plan.velocity_limits)
     assert np.all(np.abs(b.qdd) <= bound.plan.acceleration_limits)
 

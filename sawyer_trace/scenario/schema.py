@@ -293,8 +293,9 @@ class TrajectoryConfig:
         0.9, "kind = exact: fraction of each joint's effort limit the planned inverse-dynamics torque may use; "
              "0: no torque limit.", min=0, max=1)
     jerk_limit: float = option(
-        300.0, "kind = exact: joint jerk bound (rad/s^3) by smoothing the time-optimal profile in time; 0: none "
-               "(the time-optimal, bang-bang acceleration).", min=0, max=1e7)
+        300.0, "kind = exact: joint jerk bound (rad/s^3), held on the sampled plan: the speed capped where the "
+               "path's bending alone would pass it, the time-optimal profile smoothed in time; 0: none (the "
+               "time-optimal, bang-bang acceleration).", min=0, max=1e7)
 
 
 @dataclass(frozen=True)

@@ -42,8 +42,8 @@ from sawyer_trace.rotations import relative_rotation_vectors
 from sawyer_trace.scenario import IKConfig, TrajectoryConfig
 from sawyer_trace.trajectory.geometry import MIN_SEGMENT, PathSamples, corner_stops, sample_piece, turning_angles
 from sawyer_trace.trajectory.jerk import TIME_STEP, sliding_min, smooth_profile, uniform_slowdown, window
-from sawyer_trace.trajectory.path import ExactTrajectory, HermitePath, hermite_coefficients
-from sawyer_trace.trajectory.sampled import sampled_ratios
+from sawyer_trace.trajectory.path import ExactTrajectory, HermitePath, spline_coefficients
+from sawyer_trace.trajectory.sampled import sampled_jerk, sampled_ratios
 from sawyer_trace.trajectory.spline import rest_points
 from sawyer_trace.trajectory.topp import interval_times, solve, static_bounds
 
@@ -57,6 +57,12 @@ JERK_ROUNDS = 6
 """Rounds of lowering the bounds where the smoothed profile breaks a limit (then a uniform slow-down)."""
 CHECK_ROUNDS = 6
 """The same without a jerk bound, where the sampled optimum passes a limit between grid points."""
+JERK_AIM = 0.98
+"""The sampled check holds the jerk within this fraction of ``trajectory.jerk_limit`` (the plan is sampled
+between the check's points)."""
+JERK_SHARE = 0.7
+"""The share of ``trajectory.jerk_limit`` the path's own part of the jerk (q‴ ṡ³) may take; the rest is left to
+the timing's (3 q″ ṡ s̈ + q′ s⃛, bounded by smoothing the profile)."""
 
 
 @dataclass(frozen=True)
@@ -238,7 +244,14 @@ def speed_bounds(path: HermitePath, caps: np.ndarray, limits: Limits, joints: np
     with np.errstate(divide="ignore"):
         joint_cap = np.min(np.where(np.abs(dq) > 0, vmax / np.abs(dq), np.inf), axis=1)
     tool = np.minimum(np.r_[caps, np.inf], np.r_[np.inf, caps])
-    return np.minimum(joint_cap, tool) ** 2
+    cap = np.minimum(joint_cap, tool)
+    if limits.jerk > 0:
+        # the path's own part of the jerk, q‴ ṡ³ (q‴ = 6 c3 on an interval): ṡ ≤ (J / |q‴|)^(1/3)
+        third = 6.0 * np.abs(path.c3[:, joints]).max(axis=1)
+        with np.errstate(divide="ignore"):
+            jerk_cap = np.where(third > 0, np.cbrt(limits.jerk * JERK_SHARE / third), np.inf)
+        cap = np.minimum(cap, np.minimum(np.r_[jerk_cap, np.inf], np.r_[np.inf, jerk_cap]))
+    return cap ** 2
 
 
 def _excess_per_knot(x: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -294,7 +307,7 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
     :data:`CHECK_ROUNDS`)."""
     q = _dense_ik(robot, ik_config, samples)
     dq = _slopes(robot, ik_config, samples, q)
-    path = HermitePath(samples.s, *hermite_coefficients(samples.s, q, dq))
+    path = HermitePath(samples.s, *spline_coefficients(samples.s, q, dq))
     a, b, lo, hi, torque_ends, torque_limit = _rows(path, limits, torque, joints)
     free = speed_bounds(path, samples.cap, limits, joints)
     x_max = free.copy()
@@ -311,18 +324,21 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
         # the optimum again under the bounds eroded by the window's reach, then averaged over the window
         static = static_bounds(a, b, lo, hi)
         knot_bound = np.minimum(free, np.minimum(np.r_[static, np.inf], np.r_[np.inf, static]))
-        reach = 0.5 * width * float(np.sqrt(x.max()))
         for _ in range(JERK_ROUNDS):
+            reach = 0.5 * width * float(np.sqrt(x.max()))
             eroded = sliding_min(path.s, knot_bound, reach)
             eroded[0] = eroded[-1] = 0.0
             x, u = solve(path.h, a, b, lo, hi, eroded)
             x, u, table = smooth_profile(path, x, u, width)
             ratio = np.maximum(_excess_per_knot(x, u, a, b, lo, hi, x_max), ratios(x, table))
             over = ratio > 1.0 + 1e-9  # (a profile at its bound is at it to rounding)
-            if not over.any():
+            jerk_ratio = sampled_jerk(path, table, joints) / (JERK_AIM * limits.jerk)
+            if not over.any() and jerk_ratio <= 1.0:
                 break
-            # where the smoothed profile breaks a limit, lower the bound there (x scales as 1/k²)
+            # where the smoothed profile breaks a limit, lower the bound there (x scales as 1/k²); where its
+            # jerk passes the bound (the window was set from the first profile's jumps), widen the window
             knot_bound = np.where(over, knot_bound / (1.1 * ratio), knot_bound)
+            width *= max(1.0, 1.05 * jerk_ratio)
     else:
         for _ in range(CHECK_ROUNDS):
             ratio = ratios(x, None)
@@ -333,7 +349,9 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
             x, u = solve(path.h, a, b, lo, hi, x_max)
     worst = float(ratios(x, table).max())
     factor = max(_excess(path, x, u, a, b, lo, hi, x_max) if table is not None else 1.0,
-                 float(np.sqrt(worst)) if np.isfinite(worst) else 1.0)
+                 float(np.sqrt(worst)) if np.isfinite(worst) else 1.0,
+                 float(np.cbrt(sampled_jerk(path, table, joints) / (JERK_AIM * limits.jerk))) if table is not None
+                 else 1.0)
     if factor > 1.0 + 1e-9:
         x, u, table = uniform_slowdown(x, u, table, factor * (1.0 + 1e-6))
     return PieceTiming(path=path, samples=samples, x=x, u=u, table=table)

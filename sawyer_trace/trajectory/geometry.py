@@ -8,17 +8,22 @@ smooth curve (image boundaries, circles, SVG curves, the membrane's surface). A 
 
 * a **stop**: the piece ends there and the next one starts there (both at rest): trace corners with
   ``corner_tolerance = 0``, and cusps (φ > :data:`CUSP_ANGLE`) always (:func:`corner_stops`); or
-* a **blend**: a cubic Bézier tangent to both sides, laid out as the circular arc whose middle passes the
-  vertex at :data:`BLEND_AIM` of its tolerance δ (the junction deviation of plotter firmware): radius
-  ``r = δ cos(φ/2) / (1 − cos(φ/2))``, tangent length ``L = r tan(φ/2)`` (at most 0.45 of either segment),
-  control arms ``4/3 tan(φ/4) r`` along the tangents. Trace corners blend within ``corner_tolerance``, the
-  corners of approach and travel within ``travel_corner_tolerance``.
+* a **blend**: a cubic Bézier ``P0, V, V, P3`` from the point ``P0`` a tangent length ``L`` before the vertex
+  ``V`` to the point ``P3`` as far after it, both inner control points on the vertex. Its curvature is 0 at
+  both ends, as the chords' (``B″ ∥ B′`` there), so the path is curvature-continuous and the joint accelerations
+  do not jump where a blend begins and ends. Its middle ``V + L (t₃ − t₀) / 8`` passes the vertex at
+  ``L sin(φ/2) / 4``: ``L = 4 · BLEND_AIM · δ / sin(φ/2)`` puts it at :data:`BLEND_AIM` of its tolerance δ (the
+  junction deviation of plotter firmware), at most 0.45 of either segment. It turns fastest at its middle,
+  peak curvature ``(2/3) tan²(φ/2) / d`` at the distance ``d`` from the vertex. Trace corners blend within
+  ``corner_tolerance``, the corners of approach and travel within ``travel_corner_tolerance``.
 
 Between corners (and rests) a *run* is the C2 cubic spline through its waypoints in their chord length (two
 waypoints: their line), its end slopes the chords' directions where it meets a blend (not-a-knot at a rest); it
-passes through every waypoint. The arc length ``s`` of this path (G1: its tangent is continuous inside a piece) is
+passes through every waypoint. The arc length ``s`` of this path (G1 inside a piece: its tangent is continuous; G2
+where a blend meets a straight run: its curvature too) is
 the trajectory's path parameter; samples lie at every waypoint, at most :data:`LINE_STEP` apart, and on a blend
-every :data:`ARC_STEP_ANGLE` of turn (at least :data:`ARC_SAMPLES` intervals). The tool orientation is
+evenly in ``s / LINE_STEP + θ / ARC_STEP_ANGLE`` (θ the turn), so that none is longer than :data:`LINE_STEP`
+nor turns more than :data:`ARC_STEP_ANGLE`. The tool orientation is
 interpolated between the waypoints' (normalised linear interpolation of the quaternions) by the polyline
 position each sample stands for.
 """
@@ -40,10 +45,8 @@ LINE_STEP = 0.001
 """Largest spacing of the samples along a run (m)."""
 ARC_STEP_ANGLE = math.radians(3.0)
 """Largest turn between samples along a blend (rad)."""
-ARC_SAMPLES = 4
-"""Fewest intervals on a blend (and a run of two waypoints has at least two)."""
 BLEND_AIM = 0.95
-"""A blend is laid out for this fraction of its tolerance (the cubic differs from the circular arc a little)."""
+"""A blend passes its corner at this fraction of its tolerance (the rest: the IK's residual, q(s) between samples)."""
 MIN_SEGMENT = 1e-9
 """Segments shorter than this (m) join their neighbours (a repeated waypoint)."""
 
@@ -135,16 +138,22 @@ def _bezier(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, p3: np.ndarray):
     return curve, slope
 
 
-def _arc_samples(curve, slope, lo: float, hi: float, step: float, turn: float):
-    """Samples of a curve on its parameter range [lo, hi] about every ``step`` of arc length (fewer than
-    :data:`ARC_SAMPLES` intervals never), with their arc length from ``lo``: (parameter, s)."""
-    fine = np.linspace(lo, hi, 257)
+def _arc_samples(curve, slope, lo: float, hi: float, step: float, turn: float, count: int | None = None):
+    """Samples of a curve on its parameter range [lo, hi], with their arc length from ``lo``: (parameter, s).
+    They are even in ``s / step + θ / ARC_STEP_ANGLE`` (θ the tangent's turn so far), so that no interval is
+    longer than ``step`` nor turns more than :data:`ARC_STEP_ANGLE` (a blend turns fastest at its middle);
+    ``count`` intervals if given, else the fewest that do (never under 2)."""
+    fine = np.linspace(lo, hi, 1025)
     p = curve(fine)
     ds = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    s = np.r_[0.0, np.cumsum(ds)]
-    n = max(2, math.ceil(s[-1] / step - 1e-9), math.ceil(turn / ARC_STEP_ANGLE))
-    target = np.linspace(0.0, s[-1], n + 1)
-    return np.interp(target, s, fine), target
+    tangent = slope(fine)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    dtheta = np.arccos(np.clip(np.einsum("ij,ij->i", tangent[1:], tangent[:-1]), -1.0, 1.0))
+    measure = np.r_[0.0, np.cumsum(ds / step + dtheta / ARC_STEP_ANGLE)]
+    n = count if count is not None else max(2, math.ceil(measure[-1] - 1e-9), math.ceil(turn / ARC_STEP_ANGLE))
+    par = np.interp(np.linspace(0.0, measure[-1], n + 1), measure, fine)
+    pts = curve(par)
+    return par, np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
 
 
 def sample_piece(position: np.ndarray, quat: np.ndarray, q: np.ndarray, trace: np.ndarray, cap: np.ndarray,
@@ -164,13 +173,12 @@ def sample_piece(position: np.ndarray, quat: np.ndarray, q: np.ndarray, trace: n
     both_trace = np.zeros(w, dtype=bool)
     both_trace[1:-1] = trace[:-1] & trace[1:]
     delta = np.where(both_trace, corner_tolerance, travel_tolerance)
-    # each corner's blend: a cubic Bezier between the points at distance L before and after it on the runs,
-    # as close to the arc of radius r tangent to both chords as a cubic comes (control arms 4/3 tan(phi/4) r)
+    # each corner's blend: a cubic Bezier between the points at distance L before and after it on the runs, its
+    # inner control points L along their tangents (on the vertex, between chords): no curvature at its ends
     tangent_len = np.zeros(w)
     for v in np.flatnonzero(corner):
         half = 0.5 * angle[v]
-        r = BLEND_AIM * delta[v] * math.cos(half) / max(1.0 - math.cos(half), 1e-300)
-        tangent_len[v] = min(r * math.tan(half), 0.45 * length[v - 1], 0.45 * length[v])
+        tangent_len[v] = min(4.0 * BLEND_AIM * delta[v] / math.sin(half), 0.45 * length[v - 1], 0.45 * length[v])
     ends = np.r_[0, np.flatnonzero(corner), w - 1]
     runs = []
     for a, b in zip(ends[:-1], ends[1:]):
@@ -191,8 +199,7 @@ def sample_piece(position: np.ndarray, quat: np.ndarray, q: np.ndarray, trace: n
             p3 = nxt[3](np.array([tangent_len[v]]))[0]
             t3 = nxt[4](np.array([tangent_len[v]]))[0]
             t3 = t3 / np.linalg.norm(t3)
-            r = tangent_len[v] / math.tan(0.5 * angle[v])
-            arm = 4.0 / 3.0 * math.tan(0.25 * angle[v]) * r
+            arm = tangent_len[v]
             bc, bs = _bezier(p0, p0 + arm * t0, p3 - arm * t3, p3)
             elements.append((bc, bs, 0.0, 1.0, chord_u[v] - tangent_len[v], np.array([0.0, 2 * tangent_len[v]]),
                              bool(both_trace[v]), float(angle[v]), v))
@@ -205,7 +212,7 @@ def sample_piece(position: np.ndarray, quat: np.ndarray, q: np.ndarray, trace: n
             par, s = _arc_samples(curve, slope, lo, hi, LINE_STEP, turn)
             m = len(par) - 1
             if m % 2:  # even: the middle is a sample (where the corner's waypoint is reached)
-                par, s = _arc_samples(curve, slope, lo, hi, s[-1] / (m + 1) * (1 + 1e-9), turn)
+                par, s = _arc_samples(curve, slope, lo, hi, LINE_STEP, turn, count=m + 1)
             along = u_start + (par - lo) * (u[-1] - u[0]) / (hi - lo)
         else:
             # the waypoints of the run are samples (their own parameter values), the spans between subdivided

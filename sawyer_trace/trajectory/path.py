@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from sawyer_trace.trajectory.sampled import table_parameter
 from sawyer_trace.trajectory.spline import JointTrajectory, TrajectorySample
@@ -28,6 +29,15 @@ def hermite_coefficients(s: np.ndarray, q: np.ndarray, dq: np.ndarray) -> tuple[
     c2 = (3.0 * (p1 - p0) / h - 2.0 * m0 - m1) / h
     c3 = (2.0 * (p0 - p1) / h + m0 + m1) / (h * h)
     return p0.copy(), m0.copy(), c2, c3
+
+
+def spline_coefficients(s: np.ndarray, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per interval the cubic (c0, c1, c2, c3), each (K-1, n), of the C2 cubic spline through ``q`` (K, n) at
+    ``s``, its end slopes ``dq[0]`` and ``dq[-1]`` (scipy's ``CubicSpline``, clamped): q″ continuous at every
+    knot, so the joint accelerations q″ ṡ² + q′ s̈ do not jump where the timing is smooth."""
+    spline = CubicSpline(s, q, bc_type=((1, dq[0]), (1, dq[-1])), axis=0)
+    c = spline.c  # (4, K-1, n), highest power first
+    return c[3].copy(), c[2].copy(), c[1].copy(), c[0].copy()
 
 
 class HermitePath:
@@ -220,4 +230,4 @@ class ExactTrajectory(JointTrajectory):
         return out
 
 
-__all__ = ["ExactTrajectory", "HermitePath", "PlanFigures", "hermite_coefficients"]
+__all__ = ["ExactTrajectory", "HermitePath", "PlanFigures", "hermite_coefficients", "spline_coefficients"]

@@ -99,4 +99,27 @@ def sampled_ratios(path, table, limits, joints: np.ndarray, torque_ends=None, to
     return np.maximum(np.r_[per_interval, 0.0], np.r_[0.0, per_interval]) / SAMPLED_AIM
 
 
-__all__ = ["CAP_TOLERANCE", "SAMPLED_AIM", "check_points", "sampled_ratios", "table_parameter"]
+def sampled_jerk(path, table, joints: np.ndarray) -> float:
+    """The largest joint jerk (rad/s³) of the piece as the trajectory follows its table: the joint accelerations
+    q″ ṡ² + q′ s̈ at the middle of every step of the table, differenced over the steps (so a jump of s̈ or of q″
+    between two steps counts as that jump over one step), and from rest at the start and to rest at the end
+    (over half a step)."""
+    tt = np.asarray(table[0])
+    if len(tt) < 3:
+        return 0.0
+    mid = 0.5 * (tt[1:] + tt[:-1])
+    s, sd, sdd = table_parameter(table, mid)
+    rel = path.s - path.s[0]
+    i = np.clip(np.searchsorted(rel, s, side="right") - 1, 0, len(path.h) - 1)
+    sg = np.clip(s - rel[i], 0.0, path.h[i])[:, None]
+    c1, c2, c3 = path.c1[i][:, joints], path.c2[i][:, joints], path.c3[i][:, joints]
+    dq = c1 + sg * (2.0 * c2 + 3.0 * sg * c3)
+    ddq = 2.0 * c2 + 6.0 * sg * c3
+    acc = ddq * (sd * sd)[:, None] + dq * sdd[:, None]
+    # from rest and to rest: the pieces before and after start and end at rest with no acceleration
+    rest = np.zeros((1, acc.shape[1]))
+    times = np.r_[tt[0], mid, tt[-1]]
+    return float((np.abs(np.diff(np.vstack([rest, acc, rest]), axis=0)) / np.diff(times)[:, None]).max())
+
+
+__all__ = ["CAP_TOLERANCE", "SAMPLED_AIM", "check_points", "sampled_jerk", "sampled_ratios", "table_parameter"]
