@@ -2,7 +2,7 @@
 
 For each scene (default: coins, text, svg-logo, draw-coins) the scene is planned as a run plans it, with
 ``trajectory.kind = "exact"`` and no jerk bound. Then, piece by piece, on the same joint path q(s) (the plan's
-cubic Hermite pieces), the same grid (the plan's path samples) and the same limits (each joint's velocity,
+C2 cubic spline), the same grid (the plan's path samples) and the same limits (each joint's velocity,
 acceleration and torque limit at the plan's 98 % aim, MuJoCo's inverse dynamics of the same model without
 damping, and the tool-speed cap as a velocity limit on an extra path coordinate equal to s, whose derivative is
 1), ``toppra`` 0.6 (``TOPPRA``, seidel solver, the interpolation discretization for accelerations and torques,
@@ -55,7 +55,7 @@ from sawyer_trace.trajectory.topp import interval_times, solve
 BIG = 1e6
 
 
-class HermiteForToppra(AbstractGeometricPath):
+class PathForToppra(AbstractGeometricPath):
     """The plan's q(s) (arm joints) with s itself appended as a last coordinate (for the tool-speed cap)."""
 
     def __init__(self, path, arm):
@@ -95,11 +95,11 @@ SPLIT = 1e-9
 def toppra_piece(piece, limits: Limits, torque: TorqueModel, arm, template, split: bool = False):
     """toppra's optimal x = ṡ² on the piece's grid, the grid, and the seconds it took (constraints and solve).
 
-    toppra evaluates the path once per grid point. Where q″ jumps (a knot of the C1 Hermite path, a blend's end),
-    its interpolation discretization then checks the end of interval i with interval i+1's q″ and interval i's
-    s̈, an acceleration the path never has, and it slows down there for nothing. ``split`` gives it each interior
-    knot as two points :data:`SPLIT` either side, so every interval sees its own one-sided derivatives, as this
-    package's solver does."""
+    toppra evaluates the path once per grid point. Where q″ jumps (a knot of a C1 path, as the plan's was before
+    it became a C2 spline), its interpolation discretization then checks the end of interval i with interval
+    i+1's q″ and interval i's s̈, an acceleration the path never has, and it slows down there for nothing.
+    ``split`` gives it each interior knot as two points :data:`SPLIT` either side, so every interval sees its own
+    one-sided derivatives, as this package's solver does."""
     path = piece.path
     cap_of = np.asarray(piece.samples.cap, dtype=float)
     knot_cap = np.minimum(np.r_[cap_of, np.inf], np.r_[np.inf, cap_of])
@@ -146,7 +146,7 @@ def toppra_piece(piece, limits: Limits, torque: TorqueModel, arm, template, spli
         constraints.append(toppra.constraint.JointTorqueConstraint(
             inverse_dynamics, np.vstack([np.c_[-tmax, tmax], [[-BIG, BIG]]]), np.zeros(len(arm) + 1),
             discretization_scheme=interp))
-    algorithm = toppra.algorithm.TOPPRA(constraints, HermiteForToppra(path, arm), gridpoints=grid,
+    algorithm = toppra.algorithm.TOPPRA(constraints, PathForToppra(path, arm), gridpoints=grid,
                                         solver_wrapper="seidel")
     _, sd, _ = algorithm.compute_parameterization(0, 0)
     return np.asarray(sd) ** 2, grid, time.perf_counter() - start

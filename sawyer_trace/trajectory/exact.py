@@ -6,9 +6,10 @@
    densely along its arc length s.
 2. **The joint path q(s)**: the IK of every sample (batched Newton steps of the plan's IK problem, started from
    and drawn towards the joint values interpolated between the waypoints' solutions, to a 0.1 µm residual),
-   joined by cubic Hermite pieces whose end slopes are the solutions' own: the pseudo-inverse of the arm's
-   Jacobian applied to the path's tangent (and orientation rate), plus the null-space part of the samples'
-   central differences. C1 in s; the tool leaves the path between samples by far less than a micrometre.
+   joined by the C2 cubic spline through them whose end slopes are the solutions' own: the pseudo-inverse of the
+   arm's Jacobian applied to the path's tangent (and orientation rate), plus the null-space part of the samples'
+   central differences. C2 in s (q″ does not jump at a sample, so neither does q̈ where the timing is smooth);
+   the tool leaves the path between samples by far less than a micrometre.
 3. **The timing s(t)** (:mod:`~sawyer_trace.trajectory.topp`): time-optimal from rest to rest on each piece
    under each joint's velocity limit (|q′| ṡ ≤ v_max), acceleration limit (|q′ s̈ + q″ ṡ²| ≤ a_max, at both
    ends of every interval), torque limit (MuJoCo's inverse dynamics along the path, ``a(s) s̈ + b(s) ṡ² + c(s)``
@@ -42,7 +43,7 @@ from sawyer_trace.rotations import relative_rotation_vectors
 from sawyer_trace.scenario import IKConfig, TrajectoryConfig
 from sawyer_trace.trajectory.geometry import MIN_SEGMENT, PathSamples, corner_stops, sample_piece, turning_angles
 from sawyer_trace.trajectory.jerk import TIME_STEP, sliding_min, smooth_profile, uniform_slowdown, window
-from sawyer_trace.trajectory.path import ExactTrajectory, HermitePath, spline_coefficients
+from sawyer_trace.trajectory.path import CubicPath, ExactTrajectory, spline_coefficients
 from sawyer_trace.trajectory.sampled import sampled_jerk, sampled_ratios
 from sawyer_trace.trajectory.spline import rest_points
 from sawyer_trace.trajectory.topp import interval_times, solve, static_bounds
@@ -199,12 +200,12 @@ def _undamped(model: mujoco.MjModel) -> mujoco.MjModel:
     return copy
 
 
-def constraint_rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
+def constraint_rows(path: CubicPath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
     """The constraint rows of every interval (see :func:`sawyer_trace.trajectory.topp.solve`)."""
     return _rows(path, limits, torque, joints)[:4]
 
 
-def _rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
+def _rows(path: CubicPath, limits: Limits, torque: TorqueModel | None, joints: np.ndarray):
     """:func:`constraint_rows` and the torque coefficients at the intervals' ends with their limits
     (``((a, b, c) at the starts, (a, b, c) at the ends)``, the limit (R,)), or None, None without them."""
     dq0, ddq0, dq1, ddq1 = path.end_derivatives()
@@ -237,7 +238,7 @@ def _rows(path: HermitePath, limits: Limits, torque: TorqueModel | None, joints:
     return a, b, -bnd - c, bnd - c, (tuple(ends) if ends else None), torque_limit
 
 
-def speed_bounds(path: HermitePath, caps: np.ndarray, limits: Limits, joints: np.ndarray) -> np.ndarray:
+def speed_bounds(path: CubicPath, caps: np.ndarray, limits: Limits, joints: np.ndarray) -> np.ndarray:
     """(K,) the bound on ṡ² at every sample: the joint speeds and the tool-speed caps of its intervals."""
     dq = path.knot_slopes()[:, joints]
     vmax = limits.velocity[joints] * LIMIT_MARGIN
@@ -265,7 +266,7 @@ def _excess_per_knot(x: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray,
     return np.maximum(speed, np.maximum(np.r_[rows, 0.0], np.r_[0.0, rows]))
 
 
-def _excess(path: HermitePath, x: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray, lo: np.ndarray,
+def _excess(path: CubicPath, x: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray, lo: np.ndarray,
             hi: np.ndarray, x_max: np.ndarray) -> float:
     """The uniform slow-down factor k ≥ 1 that brings a profile back within its rows and speed bounds (a row
     ``lo ≤ a u + b x ≤ hi`` with c folded into the bounds scales as 1/k² in its a u + b x part; bounded by the
@@ -283,9 +284,9 @@ def _excess(path: HermitePath, x: np.ndarray, u: np.ndarray, a: np.ndarray, b: n
 
 @dataclass(frozen=True)
 class PieceTiming:
-    """One piece: its :class:`HermitePath`, samples, x = ṡ² (K,), u = s̈ (K-1,)."""
+    """One piece: its :class:`CubicPath`, samples, x = ṡ² (K,), u = s̈ (K-1,)."""
 
-    path: HermitePath
+    path: CubicPath
     samples: PathSamples
     x: np.ndarray
     u: np.ndarray
@@ -293,7 +294,7 @@ class PieceTiming:
     table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
-def knot_table(path: HermitePath, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def knot_table(path: CubicPath, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The table (t, s from the piece's start, ṡ) of a profile with constant s̈ on each interval: its knots."""
     dt = interval_times(path.h, x)
     return np.r_[0.0, np.cumsum(dt)], path.s - path.s[0], np.sqrt(np.maximum(x, 0.0))
@@ -307,7 +308,7 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
     :data:`CHECK_ROUNDS`)."""
     q = _dense_ik(robot, ik_config, samples)
     dq = _slopes(robot, ik_config, samples, q)
-    path = HermitePath(samples.s, *spline_coefficients(samples.s, q, dq))
+    path = CubicPath(samples.s, *spline_coefficients(samples.s, q, dq))
     a, b, lo, hi, torque_ends, torque_limit = _rows(path, limits, torque, joints)
     free = speed_bounds(path, samples.cap, limits, joints)
     x_max = free.copy()
@@ -338,7 +339,7 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
             # where the smoothed profile breaks a limit, lower the bound there (x scales as 1/k²); where its
             # jerk passes the bound (the window was set from the first profile's jumps), widen the window
             knot_bound = np.where(over, knot_bound / (1.1 * ratio), knot_bound)
-            width *= max(1.0, 1.05 * jerk_ratio)
+            width *= min(max(1.0, 1.05 * jerk_ratio), 2.0)  # at most doubled a round (then the slow-down)
     else:
         for _ in range(CHECK_ROUNDS):
             ratio = ratios(x, None)

@@ -1,7 +1,7 @@
 """The joint path q(s) of the exact trajectory and the trajectory q(t) = q(s(t)) itself.
 
-:class:`HermitePath`: cubic Hermite pieces between dense samples ``s_0 < … < s_K`` (C1 in s), each interval
-``q(s_i + σ) = c0 + c1 σ + c2 σ² + c3 σ³`` for ``0 ≤ σ ≤ h_i``.
+:class:`CubicPath`: cubic pieces between dense samples ``s_0 < … < s_K`` (the C2 cubic spline through them,
+:func:`spline_coefficients`), each interval ``q(s_i + σ) = c0 + c1 σ + c2 σ² + c3 σ³`` for ``0 ≤ σ ≤ h_i``.
 
 :class:`ExactTrajectory`: on interval i the path parameter moves with constant ``s̈ = u_i`` from ``ṡ_i`` at time
 ``t_i``: ``σ(τ) = ṡ_i τ + u_i τ²/2``; so ``q = q(s)``, ``q̇ = q′ ṡ``, ``q̈ = q″ ṡ² + q′ s̈``. Evaluation is one
@@ -22,15 +22,6 @@ from sawyer_trace.trajectory.spline import JointTrajectory, TrajectorySample
 from sawyer_trace.trajectory.topp import interval_times
 
 
-def hermite_coefficients(s: np.ndarray, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Per interval the cubic (c0, c1, c2, c3), each (K-1, n), through ``q`` (K, n) with slopes ``dq`` at ``s``."""
-    h = np.diff(s)[:, None]
-    p0, p1, m0, m1 = q[:-1], q[1:], dq[:-1], dq[1:]
-    c2 = (3.0 * (p1 - p0) / h - 2.0 * m0 - m1) / h
-    c3 = (2.0 * (p0 - p1) / h + m0 + m1) / (h * h)
-    return p0.copy(), m0.copy(), c2, c3
-
-
 def spline_coefficients(s: np.ndarray, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, ...]:
     """Per interval the cubic (c0, c1, c2, c3), each (K-1, n), of the C2 cubic spline through ``q`` (K, n) at
     ``s``, its end slopes ``dq[0]`` and ``dq[-1]`` (scipy's ``CubicSpline``, clamped): q″ continuous at every
@@ -40,7 +31,7 @@ def spline_coefficients(s: np.ndarray, q: np.ndarray, dq: np.ndarray) -> tuple[n
     return c[3].copy(), c[2].copy(), c[1].copy(), c[0].copy()
 
 
-class HermitePath:
+class CubicPath:
     """q(s) on the knots ``s`` (K,): interval coefficients ``c0 … c3`` (K-1, n)."""
 
     def __init__(self, s: np.ndarray, c0: np.ndarray, c1: np.ndarray, c2: np.ndarray, c3: np.ndarray):
@@ -230,4 +221,4 @@ class ExactTrajectory(JointTrajectory):
         return out
 
 
-__all__ = ["ExactTrajectory", "HermitePath", "PlanFigures", "hermite_coefficients", "spline_coefficients"]
+__all__ = ["CubicPath", "ExactTrajectory", "PlanFigures", "spline_coefficients"]

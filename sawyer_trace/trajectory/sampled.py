@@ -4,7 +4,7 @@ TOPP-RA holds the joint limits at the grid points (both ends of every interval, 
 interval's s̈). Between them the joint path's slope and curvature change, and with a jerk bound the profile
 followed is the smoothed table, not the knots' (x, u): a sampled plan can pass a limit by a little (0.2 % on the
 text scene with ``acceleration_limit = 3``). :func:`sampled_ratios` evaluates the piece as the trajectory will
-(:func:`table_parameter`, the cubic q(s)) on the table's time grid, at the midpoints of its steps and at both
+(:func:`table_parameter`, the cubic q(s)) on the table's time grid, at the quarters of its steps and at both
 sides of every knot, and gives per knot the worst ratio of a joint speed, joint acceleration, torque (its
 coefficients interpolated linearly along each interval from the rows' ends) or tool speed to its limit, in the
 units of x = ṡ² (a speed ratio squared), so that the timing can lower its bound where a ratio passes 1.
@@ -43,10 +43,11 @@ def table_parameter(table: tuple[np.ndarray, np.ndarray, np.ndarray] | np.ndarra
 
 
 def check_points(path, table) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Where the piece is checked: (interval, σ, ṡ, s̈) of the table's times, their midpoints and both sides of
-    every knot (the joint path's curvature jumps there)."""
+    """Where the piece is checked: (interval, σ, ṡ, s̈) of the table's times, the quarters of every step between
+    them and both sides of every knot (s̈ steps there without a jerk bound)."""
     tt = np.asarray(table[0])
-    times = np.r_[tt, 0.5 * (tt[1:] + tt[:-1])]
+    step = np.diff(tt)
+    times = np.r_[tt, tt[:-1] + 0.25 * step, tt[:-1] + 0.5 * step, tt[:-1] + 0.75 * step]
     s, sd, sdd = table_parameter(table, times)
     rel = path.s - path.s[0]
     i = np.clip(np.searchsorted(rel, s, side="right") - 1, 0, len(path.h) - 1)
