@@ -287,6 +287,10 @@ class TrajectoryConfig:
         2e-5, "kind = exact: a trace corner (a turn over 20 degrees, or a vertex of the drawn polyline) is passed on a "
               "blend within this distance of it (m), at the highest speed the limits allow; 0: the tool stops there.",
         min=0, max=0.1)
+    corner_stop_angle: float = option(
+        120.0, "kind = exact: a trace corner turning by more than this (deg) is passed at rest, whatever "
+               "corner_tolerance: its blend would turn so tightly that the jerk bound lets the tool through it at "
+               "hundredths of a mm/s (docs/planning.md); 175: only cusps.", min=20, max=175)
     travel_corner_tolerance: float = option(
         0.002, "kind = exact: the same for the corners of approach and travel segments (pen up) (m).", min=0, max=0.1)
     torque_fraction: float = option(

@@ -7,7 +7,8 @@ The path between two rests is a *piece*. Inside a piece every interior waypoint 
 smooth curve (image boundaries, circles, SVG curves, the membrane's surface). A corner is either
 
 * a **stop**: the piece ends there and the next one starts there (both at rest): trace corners with
-  ``corner_tolerance = 0``, and cusps (φ > :data:`CUSP_ANGLE`) always (:func:`corner_stops`); or
+  ``corner_tolerance = 0`` or turning by more than ``corner_stop_angle``, and cusps (φ > :data:`CUSP_ANGLE`)
+  always (:func:`corner_stops`); or
 * a **blend**: a cubic Bézier ``P0, V, V, P3`` from the point ``P0`` a tangent length ``L`` before the vertex
   ``V`` to the point ``P3`` as far after it, both inner control points on the vertex. Its curvature is 0 at
   both ends, as the chords' (``B″ ∥ B′`` there), so the path is curvature-continuous and the joint accelerations
@@ -87,9 +88,9 @@ def turning_angles(position: np.ndarray) -> np.ndarray:
 
 
 def corner_stops(position: np.ndarray, trace: np.ndarray, corner_tolerance: float,
-                 kink: np.ndarray | None = None) -> np.ndarray:
+                 kink: np.ndarray | None = None, stop_angle: float = CUSP_ANGLE) -> np.ndarray:
     """(M,) bool: interior waypoints the path stops at for its geometry (cusps; corners of trace segments with
-    ``corner_tolerance = 0``)."""
+    ``corner_tolerance = 0``, and those turning by more than ``stop_angle`` rad)."""
     stops = np.zeros(len(position), dtype=bool)
     if len(position) < 3:
         return stops
@@ -98,7 +99,7 @@ def corner_stops(position: np.ndarray, trace: np.ndarray, corner_tolerance: floa
     corner = angle > CORNER_ANGLE
     if kink is not None:
         corner |= kink[1:-1] & (angle > 1e-6)
-    stops[1:-1] = (angle > CUSP_ANGLE) | ((corner_tolerance <= 0) & both_trace & corner)
+    stops[1:-1] = (angle > CUSP_ANGLE) | (both_trace & corner & ((corner_tolerance <= 0) | (angle > stop_angle)))
     return stops
 
 
