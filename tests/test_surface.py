@@ -268,7 +268,7 @@ def test_draw_membrane_on_the_fixed_surface_within_the_issue_bounds_against_the_
     contact = result.summary["contact"]
     _bounds(contact)
     assert contact["planned_touchdowns"] == 6  # the six segments of num_samples = 6
-    # issue 22: the ink within 0.1 mm of the line drawn on the surface (measured 0.090 mm, where a stroke climbs
+    # issue 22: the ink within 0.1 mm of the line drawn on the surface (measured 0.089 mm, where a stroke climbs
     # from the floor onto the membrane and the tip sphere cannot reach into the crease)
     assert result.summary["trace"]["max_mm"] <= 0.1
     met = _met_surface(collect, result, scenario.tool.tip_radius)
