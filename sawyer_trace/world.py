@@ -3,9 +3,10 @@
 Kept apart from the robot (:mod:`sawyer_trace.model`), as MuJoCo Menagerie
 keeps ``scene.xml`` apart from ``sawyer.xml``:
 
-* :func:`add_world`: the floor under the robot, the sky, two lights (called by
-  the robot loaders unless ``ConvertOptions.scene`` is off, which then add the
-  profile's cameras: :func:`sawyer_trace.model.robot.add_cameras`);
+* :func:`add_world`: the floor under the robot, the sky, two lights (the robot
+  loaders call it, and add the profile's cameras with
+  :func:`sawyer_trace.model.robot.add_cameras`, unless ``ConvertOptions.scene``
+  is off);
 * :func:`add_tracing_surface`: the scenario's shape as a visual-only surface:
   for image sources the photo itself on a thin plane where the pixel -> world
   mapping puts it (:func:`add_image_plane`), for the membrane a height field

@@ -16,7 +16,8 @@ constraint rows):
   (target ≤ 1);
 * the plan against the spline timing of the same scene (``trajectory.kind = "quintic"``, the previous default):
   whole, trace and travel durations (expected: shorter on travel, equal on trace);
-* ``--jerk J``: the cost of a jerk bound of J rad/s³ (the duration with it / without);
+* ``--jerk J``: the cost of a jerk bound of J rad/s³ (the duration with it / without), and the largest joint
+  jerk of the plan sampled at 1 kHz with it and without (q̈ differenced, as a test does from ``plan.npz``);
 * the pen-up travel pieces (no trace interval, at rest at both ends) of the default plan (its jerk bound) against
   a jerk-limited joint-space move between the same two configurations (``ruckig``, time-synchronised, the plan's
   joint velocity and acceleration limits at the 98 % aim and the scenario's ``jerk_limit``), with the tool's
@@ -305,8 +306,13 @@ def bench(name: str, jerk: float) -> None:
     if jerk > 0:
         jerked = plan_scenario(load_scenario(name, ["trajectory.kind=exact", f"trajectory.jerk_limit={jerk}"]).scenario,
                                progress=False).plan
+        def largest_jerk(plan) -> float:  # the plan sampled at 1 kHz (as plan.npz), q̈ differenced, arm joints
+            sampled = plan.sample(1000.0)
+            return float((np.abs(np.diff(sampled.qdd[:, arm], axis=0)) / np.diff(sampled.t)[:, None]).max())
+
         print(f"  jerk bound {jerk:g} rad/s^3: duration {jerked.trajectory.duration:.2f} s = "
-              f"{jerked.trajectory.duration / whole:.3f} x without")
+              f"{jerked.trajectory.duration / whole:.3f} x without; the sampled plan's largest joint jerk "
+              f"{largest_jerk(jerked):.0f} rad/s^3 (without the bound {largest_jerk(plan):.0f})")
 
 
 def main() -> None:

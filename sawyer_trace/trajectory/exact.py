@@ -239,7 +239,8 @@ def _rows(path: CubicPath, limits: Limits, torque: TorqueModel | None, joints: n
 
 
 def speed_bounds(path: CubicPath, caps: np.ndarray, limits: Limits, joints: np.ndarray) -> np.ndarray:
-    """(K,) the bound on ṡ² at every sample: the joint speeds and the tool-speed caps of its intervals."""
+    """(K,) the bound on ṡ² at every sample: the joint speeds, the tool-speed caps of its intervals and, with a
+    jerk bound, the path's own bending (q‴ ṡ³ within :data:`JERK_SHARE` of the bound)."""
     dq = path.knot_slopes()[:, joints]
     vmax = limits.velocity[joints] * LIMIT_MARGIN
     with np.errstate(divide="ignore"):
