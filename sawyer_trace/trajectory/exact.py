@@ -390,7 +390,8 @@ def exact_trajectory(robot: Robot, ik_config: IKConfig, config: TrajectoryConfig
     if rests is not None:
         stop |= np.logical_or.reduceat(np.asarray(rests, dtype=bool), kept)
     kink = np.zeros(len(kept), dtype=bool) if kinks is None else np.logical_or.reduceat(np.asarray(kinks), kept)
-    stop |= corner_stops(position[kept], trace, config.corner_tolerance, kink, math.radians(config.corner_stop_angle))
+    stop |= corner_stops(position[kept], trace, config.corner_tolerance, kink, math.radians(config.corner_stop_angle),
+                         math.radians(config.travel_corner_stop_angle))
     stop[[0, -1]] = True
     stops = np.flatnonzero(stop)
     arm = PathIK(robot, ik_config).problem.arm

@@ -88,9 +88,11 @@ def turning_angles(position: np.ndarray) -> np.ndarray:
 
 
 def corner_stops(position: np.ndarray, trace: np.ndarray, corner_tolerance: float,
-                 kink: np.ndarray | None = None, stop_angle: float = CUSP_ANGLE) -> np.ndarray:
+                 kink: np.ndarray | None = None, stop_angle: float = CUSP_ANGLE,
+                 travel_stop_angle: float = CUSP_ANGLE) -> np.ndarray:
     """(M,) bool: interior waypoints the path stops at for its geometry (cusps; corners of trace segments with
-    ``corner_tolerance = 0``, and those turning by more than ``stop_angle`` rad)."""
+    ``corner_tolerance = 0`` or turning by more than ``stop_angle`` rad; other corners turning by more than
+    ``travel_stop_angle`` rad)."""
     stops = np.zeros(len(position), dtype=bool)
     if len(position) < 3:
         return stops
@@ -99,7 +101,8 @@ def corner_stops(position: np.ndarray, trace: np.ndarray, corner_tolerance: floa
     corner = angle > CORNER_ANGLE
     if kink is not None:
         corner |= kink[1:-1] & (angle > 1e-6)
-    stops[1:-1] = (angle > CUSP_ANGLE) | (both_trace & corner & ((corner_tolerance <= 0) | (angle > stop_angle)))
+    limit = np.where(both_trace, stop_angle, travel_stop_angle)
+    stops[1:-1] = (angle > CUSP_ANGLE) | (corner & (angle > limit)) | (both_trace & corner & (corner_tolerance <= 0))
     return stops
 
 
