@@ -288,11 +288,12 @@ class TrajectoryConfig:
               "blend within this distance of it (m), at the highest speed the limits allow; 0: the tool stops there.",
         min=0, max=0.1)
     corner_stop_angle: float = option(
-        120.0, "kind = exact: a trace corner turning by more than this (deg) is passed at rest, whatever "
-               "corner_tolerance: its blend would turn so tightly that the jerk bound lets the tool through it at "
-               "hundredths of a mm/s (docs/planning.md); 175: only cusps.", min=20, max=175)
+        120.0, "kind = exact, with a jerk bound: a trace corner turning by more than this (deg) is passed at rest, "
+               "whatever corner_tolerance: its blend would turn so tightly that the jerk bound lets the tool through "
+               "it at hundredths of a mm/s (docs/planning.md); 175: only cusps.", min=20, max=175)
     travel_corner_stop_angle: float = option(
-        60.0, "kind = exact: the same for the corners of approach and travel segments (pen up), which may stop: "
+        60.0, "kind = exact, with a jerk bound: the same for the corners of approach and travel segments (pen up), "
+              "which may stop: "
               "a pen lifted at a glyph's end turns there by 90 degrees, on a blend cut short by the hover's "
               "length (deg).", min=20, max=175)
     travel_corner_tolerance: float = option(

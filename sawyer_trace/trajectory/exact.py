@@ -41,7 +41,14 @@ from sawyer_trace.model import Robot
 from sawyer_trace.reference import PolylineReference
 from sawyer_trace.rotations import relative_rotation_vectors
 from sawyer_trace.scenario import IKConfig, TrajectoryConfig
-from sawyer_trace.trajectory.geometry import MIN_SEGMENT, PathSamples, corner_stops, sample_piece, turning_angles
+from sawyer_trace.trajectory.geometry import (
+    CUSP_ANGLE,
+    MIN_SEGMENT,
+    PathSamples,
+    corner_stops,
+    sample_piece,
+    turning_angles,
+)
 from sawyer_trace.trajectory.jerk import TIME_STEP, sliding_min, smooth_profile, uniform_slowdown, window
 from sawyer_trace.trajectory.path import CubicPath, ExactTrajectory, spline_coefficients
 from sawyer_trace.trajectory.sampled import sampled_jerk, sampled_ratios
@@ -390,8 +397,11 @@ def exact_trajectory(robot: Robot, ik_config: IKConfig, config: TrajectoryConfig
     if rests is not None:
         stop |= np.logical_or.reduceat(np.asarray(rests, dtype=bool), kept)
     kink = np.zeros(len(kept), dtype=bool) if kinks is None else np.logical_or.reduceat(np.asarray(kinks), kept)
-    stop |= corner_stops(position[kept], trace, config.corner_tolerance, kink, math.radians(config.corner_stop_angle),
-                         math.radians(config.travel_corner_stop_angle))
+    # the stop angles are the jerk bound's: without it a blend is passed as fast as its curvature allows
+    bound = config.jerk_limit > 0
+    stop |= corner_stops(position[kept], trace, config.corner_tolerance, kink,
+                         math.radians(config.corner_stop_angle) if bound else CUSP_ANGLE,
+                         math.radians(config.travel_corner_stop_angle) if bound else CUSP_ANGLE)
     stop[[0, -1]] = True
     stops = np.flatnonzero(stop)
     arm = PathIK(robot, ik_config).problem.arm
