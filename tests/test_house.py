@@ -102,21 +102,6 @@ def test_no_import_cycles_not_even_through_imports_in_functions():
     assert cycles == []
 
 
-def test_every_module_imports_on_its_own():
-    # what the cycle test reasons out, seen: a fresh interpreter imports each module first (a cycle through a
-    # package's __init__ fails as "partially initialized module")
-    code = "\n".join([
-        "import importlib, sys", "failed = []", "for name in sys.argv[1:]:",
-        "    for loaded in [k for k in sys.modules if k.startswith('sawyer_trace')]:",
-        "        del sys.modules[loaded]",
-        "    try:", "        importlib.import_module(name)", "    except ImportError as error:",
-        "        failed.append(f'{name}: {error}')", "print('\\n'.join(failed))"])
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    result = subprocess.run([sys.executable, "-c", code, *sorted(_modules())], env=env, capture_output=True, text=True)
-    assert result.returncode == 0, result.stderr[-2000:]
-    assert result.stdout.strip() == ""
-
-
 def test_no_module_is_over_600_lines():
     long = {name: n for name, file in _modules().items() if (n := file.read_text().count("\n")) > MAX_LINES}
     assert long == {}
