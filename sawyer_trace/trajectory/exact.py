@@ -7,8 +7,8 @@
 2. **The joint path q(s)**: the IK of every sample (batched Newton steps of the plan's IK problem, started from
    and drawn towards the joint values interpolated between the waypoints' solutions, to a 0.1 µm residual),
    joined by the C2 cubic spline through them whose end slopes are the solutions' own: the pseudo-inverse of the
-   arm's Jacobian applied to the path's tangent (and orientation rate), plus the null-space part of the samples'
-   central differences. C2 in s (q″ does not jump at a sample, so neither does q̈ where the timing is smooth);
+   arm's Jacobian applied to the path's tangent (and orientation rate), plus the null-space part of the
+   solutions' differences there. C2 in s (q″ does not jump at a sample, so neither does q̈ where the timing is smooth);
    the tool leaves the path between samples by far less than a micrometre.
 3. **The timing s(t)** (:mod:`~sawyer_trace.trajectory.topp`): time-optimal from rest to rest on each piece
    under each joint's velocity limit (|q′| ṡ ≤ v_max), acceleration limit (|q′ s̈ + q″ ṡ²| ≤ a_max, at both
@@ -112,32 +112,26 @@ def _dense_ik(robot: Robot, ik_config: IKConfig, samples: PathSamples) -> np.nda
     return q
 
 
-def _slopes(robot: Robot, ik_config: IKConfig, samples: PathSamples, q: np.ndarray) -> np.ndarray:
-    """dq/ds (K, nq) at the samples: J⁺ (tangent, orientation rate) plus the null-space part of the central
-    differences of the solutions."""
+def _end_slopes(robot: Robot, ik_config: IKConfig, samples: PathSamples, q: np.ndarray) -> np.ndarray:
+    """dq/ds (2, nq) at the piece's first and last sample (the C2 spline's clamped ends): J⁺ (tangent,
+    orientation rate) plus the null-space part of the one-sided differences of the solutions there."""
     solver = PathIK(robot, ik_config)
     arm = solver.problem.arm
-    chain = solver.chain
-    s = samples.s
-    ds = np.diff(s)
-    fd = np.zeros_like(q)
-    fd_arm = np.diff(q[:, arm], axis=0) / ds[:, None]
-    fd[1:-1, arm] = 0.5 * (fd_arm[:-1] + fd_arm[1:])
-    fd[0, arm], fd[-1, arm] = fd_arm[0], fd_arm[-1]
-    omega_seg = relative_rotation_vectors(samples.quat) / ds[:, None]
-    omega = np.zeros((len(s), 3))
-    omega[1:-1] = 0.5 * (omega_seg[:-1] + omega_seg[1:])
-    omega[0], omega[-1] = omega_seg[0], omega_seg[-1]
-    if chain is None:
+    ends = [0, -1]
+    ds = np.diff(samples.s)[ends]
+    fd = np.zeros((2, q.shape[1]))
+    fd[:, arm] = np.stack([q[1, arm] - q[0, arm], q[-1, arm] - q[-2, arm]]) / ds[:, None]
+    if solver.chain is None:
         return fd
-    _, _, jac = chain.site(q)
+    quat = samples.quat
+    omega = relative_rotation_vectors(np.stack([quat[0], quat[1], quat[-2], quat[-1]]))[[0, 2]] / ds[:, None]
+    _, _, jac = solver.chain.site(q[ends])
     assert jac is not None
-    pinv = np.linalg.pinv(jac)  # (K, n, 6)
-    v = np.concatenate([samples.tangent, omega], axis=1)
-    range_part = np.einsum("kij,kj->ki", pinv, v)
+    pinv = np.linalg.pinv(jac)  # (2, n, 6)
+    v = np.concatenate([samples.tangent[ends], omega], axis=1)
+    out = np.zeros_like(fd)
     null = fd[:, arm] - np.einsum("kij,kjl,kl->ki", pinv, jac, fd[:, arm])
-    out = np.zeros_like(q)
-    out[:, arm] = range_part + null
+    out[:, arm] = np.einsum("kij,kj->ki", pinv, v) + null
     return out
 
 
@@ -315,7 +309,7 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
     the bound on ṡ² is lowered at the knots around it and the timing solved again; a uniform slow-down after
     :data:`CHECK_ROUNDS`)."""
     q = _dense_ik(robot, ik_config, samples)
-    dq = _slopes(robot, ik_config, samples, q)
+    dq = _end_slopes(robot, ik_config, samples, q)
     path = CubicPath(samples.s, *spline_coefficients(samples.s, q, dq))
     a, b, lo, hi, torque_ends, torque_limit = _rows(path, limits, torque, joints)
     free = speed_bounds(path, samples.cap, limits, joints)

@@ -24,8 +24,9 @@ from sawyer_trace.trajectory.topp import interval_times
 
 def spline_coefficients(s: np.ndarray, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, ...]:
     """Per interval the cubic (c0, c1, c2, c3), each (K-1, n), of the C2 cubic spline through ``q`` (K, n) at
-    ``s``, its end slopes ``dq[0]`` and ``dq[-1]`` (scipy's ``CubicSpline``, clamped): q″ continuous at every
-    knot, so the joint accelerations q″ ṡ² + q′ s̈ do not jump where the timing is smooth."""
+    ``s``, its end slopes ``dq[0]`` and ``dq[-1]`` (``dq`` (2, n) or more rows; scipy's ``CubicSpline``,
+    clamped): q″ continuous at every knot, so the joint accelerations q″ ṡ² + q′ s̈ do not jump where the timing
+    is smooth."""
     spline = CubicSpline(s, q, bc_type=((1, dq[0]), (1, dq[-1])), axis=0)
     c = spline.c  # (4, K-1, n), highest power first
     return c[3].copy(), c[2].copy(), c[1].copy(), c[0].copy()
