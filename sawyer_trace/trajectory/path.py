@@ -55,6 +55,18 @@ class CubicPath:
         return (self.c1, 2.0 * self.c2, self.c1 + h * (2.0 * self.c2 + 3.0 * h * self.c3),
                 2.0 * self.c2 + 6.0 * h * self.c3)
 
+    def locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The interval (M,) each arc length ``s`` (M,) from the path's start lies on and how far into it, σ."""
+        rel = self.s - self.s[0]
+        i = np.clip(np.searchsorted(rel, s, side="right") - 1, 0, len(self.h) - 1)
+        return i, np.clip(s - rel[i], 0.0, self.h[i])
+
+    def derivatives(self, i: np.ndarray, sigma: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """q′ and q″ (M, len(joints)) at σ (M,) into the intervals ``i`` (M,), of the ``joints`` columns."""
+        sg = sigma[:, None]
+        c1, c2, c3 = self.c1[i][:, joints], self.c2[i][:, joints], self.c3[i][:, joints]
+        return c1 + sg * (2.0 * c2 + 3.0 * sg * c3), 2.0 * c2 + 6.0 * sg * c3
+
     def knot_slopes(self) -> np.ndarray:
         """q′ at every knot (K, n)."""
         return np.concatenate([self.c1, self.end_derivatives()[2][-1:]])

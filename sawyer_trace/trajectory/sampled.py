@@ -49,9 +49,8 @@ def check_points(path, table) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     step = np.diff(tt)
     times = np.r_[tt, tt[:-1] + 0.25 * step, tt[:-1] + 0.5 * step, tt[:-1] + 0.75 * step]
     s, sd, sdd = table_parameter(table, times)
+    i, sigma = path.locate(s)
     rel = path.s - path.s[0]
-    i = np.clip(np.searchsorted(rel, s, side="right") - 1, 0, len(path.h) - 1)
-    sigma = np.clip(s - rel[i], 0.0, path.h[i])
     # the knots, from both sides, at the moment the table passes them
     knot_t = np.interp(rel, np.asarray(table[1]), tt)
     _, ksd, ksdd = table_parameter(table, knot_t)
@@ -73,10 +72,7 @@ def sampled_ratios(path, table, limits, joints: np.ndarray, torque_ends=None, to
     ``torque_ends``: ((a, b, c) at the intervals' starts, (a, b, c) at their ends), each (I, R) for the
     ``torque_limit`` (R,) columns; ``caps`` (I,) the tool-speed caps."""
     i, sigma, sd, sdd = check_points(path, table)
-    sg = sigma[:, None]
-    c1, c2, c3 = path.c1[i][:, joints], path.c2[i][:, joints], path.c3[i][:, joints]
-    dq = c1 + sg * (2.0 * c2 + 3.0 * sg * c3)
-    ddq = 2.0 * c2 + 6.0 * sg * c3
+    dq, ddq = path.derivatives(i, sigma, joints)
     x = (sd * sd)[:, None]
     vel = np.abs(dq) * sd[:, None] / limits.velocity[joints]
     acc = np.abs(ddq * x + dq * sdd[:, None]) / limits.acceleration[joints]
@@ -110,12 +106,7 @@ def sampled_jerk(path, table, joints: np.ndarray) -> float:
         return 0.0
     mid = 0.5 * (tt[1:] + tt[:-1])
     s, sd, sdd = table_parameter(table, mid)
-    rel = path.s - path.s[0]
-    i = np.clip(np.searchsorted(rel, s, side="right") - 1, 0, len(path.h) - 1)
-    sg = np.clip(s - rel[i], 0.0, path.h[i])[:, None]
-    c1, c2, c3 = path.c1[i][:, joints], path.c2[i][:, joints], path.c3[i][:, joints]
-    dq = c1 + sg * (2.0 * c2 + 3.0 * sg * c3)
-    ddq = 2.0 * c2 + 6.0 * sg * c3
+    dq, ddq = path.derivatives(*path.locate(s), joints)
     acc = ddq * (sd * sd)[:, None] + dq * sdd[:, None]
     # from rest and to rest: the pieces before and after start and end at rest with no acceleration
     rest = np.zeros((1, acc.shape[1]))
