@@ -322,6 +322,7 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
 
     x, u = solve(path.h, a, b, lo, hi, x_max)
     table = None
+    jerk_ratio = 0.0  # the smoothed table's sampled jerk over its aim (no table: no bound to hold)
     width = window(path, x, u, limits.jerk, joints) if limits.jerk > 0 else 0.0
     if width > TIME_STEP:
         # the optimum again under the bounds eroded by the window's reach, then averaged over the window
@@ -353,8 +354,7 @@ def time_piece(robot: Robot, ik_config: IKConfig, samples: PathSamples, limits: 
     worst = float(ratios(x, table).max())
     factor = max(_excess(path, x, u, a, b, lo, hi, x_max) if table is not None else 1.0,
                  float(np.sqrt(worst)) if np.isfinite(worst) else 1.0,
-                 float(np.cbrt(sampled_jerk(path, table, joints) / (JERK_AIM * limits.jerk))) if table is not None
-                 else 1.0)
+                 float(np.cbrt(jerk_ratio)))  # the last round's table, the one kept
     if factor > 1.0 + 1e-9:
         x, u, table = uniform_slowdown(x, u, table, factor * (1.0 + 1e-6))
     return PieceTiming(path=path, samples=samples, x=x, u=u, table=table)
