@@ -109,15 +109,19 @@ def project_curve(points: np.ndarray, closed: bool, scenario: Scenario, source: 
     flat = np.vstack([points, points[:1]]) if closed else points
     world = project_points(flat, scenario, source)[0]
     tolerance = scenario.source.tolerance
+    pending = np.arange(len(flat) - 1)  # edges not yet checked (an edge within the tolerance stays so)
     for _ in range(MAX_HALVINGS):
-        middle = 0.5 * (flat[:-1] + flat[1:])
+        middle = 0.5 * (flat[pending] + flat[pending + 1])
         onto = project_points(middle, scenario, source)[0]
-        sag = np.linalg.norm(onto - 0.5 * (world[:-1] + world[1:]), axis=1)
-        split = np.flatnonzero(sag > tolerance)
+        sag = np.linalg.norm(onto - 0.5 * (world[pending] + world[pending + 1]), axis=1)
+        over = sag > tolerance
+        split = pending[over]
         if not len(split):
             break
-        flat = np.insert(flat, split + 1, middle[split], axis=0)
-        world = np.insert(world, split + 1, onto[split], axis=0)
+        flat = np.insert(flat, split + 1, middle[over], axis=0)
+        world = np.insert(world, split + 1, onto[over], axis=0)
+        first = split + np.arange(len(split))  # where each split edge's first half starts now
+        pending = np.sort(np.r_[first, first + 1])
     return world[:-1] if closed else world
 
 
