@@ -260,14 +260,13 @@ def membrane_segments(config: MembraneConfig, spacing: float = 0.002,
     ``linspace(−1 + m, 1 − m, num_samples)`` with ``m`` that margin in the square's units. With ``overrun``
     each follows the surface on past ``x = ±1`` onto the floor (``u = 0``) for that many metres, so it
     crosses the crease where the membrane meets the floor (a kink of the path) instead of ending in it.
-    With ``config.follow_surface`` (the default) its points follow the surface curve ``(x, y_i, u(x, y_i))`` spaced
-    ``spacing`` metres apart along it, every chord within ``tolerance`` metres of the surface
-    (:func:`_sample_surface_line`; the kink where the line crosses the L's boundary is a point of the path). Without
-    it the segment has MATLAB's ``num_samples`` points ``x_k = linspace(−1, 1, num_samples)[k]``
-    at height ``u(x_k, y_i)``,
-    joined by chords that cut through the surface (the original example). The square maps linearly onto the
-    box ``box_min .. box_max``: ``[-1, 1] -> [x0, x1]``, ``[-1, 1] -> [y0, y1]``, ``u ∈ [0, 1] -> [z0, z1]``.
-    The reference's ``height(x, y)`` is NaN outside the box's footprint.
+    With ``config.follow_surface`` (the default) its points follow the surface curve ``(x, y_i, u(x, y_i))``
+    spaced ``spacing`` metres apart along it, every chord within ``tolerance`` metres of the surface
+    (:func:`_sample_surface_line`; the kink where the line crosses the L's boundary is a point of the path).
+    Without it the segment has MATLAB's ``num_samples`` points ``x_k = linspace(−1, 1, num_samples)[k]`` at
+    height ``u(x_k, y_i)``, joined by chords that cut through the surface (the original example). The square
+    maps linearly onto the box ``box_min .. box_max``: ``[-1, 1] -> [x0, x1]``, ``[-1, 1] -> [y0, y1]``,
+    ``u ∈ [0, 1] -> [z0, z1]``. The reference's ``height(x, y)`` is NaN outside the box's footprint.
     """
     shape = membrane(config.terms, config.grid)
     lo = np.asarray(config.box_min, dtype=float)
